@@ -1,0 +1,47 @@
+"""chainode: numerical studies of one-dimensional granular chains.
+
+Beads in a line touch through a power-law contact force ``F = k δ^p`` (Hertz:
+p = 3/2); struck at one end, they carry solitary waves. chainode builds such chains
+(:class:`Chain`), says what happens to them (:class:`Scene`), integrates them with a
+choice of methods that share one physics kernel (:func:`solve`) and returns labelled
+results (:class:`Trajectory`).
+
+Examples
+--------
+>>> import chainode as cn
+>>> chain = cn.Chain.container()              # the paper's granular container, SI units
+>>> scene = cn.Scene(chain, impact_velocity=0.2, t_end=2.0204e-3, n_out=201)
+>>> traj = cn.solve(scene, method="DOP853", rtol=1e-8)
+>>> traj.displacement.shape
+(201, 140)
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .chain import Chain, Wall, hertz_constant, two_body_collision
+from .errors import ChainodeError, DataError, InputError, SolverError
+from .kernel import KernelParams
+from .materials import STEEL, Material
+from .scene import QUANTITIES, Scene, Striker
+from .solvers import MethodInfo, available_methods, solve
+from .trajectory import SolverStats, Trajectory
+from .units import PROGRAM_UNITS, SI, UnitSystem
+
+try:
+    __version__ = version("chainode")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0+unknown"
+
+__all__ = [
+    "__version__",
+    "Chain", "Wall", "hertz_constant", "two_body_collision",
+    "ChainodeError", "DataError", "InputError", "SolverError",
+    "KernelParams",
+    "Material", "STEEL",
+    "QUANTITIES", "Scene", "Striker",
+    "MethodInfo", "available_methods", "solve",
+    "SolverStats", "Trajectory",
+    "PROGRAM_UNITS", "SI", "UnitSystem",
+]

@@ -1,0 +1,480 @@
+"""Granular chains: beads, contacts, walls and precompression.
+
+Beads ``i = 1..M`` sit in a line; ``x_i`` is the displacement of bead ``i`` (in m)
+from its static configuration. Contact ``c`` joins beads ``c`` and ``c+1`` with
+overlap ``δ_c = δ0_c + x_c − x_{c+1}`` and compressive force ``f_c = k_c max(δ_c, 0)^p_c``.
+A left wall touches bead 1 with overlap ``δ0 − x_1``; a right wall touches bead M with
+overlap ``δ0 + x_M``.
+
+Precompression is a static force ``F0`` (in N) carried by every contact: contact ``c``
+sits at its own equilibrium overlap ``δ0_c = (F0/k_c)^(1/p_c)``. Where there is no
+wall at an end, a constant external force ``F0`` pushes that end bead inwards.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ._validate import exponent, finite_array, finite_scalar
+from .errors import ChainodeError, InputError
+from .materials import STEEL, Material
+
+__all__ = ["Wall", "Chain", "hertz_constant", "two_body_collision"]
+
+HERTZ_EXPONENT = 1.5
+
+#: Largest net static force on any bead, relative to F0, that counts as equilibrium.
+STATIC_RESIDUAL_BOUND = 1e-12
+
+
+def hertz_constant(radius_1: float, radius_2: float | None, material_1: Material,
+                   material_2: Material | None = None, *, rigid: bool = False) -> float:
+    """Hertz contact constant ``k = (4/3) E* sqrt(R*)`` of two spheres, in N m-1.5.
+
+    Parameters
+    ----------
+    radius_1 : float
+        Radius of the first sphere, in m.
+    radius_2 : float or None
+        Radius of the second sphere, in m; ``None`` (or ``inf``) for a flat wall.
+    material_1 : Material
+        Material of the first sphere.
+    material_2 : Material, optional
+        Material of the second body; defaults to ``material_1``.
+    rigid : bool
+        Treat the second body as rigid (infinite modulus).
+
+    Examples
+    --------
+    >>> from chainode import STEEL, hertz_constant
+    >>> f"{hertz_constant(4e-3, 4e-3, STEEL):.4g}"
+    '6.651e+09'
+    """
+    R1 = finite_scalar("radius_1", radius_1, positive=True, unit="m")
+    if radius_2 is None or (isinstance(radius_2, float) and math.isinf(radius_2)):
+        R_star = R1
+    else:
+        R2 = finite_scalar("radius_2", radius_2, positive=True, unit="m")
+        R_star = R1 * R2 / (R1 + R2)
+    m2 = material_1 if material_2 is None else material_2
+    if rigid:
+        E_star = 1.0 / material_1.compliance
+    else:
+        E_star = material_1.reduced_modulus_with(m2)
+    return 4.0 / 3.0 * E_star * math.sqrt(R_star)
+
+
+def two_body_collision(mass_1: float, mass_2: float, k: float, p: float, v: float) -> dict:
+    """Closed-form head-on collision of two free beads under ``f = k δ^p``.
+
+    Parameters
+    ----------
+    mass_1, mass_2 : float
+        Masses in kg (``mass_2 = inf`` for a fixed wall).
+    k : float
+        Contact constant, in N m-p.
+    p : float
+        Contact exponent (> 1).
+    v : float
+        Approach speed, in m s-1 (> 0).
+
+    Returns
+    -------
+    dict
+        ``delta_max`` (m), ``contact_time`` (s), and the elastic outgoing velocities
+        ``v1_out``, ``v2_out`` (m s-1) when bead 1 arrives at ``v`` onto bead 2 at rest.
+
+    Examples
+    --------
+    >>> from chainode import two_body_collision
+    >>> c = two_body_collision(1.0, 1.0, 1.0, 1.5, 1.0)
+    >>> round(c["contact_time"] / (2.9433 * (5 * 0.5 / 4) ** 0.4), 4)
+    1.0
+    """
+    m1 = finite_scalar("mass_1", mass_1, positive=True, unit="kg")
+    m2 = float(mass_2) if mass_2 == math.inf else finite_scalar("mass_2", mass_2, positive=True, unit="kg")
+    k = finite_scalar("k", k, positive=True)
+    p = exponent("p", p)
+    v = finite_scalar("v", v, positive=True, unit="m s-1")
+    mu = m1 if math.isinf(m2) else m1 * m2 / (m1 + m2)
+    dmax = ((p + 1.0) * mu * v * v / (2.0 * k)) ** (1.0 / (p + 1.0))
+    a = 1.0 / (p + 1.0)
+    tc = 2.0 * dmax / v * math.sqrt(math.pi) * math.gamma(1.0 + a) / math.gamma(0.5 + a)
+    if math.isinf(m2):
+        v1, v2 = -v, 0.0
+    else:
+        v1, v2 = (m1 - m2) / (m1 + m2) * v, 2.0 * m1 / (m1 + m2) * v
+    return {"delta_max": dmax, "contact_time": tc, "v1_out": v1, "v2_out": v2}
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A flat wall at one end of the chain.
+
+    Parameters
+    ----------
+    k : float
+        Contact constant of the wall–bead contact, in N m-p.
+    p : float
+        Contact exponent of the wall contact (> 1).
+    kind : str
+        How ``k`` was obtained (``"same"``, ``"rigid"``, ``"material"``, ``"given"``).
+    """
+
+    k: float
+    p: float = HERTZ_EXPONENT
+    kind: str = "given"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "k", finite_scalar("wall k", self.k, positive=True))
+        object.__setattr__(self, "p", exponent("wall p", self.p))
+
+    def to_dict(self) -> dict:
+        return {"k": self.k, "p": self.p, "kind": self.kind}
+
+
+def _make_wall(spec: Any, side: str, radius: float, material: Material | None,
+               p: float) -> Wall | None:
+    """Turn a user wall specification into a :class:`Wall` (or None)."""
+    name = f"{side}_wall"
+    if spec is None or spec is False or (isinstance(spec, str) and spec == "none"):
+        return None
+    if isinstance(spec, Wall):
+        return spec
+    if isinstance(spec, Material) or (isinstance(spec, str) and spec in ("same", "rigid")):
+        if material is None:
+            raise InputError(f"{name}: {spec!r} needs the end bead's material; give the wall "
+                             "as a contact constant (a number, in N m-p) instead")
+        if p != HERTZ_EXPONENT:
+            raise InputError(f"{name}: Hertz theory gives a wall constant only for p = 1.5 "
+                             f"(this contact has p = {p}); give the constant as a number")
+        if isinstance(spec, Material):
+            return Wall(hertz_constant(radius, None, material, spec), p, "material")
+        if spec == "same":
+            return Wall(hertz_constant(radius, None, material), p, "same")
+        return Wall(hertz_constant(radius, None, material, rigid=True), p, "rigid")
+    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
+        return Wall(finite_scalar(name, spec, positive=True, unit="N m-p"), p, "given")
+    raise InputError(f"{name}: expected None, 'none', 'same', 'rigid', a Material, a Wall or a "
+                     f"contact constant in N m-p; got {spec!r}")
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A one-dimensional chain of beads with power-law contacts.
+
+    Most users build one with :meth:`uniform`, :meth:`container` or :meth:`from_beads`.
+
+    Parameters
+    ----------
+    radius : array_like, shape (M,)
+        Bead radii, in m (> 0).
+    mass : array_like, shape (M,)
+        Bead masses, in kg (> 0).
+    k : array_like, shape (M-1,)
+        Contact constants of the bead–bead contacts, in N m-p (> 0).
+    p : float or array_like, shape (M-1,)
+        Contact exponents (> 1), one for all contacts or one per contact.
+    left_wall, right_wall : Wall or None
+        Walls at the ends (``None``: a free end).
+    static_force : float
+        Precompression F0, in N (>= 0): every contact carries F0 at rest.
+    materials : tuple of Material, optional
+        Bead materials (metadata; used by builders and strikers).
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> chain = cn.Chain.container()
+    >>> chain.n_beads, f"{chain.mass[0]:.4g}", f"{chain.mass[20]:.4g}"
+    (140, '0.002091', '0.0002614')
+    """
+
+    radius: np.ndarray
+    mass: np.ndarray
+    k: np.ndarray
+    p: np.ndarray
+    left_wall: Wall | None = None
+    right_wall: Wall | None = None
+    static_force: float = 0.0
+    materials: tuple[Material, ...] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        r = np.asarray(self.radius, dtype=float) if not isinstance(self.radius, (list, tuple)) else self.radius
+        radius = finite_array("radius", r, positive=True, unit="m")
+        M = radius.shape[0]
+        if M == 0:
+            raise InputError("radius: the chain is empty; give at least one bead")
+        mass = finite_array("mass", self.mass, positive=True, size=M, unit="kg")
+        k = finite_array("k", np.atleast_1d(np.asarray(self.k, dtype=float)) if M > 1 else
+                         np.zeros(0), positive=True, size=M - 1, unit="N m-p")
+        p_in = np.asarray(self.p, dtype=float) if not isinstance(self.p, str) else self.p
+        if np.ndim(p_in) == 0:
+            p_val = exponent("p", p_in)
+            p = np.full(M - 1, p_val)
+        else:
+            p = finite_array("p", p_in, size=M - 1)
+            for i, pi in enumerate(p):
+                exponent(f"p[{i}]", pi)
+        p = p.copy()
+        p.setflags(write=False)
+        for side in ("left_wall", "right_wall"):
+            w = getattr(self, side)
+            if w is not None and not isinstance(w, Wall):
+                raise InputError(f"{side}: expected a Wall or None, got {w!r}; the builders "
+                                 "accept 'same', 'rigid', a Material or a number")
+        F0 = finite_scalar("static_force", self.static_force, nonnegative=True, unit="N")
+        if self.materials is not None:
+            mats = tuple(self.materials)
+            if len(mats) != M or not all(isinstance(m, Material) for m in mats):
+                raise InputError(f"materials: expected {M} Material objects, one per bead")
+            object.__setattr__(self, "materials", mats)
+        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "k", k)
+        object.__setattr__(self, "p", p)
+        object.__setattr__(self, "static_force", F0)
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_beads(cls, radii: Sequence[float], materials: Material | Sequence[Material] = STEEL,
+                   *, p: float | Sequence[float] = HERTZ_EXPONENT,
+                   k: float | Sequence[float] | None = None, left_wall: Any = None,
+                   right_wall: Any = None, static_force: float = 0.0) -> "Chain":
+        """A chain from per-bead radii and materials.
+
+        Parameters
+        ----------
+        radii : sequence of float
+            Bead radii, in m.
+        materials : Material or sequence of Material
+            One material for all beads, or one per bead. Masses are ``(4/3) π R³ ρ``.
+        p : float or sequence of float
+            Contact exponent(s) (> 1). Default 1.5 (Hertz).
+        k : float or sequence of float, optional
+            Contact constant(s), in N m-p. Default: Hertz theory for unequal spheres
+            (only for p = 1.5).
+        left_wall, right_wall : None, 'none', 'same', 'rigid', Material, Wall or float
+            Wall at each end: ``'same'`` is a wall of the end bead's material,
+            ``'rigid'`` an undeformable wall, a number is the contact constant in N m-p.
+        static_force : float
+            Precompression F0, in N.
+        """
+        radius = finite_array("radii", radii, positive=True, unit="m")
+        M = radius.shape[0]
+        if M == 0:
+            raise InputError("radii: the chain is empty; give at least one bead")
+        if isinstance(materials, Material):
+            mats = (materials,) * M
+        else:
+            mats = tuple(materials)
+            if len(mats) != M:
+                raise InputError(f"materials: expected one Material or {M} of them, got {len(mats)}")
+            for i, m in enumerate(mats):
+                if not isinstance(m, Material):
+                    raise InputError(f"materials[{i}]: expected a Material, got {m!r}")
+        rho = np.array([m.density for m in mats])
+        mass = 4.0 / 3.0 * math.pi * radius**3 * rho
+        if np.ndim(p) == 0:
+            p_arr = np.full(M - 1, exponent("p", p))
+        else:
+            p_arr = finite_array("p", p, size=M - 1)
+            for i, pi in enumerate(p_arr):
+                exponent(f"p[{i}]", pi)
+        if k is None:
+            if M > 1 and not np.all(p_arr == HERTZ_EXPONENT):
+                raise InputError("k: Hertz theory gives contact constants only for p = 1.5; "
+                                 "give k (in N m-p) for other exponents")
+            k_arr = np.array([hertz_constant(radius[i], radius[i + 1], mats[i], mats[i + 1])
+                              for i in range(M - 1)])
+        elif np.ndim(k) == 0:
+            k_arr = np.full(M - 1, finite_scalar("k", k, positive=True, unit="N m-p"))
+        else:
+            k_arr = finite_array("k", k, positive=True, size=M - 1, unit="N m-p")
+        p_first = float(p_arr[0]) if M > 1 else (float(p) if np.ndim(p) == 0 else HERTZ_EXPONENT)
+        p_last = float(p_arr[-1]) if M > 1 else p_first
+        lw = _make_wall(left_wall, "left", radius[0], mats[0], p_first)
+        rw = _make_wall(right_wall, "right", radius[-1], mats[-1], p_last)
+        return cls(radius=radius, mass=mass, k=k_arr, p=p_arr, left_wall=lw, right_wall=rw,
+                   static_force=static_force, materials=mats)
+
+    @classmethod
+    def uniform(cls, n_beads: int, radius: float = 4e-3, material: Material = STEEL, *,
+                p: float = HERTZ_EXPONENT, k: float | None = None, left_wall: Any = None,
+                right_wall: Any = None, static_force: float = 0.0) -> "Chain":
+        """A chain of ``n_beads`` identical beads of ``radius`` (m).
+
+        Examples
+        --------
+        >>> import chainode as cn
+        >>> cn.Chain.uniform(10, radius=2e-3).n_contacts
+        9
+        """
+        n = _count("n_beads", n_beads, minimum=1)
+        r = finite_scalar("radius", radius, positive=True, unit="m")
+        return cls.from_beads([r] * n, material, p=p, k=k, left_wall=left_wall,
+                              right_wall=right_wall, static_force=static_force)
+
+    @classmethod
+    def container(cls, n_left: int = 20, n_middle: int = 100, n_right: int = 20, *,
+                  r_large: float = 4e-3, r_small: float = 2e-3, material: Material = STEEL,
+                  left_wall: Any = None, right_wall: Any = None,
+                  static_force: float = 0.0) -> "Chain":
+        """The "granular container": large beads, then small ones, then large ones.
+
+        The defaults are the paper's scene: 20 steel beads of radius 4 mm, 100 of 2 mm,
+        20 of 4 mm, free ends.
+        """
+        nl = _count("n_left", n_left)
+        nm = _count("n_middle", n_middle)
+        nr = _count("n_right", n_right)
+        if nl + nm + nr == 0:
+            raise InputError("n_left, n_middle, n_right: the container is empty; give at least one bead")
+        a = finite_scalar("r_large", r_large, positive=True, unit="m")
+        b = finite_scalar("r_small", r_small, positive=True, unit="m")
+        radii = [a] * nl + [b] * nm + [a] * nr
+        return cls.from_beads(radii, material, left_wall=left_wall, right_wall=right_wall,
+                              static_force=static_force)
+
+    # ------------------------------------------------------------- derived data
+    @property
+    def n_beads(self) -> int:
+        """Number of beads M."""
+        return int(self.radius.shape[0])
+
+    @property
+    def n_contacts(self) -> int:
+        """Number of bead–bead contacts, M − 1."""
+        return self.n_beads - 1
+
+    @property
+    def delta0(self) -> np.ndarray:
+        """Static overlap of each bead–bead contact, in m: ``(F0/k_c)^(1/p_c)``."""
+        return (self.static_force / self.k) ** (1.0 / self.p)
+
+    def wall_delta0(self, side: str) -> float:
+        """Static overlap of the ``side`` (``'left'``/``'right'``) wall contact, in m."""
+        w = {"left": self.left_wall, "right": self.right_wall}[side]
+        return 0.0 if w is None else (self.static_force / w.k) ** (1.0 / w.p)
+
+    @property
+    def external_force(self) -> tuple[float, float]:
+        """Constant forces on bead 1 and bead M, in N (positive: towards +x).
+
+        Under precompression a free end is pushed inwards by F0.
+        """
+        F0 = self.static_force
+        return (0.0 if self.left_wall is not None else F0,
+                0.0 if self.right_wall is not None else -F0)
+
+    @property
+    def is_precompressed(self) -> bool:
+        return self.static_force > 0.0
+
+    def with_static_force(self, static_force: float) -> "Chain":
+        """This chain under precompression ``static_force`` (N)."""
+        return replace(self, static_force=static_force)
+
+    def static_force_for_overlap(self, overlap: float, contact: int | str) -> float:
+        """The F0 (N) that gives ``contact`` the static overlap ``overlap`` (m).
+
+        Parameters
+        ----------
+        overlap : float
+            The wanted static overlap l0, in m.
+        contact : int or {'left_wall', 'right_wall'}
+            1-based contact label (contact ``c`` joins beads ``c`` and ``c+1``) or a wall.
+        """
+        l0 = finite_scalar("overlap", overlap, nonnegative=True, unit="m")
+        if contact in ("left_wall", "right_wall"):
+            w = self.left_wall if contact == "left_wall" else self.right_wall
+            if w is None:
+                raise InputError(f"contact: the chain has no {contact}")
+            return w.k * l0**w.p
+        c = _count("contact", contact, minimum=1)
+        if c > self.n_contacts:
+            raise InputError(f"contact: must be a contact label in 1..{self.n_contacts} "
+                             f"or 'left_wall'/'right_wall', got {contact!r}")
+        return float(self.k[c - 1] * l0 ** self.p[c - 1])
+
+    def kernel_params(self):
+        """The arrays the compiled kernel works on (see :mod:`chainode.kernel`)."""
+        from .kernel import KernelParams
+
+        walls = (self.left_wall, self.right_wall)
+        wall_k = np.array([0.0 if w is None else w.k for w in walls])
+        wall_p = np.array([HERTZ_EXPONENT if w is None else w.p for w in walls])
+        wall_d0 = np.array([self.wall_delta0("left"), self.wall_delta0("right")])
+        wall_f0 = np.array([0.0 if w is None else self.static_force for w in walls])
+        d0 = self.delta0
+        return KernelParams.make(
+            inv_mass=1.0 / self.mass, k=np.ascontiguousarray(self.k, dtype=float),
+            p=np.ascontiguousarray(self.p, dtype=float), delta0=np.ascontiguousarray(d0),
+            f0=np.full(self.n_contacts, self.static_force), wall_k=wall_k, wall_p=wall_p,
+            wall_delta0=wall_d0, wall_f0=wall_f0, external=np.array(self.external_force),
+        )
+
+    def static_residual(self) -> float:
+        """Largest net force on any bead at rest in the static state, in N."""
+        from .kernel import net_forces
+
+        f = net_forces(np.zeros(self.n_beads), self.kernel_params())
+        return float(np.max(np.abs(f))) if f.size else 0.0
+
+    def check_static_equilibrium(self) -> float:
+        """Check the static residual against ``1e-12 F0``; return it relative to F0.
+
+        Raises
+        ------
+        ChainodeError
+            If some bead is not in equilibrium.
+        """
+        if self.static_force == 0.0:
+            return 0.0
+        rel = self.static_residual() / self.static_force
+        if not rel < STATIC_RESIDUAL_BOUND:
+            raise ChainodeError(f"static_force: the precompressed chain is not in equilibrium "
+                                f"(net force {rel:.3g} F0 > {STATIC_RESIDUAL_BOUND:g} F0)")
+        return rel
+
+    def to_dict(self) -> dict:
+        """A JSON-ready description from which :meth:`from_dict` rebuilds the chain."""
+        return {
+            "radius": self.radius.tolist(), "mass": self.mass.tolist(), "k": self.k.tolist(),
+            "p": self.p.tolist(),
+            "left_wall": None if self.left_wall is None else self.left_wall.to_dict(),
+            "right_wall": None if self.right_wall is None else self.right_wall.to_dict(),
+            "static_force": self.static_force,
+            "materials": None if self.materials is None else [m.to_dict() for m in self.materials],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Chain":
+        """Inverse of :meth:`to_dict`."""
+        mats = d.get("materials")
+        return cls(radius=np.array(d["radius"]), mass=np.array(d["mass"]), k=np.array(d["k"]),
+                   p=np.array(d["p"]),
+                   left_wall=None if d.get("left_wall") is None else Wall(**d["left_wall"]),
+                   right_wall=None if d.get("right_wall") is None else Wall(**d["right_wall"]),
+                   static_force=d.get("static_force", 0.0),
+                   materials=None if mats is None else tuple(Material(**m) for m in mats))
+
+    def __repr__(self) -> str:
+        lw = self.left_wall and self.left_wall.kind
+        rw = self.right_wall and self.right_wall.kind
+        walls = f"left_wall={lw}, right_wall={rw}"
+        return (f"Chain(n_beads={self.n_beads}, radius {self.radius.min():.3g}–{self.radius.max():.3g} m, "
+                f"p={np.unique(self.p).tolist()}, {walls}, static_force={self.static_force:g} N)")
+
+
+def _count(name: str, value: Any, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name}: expected a whole number >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise InputError(f"{name}: expected a whole number >= {minimum}, got {value!r}")
+    return int(value)

@@ -1,0 +1,68 @@
+"""The ``chainode`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main"]
+
+
+def _container(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import PROGRAM_UNITS as PU
+    from . import Chain, Scene, solve
+
+    chain = Chain.container()
+    scene = Scene(chain, impact_velocity=args.velocity, t_end=PU.to_si(args.t_end, "time"),
+                  n_out=args.n_out)
+    traj = solve(scene, method=args.method, rtol=args.rtol)
+    s = traj.stats
+    t28 = PU.from_si(traj.arrival_time(28), "time")
+    t140 = PU.from_si(traj.arrival_time(140), "time")
+    x28 = PU.from_si(np.nanmax(np.abs(traj.bead_series(28))), "length")
+    print("chainode: the granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads)")
+    print(f"  impact velocity      {args.velocity:g} m/s = {PU.from_si(args.velocity, 'velocity'):.4g} program units")
+    print(f"  method               {s.method} (rtol {args.rtol:g}): {s.nsteps} steps, "
+          f"{s.nrhs} RHS calls, {s.wall_time:.3f} s")
+    print(f"  energy drift         {traj.energy_error:.3e} (relative, max over {traj.time.size} output times)")
+    print(f"  wave reaches bead 28 at t = {t28:.4f} program time units ({traj.arrival_time(28) * 1e3:.4f} ms)")
+    print(f"  wave reaches bead 140 at t = {t140:.4f} program time units ({traj.arrival_time(140) * 1e3:.4f} ms)")
+    print(f"  max |x| of bead 28   {x28:.4g} program length units")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="chainode", description="Numerical studies of granular chains.")
+    p.add_argument("--version", action="version", version=f"chainode {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    c = sub.add_parser("container", help="solve the paper's granular container and print a summary")
+    c.add_argument("--velocity", type=float, default=0.2, help="impact velocity of bead 1, m/s (default 0.2)")
+    c.add_argument("--t-end", type=float, default=2.0, help="end time in program time units (default 2)")
+    c.add_argument("--n-out", type=int, default=2001, help="number of output times (default 2001)")
+    c.add_argument("--method", default="RK45", help="integration method (default RK45)")
+    c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
+    c.set_defaults(func=_container)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .errors import ChainodeError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ChainodeError as e:
+        print(f"chainode: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

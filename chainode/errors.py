@@ -1,0 +1,45 @@
+"""Exceptions raised by chainode.
+
+Every message starts with the name of the argument or condition it is about and,
+where there is one, says what would be accepted instead.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ChainodeError", "InputError", "SolverError", "DataError"]
+
+
+class ChainodeError(Exception):
+    """Base class of every exception chainode raises on purpose."""
+
+
+class InputError(ChainodeError, ValueError):
+    """An argument has a value chainode cannot use.
+
+    Subclasses :class:`ValueError`, so ``except ValueError`` catches it too.
+    """
+
+
+class SolverError(ChainodeError, RuntimeError):
+    """An integration did not reach the end of its time window.
+
+    Attributes
+    ----------
+    status : int
+        Backend-specific status code (negative for a failure).
+    t_reached : float
+        Last time the solver reached, in seconds.
+    trajectory : object or None
+        The partial :class:`~chainode.Trajectory` (NaN-padded past ``t_reached``).
+    """
+
+    def __init__(self, message: str, *, status: int = -1, t_reached: float = float("nan"),
+                 trajectory: object | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.t_reached = t_reached
+        self.trajectory = trajectory
+
+
+class DataError(ChainodeError, ValueError):
+    """A file or dataset is not a valid chainode dataset."""

@@ -1,0 +1,280 @@
+"""The one physics kernel: right-hand side, banded Jacobian, forces and energy.
+
+Every solver in chainode evaluates the chain through the functions in this module;
+none of them has its own copy of the equations.
+
+State layout (interleaved)::
+
+    y = [x_1, v_1, x_2, v_2, ..., x_M, v_M]
+
+with displacements ``x_i`` (m) from the static configuration and velocities ``v_i``
+(m s-1). The equations of motion are
+
+    dx_i/dt = v_i
+    m_i dv_i/dt = f_{i-1} − f_i + [i = 1] (f_L + F_1) − [i = M] (f_R − F_M)
+
+with bead–bead forces ``f_c = k_c max(δ_c, 0)^p_c``, ``δ_c = δ0_c + x_c − x_{c+1}``,
+left-wall force ``f_L = k_L max(δ0_L − x_1, 0)^p_L``, right-wall force
+``f_R = k_R max(δ0_R + x_M, 0)^p_R`` and constant external forces ``F_1``, ``F_M``.
+In this layout the Jacobian is banded with ``LBAND = 3`` sub-diagonals and
+``UBAND = 1`` super-diagonal.
+
+The compiled functions take a :class:`KernelParams` tuple, so compiled integrators
+can call them from their own compiled loops.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+__all__ = [
+    "KernelParams", "LBAND", "UBAND", "rhs", "jacobian_banded", "banded_to_dense",
+    "contact_force", "overlaps", "forces", "net_forces", "energy", "energy_series",
+    "Counter", "scipy_functions",
+]
+
+LBAND = 3
+UBAND = 1
+
+
+class KernelParams(NamedTuple):
+    """Arrays describing a chain for the kernel (all float64, 1-D, contiguous).
+
+    ``inv_mass`` (M,) in kg-1; ``k``, ``p``, ``delta0`` (m), ``f0`` (N) per bead–bead
+    contact (M−1,); ``wall_k``, ``wall_p``, ``wall_delta0``, ``wall_f0`` for the
+    (left, right) walls, ``wall_k = 0`` meaning no wall; ``external`` (2,) the constant
+    forces on bead 1 and bead M, in N.
+    """
+
+    inv_mass: np.ndarray
+    k: np.ndarray
+    p: np.ndarray
+    delta0: np.ndarray
+    f0: np.ndarray
+    wall_k: np.ndarray
+    wall_p: np.ndarray
+    wall_delta0: np.ndarray
+    wall_f0: np.ndarray
+    external: np.ndarray
+
+    @classmethod
+    def make(cls, **arrays) -> "KernelParams":
+        return cls(**{n: np.ascontiguousarray(a, dtype=np.float64).copy() for n, a in arrays.items()})
+
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def contact_force(k, p, d):
+    """``k max(d, 0)^p`` (N), with a fast path for Hertz (p = 1.5)."""
+    if d <= 0.0:
+        return 0.0
+    if p == 1.5:
+        return k * d * math.sqrt(d)
+    return k * d**p
+
+
+@_jit
+def contact_stiffness(k, p, d):
+    """``d f / d δ = k p max(d, 0)^(p-1)`` (N m-1)."""
+    if d <= 0.0:
+        return 0.0
+    if p == 1.5:
+        return 1.5 * k * math.sqrt(d)
+    return k * p * d ** (p - 1.0)
+
+
+@_jit
+def contact_potential(k, p, d):
+    """``k max(d, 0)^(p+1) / (p+1)`` (J)."""
+    if d <= 0.0:
+        return 0.0
+    return k * d ** (p + 1.0) / (p + 1.0)
+
+
+@_jit
+def rhs(y, dydt, P):
+    """Write ``dy/dt`` of the interleaved state ``y`` into ``dydt`` (in place)."""
+    M = P.inv_mass.shape[0]
+    for i in range(M):
+        dydt[2 * i] = y[2 * i + 1]
+        dydt[2 * i + 1] = 0.0
+    # bead–bead contacts: +f on the left bead is −x direction
+    for c in range(M - 1):
+        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
+        f = contact_force(P.k[c], P.p[c], d)
+        dydt[2 * c + 1] -= f
+        dydt[2 * c + 3] += f
+    if P.wall_k[0] > 0.0:
+        dydt[1] += contact_force(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
+    if P.wall_k[1] > 0.0:
+        dydt[2 * M - 1] -= contact_force(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
+    dydt[1] += P.external[0]
+    dydt[2 * M - 1] += P.external[1]
+    for i in range(M):
+        dydt[2 * i + 1] *= P.inv_mass[i]
+
+
+@_jit
+def jacobian_banded(y, ab, P):
+    """Write the Jacobian of :func:`rhs` into ``ab`` in LAPACK band storage.
+
+    ``ab`` has shape ``(LBAND + UBAND + 1, 2M)`` and ``ab[UBAND + i − j, j] = J[i, j]``
+    (the layout of ``scipy.linalg.solve_banded`` and LSODA).
+    """
+    M = P.inv_mass.shape[0]
+    ab[:, :] = 0.0
+    for i in range(M):
+        ab[UBAND + (2 * i) - (2 * i + 1), 2 * i + 1] = 1.0  # dx_i/dt = v_i
+    for c in range(M - 1):
+        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
+        s = contact_stiffness(P.k[c], P.p[c], d)
+        if s == 0.0:
+            continue
+        a, b = 2 * c + 1, 2 * c + 3          # rows: dv_c, dv_{c+1}
+        xa, xb = 2 * c, 2 * c + 2            # columns: x_c, x_{c+1}
+        ma, mb = P.inv_mass[c], P.inv_mass[c + 1]
+        # dv_c/dt  = −f/m_c ;  df/dx_c = s, df/dx_{c+1} = −s
+        ab[UBAND + a - xa, xa] -= s * ma
+        ab[UBAND + a - xb, xb] += s * ma
+        ab[UBAND + b - xa, xa] += s * mb
+        ab[UBAND + b - xb, xb] -= s * mb
+    if P.wall_k[0] > 0.0:
+        s = contact_stiffness(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
+        ab[UBAND + 1 - 0, 0] -= s * P.inv_mass[0]
+    if P.wall_k[1] > 0.0:
+        s = contact_stiffness(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
+        ab[UBAND + 1, 2 * M - 2] -= s * P.inv_mass[M - 1]
+
+
+def banded_to_dense(ab: np.ndarray, lband: int = LBAND, uband: int = UBAND) -> np.ndarray:
+    """Expand band storage into a dense ``(n, n)`` matrix."""
+    n = ab.shape[1]
+    J = np.zeros((n, n))
+    for j in range(n):
+        for i in range(max(0, j - uband), min(n, j + lband + 1)):
+            J[i, j] = ab[uband + i - j, j]
+    return J
+
+
+@_jit
+def _overlaps(x, P, out):
+    M = P.inv_mass.shape[0]
+    for c in range(M - 1):
+        out[c] = P.delta0[c] + x[c] - x[c + 1]
+
+
+def overlaps(x: np.ndarray, P: KernelParams) -> np.ndarray:
+    """Overlaps δ_c of the bead–bead contacts (m) for displacements ``x`` (m).
+
+    ``x`` may be ``(M,)`` or ``(n_times, M)``; the result has ``M − 1`` on its last axis.
+    """
+    x = np.asarray(x, dtype=float)
+    return P.delta0 + x[..., :-1] - x[..., 1:]
+
+
+def forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
+    """Compressive forces f_c of the bead–bead contacts (N) for displacements ``x`` (m)."""
+    d = overlaps(x, P)
+    return P.k * np.maximum(d, 0.0) ** P.p
+
+
+def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
+    """Net force on each bead (N) for displacements ``x`` (m) and zero velocities."""
+    M = P.inv_mass.shape[0]
+    y = np.zeros(2 * M)
+    y[0::2] = x
+    out = np.empty(2 * M)
+    rhs(y, out, P)
+    return out[1::2] / P.inv_mass
+
+
+@_jit
+def energy(y, P):
+    """Mechanical energy (J) above the static state.
+
+    ``Σ ½ m v² + Σ_c [U(δ_c) − U(δ0_c)] + walls − Σ F_ext x``: zero for the chain at
+    rest in its static configuration, conserved by the dynamics.
+    """
+    M = P.inv_mass.shape[0]
+    e = 0.0
+    for i in range(M):
+        v = y[2 * i + 1]
+        e += 0.5 * v * v / P.inv_mass[i]
+    for c in range(M - 1):
+        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
+        e += contact_potential(P.k[c], P.p[c], d) - contact_potential(P.k[c], P.p[c], P.delta0[c])
+    if P.wall_k[0] > 0.0:
+        e += (contact_potential(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
+              - contact_potential(P.wall_k[0], P.wall_p[0], P.wall_delta0[0]))
+    if P.wall_k[1] > 0.0:
+        e += (contact_potential(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
+              - contact_potential(P.wall_k[1], P.wall_p[1], P.wall_delta0[1]))
+    e -= P.external[0] * y[0] + P.external[1] * y[2 * M - 2]
+    return e
+
+
+@_jit
+def energy_series(Y, P):
+    """:func:`energy` of each row of ``Y`` (shape ``(n_times, 2M)``)."""
+    out = np.empty(Y.shape[0])
+    for j in range(Y.shape[0]):
+        out[j] = energy(Y[j], P)
+    return out
+
+
+class Counter:
+    """Counts real right-hand-side and Jacobian evaluations."""
+
+    __slots__ = ("nrhs", "njac")
+
+    def __init__(self) -> None:
+        self.nrhs = 0
+        self.njac = 0
+
+
+def scipy_functions(P: KernelParams, counter: Counter, *, jac: str = "banded"):
+    """Python callables ``f(t, y)`` and ``jac(t, y)`` around the kernel, counting calls.
+
+    Parameters
+    ----------
+    P : KernelParams
+    counter : Counter
+        Incremented on every call.
+    jac : {'banded', 'dense', 'sparse'}
+        Storage of the returned Jacobian.
+    """
+    n = 2 * P.inv_mass.shape[0]
+
+    def f(t, y):
+        counter.nrhs += 1
+        out = np.empty(n)
+        rhs(y, out, P)
+        return out
+
+    def jac_banded(t, y):
+        counter.njac += 1
+        out = np.zeros((LBAND + UBAND + 1, n))
+        jacobian_banded(y, out, P)
+        return out
+
+    if jac == "banded":
+        return f, jac_banded
+    if jac == "dense":
+        return f, lambda t, y: banded_to_dense(jac_banded(t, y))
+    if jac == "sparse":
+        from scipy.sparse import dia_matrix
+
+        offsets = np.arange(UBAND, -LBAND - 1, -1)
+
+        def jac_sparse(t, y):
+            b = jac_banded(t, y)
+            return dia_matrix((b, offsets), shape=(n, n)).tocsc()
+
+        return f, jac_sparse
+    raise ValueError(f"jac: expected 'banded', 'dense' or 'sparse', got {jac!r}")

@@ -1,0 +1,10 @@
+"""Integration methods behind :func:`chainode.solve`.
+
+See :mod:`chainode.solvers.registry` for the contract every backend follows.
+"""
+
+from . import scipy_backend  # noqa: F401  (registers DOP853, RK45, LSODA, Radau)
+from .api import resolve_atol, solve
+from .registry import MethodInfo, available_methods, get_method, register
+
+__all__ = ["solve", "resolve_atol", "MethodInfo", "available_methods", "get_method", "register"]

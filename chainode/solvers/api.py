@@ -1,0 +1,104 @@
+"""``solve``: one entry point for every integration method."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import finite_array, finite_scalar
+from ..errors import InputError, SolverError
+from ..scene import Scene
+from ..trajectory import Trajectory
+from .registry import get_method
+
+__all__ = ["solve", "resolve_atol", "RTOL_MIN"]
+
+#: Smallest relative tolerance accepted: 100 machine epsilons.
+RTOL_MIN = 100 * np.finfo(float).eps
+
+
+def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
+    """The per-state absolute tolerance (interleaved, SI) for ``scene``.
+
+    ``atol=None`` gives ``rtol`` times the scene's characteristic displacement and
+    velocity (:meth:`Scene.characteristic_scales`), divided by ``sqrt(2M)``. The
+    solvers' error norms are RMS over all ``2M`` states, so an error on the few beads
+    that carry the wave would be diluted by the beads at rest; the ``sqrt(2M)`` makes
+    an error concentrated on one state count as in a max norm. A scalar applies to every state
+    (in SI, mixing m and m s-1: rarely what you want); an array of length ``2M`` is
+    used as it is.
+    """
+    n = 2 * scene.model_chain.n_beads
+    if atol is None:
+        xs, vs = scene.characteristic_scales()
+        a = np.empty(n)
+        a[0::2] = rtol * xs / np.sqrt(n)
+        a[1::2] = rtol * vs / np.sqrt(n)
+        return a
+    if np.ndim(atol) == 0:
+        return np.full(n, finite_scalar("atol", atol, positive=True))
+    return np.array(finite_array("atol", atol, positive=True, size=n))
+
+
+def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None,
+          raise_on_failure: bool = True, **options) -> Trajectory:
+    """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
+
+    Parameters
+    ----------
+    scene : Scene
+        The chain, its initial condition and what to record (SI units).
+    method : str
+        An integration method; see :func:`chainode.available_methods`. scipy's
+        ``'DOP853'``, ``'RK45'``, ``'LSODA'``, ``'Radau'`` are always available.
+    rtol : float
+        Relative tolerance, in (0, 1). Default 1e-8.
+    atol : None, float or array_like
+        Absolute tolerance; ``None`` scales it to the scene (see :func:`resolve_atol`).
+    raise_on_failure : bool
+        If True (default) a failed solve raises :class:`~chainode.SolverError`, which
+        carries the partial trajectory; if False the trajectory comes back with
+        ``stats.success`` False and NaN past the time reached.
+    **options
+        Method-specific options (for instance ``first_step``, ``max_step`` in s).
+        An unknown option raises :class:`~chainode.InputError` naming it.
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> chain = cn.Chain.uniform(2, radius=4e-3)
+    >>> scene = cn.Scene(chain, impact_velocity=0.1, t_end=5e-5, n_out=11)
+    >>> traj = cn.solve(scene, method="DOP853", rtol=1e-10)
+    >>> bool(traj.stats.success), traj.displacement.shape
+    (True, (11, 2))
+    >>> bool(traj.energy_error < 1e-7)
+    True
+    """
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
+    info = get_method(method)
+    if info.adaptive:
+        rtol = finite_scalar("rtol", rtol)
+        if not 0.0 < rtol < 1.0:
+            raise InputError(f"rtol: must lie in (0, 1), got {rtol!r}")
+        if rtol < RTOL_MIN:
+            raise InputError(f"rtol: {rtol!r} is below 100 machine epsilons ({RTOL_MIN:.3g}), which no "
+                             "method in double precision can honour; use rtol >= 2.3e-14")
+    else:
+        rtol = float("nan")
+    atol_arr = resolve_atol(scene, rtol if info.adaptive else 1e-8, atol)
+    for name in options:
+        if name not in info.options:
+            raise InputError(f"{name}: not an option of method {info.name!r}; its options are "
+                             f"{list(info.options) or 'none'}")
+    scene.chain.check_static_equilibrium()
+    traj = info.run(scene, rtol, atol_arr, dict(options))
+    if raise_on_failure and not traj.stats.success:
+        s = traj.stats
+        raise SolverError(f"{info.name}: {s.message} (status {s.status}, reached t = {s.t_reached:.6g} s "
+                          f"of {scene.t_end:.6g} s); pass raise_on_failure=False to get the partial "
+                          "trajectory back", status=s.status, t_reached=s.t_reached, trajectory=traj)
+    return traj

@@ -1,0 +1,73 @@
+"""The solver contract and the registry of methods.
+
+Contract
+--------
+A backend registers a :class:`MethodInfo` whose ``run`` callable takes
+``(scene, rtol, atol, options)`` — a validated :class:`~chainode.Scene`, a relative
+tolerance, a per-state absolute tolerance array (interleaved ``[x1, v1, ...]``, SI) and
+a dict of backend options that :func:`~chainode.solve` has checked against
+``MethodInfo.options`` — and returns a :class:`~chainode.Trajectory` whose values at
+the scene's output times come from the method itself (its dense output or steps that
+land on the output times), never from a later interpolation of stored steps. It fills
+:class:`~chainode.SolverStats` honestly: RHS calls counted by chainode, ``None`` for
+what it cannot know. On failure it returns the partial trajectory (NaN past the last
+time reached) with ``success=False``; it does not raise for solver failures.
+Every backend evaluates the chain only through :mod:`chainode.kernel`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ..errors import InputError
+
+__all__ = ["MethodInfo", "register", "get_method", "available_methods"]
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """A registered integration method.
+
+    Attributes
+    ----------
+    name : str
+        The name users pass as ``method``.
+    backend : str
+        Which code runs it (``'scipy'``, ``'cvode'``, ``'compiled'`` ...).
+    run : callable
+        See the module docstring.
+    options : tuple of str
+        Names of the extra keyword options it accepts.
+    adaptive : bool
+        Whether it controls its error by ``rtol``/``atol``.
+    description : str
+    """
+
+    name: str
+    backend: str
+    run: Callable
+    options: tuple[str, ...] = ()
+    adaptive: bool = True
+    description: str = ""
+
+
+_METHODS: dict[str, MethodInfo] = {}
+
+
+def register(info: MethodInfo) -> MethodInfo:
+    """Add ``info`` to the registry (names are case-insensitive)."""
+    _METHODS[info.name.lower()] = info
+    return info
+
+
+def get_method(name: str) -> MethodInfo:
+    """The :class:`MethodInfo` of ``name``; :class:`InputError` if it is unknown."""
+    if not isinstance(name, str) or name.lower() not in _METHODS:
+        raise InputError(f"method: unknown method {name!r}; available: {available_methods()}")
+    return _METHODS[name.lower()]
+
+
+def available_methods() -> list[str]:
+    """Names of every registered method."""
+    return [m.name for m in _METHODS.values()]

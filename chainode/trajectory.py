@@ -1,0 +1,214 @@
+"""Solver results: the recorded trajectory and honest solver statistics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import kernel
+from .scene import Scene
+
+__all__ = ["SolverStats", "Trajectory", "Recorder"]
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """What a solve did and cost.
+
+    Counts that a backend cannot report are ``None`` (never a guess).
+
+    Attributes
+    ----------
+    method, backend : str
+        The method name given to :func:`~chainode.solve` and the code that ran it.
+    rtol : float
+        Relative tolerance (``nan`` for fixed-step methods).
+    atol : float or None
+        Absolute tolerance if one scalar was used; ``None`` for a per-state array.
+    nrhs : int
+        Real right-hand-side evaluations, counted by chainode (Jacobian calls apart;
+        finite-difference Jacobian columns included).
+    njac : int
+        Jacobian evaluations.
+    nsteps, nreject : int or None
+        Accepted steps and rejected step attempts.
+    wall_time : float
+        Wall time of the integration, in s.
+    success : bool
+        The solver reached ``t_end``.
+    status : int
+        0 success; negative: failure (backend code).
+    message : str
+        The solver's own words.
+    t_reached : float
+        Last time reached, in s.
+    extra : dict
+        Backend-specific counts (for instance CVODE's nonlinear iterations).
+    """
+
+    method: str
+    backend: str
+    rtol: float
+    atol: float | None
+    nrhs: int
+    njac: int
+    nsteps: int | None
+    nreject: int | None
+    wall_time: float
+    success: bool
+    status: int
+    message: str
+    t_reached: float
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+class Recorder:
+    """Stores, at each output time, only what the scene asks to record.
+
+    Solvers call :meth:`record` with full states; memory grows with the recorded
+    beads and quantities, not with the chain.
+    """
+
+    def __init__(self, scene: Scene, params: kernel.KernelParams | None = None) -> None:
+        self.scene = scene
+        self.params = scene.kernel_params() if params is None else params
+        self.times = scene.times
+        n = self.times.size
+        self.idx = scene.bead_index
+        q = set(scene.quantities)
+        nb = self.idx.size
+        self.cidx = self._contact_index(scene)
+        nan = np.nan
+        self.displacement = np.full((n, nb), nan) if "displacement" in q else None
+        self.velocity = np.full((n, nb), nan) if "velocity" in q else None
+        self.force = np.full((n, self.cidx.size), nan) if "force" in q else None
+        self.overlap = np.full((n, self.cidx.size), nan) if "overlap" in q else None
+        # energy is always kept: it is one number per time and it checks every solve
+        self.energy = np.full(n, nan)
+        self.n_recorded = 0
+
+    @staticmethod
+    def _contact_index(scene: Scene) -> np.ndarray:
+        """0-based indices of recorded contacts: those whose left bead is recorded."""
+        nc = scene.model_chain.n_contacts
+        return np.array([i for i in scene.bead_index if i < nc], dtype=int)
+
+    def record(self, j: int, y: np.ndarray) -> None:
+        """Store the state ``y`` (interleaved, SI) as output ``j``."""
+        x = y[0::2]
+        if self.displacement is not None:
+            self.displacement[j] = x[self.idx]
+        if self.velocity is not None:
+            self.velocity[j] = y[1::2][self.idx]
+        if self.overlap is not None or self.force is not None:
+            d = kernel.overlaps(x, self.params)[self.cidx]
+            if self.overlap is not None:
+                self.overlap[j] = d
+            if self.force is not None:
+                P = self.params
+                self.force[j] = P.k[self.cidx] * np.maximum(d, 0.0) ** P.p[self.cidx]
+        self.energy[j] = kernel.energy(y, self.params)
+        self.n_recorded = max(self.n_recorded, j + 1)
+
+    def record_many(self, j0: int, Y: np.ndarray) -> None:
+        """Store rows of ``Y`` (shape ``(n, 2M)``) as outputs ``j0, j0+1, ...``."""
+        for r in range(Y.shape[0]):
+            self.record(j0 + r, Y[r])
+
+    def trajectory(self, stats: SolverStats) -> "Trajectory":
+        scene = self.scene
+        return Trajectory(
+            scene=scene, time=np.asarray(self.times), bead=scene.bead_labels,
+            contact=self.cidx + scene.label_offset, displacement=self.displacement,
+            velocity=self.velocity, force=self.force, overlap=self.overlap,
+            energy=self.energy, stats=stats,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """The result of one solve, in SI units.
+
+    Attributes
+    ----------
+    scene : Scene
+        What was solved.
+    time : ndarray, shape (n_times,)
+        Output times, in s.
+    bead : ndarray of int
+        Labels of the recorded beads (1-based; 0 is a striker).
+    contact : ndarray of int
+        Labels of the recorded contacts (contact ``c`` joins beads ``c`` and ``c+1``).
+    displacement, velocity : ndarray, shape (n_times, n_beads), or None
+        In m and m s-1; ``None`` when not recorded; NaN past a failure.
+    force, overlap : ndarray, shape (n_times, n_contacts), or None
+        Contact forces (N) and overlaps (m).
+    energy : ndarray, shape (n_times,)
+        Mechanical energy above the static state, in J.
+    stats : SolverStats
+    """
+
+    scene: Scene
+    time: np.ndarray
+    bead: np.ndarray
+    contact: np.ndarray
+    displacement: np.ndarray | None
+    velocity: np.ndarray | None
+    force: np.ndarray | None
+    overlap: np.ndarray | None
+    energy: np.ndarray
+    stats: SolverStats
+
+    @property
+    def success(self) -> bool:
+        return self.stats.success
+
+    @property
+    def energy_error(self) -> float:
+        """Largest relative energy change ``max |E(t) − E(t0)| / |E(t0)|`` over the run.
+
+        Needs no reference solution. ``nan`` if the run recorded no energy; for a chain
+        with zero energy the change is relative to 1 J.
+        """
+        e = self.energy[np.isfinite(self.energy)]
+        if e.size == 0:
+            return float("nan")
+        e0 = abs(e[0]) if e[0] != 0 else 1.0
+        return float(np.max(np.abs(e - e[0])) / e0)
+
+    def bead_series(self, label: int, quantity: str = "displacement") -> np.ndarray:
+        """The time series of ``quantity`` for bead ``label`` (1-based)."""
+        from .errors import InputError
+
+        arr = getattr(self, quantity, None)
+        if quantity not in ("displacement", "velocity") or arr is None:
+            raise InputError(f"quantity: {quantity!r} was not recorded; recorded: "
+                             f"{[q for q in ('displacement', 'velocity') if getattr(self, q) is not None]}")
+        hits = np.flatnonzero(self.bead == label)
+        if hits.size == 0:
+            raise InputError(f"label: bead {label} was not recorded; recorded beads "
+                             f"{self.bead.min()}..{self.bead.max()} ({self.bead.size} of them)")
+        return arr[:, hits[0]]
+
+    def arrival_time(self, label: int, threshold: float | None = None) -> float:
+        """First output time at which bead ``label`` has moved by ``threshold`` (m).
+
+        Default threshold: 1 % of the largest displacement of that bead. ``nan`` if it
+        never does.
+        """
+        x = np.abs(self.bead_series(label))
+        thr = 0.01 * np.nanmax(x) if threshold is None else float(threshold)
+        if not np.isfinite(thr) or thr <= 0:
+            return float("nan")
+        hit = np.flatnonzero(x >= thr)
+        return float(self.time[hit[0]]) if hit.size else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        s = self.stats
+        return {"method": s.method, "success": s.success, "nrhs": s.nrhs, "nsteps": s.nsteps,
+                "wall_time": s.wall_time, "energy_error": self.energy_error}
