@@ -26,6 +26,7 @@ from .kernel import KernelParams
 from .materials import STEEL, Material
 from .scene import QUANTITIES, Scene, Striker
 from .solvers import MethodInfo, available_methods, solve
+from .solvers.api import SuspectResultWarning
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
 
@@ -41,7 +42,7 @@ __all__ = [
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",
-    "MethodInfo", "available_methods", "solve",
+    "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",
 ]

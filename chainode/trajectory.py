@@ -46,6 +46,11 @@ class SolverStats:
         Last time reached, in s.
     extra : dict
         Backend-specific counts (for instance CVODE's nonlinear iterations).
+    energy_error : float
+        The run's largest relative energy change (see :attr:`Trajectory.energy_error`).
+    suspect : bool
+        True when ``energy_error`` exceeds the bound given to :func:`~chainode.solve`
+        (``energy_bound``): the solver may report success and still return garbage.
     """
 
     method: str
@@ -62,6 +67,8 @@ class SolverStats:
     message: str
     t_reached: float
     extra: dict = field(default_factory=dict)
+    energy_error: float = float("nan")
+    suspect: bool = False
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
+
 import numpy as np
 
 from .._validate import finite_array, finite_scalar
@@ -10,7 +13,14 @@ from ..scene import Scene
 from ..trajectory import Trajectory
 from .registry import get_method
 
-__all__ = ["solve", "resolve_atol", "RTOL_MIN"]
+__all__ = ["solve", "resolve_atol", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWarning"]
+
+#: Default relative energy change beyond which a result is flagged as suspect.
+ENERGY_BOUND = 1e-3
+
+
+class SuspectResultWarning(UserWarning):
+    """A solver reported success but the result fails its own energy check."""
 
 #: Smallest relative tolerance accepted: 100 machine epsilons.
 RTOL_MIN = 100 * np.finfo(float).eps
@@ -40,7 +50,8 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
 
 
 def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None,
-          raise_on_failure: bool = True, **options) -> Trajectory:
+          raise_on_failure: bool = True, energy_bound: float | None = ENERGY_BOUND,
+          **options) -> Trajectory:
     """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
 
     Parameters
@@ -58,6 +69,12 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None
         If True (default) a failed solve raises :class:`~chainode.SolverError`, which
         carries the partial trajectory; if False the trajectory comes back with
         ``stats.success`` False and NaN past the time reached.
+    energy_bound : float or None
+        Every solve checks its own energy: if the relative energy change over the run
+        exceeds ``energy_bound`` (default 1e-3), ``stats.suspect`` is set and a
+        :class:`SuspectResultWarning` is issued, whatever the solver said. Solvers
+        report success at loose tolerances while returning garbage; this check needs no
+        reference solution. ``None`` switches it off.
     **options
         Method-specific options (for instance ``first_step``, ``max_step`` in s).
         An unknown option raises :class:`~chainode.InputError` naming it.
@@ -94,8 +111,17 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None
         if name not in info.options:
             raise InputError(f"{name}: not an option of method {info.name!r}; its options are "
                              f"{list(info.options) or 'none'}")
+    if energy_bound is not None:
+        energy_bound = finite_scalar("energy_bound", energy_bound, positive=True)
     scene.chain.check_static_equilibrium()
     traj = info.run(scene, rtol, atol_arr, dict(options))
+    e_err = traj.energy_error
+    suspect = bool(energy_bound is not None and traj.stats.success and not e_err <= energy_bound)
+    traj = dataclasses.replace(traj, stats=dataclasses.replace(traj.stats, energy_error=e_err, suspect=suspect))
+    if suspect:
+        warnings.warn(f"{info.name}: the solver reported success but the energy changed by {e_err:.3g} "
+                      f"(relative) > energy_bound = {energy_bound:g}: the result is suspect; tighten rtol "
+                      "(or use a smaller step)", SuspectResultWarning, stacklevel=2)
     if raise_on_failure and not traj.stats.success:
         s = traj.stats
         raise SolverError(f"{info.name}: {s.message} (status {s.status}, reached t = {s.t_reached:.6g} s "
