@@ -21,10 +21,27 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from .chain import Chain, Wall, hertz_constant, two_body_collision
+from .dataset import scene_from_dataset, to_dataset
 from .errors import ChainodeError, DataError, InputError, SolverError
 from .kernel import KernelParams
 from .materials import STEEL, Material
+from .netcdf import load_dataset, save_dataset, validate_dataset
 from .scene import QUANTITIES, Scene, Striker
+from .similarity import (
+    CollapseResidual,
+    ExponentFit,
+    ScaledRun,
+    ScalingExponents,
+    Sweep,
+    chain_exponent,
+    collapse_residual,
+    fit_exponents,
+    lambda_sweep,
+    loading_ratio,
+    rescale,
+    scaled_scene,
+    scaling_exponents,
+)
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
 from .trajectory import SolverStats, Trajectory
@@ -38,10 +55,14 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "__version__",
     "Chain", "Wall", "hertz_constant", "two_body_collision",
+    "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
     "ChainodeError", "DataError", "InputError", "SolverError",
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",
+    "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun", "rescale",
+    "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
+    "loading_ratio",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",

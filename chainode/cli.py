@@ -33,6 +33,23 @@ def _container(args: argparse.Namespace) -> int:
     return 0
 
 
+def _info(args: argparse.Namespace) -> int:
+    from .dataset import describe_dataset
+    from .netcdf import load_dataset
+
+    print(describe_dataset(load_dataset(args.file), name=args.file))
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from .netcdf import load_dataset
+
+    ds = load_dataset(args.file)
+    print(f"{args.file}: valid chainode dataset (schema {ds.attrs['chainode_schema_version']}, "
+          f"{ds.sizes['lam']} run(s), {int(ds['success'].sum())} succeeded)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -46,6 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--method", default="RK45", help="integration method (default RK45)")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
     c.set_defaults(func=_container)
+    i = sub.add_parser("info", help="print a summary of a chainode netCDF file")
+    i.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    i.set_defaults(func=_info)
+    v = sub.add_parser("validate", help="check a netCDF file against the chainode data schema (exit 0 if valid)")
+    v.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    v.set_defaults(func=_validate)
     return p
 
 

@@ -1,0 +1,299 @@
+"""netCDF files of chainode datasets: save, load and validate.
+
+Files are netCDF-4 (HDF5) written by the ``netcdf4`` engine, compressed with zlib
+(level 1–4) and the shuffle filter, with Fletcher-32 checksums (so a corrupted chunk
+is an error, not silently wrong numbers), the ``(lam, time, ...)`` arrays chunked so
+that no chunk spans two runs (one ``lam`` per chunk). Writes are atomic: the file is written to a temporary file in the
+target folder and then renamed into place, so a failed write leaves the old file (or
+none) untouched. Encoding rules (see ``docs/data.rst``):
+
+- coordinates never carry a ``_FillValue`` (CF forbids missing coordinate values,
+  xarray would otherwise add NaN);
+- integers never carry a fill value either (they would come back as floats); counts
+  a method does not report are stored as -1;
+- float data variables carry the NaN fill value, which marks the NaN padding of a
+  failed run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from .dataset import BEAD_QUANTITIES, CONTACT_QUANTITIES, SCHEMA_VERSION, TIME_MAPPINGS
+from .errors import DataError, InputError
+
+__all__ = ["save_dataset", "load_dataset", "validate_dataset", "REQUIRED_ATTRS", "REQUIRED_VARIABLES",
+           "BULK_VARIABLES"]
+
+#: Global attributes every chainode dataset has.
+REQUIRED_ATTRS = (
+    "Conventions", "title", "institution", "source", "history", "references", "comment",
+    "chainode_schema_version", "chainode_version", "sundials_version", "scipy_version", "numpy_version",
+    "xarray_version", "solver_method", "solver_backend", "rtol", "atol", "time_mapping", "quantities",
+    "params_json",
+)
+
+#: Variables (and coordinates) every chainode dataset has, with their dims.
+REQUIRED_VARIABLES: dict[str, tuple[str, ...]] = {
+    "lam": ("lam",), "time": ("time",), "bead": ("bead",), "time_phys": ("lam", "time"),
+    "radius": ("bead",), "mass": ("bead",), "impact_velocity": ("lam",),
+    "nrhs": ("lam",), "njac": ("lam",), "nsteps": ("lam",), "nreject": ("lam",), "wall_time": ("lam",),
+    "success": ("lam",), "status": ("lam",), "message": ("lam",), "t_reached": ("lam",),
+    "energy_error": ("lam",),
+}
+
+#: The large variables that ``dtype="float32"`` stores in single precision, with their dims.
+BULK_VARIABLES: dict[str, tuple[str, ...]] = {
+    **{q: ("lam", "time", "bead") for q in BEAD_QUANTITIES},
+    **{q: ("lam", "time", "contact") for q in CONTACT_QUANTITIES},
+    "energy": ("lam", "time"),
+}
+
+#: Upper bound on the size of one chunk, in bytes (a chunk never spans two lam).
+CHUNK_BYTES = 4 * 2**20
+
+_DTYPES = {"float64": np.float64, "float32": np.float32}
+
+
+def _encoding(ds: xr.Dataset, complevel: int) -> dict[str, dict[str, Any]]:
+    enc: dict[str, dict[str, Any]] = {}
+    for name, var in ds.variables.items():
+        e: dict[str, Any] = {}
+        is_float = np.issubdtype(var.dtype, np.floating)
+        if name in ds.coords or not is_float:
+            e["_FillValue"] = None
+        if var.dtype.kind in "OUS":
+            enc[name] = e
+            continue
+        if var.ndim >= 1 and var.size > 0:  # compressed and checksummed (HDF5 filters need chunks)
+            e.update(zlib=True, complevel=complevel, shuffle=True, fletcher32=True)
+            shape = list(var.shape)
+            if var.ndim >= 2 and var.dims[0] == "lam":  # the (lam, time, ...) arrays: one lam per chunk
+                shape[0] = 1
+                row_bytes = int(np.prod(shape[2:], dtype=np.int64)) * var.dtype.itemsize
+                shape[1] = max(1, min(shape[1], CHUNK_BYTES // max(row_bytes, 1)))
+            e["chunksizes"] = tuple(shape)
+        enc[name] = e
+    return enc
+
+
+def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = False,
+                 dtype: str = "float64", complevel: int = 2) -> Path:
+    """Write a chainode dataset to a netCDF-4 file, atomically.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A dataset made by :func:`chainode.to_dataset` (it is validated first).
+    path : str or path-like
+        The file to write (conventionally ``*.nc``).
+    overwrite : bool
+        Replace an existing file. Default False: an existing ``path`` is an error.
+    dtype : {'float64', 'float32'}
+        Precision of the bulk variables (displacement, velocity, force, overlap,
+        energy); coordinates and statistics stay float64. float32 halves the file
+        and keeps about 7 significant digits.
+    complevel : int
+        zlib compression level, 1 (fast) to 4. Default 2.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    InputError
+        For a bad argument, or when ``path`` exists and ``overwrite`` is False.
+    DataError
+        If ``ds`` is not a valid chainode dataset.
+    """
+    if not isinstance(ds, xr.Dataset):
+        raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")
+    if not isinstance(overwrite, bool):
+        raise InputError(f"overwrite: expected True or False, got {overwrite!r}")
+    if not isinstance(dtype, str) or dtype not in _DTYPES:
+        raise InputError(f"dtype: expected 'float64' or 'float32', got {dtype!r}")
+    if isinstance(complevel, bool) or not isinstance(complevel, (int, np.integer)) or not 1 <= complevel <= 4:
+        raise InputError(f"complevel: expected a whole number from 1 to 4, got {complevel!r}")
+    try:
+        path = Path(os.fspath(path))
+    except TypeError:
+        raise InputError(f"path: expected a file name, got {path!r}") from None
+    if path.is_dir():
+        raise InputError(f"path: {str(path)!r} is a folder; give a file name")
+    if path.exists() and not overwrite:
+        raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"path: the folder {str(folder)!r} does not exist")
+    validate_dataset(ds)
+    out = ds.copy()
+    for name in BULK_VARIABLES:
+        if name in out.data_vars and out[name].dtype != _DTYPES[dtype]:
+            out[name] = out[name].astype(_DTYPES[dtype])
+    encoding = _encoding(out, int(complevel))
+
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        out.to_netcdf(tmp, mode="w", format="NETCDF4", engine="netcdf4", encoding=encoding)
+        os.chmod(tmp, 0o666 & ~_umask())
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _rename_no_clobber(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+    return path
+
+
+def _rename_no_clobber(tmp: Path, path: Path) -> None:
+    """Rename ``tmp`` to ``path`` unless ``path`` appeared meanwhile (a hard link is atomic)."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it") from None
+    except OSError:  # file systems without hard links: fall back to a checked rename
+        if path.exists():
+            raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it") from None
+        os.replace(tmp, path)
+        return
+    tmp.unlink()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def load_dataset(path: str | os.PathLike) -> xr.Dataset:
+    """Read a chainode netCDF file into memory and validate it.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A file written by :func:`save_dataset`.
+
+    Returns
+    -------
+    xarray.Dataset
+        Identical (``xarray.testing.assert_identical``) to the dataset saved.
+
+    Raises
+    ------
+    DataError
+        If the file does not exist, is not netCDF, is truncated or corrupt, or is
+        not a chainode dataset; the message says which.
+    """
+    try:
+        p = Path(os.fspath(path))
+    except TypeError:
+        raise InputError(f"path: expected a file name, got {path!r}") from None
+    if not p.is_file():
+        raise DataError(f"path: no such file {str(p)!r}")
+    try:
+        ds = xr.load_dataset(p, engine="netcdf4", decode_times=False, decode_timedelta=False)
+    except Exception as e:  # noqa: BLE001 - every read failure becomes one clear error
+        raise DataError(f"{str(p)!r} cannot be read as netCDF: it is not a netCDF file, or it is truncated or "
+                        f"corrupt ({type(e).__name__}: {e})") from None
+    _check(ds, where=str(p))
+    return ds
+
+
+def validate_dataset(path_or_ds: xr.Dataset | str | os.PathLike) -> xr.Dataset:
+    """Check that a dataset (or file) follows the chainode schema; return the dataset.
+
+    Checks the schema version, the required global attributes and their types, the
+    required variables and their dims, ``long_name`` (and ``units`` where physical)
+    on every variable, the lam values, no fill value on coordinates, and that
+    ``params_json`` describes one scene per run.
+
+    Raises
+    ------
+    DataError
+        Listing every problem found.
+    """
+    if isinstance(path_or_ds, xr.Dataset):
+        _check(path_or_ds, where="dataset")
+        return path_or_ds
+    if isinstance(path_or_ds, (str, os.PathLike)):
+        return load_dataset(path_or_ds)
+    raise InputError(f"path_or_ds: expected an xarray.Dataset or a file name, got {type(path_or_ds).__name__}")
+
+
+def _check(ds: xr.Dataset, where: str) -> None:
+    version = ds.attrs.get("chainode_schema_version")
+    if version is None:
+        raise DataError(f"{where}: not a chainode dataset (no 'chainode_schema_version' attribute)")
+    if str(version) != SCHEMA_VERSION:
+        raise DataError(f"{where}: chainode schema version {version!r}; this chainode reads version "
+                        f"{SCHEMA_VERSION!r}")
+    problems: list[str] = []
+    for a in REQUIRED_ATTRS:
+        if a not in ds.attrs:
+            problems.append(f"missing global attribute {a!r}")
+    for a, v in ds.attrs.items():
+        if isinstance(v, (bool, np.bool_)) or v is None or isinstance(v, dict):
+            problems.append(f"global attribute {a!r} has type {type(v).__name__} (netCDF allows str and numbers)")
+    if not str(ds.attrs.get("Conventions", "")).startswith("CF-"):
+        problems.append("attribute 'Conventions' must name the CF version, e.g. 'CF-1.11'")
+    if "time_mapping" in ds.attrs and ds.attrs["time_mapping"] not in TIME_MAPPINGS:
+        problems.append(f"attribute 'time_mapping' must be one of {TIME_MAPPINGS}, got {ds.attrs['time_mapping']!r}")
+    for name, dims in REQUIRED_VARIABLES.items():
+        if name not in ds.variables:
+            problems.append(f"missing variable {name!r}")
+        elif ds[name].dims != dims:
+            problems.append(f"variable {name!r} has dims {ds[name].dims}, expected {dims}")
+    present = [q for q in BULK_VARIABLES if q in ds.data_vars]
+    if not present:
+        problems.append(f"no recorded quantity: expected at least one of {tuple(BULK_VARIABLES)}")
+    for q in present:
+        if ds[q].dims != BULK_VARIABLES[q]:
+            problems.append(f"variable {q!r} has dims {ds[q].dims}, expected {BULK_VARIABLES[q]}")
+    if "quantities" in ds.attrs and sorted(str(ds.attrs["quantities"]).split()) != sorted(present):
+        problems.append(f"attribute 'quantities' ({ds.attrs['quantities']!r}) does not match the variables "
+                        f"present {present}")
+    if any(q in ds.data_vars for q in CONTACT_QUANTITIES) and "contact" not in ds.coords:
+        problems.append("force/overlap need the 'contact' coordinate")
+    for name, var in ds.variables.items():
+        if "long_name" not in var.attrs:
+            problems.append(f"variable {name!r} has no long_name")
+        if np.issubdtype(var.dtype, np.number) and "units" not in var.attrs and "flag_values" not in var.attrs:
+            problems.append(f"variable {name!r} has no units")
+        if "units" in var.attrs and "since" in str(var.attrs["units"]):
+            problems.append(f"variable {name!r}: simulation time has no calendar ('since' in units)")
+        for a, v in var.attrs.items():
+            if isinstance(v, (bool, np.bool_)) or v is None or isinstance(v, dict):
+                problems.append(f"attribute {name}.{a} has type {type(v).__name__}")
+        if name in ds.coords and var.encoding.get("_FillValue") is not None:
+            problems.append(f"coordinate {name!r} has a _FillValue ({var.encoding['_FillValue']!r}); "
+                            "coordinates must have none")
+    if "lam" in ds.coords:
+        lam = np.asarray(ds["lam"].values, dtype=float)
+        if not (np.all(np.isfinite(lam)) and np.all(lam > 0) and np.unique(lam).size == lam.size):
+            problems.append(f"coordinate 'lam' must hold distinct finite values > 0, got {lam.tolist()}")
+        text = ds.attrs.get("params_json")
+        if isinstance(text, str):
+            try:
+                d = json.loads(text)
+                if len(d["scenes"]) != lam.size or not np.allclose(d["lam"], lam, rtol=1e-15, atol=0):
+                    problems.append("attribute 'params_json' does not hold one scene per lam")
+            except (ValueError, KeyError, TypeError) as e:
+                problems.append(f"attribute 'params_json' is not the expected JSON ({type(e).__name__}: {e})")
+    if "success" in ds.variables and not np.issubdtype(ds["success"].dtype, np.integer):
+        problems.append(f"variable 'success' must be an integer flag (0/1), got dtype {ds['success'].dtype}")
+    if problems:
+        raise DataError(f"{where}: not a valid chainode dataset (schema {SCHEMA_VERSION}): " + "; ".join(problems))
