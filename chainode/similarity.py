@@ -1,0 +1,785 @@
+"""Self-similarity of struck granular chains: exponents, rescaling, collapse, fits.
+
+Without precompression the equations of motion ``m ẍ = k δ^p − …`` have no scale of
+their own, so a chain struck at ``λ v0`` does what it does at ``v0``, only larger and
+faster:
+
+    X(t; λ v0) = λ^(2/(p+1)) X(λ^((p−1)/(p+1)) t; v0).
+
+(Put ``X = α Y(β t)``: the equation keeps its form if ``α β² = α^p``, and the initial
+velocity ``α β`` is ``λ``.) Velocities scale as ``λ``, contact forces as
+``λ^(2p/(p+1))``, energies as ``λ²``, times as ``λ^(−(p−1)/(p+1))``. A static overlap
+``δ0`` is a length scale of its own: the law then holds only if ``δ0`` is scaled by
+``λ^(2/(p+1))`` too (the static force by ``λ^(2p/(p+1))``).
+
+The functions here measure that law on computed trajectories:
+
+- :func:`scaling_exponents` and :func:`chain_exponent` give the exponents;
+- :func:`scaled_scene` builds the ``λ``-run of a scene, sampled at the times that map
+  onto the scene's own output times, and :func:`lambda_sweep` solves a set of them;
+- :func:`rescale` maps a ``λ``-run back onto the reference (``λ = 1``) frame;
+- :func:`collapse_residual` compares the rescaled runs sample by sample (no
+  interpolation enters, so the residual measures the solver);
+- :func:`fit_exponents` finds both exponents from a sweep by minimising the collapse
+  residual.
+
+Solver tolerances and the collapse
+----------------------------------
+chainode's default absolute tolerance is ``rtol`` times the scene's displacement and
+velocity scales (:func:`chainode.solvers.resolve_atol`), and both scales grow exactly
+like the solution does with ``λ``. With it an adaptive solver's error control, and so
+its step sequence, is itself almost self-similar, and the collapse residual then
+under-reports the solver error. :func:`lambda_sweep` therefore uses by default one
+fixed absolute tolerance for every run (``atol="fixed"``: the reference scene's
+default), with which the residual follows the true error. A fixed-step method run
+with its step scaled by ``λ^(−(p−1)/(p+1))`` (velocity Verlet) is exactly
+self-similar: its residual is at roundoff whatever the step, and measures nothing.
+
+Examples
+--------
+>>> import chainode as cn
+>>> e = cn.scaling_exponents(1.5)
+>>> e.amplitude, e.time, round(e.force, 6)
+(0.8, 0.2, 1.2)
+>>> f = e.factors(8.0)
+>>> round(f["amplitude"], 5), round(f["time"], 5)
+(5.27803, 1.51572)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ._validate import exponent, finite_array, finite_scalar
+from .chain import Chain
+from .errors import InputError
+from .scene import Scene
+from .solvers import resolve_atol, solve
+from .trajectory import Trajectory
+
+__all__ = [
+    "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
+    "rescale", "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
+    "ExponentFit", "fit_exponents", "loading_ratio",
+]
+
+#: Relative agreement required between the rescaled sample times of two runs.
+TIME_MATCH_RTOL = 1e-9
+
+
+# --------------------------------------------------------------------------- exponents
+@dataclass(frozen=True)
+class ScalingExponents:
+    """The exponents of the self-similarity law for the contact exponent ``p``.
+
+    ``X(t; λ v0) = λ^amplitude X(λ^time t; v0)``.
+
+    Attributes
+    ----------
+    p : float
+        Contact exponent (> 1).
+    amplitude : float
+        ``2/(p+1)``: displacements and overlaps scale as ``λ^amplitude``.
+    time : float
+        ``(p−1)/(p+1)``: the ``λ``-run at time ``t`` is the reference run at ``λ^time t``
+        (durations scale as ``λ^−time``).
+    """
+
+    p: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p", exponent("p", self.p))
+
+    @property
+    def amplitude(self) -> float:
+        return 2.0 / (self.p + 1.0)
+
+    @property
+    def time(self) -> float:
+        return (self.p - 1.0) / (self.p + 1.0)
+
+    @property
+    def velocity(self) -> float:
+        """Velocities scale as ``λ^1`` (amplitude + time = 1)."""
+        return self.amplitude + self.time
+
+    @property
+    def force(self) -> float:
+        """Contact forces scale as ``λ^(2p/(p+1))``."""
+        return self.p * self.amplitude
+
+    @property
+    def energy(self) -> float:
+        """Energies scale as ``λ²``."""
+        return 2.0 * self.velocity
+
+    def factors(self, lam: float) -> dict[str, float]:
+        """The factors ``λ^exponent`` for ``amplitude``, ``time``, ``velocity``, ``force``, ``energy``."""
+        lam = finite_scalar("lam", lam, positive=True)
+        return {name: lam ** getattr(self, name) for name in ("amplitude", "time", "velocity", "force",
+                                                               "energy")}
+
+
+def scaling_exponents(p: float) -> ScalingExponents:
+    """The self-similarity exponents for the contact exponent ``p`` (> 1).
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> e = cn.scaling_exponents(3.0)
+    >>> e.amplitude, e.time
+    (0.5, 0.5)
+    """
+    return ScalingExponents(p)
+
+
+def chain_exponent(chain: Chain | Scene) -> float:
+    """The one contact exponent ``p`` of a chain (or of a scene's integrated chain).
+
+    Raises
+    ------
+    InputError
+        If the contacts (walls and striker included) do not all share one ``p``: the law
+        ``X(t; λ v0) = λ^(2/(p+1)) X(λ^((p−1)/(p+1)) t; v0)`` then does not exist.
+    """
+    if isinstance(chain, Scene):
+        chain = chain.model_chain
+    if not isinstance(chain, Chain):
+        raise InputError(f"chain: expected a chainode Chain or Scene, got {type(chain).__name__}")
+    ps = list(np.unique(chain.p))
+    for w in (chain.left_wall, chain.right_wall):
+        if w is not None and w.p not in ps:
+            ps.append(w.p)
+    if not ps:
+        raise InputError("chain: a single bead has no contact exponent; self-similarity needs contacts")
+    if len(ps) > 1:
+        raise InputError(f"chain: self-similarity needs one contact exponent p for every contact "
+                         f"(walls included); this chain has p in {sorted(float(x) for x in ps)}")
+    return float(ps[0])
+
+
+def loading_ratio(chain: Chain, impact_velocity: float, contact: int = 1) -> float:
+    """``δ0/δ_dyn`` of ``contact``: its static overlap over the dynamic overlap of an impact.
+
+    ``δ_dyn`` is the largest overlap of a head-on collision of the contact's two beads at
+    ``impact_velocity`` (m s-1) without precompression,
+    ``((p+1) μ v²/(2k))^(1/(p+1))``: the overlap scale the impact brings.
+    """
+    from .chain import two_body_collision
+
+    v = finite_scalar("impact_velocity", impact_velocity, positive=True, unit="m s-1")
+    if not isinstance(contact, (int, np.integer)) or not 1 <= contact <= chain.n_contacts:
+        raise InputError(f"contact: expected a contact label in 1..{chain.n_contacts}, got {contact!r}")
+    c = int(contact) - 1
+    d = two_body_collision(chain.mass[c], chain.mass[c + 1], chain.k[c], chain.p[c], v)["delta_max"]
+    return float(chain.delta0[c] / d)
+
+
+# --------------------------------------------------------------------------- λ-runs
+def _lam(name: str, lam: Any) -> float:
+    return finite_scalar(name, lam, positive=True)
+
+
+def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False) -> Scene:
+    """The scene struck at ``λ`` times its velocity, sampled where the law maps its times.
+
+    The ``λ``-scene has impact (and striker) velocity ``λ v0`` and the time window and
+    output times of ``scene`` divided by ``λ^((p−1)/(p+1))``, so that its sample ``j``
+    maps exactly onto sample ``j`` of ``scene``. No interpolation is then needed to
+    compare them.
+
+    Parameters
+    ----------
+    scene : Scene
+        The reference scene (``λ = 1``).
+    lam : float
+        The velocity factor λ (> 0).
+    scale_precompression : bool
+        Also multiply the static force by ``λ^(2p/(p+1))`` (static overlaps by
+        ``λ^(2/(p+1))``): the only way a precompressed chain can keep the law.
+        Default False: the static force is kept, which breaks the law.
+
+    Returns
+    -------
+    Scene
+    """
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
+    lam = _lam("lam", lam)
+    e = ScalingExponents(chain_exponent(scene))
+    tf = lam ** e.time
+    chain = scene.chain
+    if scale_precompression and chain.static_force > 0:
+        chain = chain.with_static_force(chain.static_force * lam ** e.force)
+    striker = scene.striker
+    if striker is not None:
+        striker = replace(striker, velocity=striker.velocity * lam)
+    times = np.asarray(scene.times) / tf
+    return replace(scene, chain=chain, impact_velocity=scene.impact_velocity * lam,
+                   t_start=scene.t_start / tf, t_end=scene.t_end / tf, t_out=times, striker=striker)
+
+
+@dataclass(frozen=True, eq=False)
+class ScaledRun:
+    """A ``λ``-run mapped onto the reference frame (see :func:`rescale`).
+
+    Attributes
+    ----------
+    lam : float
+        The run's velocity factor.
+    time : ndarray
+        Scaled times ``λ^((p−1)/(p+1)) t``, in s.
+    bead, contact : ndarray of int
+        Labels.
+    displacement, velocity, force, overlap : ndarray or None
+        Divided by ``λ^(2/(p+1))``, ``λ``, ``λ^(2p/(p+1))``, ``λ^(2/(p+1))``; SI units.
+    energy : ndarray
+        Divided by ``λ²``, in J.
+    """
+
+    lam: float
+    time: np.ndarray
+    bead: np.ndarray
+    contact: np.ndarray
+    displacement: np.ndarray | None
+    velocity: np.ndarray | None
+    force: np.ndarray | None
+    overlap: np.ndarray | None
+    energy: np.ndarray
+
+
+def rescale(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
+    """Map a ``λ``-run onto the reference frame: ``λ^(−2/(p+1)) X(t'/λ^((p−1)/(p+1)))``.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A run struck at ``λ v0``.
+    lam : float
+        Its velocity factor λ.
+    p : float, optional
+        Contact exponent; default: the (single) exponent of ``traj.scene``.
+    """
+    if not isinstance(traj, Trajectory):
+        raise InputError(f"traj: expected a chainode Trajectory, got {type(traj).__name__}")
+    lam = _lam("lam", lam)
+    e = ScalingExponents(chain_exponent(traj.scene) if p is None else p)
+    f = e.factors(lam)
+
+    def sc(a, factor):
+        return None if a is None else a / factor
+
+    return ScaledRun(lam=lam, time=traj.time * f["time"], bead=traj.bead, contact=traj.contact,
+                     displacement=sc(traj.displacement, f["amplitude"]),
+                     velocity=sc(traj.velocity, f["velocity"]), force=sc(traj.force, f["force"]),
+                     overlap=sc(traj.overlap, f["amplitude"]), energy=traj.energy / f["energy"])
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """Runs of one scene at several velocity factors ``λ`` (see :func:`lambda_sweep`).
+
+    Attributes
+    ----------
+    scene : Scene
+        The reference scene (``λ = 1``).
+    lams : tuple of float
+        The velocity factors, in the order of ``runs``.
+    runs : tuple of Trajectory
+        One trajectory per ``λ``, sampled at the reference output times divided by
+        ``λ^((p−1)/(p+1))``.
+    p : float
+        The contact exponent.
+    scale_precompression : bool
+        Whether the static force was scaled with ``λ``.
+    atol_mode : str
+        ``'fixed'``, ``'scaled'`` (each run's own default) or ``'given'``.
+    """
+
+    scene: Scene
+    lams: tuple[float, ...]
+    runs: tuple[Trajectory, ...]
+    p: float
+    scale_precompression: bool = False
+    atol_mode: str = "fixed"
+    options: dict = field(default_factory=dict)
+
+    @property
+    def exponents(self) -> ScalingExponents:
+        return ScalingExponents(self.p)
+
+    def run(self, lam: float) -> Trajectory:
+        """The run at velocity factor ``lam``."""
+        for lm, tr in zip(self.lams, self.runs):
+            if math.isclose(lm, lam, rel_tol=1e-12):
+                return tr
+        raise InputError(f"lam: {lam!r} is not in this sweep; it has {list(self.lams)}")
+
+    def rescaled(self) -> list[ScaledRun]:
+        """Every run mapped onto the reference frame."""
+        return [rescale(tr, lm, self.p) for lm, tr in zip(self.lams, self.runs)]
+
+    def pairs(self) -> list[tuple[float, Trajectory]]:
+        return list(zip(self.lams, self.runs))
+
+
+def _solve_one(args):
+    scene, method, rtol, atol, options = args
+    return solve(scene, method=method, rtol=rtol, atol=atol, **options)
+
+
+def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, method: str = "RK45",
+                 rtol: float = 1e-10, atol: Any = "fixed", scale_precompression: bool = False,
+                 executor: Executor | None = None, **options) -> Sweep:
+    """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
+
+    Run ``λ`` is :func:`scaled_scene` ``(scene, λ)``: its output times are the scene's
+    divided by ``λ^((p−1)/(p+1))``, so every run, rescaled, lands on the scene's own
+    output times.
+
+    Parameters
+    ----------
+    scene : Scene
+        The reference scene (its impact velocity is ``v0``; SI units).
+    lams : sequence of float
+        Velocity factors (> 0, distinct). The first is the reference of
+        :func:`collapse_residual` unless told otherwise; include 1 to compare with
+        ``scene`` itself.
+    method : str
+        Integration method (default ``'RK45'``, always available and monotone in
+        ``rtol`` on the container; see :func:`chainode.available_methods` for faster
+        compiled ones).
+    rtol : float
+        Relative tolerance (default 1e-10).
+    atol : 'fixed', 'scaled', None, float or array_like
+        ``'fixed'`` (default): the reference scene's default absolute tolerance
+        (:func:`chainode.solvers.resolve_atol`), the same for every run, so that the
+        collapse residual follows the solver error. ``'scaled'`` or ``None``: each run's
+        own default, which grows with ``λ`` like the solution and makes the step
+        sequences nearly self-similar (the residual then under-reports the error).
+        A number or a per-state array: used for every run as it is.
+    scale_precompression : bool
+        Scale the static force by ``λ^(2p/(p+1))`` (see :func:`scaled_scene`).
+    executor : concurrent.futures.Executor, optional
+        Run the solves through ``executor.map`` (for instance a process pool);
+        default: one after the other in this process.
+    **options
+        Method options passed to :func:`chainode.solve`.
+
+    Returns
+    -------
+    Sweep
+    """
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
+    p = chain_exponent(scene)
+    if isinstance(lams, (str, bytes)) or not isinstance(lams, Sequence) and not isinstance(lams, np.ndarray):
+        raise InputError(f"lams: expected a sequence of velocity factors, got {lams!r}")
+    lam_arr = finite_array("lams", list(lams), positive=True)
+    if lam_arr.size == 0:
+        raise InputError("lams: give at least one velocity factor")
+    if np.unique(lam_arr).size != lam_arr.size:
+        raise InputError(f"lams: the velocity factors must be distinct, got {lam_arr.tolist()}")
+    if isinstance(atol, str):
+        if atol not in ("fixed", "scaled"):
+            raise InputError(f"atol: expected 'fixed', 'scaled', None, a number or an array, got {atol!r}")
+        mode = atol
+    elif atol is None:
+        mode = "scaled"
+    else:
+        mode = "given"
+    if mode == "fixed":
+        from .solvers.registry import get_method
+
+        info = get_method(method)
+        atol_value = resolve_atol(scene, rtol if info.adaptive else 1e-8, None)
+    elif mode == "scaled":
+        atol_value = None
+    else:
+        atol_value = atol
+    scenes = [scaled_scene(scene, float(lm), scale_precompression=scale_precompression) for lm in lam_arr]
+    jobs = [(s, method, rtol, atol_value, dict(options)) for s in scenes]
+    runs = tuple(executor.map(_solve_one, jobs)) if executor is not None else tuple(map(_solve_one, jobs))
+    return Sweep(scene=scene, lams=tuple(float(x) for x in lam_arr), runs=runs, p=p,
+                 scale_precompression=bool(scale_precompression), atol_mode=mode, options=dict(options))
+
+
+def _pairs(sweep: Sweep | Sequence[tuple[float, Trajectory]]) -> tuple[list[float], list[Trajectory], float | None]:
+    if isinstance(sweep, Sweep):
+        return list(sweep.lams), list(sweep.runs), sweep.p
+    try:
+        items = list(sweep)
+        lams = [_lam("sweep", lm) for lm, _ in items]
+        runs = [tr for _, tr in items]
+    except (TypeError, ValueError):
+        raise InputError("sweep: expected a Sweep or a sequence of (lam, Trajectory) pairs") from None
+    for tr in runs:
+        if not isinstance(tr, Trajectory):
+            raise InputError(f"sweep: expected (lam, Trajectory) pairs, got a {type(tr).__name__}")
+    if len(lams) < 2:
+        raise InputError("sweep: a collapse needs at least two runs")
+    return lams, runs, None
+
+
+def _exponent_of(runs: Sequence[Trajectory], p: float | None) -> float:
+    if p is not None:
+        return exponent("p", p)
+    ps = {chain_exponent(tr.scene) for tr in runs}
+    if len(ps) > 1:
+        raise InputError(f"sweep: the runs have different contact exponents {sorted(ps)}")
+    return ps.pop()
+
+
+def _reference_index(lams: Sequence[float], reference: float | None) -> int:
+    if reference is None:
+        return 0
+    ref = _lam("reference", reference)
+    for i, lm in enumerate(lams):
+        if math.isclose(lm, ref, rel_tol=1e-12):
+            return i
+    raise InputError(f"reference: {reference!r} is not one of the sweep's lams {list(lams)}")
+
+
+# --------------------------------------------------------------------------- collapse
+@dataclass(frozen=True)
+class CollapseResidual:
+    """How far rescaled runs are from the reference run, relative to its largest displacement.
+
+    All residuals are ``|Y_λ − X_ref| / max |X_ref|`` with ``Y_λ`` the rescaled
+    ``λ``-run, compared sample by sample.
+
+    Attributes
+    ----------
+    max, rms : float
+        Over every time, bead and ``λ`` other than the reference.
+    per_bead_max, per_bead_rms : ndarray, shape (n_beads,)
+        Over time and ``λ``, for each bead (``bead`` labels).
+    per_lam_max, per_lam_rms : ndarray, shape (n_lams,)
+        Over time and beads, for each ``λ`` (0 for the reference).
+    lams : tuple of float
+    reference : float
+        The reference ``λ``.
+    bead : ndarray of int
+    scale : float
+        ``max |X_ref|``, in m.
+    quantity : str
+    p : float
+        The exponent used to rescale.
+    """
+
+    max: float
+    rms: float
+    per_bead_max: np.ndarray
+    per_bead_rms: np.ndarray
+    per_lam_max: np.ndarray
+    per_lam_rms: np.ndarray
+    lams: tuple[float, ...]
+    reference: float
+    bead: np.ndarray
+    scale: float
+    quantity: str
+    p: float
+
+    def __str__(self) -> str:
+        others = ", ".join(f"λ={lm:g}: {m:.3e}" for lm, m in zip(self.lams, self.per_lam_max)
+                           if lm != self.reference)
+        return (f"collapse residual of {self.quantity} (max, relative to max |x| = {self.scale:.4g} m): "
+                f"{self.max:.3e} (RMS {self.rms:.3e}); {others}")
+
+
+def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
+                      quantity: str = "displacement") -> CollapseResidual:
+    """The collapse residual of a ``λ``-sweep, sample by sample (no interpolation).
+
+    Parameters
+    ----------
+    sweep : Sweep or sequence of (lam, Trajectory)
+        Runs sampled on one scaled grid (as :func:`lambda_sweep` makes them): run
+        ``λ``'s times times ``λ^((p−1)/(p+1))`` must equal the reference's times.
+    reference : float, optional
+        The ``λ`` the others are compared with; default the first.
+    quantity : {'displacement', 'velocity'}
+        What is compared.
+
+    Returns
+    -------
+    CollapseResidual
+    """
+    lams, runs, p_sweep = _pairs(sweep)
+    pe = _exponent_of(runs, p_sweep)
+    if quantity not in ("displacement", "velocity"):
+        raise InputError(f"quantity: expected 'displacement' or 'velocity', got {quantity!r}")
+    iref = _reference_index(lams, reference)
+    scaled = [rescale(tr, lm, pe) for lm, tr in zip(lams, runs)]
+    ref = scaled[iref]
+    X0 = getattr(ref, quantity)
+    if X0 is None:
+        raise InputError(f"quantity: {quantity!r} was not recorded in the reference run")
+    tscale = max(abs(ref.time[-1]), abs(ref.time[0]), np.finfo(float).tiny)
+    diffs = []
+    for s, lm in zip(scaled, lams):
+        X = getattr(s, quantity)
+        if X is None:
+            raise InputError(f"quantity: {quantity!r} was not recorded in the run at λ = {lm:g}")
+        if s.time.shape != ref.time.shape or np.max(np.abs(s.time - ref.time)) > TIME_MATCH_RTOL * tscale:
+            raise InputError(f"sweep: the run at λ = {lm:g} is not sampled at the reference times mapped by "
+                             f"λ^((p−1)/(p+1)); build the runs with lambda_sweep or scaled_scene")
+        if not np.array_equal(s.bead, ref.bead):
+            raise InputError(f"sweep: the run at λ = {lm:g} records other beads than the reference")
+        diffs.append(X - X0)
+    D = np.stack(diffs)                                   # (lam, time, bead)
+    scale = float(np.nanmax(np.abs(X0)))
+    if not scale > 0:
+        raise InputError(f"sweep: the reference run's {quantity} is zero everywhere; nothing to collapse")
+    A = np.abs(D) / scale
+    others = [i for i in range(len(lams)) if i != iref]
+    Ao = A[others]
+    return CollapseResidual(
+        max=float(np.nanmax(Ao)), rms=float(np.sqrt(np.nanmean(Ao**2))),
+        per_bead_max=np.nanmax(Ao, axis=(0, 1)), per_bead_rms=np.sqrt(np.nanmean(Ao**2, axis=(0, 1))),
+        per_lam_max=np.nanmax(A, axis=(1, 2)), per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
+        lams=tuple(lams), reference=lams[iref], bead=np.asarray(ref.bead), scale=scale,
+        quantity=quantity, p=pe,
+    )
+
+
+# --------------------------------------------------------------------------- exponent fit
+@dataclass(frozen=True)
+class ExponentFit:
+    """Exponents found by minimising the collapse residual (see :func:`fit_exponents`).
+
+    Attributes
+    ----------
+    amplitude, time : float
+        Fitted exponents of ``X(t; λ v0) = λ^amplitude X(λ^time t; v0)``.
+    amplitude_theory, time_theory : float
+        ``2/(p+1)`` and ``(p−1)/(p+1)`` for the chain's ``p`` (NaN if it has none).
+    amplitude_stderr, time_stderr : float
+        Standard errors from the curvature of the residual (Gauss–Newton covariance
+        ``s² (JᵀJ)⁻¹``). The samples are strongly correlated, so these are lower bounds.
+    amplitude_loo, time_loo : float
+        Jackknife standard errors from leaving out one ``λ`` at a time (NaN with fewer
+        than two non-reference runs).
+    amplitude_start, time_start : float
+        The starting point: a log–log fit of a feature (largest displacement, arrival
+        time at a bead in the middle) against ``λ``.
+    residual_rms, residual_max : float
+        Collapse residual at the fitted exponents (relative to max ``|X_ref|``).
+    interpolation_error : float
+        Largest relative error of the cubic Hermite interpolant of a run built on every
+        other sample, checked at the samples left out: a bound (about 16×) on the
+        interpolation error of the fit.
+    lams : tuple of float
+    reference : float
+    n_points : int
+        Number of compared samples.
+    """
+
+    amplitude: float
+    time: float
+    amplitude_theory: float
+    time_theory: float
+    amplitude_stderr: float
+    time_stderr: float
+    amplitude_loo: float
+    time_loo: float
+    amplitude_start: float
+    time_start: float
+    residual_rms: float
+    residual_max: float
+    interpolation_error: float
+    lams: tuple[float, ...]
+    reference: float
+    n_points: int
+
+    @property
+    def amplitude_error(self) -> float:
+        """``amplitude − 2/(p+1)``."""
+        return self.amplitude - self.amplitude_theory
+
+    @property
+    def time_error(self) -> float:
+        """``time − (p−1)/(p+1)``."""
+        return self.time - self.time_theory
+
+    def __str__(self) -> str:
+        return (f"amplitude exponent {self.amplitude:.8f} ± {self.amplitude_stderr:.1e} (LOO {self.amplitude_loo:.1e})"
+                f" vs 2/(p+1) = {self.amplitude_theory:.8f}; time exponent {self.time:.8f} ± "
+                f"{self.time_stderr:.1e} (LOO {self.time_loo:.1e}) vs (p-1)/(p+1) = {self.time_theory:.8f}")
+
+
+def _crossing_time(t: np.ndarray, x: np.ndarray, level: float) -> float:
+    """First time |x| reaches ``level``, linearly interpolated between samples."""
+    ax = np.abs(x)
+    hit = np.flatnonzero(ax >= level)
+    if hit.size == 0:
+        return float("nan")
+    j = int(hit[0])
+    if j == 0:
+        return float(t[0])
+    x0, x1 = ax[j - 1], ax[j]
+    return float(t[j - 1] + (level - x0) / (x1 - x0) * (t[j] - t[j - 1]))
+
+
+def _feature_start(lams, runs, iref, probe):
+    """Log–log fit of the largest displacement and of the arrival time at bead ``probe``."""
+    amps, tarr = [], []
+    for tr in runs:
+        x = tr.displacement
+        amps.append(float(np.nanmax(np.abs(x))))
+        xp = x[:, probe]
+        tarr.append(_crossing_time(tr.time, xp, 0.5 * float(np.nanmax(np.abs(xp)))))
+    ll = np.log(np.asarray(lams))
+    a = np.polyfit(ll, np.log(amps), 1)[0]
+    tt = np.asarray(tarr)
+    ok = np.isfinite(tt) & (tt > 0)
+    b = -np.polyfit(ll[ok], np.log(tt[ok]), 1)[0] if ok.sum() >= 2 else 0.5 * (2.0 - a)
+    return float(a), float(b)
+
+
+def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
+                  beads: Sequence[int] | None = None, window: float = 0.9,
+                  start: tuple[float, float] | None = None, leave_one_out: bool = True) -> ExponentFit:
+    """Fit both exponents of the law by minimising the collapse residual.
+
+    For trial exponents ``(a, b)`` each non-reference run is evaluated at the times
+    ``t'/λ^b`` that map onto the reference samples ``t'`` and compared with
+    ``λ^a X_ref(t')``. Those times are not samples of the run: it is evaluated by cubic
+    Hermite interpolation of its recorded displacement *and velocity* (error
+    ``O(h⁴)`` in the sample spacing ``h``), so runs must be densely sampled; the fit
+    reports a bound of that error (``interpolation_error``). The runs need not be
+    sampled on a scaled grid. The sum of squares is minimised by Levenberg–Marquardt
+    with the exact Jacobian of the interpolant, from a feature-based start.
+
+    Parameters
+    ----------
+    sweep : Sweep or sequence of (lam, Trajectory)
+        At least two runs with displacement and velocity recorded, whose windows
+        cover the same stretch of the reference run's dynamics.
+    reference : float, optional
+        The ``λ`` of the reference run (default the first).
+    beads : sequence of int, optional
+        Bead labels to compare (default all recorded).
+    window : float
+        Fraction (0, 1] of the reference window that is compared, so that trial
+        exponents near the answer stay inside every run's window. Default 0.9.
+    start : (float, float), optional
+        Starting exponents; default from the features.
+    leave_one_out : bool
+        Also refit without each non-reference ``λ`` (jackknife errors).
+
+    Returns
+    -------
+    ExponentFit
+    """
+    from scipy.interpolate import CubicHermiteSpline
+    from scipy.optimize import least_squares
+
+    lams, runs, p_sweep = _pairs(sweep)
+    try:
+        p = _exponent_of(runs, p_sweep)
+        a_th, b_th = ScalingExponents(p).amplitude, ScalingExponents(p).time
+    except InputError:
+        a_th = b_th = float("nan")
+    window = finite_scalar("window", window, positive=True)
+    if window > 1:
+        raise InputError(f"window: must lie in (0, 1], got {window!r}")
+    iref = _reference_index(lams, reference)
+    for lm, tr in zip(lams, runs):
+        if tr.displacement is None or tr.velocity is None:
+            raise InputError(f"sweep: the run at λ = {lm:g} must record displacement and velocity")
+        if not np.all(np.isfinite(tr.displacement)):
+            raise InputError(f"sweep: the run at λ = {lm:g} has non-finite displacements (a failed solve?)")
+    ref = runs[iref]
+    if beads is None:
+        cols = [np.arange(tr.bead.size) for tr in runs]
+    else:
+        cols = []
+        for lm, tr in zip(lams, runs):
+            idx = []
+            for b in beads:
+                hit = np.flatnonzero(tr.bead == int(b))
+                if hit.size == 0:
+                    raise InputError(f"beads: bead {b} is not recorded in the run at λ = {lm:g}")
+                idx.append(int(hit[0]))
+            cols.append(np.array(idx))
+    X0 = ref.displacement[:, cols[iref]]
+    t0 = ref.time
+    scale = float(np.max(np.abs(X0)))
+    if not scale > 0:
+        raise InputError("sweep: the reference run does not move; nothing to fit")
+    keep = t0 <= t0[0] + window * (t0[-1] - t0[0])
+    tq, Xq = t0[keep], X0[keep] / scale
+    others = [i for i in range(len(lams)) if i != iref]
+    lam_rel = [lams[i] / lams[iref] for i in others]
+    splines, spans = [], []
+    for i in others:
+        tr = runs[i]
+        t = tr.time
+        splines.append(CubicHermiteSpline(t, tr.displacement[:, cols[i]] / scale,
+                                          tr.velocity[:, cols[i]] / scale, axis=0))
+        spans.append((t[0], t[-1]))
+
+    def parts(theta, use):
+        a, b = theta
+        res, jac = [], []
+        for k in use:
+            lm, sp = lam_rel[k], splines[k]
+            s = np.clip(tq * lm ** (-b), *spans[k])
+            H = sp(s)
+            dH = sp(s, 1)
+            w = lm ** (-a)
+            res.append(w * H - Xq)
+            ll = math.log(lm)
+            jac.append(np.stack([(-ll * w * H).ravel(), (-ll * w * dH * (s[:, None])).ravel()], axis=1))
+        return np.concatenate([r.ravel() for r in res]), np.concatenate(jac)
+
+    def solve_fit(use, x0):
+        sol = least_squares(lambda th: parts(th, use)[0], x0, jac=lambda th: parts(th, use)[1],
+                            method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
+        return sol
+
+    if start is None:
+        probe = int(np.argmin(np.abs(np.arange(ref.bead.size) - ref.bead.size // 2)))
+        start = _feature_start(lams, runs, iref, probe)
+        start = (start[0], start[1])
+    x0 = np.array([finite_scalar("start", start[0]), finite_scalar("start", start[1])])
+    all_k = list(range(len(others)))
+    sol = solve_fit(all_k, x0)
+    r, J = parts(sol.x, all_k)
+    n = r.size
+    s2 = float(r @ r) / max(n - 2, 1)
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+        se = np.sqrt(np.abs(np.diag(cov)))
+    except np.linalg.LinAlgError:
+        se = np.array([np.nan, np.nan])
+    loo = np.array([np.nan, np.nan])
+    if leave_one_out and len(others) >= 2:
+        thetas = np.array([solve_fit([k for k in all_k if k != drop], sol.x).x for drop in all_k])
+        m = len(all_k)
+        loo = np.sqrt((m - 1) / m * np.sum((thetas - thetas.mean(axis=0)) ** 2, axis=0))
+    # interpolation check: every other sample, evaluated at the ones left out
+    ierr = 0.0
+    for i in range(len(runs)):
+        tr = runs[i]
+        t = tr.time
+        if t.size < 5:
+            continue
+        X, V = tr.displacement[:, cols[i]], tr.velocity[:, cols[i]]
+        half = CubicHermiteSpline(t[::2], X[::2], V[::2], axis=0)
+        mx = float(np.max(np.abs(X)))
+        ierr = max(ierr, float(np.max(np.abs(half(t[1::2]) - X[1::2]))) / mx)
+    return ExponentFit(
+        amplitude=float(sol.x[0]), time=float(sol.x[1]), amplitude_theory=a_th, time_theory=b_th,
+        amplitude_stderr=float(se[0]), time_stderr=float(se[1]), amplitude_loo=float(loo[0]),
+        time_loo=float(loo[1]), amplitude_start=float(x0[0]), time_start=float(x0[1]),
+        residual_rms=float(np.sqrt(np.mean(r**2))), residual_max=float(np.max(np.abs(r))),
+        interpolation_error=ierr, lams=tuple(lams), reference=lams[iref], n_points=int(n),
+    )

@@ -1,0 +1,182 @@
+"""Self-similarity: exponents, the collapse of λ-runs, exponent fits and how loading breaks them."""
+
+import math
+
+import numpy as np
+import pytest
+
+import chainode as cn
+
+T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
+P_LIST = (1.25, 1.5, 2.0, 2.5, 3.0)
+#: Overlap at which a power-law contact of exponent p carries the force of the 4 mm Hertz contact, m.
+DELTA_REF = 1e-6
+
+
+def k_for(p):
+    """Contact constant (N m-p) of a p-law contact with physically sized overlaps."""
+    return cn.hertz_constant(4e-3, 4e-3, cn.STEEL) * DELTA_REF ** (1.5 - p)
+
+
+def uniform_scene(p, n_out=1001, n_beads=30, **chain_kw):
+    """A uniform chain struck at 0.2 m/s, watched until shortly after the wave reaches its end."""
+    chain = cn.Chain.uniform(n_beads, p=p, k=k_for(p), **chain_kw)
+    pre = cn.solve(cn.Scene(chain, impact_velocity=0.2, t_end=5e-3, n_out=2001), method="RK45", rtol=1e-6)
+    t_arrive = pre.arrival_time(n_beads)
+    assert math.isfinite(t_arrive)
+    return cn.Scene(chain, impact_velocity=0.2, t_end=1.2 * t_arrive, n_out=n_out)
+
+
+# ----------------------------------------------------------------------------- exponents
+@pytest.mark.parametrize("p", P_LIST)
+def test_exponents_solve_the_scaling_conditions(p):
+    e = cn.scaling_exponents(p)
+    # X = α Y(β t) keeps m ẍ = k δ^p if α β² = α^p, and the initial velocity is α β = λ
+    assert e.amplitude + 2 * e.time == pytest.approx(p * e.amplitude, abs=1e-15)
+    assert e.amplitude + e.time == pytest.approx(1.0, abs=1e-15)
+    assert e.velocity == pytest.approx(1.0, abs=1e-15)
+    assert e.force == pytest.approx(2 * p / (p + 1), abs=1e-15)
+    f = e.factors(8.0)
+    assert f["amplitude"] * f["time"] ** 2 == pytest.approx(f["amplitude"] ** p, rel=1e-13)
+
+
+def test_hertz_factors_at_lambda_8():
+    f = cn.scaling_exponents(1.5).factors(8.0)
+    assert f["amplitude"] == pytest.approx(8 ** 0.8, rel=1e-15)
+    assert round(f["amplitude"], 5) == 5.27803 and round(f["time"], 5) == 1.51572
+
+
+def test_chain_exponent_refuses_mixed_exponents():
+    chain = cn.Chain.from_beads([4e-3] * 4, cn.STEEL, p=[1.5, 2.0, 1.5], k=[1e10, 1e13, 1e10])
+    with pytest.raises(cn.InputError, match=r"^chain: self-similarity needs one contact exponent"):
+        cn.chain_exponent(chain)
+    scene = cn.Scene(chain, impact_velocity=0.1, t_end=1e-4)
+    with pytest.raises(cn.InputError, match=r"^chain:"):
+        cn.lambda_sweep(scene, (1, 2))
+    wall = cn.Chain.uniform(3, p=2.0, k=1e13, right_wall=cn.Wall(1e10, 1.5))
+    with pytest.raises(cn.InputError, match=r"^chain:.*\[1\.5, 2\.0\]"):
+        cn.chain_exponent(wall)
+    assert cn.chain_exponent(cn.Chain.container(right_wall="same")) == 1.5
+
+
+def test_bad_inputs_name_the_argument():
+    scene = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-4, n_out=11)
+    with pytest.raises(cn.InputError, match=r"^lam:"):
+        cn.scaled_scene(scene, -2.0)
+    with pytest.raises(cn.InputError, match=r"^lams: the velocity factors must be distinct"):
+        cn.lambda_sweep(scene, (1, 1))
+    with pytest.raises(cn.InputError, match=r"^atol: expected 'fixed', 'scaled'"):
+        cn.lambda_sweep(scene, (1, 2), atol="loose")
+    with pytest.raises(cn.InputError, match=r"^p:"):
+        cn.scaling_exponents(0.5)
+
+
+# ----------------------------------------------------------------------------- λ-scenes
+def test_scaled_scene_maps_times_and_loading():
+    chain = cn.Chain.container(right_wall="same", static_force=1e-3)
+    scene = cn.Scene(chain, impact_velocity=0.2, t_end=T2, n_out=51)
+    lam = 8.0
+    e = cn.scaling_exponents(1.5)
+    s = cn.scaled_scene(scene, lam)
+    assert s.impact_velocity == pytest.approx(1.6, rel=1e-15)
+    np.testing.assert_allclose(s.times * lam**e.time, scene.times, rtol=1e-14, atol=0)
+    assert s.chain.static_force == chain.static_force          # kept: the law breaks
+    s2 = cn.scaled_scene(scene, lam, scale_precompression=True)
+    np.testing.assert_allclose(s2.chain.delta0, chain.delta0 * lam**e.amplitude, rtol=1e-13)
+    assert s2.chain.wall_delta0("right") == pytest.approx(chain.wall_delta0("right") * lam**e.amplitude,
+                                                          rel=1e-13)
+
+
+def test_collapse_needs_the_scaled_grid():
+    scene = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.2, t_end=2e-4, n_out=21)
+    runs = [(lam, cn.solve(scene.with_(impact_velocity=0.2 * lam), method="RK45", rtol=1e-8)) for lam in (1, 2)]
+    with pytest.raises(cn.InputError, match=r"^sweep: the run at λ = 2 is not sampled"):
+        cn.collapse_residual(runs)
+
+
+# ----------------------------------------------------------------------------- the container
+@pytest.fixture(scope="module")
+def container_sweep():
+    scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201)
+    return cn.lambda_sweep(scene, (1.0, 6.0, 8.0), method="RK45", rtol=1e-13)
+
+
+def test_unloaded_container_collapses(container_sweep):
+    """Acceptance: the rescaled 1.2 and 1.6 m/s runs lie on the 0.2 m/s run to 1e-7 of max |x|."""
+    res = cn.collapse_residual(container_sweep)
+    assert res.max <= 1e-7, str(res)
+    assert res.per_lam_max[0] == 0.0 and res.per_lam_max[1] > 0 and res.per_lam_max[2] > 0
+    assert res.per_bead_max.shape == (140,) and np.nanmax(res.per_bead_max) == pytest.approx(res.max)
+    assert res.rms <= res.max
+    # the comparison is not blind: the λ-runs themselves are far from the reference
+    ref, run8 = container_sweep.runs[0], container_sweep.runs[2]
+    assert np.max(np.abs(run8.displacement - ref.displacement)) / res.scale > 1.0
+
+
+def test_rescaled_run_matches_reference_velocity_and_energy(container_sweep):
+    ref = container_sweep.runs[0]
+    y = cn.rescale(container_sweep.runs[2], 8.0)
+    np.testing.assert_allclose(y.time, ref.time, rtol=1e-13, atol=1e-20)
+    vmax = np.max(np.abs(ref.velocity))
+    assert np.max(np.abs(y.velocity - ref.velocity)) / vmax < 1e-6
+    np.testing.assert_allclose(y.energy, ref.energy, rtol=1e-8)
+    assert cn.collapse_residual(container_sweep, quantity="velocity").max < 1e-6
+
+
+def test_loaded_container_breaks_the_collapse():
+    """The paper's l0 = 1e-4 read in mm (100 nm) breaks the collapse; scaling δ0 with λ restores it."""
+    chain = cn.Chain.container(right_wall="same")
+    F0 = chain.static_force_for_overlap(1e-7, contact=1)
+    loaded = cn.Scene(chain.with_static_force(F0), impact_velocity=0.2, t_end=T2, n_out=201)
+    broken = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10))
+    assert broken.max > 1e-2, str(broken)
+    restored = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10, scale_precompression=True))
+    assert restored.max < 1e-5 < broken.max / 1e3, str(restored)
+
+
+def test_loading_curve_rises_monotonically():
+    """Collapse residual against δ0/δ_dyn over four decades: the more loading, the worse."""
+    base = uniform_scene(1.5, n_out=201, right_wall="same")
+    ratios, residuals = [], []
+    for target in np.logspace(-4, 0, 5):
+        # δ_dyn of contact 1 at 0.2 m/s: the two-body collision overlap
+        c = cn.two_body_collision(base.chain.mass[0], base.chain.mass[1], base.chain.k[0], 1.5, 0.2)
+        F0 = base.chain.static_force_for_overlap(target * c["delta_max"], contact=1)
+        scene = base.with_(chain=base.chain.with_static_force(F0))
+        ratios.append(cn.loading_ratio(scene.chain, 0.2))
+        residuals.append(cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 8.0), rtol=1e-10)).max)
+    np.testing.assert_allclose(ratios, np.logspace(-4, 0, 5), rtol=1e-12)
+    assert np.all(np.diff(residuals) > 0), residuals
+    assert residuals[0] > 1e3 * 1e-9  # far above the solver floor at rtol 1e-10
+
+
+# ----------------------------------------------------------------------------- exponent fits
+@pytest.mark.parametrize("p", P_LIST)
+def test_fitted_exponents_match_theory(p):
+    """Acceptance: both exponents within 1e-5 of theory, fitted from runs on unrelated grids.
+
+    Every run covers the same physical window on its own number of samples, so no
+    sample maps onto another and the fit cannot lean on the theory's sampling.
+    """
+    scene = uniform_scene(p, n_out=1501)
+    runs = []
+    for i, lam in enumerate((1.0, 2.0, 4.0, 8.0)):
+        s = scene.with_(impact_velocity=0.2 * lam, n_out=1501 + 37 * i)
+        runs.append((lam, cn.solve(s, method="RK45", rtol=1e-12)))
+    fit = cn.fit_exponents(runs)
+    e = cn.scaling_exponents(p)
+    assert fit.amplitude_theory == e.amplitude and fit.time_theory == e.time
+    assert abs(fit.amplitude - e.amplitude) < 1e-5, str(fit)
+    assert abs(fit.time - e.time) < 1e-5, str(fit)
+    assert fit.interpolation_error < 1e-4
+    assert math.isfinite(fit.amplitude_loo) and math.isfinite(fit.time_stderr)
+
+
+def test_fit_sees_broken_scaling():
+    """Under heavy loading the fitted exponents leave the Hertz values towards the linear (1, 0)."""
+    base = uniform_scene(1.5, n_out=801, right_wall="same")
+    c = cn.two_body_collision(base.chain.mass[0], base.chain.mass[1], base.chain.k[0], 1.5, 0.2)
+    F0 = base.chain.static_force_for_overlap(3.0 * c["delta_max"], contact=1)
+    sweep = cn.lambda_sweep(base.with_(chain=base.chain.with_static_force(F0)), (1.0, 1.5, 2.0), rtol=1e-10)
+    fit = cn.fit_exponents(sweep)
+    assert fit.amplitude > 0.8 + 0.02 and fit.time < 0.2 - 0.02, str(fit)
