@@ -33,6 +33,7 @@ import numpy as np
 
 __all__ = [
     "KernelParams", "LBAND", "UBAND", "rhs", "jacobian_banded", "banded_to_dense",
+    "frequency_bound_sq", "frequency_bound_sq_at",
     "contact_force", "overlaps", "forces", "net_forces", "energy", "energy_series",
     "Counter", "scipy_functions",
 ]
@@ -150,6 +151,51 @@ def jacobian_banded(y, ab, P):
     if P.wall_k[1] > 0.0:
         s = contact_stiffness(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
         ab[UBAND + 1, 2 * M - 2] -= s * P.inv_mass[M - 1]
+
+
+@_jit
+def frequency_bound_sq_at(d, d_left, d_right, P):
+    """Upper bound on the largest squared angular frequency ω_max² (s-2) at given overlaps.
+
+    The chain linearised about overlaps ``d`` (m, one per bead–bead contact) and wall
+    overlaps ``d_left``, ``d_right`` (m; ignored where there is no wall) oscillates with
+    the eigenvalues ω² of ``M^(-1/2) K M^(-1/2)``, ``K`` the tridiagonal stiffness matrix
+    of the contact stiffnesses ``s_c = df/dδ``. Gershgorin's theorem on that symmetric
+    matrix bounds them by ``max_i [(s_(i-1) + s_i)/m_i + s_(i-1)/√(m_(i-1) m_i) + s_i/√(m_i m_(i+1))]``:
+    exact for two equal beads, tight for long uniform chains, high where masses differ
+    (by 20 % in ω² for one contact between masses in ratio 8).
+    """
+    M = P.inv_mass.shape[0]
+    s_left = 0.0          # stiffness of the contact on the left of bead i
+    off_left = 0.0        # its off-diagonal entry s / sqrt(m_(i-1) m_i)
+    if P.wall_k[0] > 0.0:
+        s_left = contact_stiffness(P.wall_k[0], P.wall_p[0], d_left)
+    best = 0.0
+    for i in range(M):
+        if i < M - 1:
+            s_right = contact_stiffness(P.k[i], P.p[i], d[i])
+            off_right = s_right * math.sqrt(P.inv_mass[i] * P.inv_mass[i + 1])
+        else:
+            s_right = contact_stiffness(P.wall_k[1], P.wall_p[1], d_right) if P.wall_k[1] > 0.0 else 0.0
+            off_right = 0.0
+        row = (s_left + s_right) * P.inv_mass[i] + off_left + off_right
+        if row > best:
+            best = row
+        s_left, off_left = s_right, off_right
+    return best
+
+
+@_jit
+def frequency_bound_sq(y, P, work):
+    """:func:`frequency_bound_sq_at` for the overlaps of the state ``y``.
+
+    ``work`` is scratch space of at least ``M − 1`` floats (no allocation, so a compiled
+    integrator can call this every step).
+    """
+    M = P.inv_mass.shape[0]
+    for c in range(M - 1):
+        work[c] = P.delta0[c] + y[2 * c] - y[2 * c + 2]
+    return frequency_bound_sq_at(work, P.wall_delta0[0] - y[0], P.wall_delta0[1] + y[2 * M - 2], P)
 
 
 def banded_to_dense(ab: np.ndarray, lband: int = LBAND, uband: int = UBAND) -> np.ndarray:

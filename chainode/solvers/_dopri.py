@@ -1,0 +1,315 @@
+"""Compiled Dormand–Prince 5(4) with Hairer's PI step-size control (DOPRI5).
+
+The whole integration loop runs in numba and evaluates the chain through
+:func:`chainode.kernel.rhs`. It follows Hairer's DOPRI5 (Hairer, Nørsett & Wanner,
+*Solving Ordinary Differential Equations I*, 2nd ed., section II.4 and the code
+``dopri5.f``):
+
+- the 5(4) pair of Dormand & Prince with local extrapolation (the step goes on
+  with the 5th-order solution) and FSAL (the last stage is the next step's first);
+- the error estimate ``err = sqrt(mean((e_i / sk_i)²))`` with
+  ``sk_i = atol_i + rtol · max(|y_i|, |y_new,i|)`` — the RMS norm of DOPRI5 and
+  of scipy's ``RK45``;
+- the PI controller ``h_new = h / fac``, ``fac = err^α · err_old^(−β) / safe``
+  clipped to ``[1/facmax, 1/facmin]``, with ``β = 0.04``, ``α = 0.2 − 0.75 β``,
+  ``safe = 0.9``, ``facmin = 0.2``, ``facmax = 10``; after a rejection the step
+  only shrinks (``h / min(1/facmin, err^α / safe)``) and the next accepted step does
+  not grow;
+- the 4th-order continuous extension of Dormand & Prince / Shampine for output
+  at any time inside a step;
+- Hairer's starting-step guess (``hinit``).
+
+The loop is resumable: :func:`advance` integrates until it has written every
+requested output or its output buffer is full, keeping everything it needs to go
+on (state, FSAL stage, dense-output coefficients, step size, controller memory)
+in a :class:`DP5Work`. That keeps the memory of a long run to one buffer of
+output states, and lets later code drive the same loop in pieces.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .. import kernel
+
+__all__ = ["DP5Work", "new_work", "initial_step", "advance",
+           "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
+           "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+# ---------------------------------------------------------------- status codes
+SUCCESS = 0            #: reached t_end with every output written
+BUFFER_FULL = 1        #: the output buffer is full; call advance again
+STEP_UNDERFLOW = -1    #: the step became smaller than the time's roundoff
+TOO_MANY_STEPS = -3    #: max_num_steps accepted steps taken (same code as the scipy backend)
+
+# ------------------------------------------------------- controller (DOPRI5)
+SAFE = 0.9
+BETA = 0.04
+ALPHA = 0.2 - 0.75 * BETA
+FACMIN = 0.2           # the step shrinks at most by this factor ...
+FACMAX = 10.0          # ... and grows at most by this one
+UROUND = 2.3e-16       # DOPRI5's unit roundoff, for the step-underflow test
+
+# ------------------------------------------------ Dormand–Prince coefficients
+C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+A21 = 1.0 / 5.0
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63, A64, A65 = (9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0,
+                           -5103.0 / 18656.0)
+# 5th-order weights (= the last row of A: FSAL)
+B1, B3, B4, B5, B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+# error weights: 5th minus 4th order
+E1, E3, E4, E5, E6, E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
+                          22.0 / 525.0, -1.0 / 40.0)
+# continuous extension
+D1, D3, D4, D5, D6, D7 = (-12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0,
+                          -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                          -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0)
+
+# ------------------------------------------- slots of DP5Work.s and DP5Work.n
+T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX = range(7)     # floats
+NSTEPS, NREJECT, NRHS, REJECTED, STARTED = range(5)      # integers
+
+
+class DP5Work(NamedTuple):
+    """Everything the loop carries from one step (and one :func:`advance` call) to the next.
+
+    ``y`` the state at ``s[T]``; ``k1`` its derivative (FSAL); ``k`` the stages 2..7;
+    ``y_stage``, ``y_new`` scratch states; ``rcont`` the 5 dense-output coefficient
+    vectors of the last accepted step ``[s[T_OLD], s[T]]``; ``s`` floats (time, last
+    time, next step, last step, previous error, end time, largest step, all in s
+    except the error); ``n`` integers (accepted steps, rejected attempts, RHS calls,
+    whether the last attempt was rejected, whether a step was taken).
+    """
+
+    y: np.ndarray
+    k1: np.ndarray
+    k: np.ndarray
+    y_stage: np.ndarray
+    y_new: np.ndarray
+    rcont: np.ndarray
+    s: np.ndarray
+    n: np.ndarray
+
+
+def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -> DP5Work:
+    """A fresh :class:`DP5Work` at ``(t0, y0)`` with first step ``h0`` (s).
+
+    ``k1`` must still be filled with ``rhs(y0)`` (see :func:`initial_step`).
+    """
+    n = y0.shape[0]
+    s = np.zeros(7)
+    s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
+    return DP5Work(y=np.array(y0, dtype=float), k1=np.zeros(n), k=np.zeros((6, n)), y_stage=np.zeros(n),
+                   y_new=np.zeros(n), rcont=np.zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64))
+
+
+@_jit
+def initial_step(w, rtol, atol, P):
+    """Fill ``w.k1 = f(y0)`` and return Hairer's starting step guess (s); 2 RHS calls.
+
+    ``h = 0.01 ‖y‖/‖f‖``, then one explicit Euler step estimates the second
+    derivative and ``h = min(100 h, (0.01 / max(‖f'‖, ‖f‖))^(1/5), h_max)``.
+    """
+    y, f0 = w.y, w.k1
+    f1, y1 = w.k[0], w.y_new
+    n = y.shape[0]
+    kernel.rhs(y, f0, P)
+    dnf = 0.0
+    dny = 0.0
+    for i in range(n):
+        sk = atol[i] + rtol * abs(y[i])
+        dnf += (f0[i] / sk) ** 2
+        dny += (y[i] / sk) ** 2
+    span = w.s[T_END] - w.s[T]
+    h_max = w.s[H_MAX]
+    if dnf <= 1e-10 or dny <= 1e-10:
+        h = 1e-6 * span
+    else:
+        h = math.sqrt(dny / dnf) * 0.01
+    h = min(h, h_max)
+    for i in range(n):
+        y1[i] = y[i] + h * f0[i]
+    kernel.rhs(y1, f1, P)
+    der2 = 0.0
+    for i in range(n):
+        sk = atol[i] + rtol * abs(y[i])
+        der2 += ((f1[i] - f0[i]) / sk) ** 2
+    der2 = math.sqrt(der2) / h
+    der12 = max(der2, math.sqrt(dnf))
+    h1 = max(1e-6 * span, h * 1e-3) if der12 <= 1e-15 else (0.01 / der12) ** 0.2
+    w.n[NRHS] += 2
+    return min(100.0 * h, h1, h_max)
+
+
+@_jit
+def _dense(w, t, out):
+    """The continuous extension of the last accepted step, evaluated at time ``t``."""
+    theta = (t - w.s[T_OLD]) / w.s[H_OLD]
+    theta1 = 1.0 - theta
+    r = w.rcont
+    for i in range(out.shape[0]):
+        out[i] = r[0, i] + theta * (r[1, i] + theta1 * (r[2, i] + theta * (r[3, i] + theta1 * r[4, i])))
+
+
+@_jit
+def _emit(w, t_out, j, Yout, n_filled):
+    """Write the outputs ``t_out[j], ...`` that lie in ``(t_old, t]`` into ``Yout``.
+
+    Returns the new ``(j, n_filled)``. An output time equal to ``t`` gets the state
+    itself; one at the start gets the initial state.
+    """
+    t = w.s[T]
+    while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
+        if t_out[j] == t or w.n[STARTED] == 0:
+            Yout[n_filled, :] = w.y
+        else:
+            _dense(w, t_out[j], Yout[n_filled])
+        j += 1
+        n_filled += 1
+    return j, n_filled
+
+
+@_jit
+def _attempt(w, h, P):
+    """One Dormand–Prince step of size ``h`` from ``(t, y)``: the 5th-order solution
+    into ``w.y_new``, its derivative (stage 7) into ``w.k[5]``, the error vector
+    (4th minus 5th order, times h) into ``w.y_stage``. 6 RHS calls.
+    """
+    y, k1, ys, yn = w.y, w.k1, w.y_stage, w.y_new
+    k2, k3, k4, k5, k6, k7 = w.k[0], w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
+    n = y.shape[0]
+    for i in range(n):
+        ys[i] = y[i] + h * A21 * k1[i]
+    kernel.rhs(ys, k2, P)
+    for i in range(n):
+        ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+    kernel.rhs(ys, k3, P)
+    for i in range(n):
+        ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+    kernel.rhs(ys, k4, P)
+    for i in range(n):
+        ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+    kernel.rhs(ys, k5, P)
+    for i in range(n):
+        ys[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
+    kernel.rhs(ys, k6, P)
+    for i in range(n):
+        yn[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
+    kernel.rhs(yn, k7, P)
+    for i in range(n):
+        ys[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+    w.n[NRHS] += 6
+
+
+@_jit
+def _error_norm(w, rtol, atol):
+    """``sqrt(mean((e_i / sk_i)²))``, ``sk_i = atol_i + rtol max(|y_i|, |y_new,i|)``."""
+    y, yn, e = w.y, w.y_new, w.y_stage
+    n = y.shape[0]
+    acc = 0.0
+    for i in range(n):
+        sk = atol[i] + rtol * max(abs(y[i]), abs(yn[i]))
+        acc += (e[i] / sk) ** 2
+    return math.sqrt(acc / n)
+
+
+@_jit
+def _accept(w, h):
+    """Store the dense-output coefficients of the step just taken and move to its end."""
+    y, yn, k1, r = w.y, w.y_new, w.k1, w.rcont
+    k3, k4, k5, k6, k7 = w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
+    for i in range(y.shape[0]):
+        dy = yn[i] - y[i]
+        bspl = h * k1[i] - dy
+        r[0, i] = y[i]
+        r[1, i] = dy
+        r[2, i] = bspl
+        r[3, i] = dy - h * k7[i] - bspl
+        r[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
+        y[i] = yn[i]
+        k1[i] = k7[i]                       # FSAL
+    w.s[T_OLD] = w.s[T]
+    w.s[H_OLD] = h
+
+
+@_jit
+def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
+    """Integrate until every output from ``t_out[j]`` on is written and ``t_end`` reached,
+    or until ``Yout`` is full.
+
+    Parameters
+    ----------
+    w : DP5Work
+        The loop's state, updated in place.
+    t_out : ndarray
+        Increasing output times (s), within ``[t0, t_end]``.
+    j : int
+        Index of the next output to write; it goes to ``Yout[0]``.
+    Yout : ndarray, shape (n_buffer, n)
+        Output buffer of states.
+    rtol : float
+    atol : ndarray, shape (n,)
+        Per-state absolute tolerance, in the state's units.
+    max_num_steps : int
+        Limit of accepted steps over the whole run.
+    P : KernelParams
+
+    Returns
+    -------
+    status : int
+        :data:`SUCCESS`, :data:`BUFFER_FULL`, :data:`STEP_UNDERFLOW` or :data:`TOO_MANY_STEPS`.
+    n_filled : int
+        Rows of ``Yout`` written (outputs ``j .. j + n_filled − 1``).
+    """
+    s, cnt = w.s, w.n
+    t_end = s[T_END]
+    n_filled = 0
+    j, n_filled = _emit(w, t_out, j, Yout, n_filled)
+    while True:
+        if n_filled == Yout.shape[0] and j < t_out.shape[0]:
+            return BUFFER_FULL, n_filled
+        if s[T] >= t_end:
+            return SUCCESS, n_filled
+        if cnt[NSTEPS] >= max_num_steps:
+            return TOO_MANY_STEPS, n_filled
+        h = min(s[H], s[H_MAX])
+        if 0.1 * h <= abs(s[T]) * UROUND:
+            return STEP_UNDERFLOW, n_filled
+        last = s[T] + 1.01 * h >= t_end
+        if last:
+            h = t_end - s[T]
+        _attempt(w, h, P)
+        err = _error_norm(w, rtol, atol)
+        if not math.isfinite(err):          # overflow in a stage: shrink as much as allowed
+            cnt[NREJECT] += 1
+            cnt[REJECTED] = 1
+            s[H] = h * FACMIN
+            continue
+        fac_err = err ** ALPHA
+        if err <= 1.0:                      # accepted: PI controller
+            fac = fac_err / s[ERR_OLD] ** BETA
+            fac = max(1.0 / FACMAX, min(1.0 / FACMIN, fac / SAFE))
+            h_new = h / fac
+            s[ERR_OLD] = max(err, 1e-4)
+            _accept(w, h)
+            s[T] = t_end if last else s[T_OLD] + h
+            cnt[NSTEPS] += 1
+            cnt[STARTED] = 1
+            if cnt[REJECTED] == 1:          # no growth right after a rejection
+                h_new = min(h_new, h)
+            cnt[REJECTED] = 0
+            s[H] = min(h_new, s[H_MAX])
+            j, n_filled = _emit(w, t_out, j, Yout, n_filled)
+        else:                               # rejected: shrink by the I part only
+            s[H] = h / min(1.0 / FACMIN, fac_err / SAFE)
+            cnt[NREJECT] += 1
+            cnt[REJECTED] = 1

@@ -1,0 +1,169 @@
+"""Compiled fixed-step velocity Verlet (Störmer–Verlet, leapfrog in kick–drift–kick form).
+
+One step of size ``h`` for ``ẍ = a(x)``::
+
+    v_(n+1/2) = v_n + (h/2) a(x_n)
+    x_(n+1)   = x_n + h v_(n+1/2)
+    v_(n+1)   = v_(n+1/2) + (h/2) a(x_(n+1))
+
+It is symplectic and time-reversible, of order 2, and costs one evaluation of
+:func:`chainode.kernel.rhs` per step (the acceleration at the new positions is the
+next step's first). Energy errors stay bounded, O((ω h)²), instead of drifting —
+as long as the step is below the stability limit ``ω_max h < 2`` of the highest
+linearised frequency. The loop checks that limit after every step with
+:func:`chainode.kernel.frequency_bound_sq` (a Gershgorin upper bound on ω_max² at the
+current overlaps) and stops with :data:`UNSTABLE` rather than return a wrong answer.
+
+The steps land on every output time: the interval to the next output is cut into
+``ceil(Δt / dt)`` equal steps, so the step is ``dt`` or slightly less.
+Like :mod:`chainode.solvers._dopri`, the loop is resumable through a
+:class:`VerletWork` and an output buffer.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .. import kernel
+
+__all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT",
+           "SUCCESS", "BUFFER_FULL", "TOO_MANY_STEPS", "UNSTABLE", "NOT_FINITE"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+SUCCESS = 0          #: reached t_end with every output written
+BUFFER_FULL = 1      #: the output buffer is full; call advance again
+TOO_MANY_STEPS = -3  #: max_num_steps steps taken (same code as the other backends)
+UNSTABLE = -4        #: ω_max h reached the stability limit
+NOT_FINITE = -5      #: the state became inf or NaN
+
+#: Velocity Verlet is linearly stable for ω h < 2.
+STABILITY_LIMIT = 2.0
+
+# slots of VerletWork.s and VerletWork.n
+T, OMEGA_H_MAX, T_WORST, H_WORST = range(4)   # floats
+NSTEPS, NRHS = range(2)                       # integers
+
+
+class VerletWork(NamedTuple):
+    """The loop's state: ``y`` at time ``s[T]``, ``dydt`` its derivative (accelerations in the
+    odd slots), ``scratch`` (M − 1 floats for the frequency bound), ``s`` floats (time in s,
+    largest ω_max h seen, the time and step where it was seen, in s) and ``n`` integers
+    (steps, RHS calls).
+    """
+
+    y: np.ndarray
+    dydt: np.ndarray
+    scratch: np.ndarray
+    s: np.ndarray
+    n: np.ndarray
+
+
+def new_work(y0: np.ndarray, t0: float) -> VerletWork:
+    """A fresh :class:`VerletWork` at ``(t0, y0)``; :func:`advance` evaluates the first acceleration."""
+    n = y0.shape[0]
+    s = np.zeros(4)
+    s[T] = t0
+    return VerletWork(y=np.array(y0, dtype=float), dydt=np.zeros(n), scratch=np.zeros(max(n // 2 - 1, 1)),
+                      s=s, n=np.zeros(2, dtype=np.int64))
+
+
+@_jit
+def _step(w, h, P):
+    """One kick–drift–kick step of size ``h`` (s); one RHS call."""
+    y, a = w.y, w.dydt
+    m = y.shape[0] // 2
+    for i in range(m):
+        y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
+        y[2 * i] += h * y[2 * i + 1]
+    kernel.rhs(y, a, P)
+    for i in range(m):
+        y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
+    w.n[NSTEPS] += 1
+    w.n[NRHS] += 1
+
+
+@_jit
+def _stable(w, h, P):
+    """Record ``ω_max h`` at the current state; False past the stability limit."""
+    omega_h = math.sqrt(kernel.frequency_bound_sq(w.y, P, w.scratch)) * h
+    if omega_h > w.s[OMEGA_H_MAX]:
+        w.s[OMEGA_H_MAX] = omega_h
+        w.s[T_WORST] = w.s[T]
+        w.s[H_WORST] = h
+    return omega_h < STABILITY_LIMIT
+
+
+@_jit
+def _finite(y):
+    for i in range(y.shape[0]):
+        if not math.isfinite(y[i]):
+            return False
+    return True
+
+
+@_jit
+def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
+    """Step until every output from ``t_out[j]`` on is written and ``t_end`` reached,
+    or until ``Yout`` is full.
+
+    Parameters
+    ----------
+    w : VerletWork
+        The loop's state, updated in place.
+    t_out : ndarray
+        Increasing output times (s) within ``[t0, t_end]``.
+    j : int
+        Index of the next output; it goes to ``Yout[0]``.
+    Yout : ndarray, shape (n_buffer, n)
+        Output buffer of states.
+    t_end : float
+        End of the run, in s.
+    dt : float
+        Largest step, in s.
+    max_num_steps : int
+        Limit of steps over the whole run.
+    P : KernelParams
+
+    Returns
+    -------
+    status : int
+        :data:`SUCCESS`, :data:`BUFFER_FULL`, :data:`TOO_MANY_STEPS`, :data:`UNSTABLE`
+        or :data:`NOT_FINITE`.
+    n_filled : int
+        Rows of ``Yout`` written.
+    """
+    s, cnt = w.s, w.n
+    n_filled = 0
+    if cnt[NRHS] == 0:
+        kernel.rhs(w.y, w.dydt, P)
+        cnt[NRHS] = 1
+        if not _stable(w, dt, P):
+            return UNSTABLE, n_filled
+    while True:
+        while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= s[T]:
+            Yout[n_filled, :] = w.y
+            j += 1
+            n_filled += 1
+        if n_filled == Yout.shape[0] and j < t_out.shape[0]:
+            return BUFFER_FULL, n_filled
+        if s[T] >= t_end:
+            return SUCCESS, n_filled
+        target = t_out[j] if j < t_out.shape[0] else t_end
+        t_from = s[T]
+        ratio = (target - t_from) / dt
+        n_sub = max(1, int(math.ceil(ratio * (1.0 - 1e-12))))
+        h = (target - t_from) / n_sub
+        for k in range(n_sub):
+            if cnt[NSTEPS] >= max_num_steps:
+                return TOO_MANY_STEPS, n_filled
+            _step(w, h, P)
+            s[T] = target if k == n_sub - 1 else t_from + (k + 1) * h
+            if not _stable(w, h, P):
+                return UNSTABLE, n_filled
+        if not _finite(w.y):
+            return NOT_FINITE, n_filled

@@ -1,0 +1,202 @@
+"""Compiled integrators: Dormand–Prince 5(4) with PI control (``'dp5'``) and velocity Verlet (``'verlet'``).
+
+Both run their whole loop in numba (cached on disk, so a new process does not
+compile again) and evaluate the chain only through :mod:`chainode.kernel`. They are
+registered with :func:`chainode.solve`:
+
+- ``'dp5'``: Hairer's DOPRI5 — the Dormand–Prince 5(4) pair with local
+  extrapolation, FSAL, the PI step-size controller (β = 0.04) and 4th-order dense
+  output at the scene's times. Options ``first_step`` and ``max_step`` (s) and
+  ``max_num_steps`` (accepted steps, default 10 000 000).
+- ``'verlet'``: fixed-step velocity Verlet. Options ``dt`` (s; default
+  :func:`default_verlet_step`) and ``max_num_steps``. Steps past the stability limit
+  ``ω_max dt < 2`` are detected during the run and fail the solve.
+
+Status codes: 0 success; −1 step-size underflow (dp5); −3 ``max_num_steps`` reached;
+−4 Verlet stability limit exceeded; −5 the state became inf/NaN (verlet).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import kernel
+from .._validate import finite_scalar, positive_count
+from ..scene import Scene
+from ..trajectory import Recorder, SolverStats, Trajectory
+from . import _dopri, _verlet
+from .registry import MethodInfo, register
+
+__all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
+           "overlap_bound", "run_dp5", "run_verlet"]
+
+DP5_OPTIONS = ("first_step", "max_step", "max_num_steps")
+VERLET_OPTIONS = ("dt", "max_num_steps")
+
+#: Default limit of accepted steps of one solve: far above any ordinary run.
+MAX_NUM_STEPS = 10_000_000
+
+#: Default Verlet step as a fraction of the stability limit ``2 / ω_max``.
+VERLET_SAFETY = 0.05
+
+#: Output buffer of the compiled loops, in floats (the recorder keeps only what the scene asks for).
+_BUFFER_FLOATS = 1 << 22
+
+
+def _buffer(n_times: int, n_state: int) -> np.ndarray:
+    rows = max(1, min(n_times, _BUFFER_FLOATS // max(n_state, 1)))
+    return np.empty((rows, n_state))
+
+
+def _atol_scalar(atol: np.ndarray) -> float | None:
+    return float(atol[0]) if np.all(atol == atol[0]) else None
+
+
+# ------------------------------------------------------------------------ dp5
+def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
+    """Integrate ``scene`` with the compiled DOPRI5 loop (the solver contract of :mod:`.registry`)."""
+    max_num_steps = positive_count("max_num_steps", options.get("max_num_steps", MAX_NUM_STEPS))
+    span = scene.t_end - scene.t_start
+    h_max = span
+    if options.get("max_step") is not None:
+        h_max = min(span, finite_scalar("max_step", options["max_step"], positive=True, unit="s"))
+    first_step = None
+    if options.get("first_step") is not None:
+        first_step = finite_scalar("first_step", options["first_step"], positive=True, unit="s")
+    P = scene.kernel_params()
+    rec = Recorder(scene, P)
+    times = np.ascontiguousarray(scene.times, dtype=float)
+    atol = np.ascontiguousarray(atol, dtype=float)
+    Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
+
+    t0 = time.perf_counter()
+    w = _dopri.new_work(scene.initial_state(), scene.t_start, scene.t_end, 0.0, h_max)
+    h_guess = _dopri.initial_step(w, rtol, atol, P)
+    h0 = h_guess if first_step is None else min(first_step, h_max)
+    w.s[_dopri.H] = h0
+    j, status = 0, _dopri.BUFFER_FULL
+    while status == _dopri.BUFFER_FULL:
+        status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
+        rec.record_many(j, Yout[:n_filled])
+        j += n_filled
+    wall = time.perf_counter() - t0
+
+    t_reached = float(w.s[_dopri.T])
+    if status == _dopri.SUCCESS:
+        message = "The solver successfully reached the end of the integration interval."
+    elif status == _dopri.STEP_UNDERFLOW:
+        message = (f"step size underflow: the step {w.s[_dopri.H]:.3g} s is below the roundoff of "
+                   f"t = {t_reached:.6g} s; the problem may be singular there, or rtol/atol too tight")
+    else:
+        message = (f"too many steps: max_num_steps = {max_num_steps} reached; raise max_num_steps "
+                   "or loosen rtol")
+    stats = SolverStats(
+        method="dp5", backend="compiled", rtol=rtol, atol=_atol_scalar(atol),
+        nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
+        nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, success=status == _dopri.SUCCESS,
+        status=int(status), message=message, t_reached=t_reached,
+        extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD])},
+    )
+    return rec.trajectory(stats)
+
+
+# --------------------------------------------------------------------- verlet
+def overlap_bound(P: kernel.KernelParams, energy: float) -> tuple[np.ndarray, float, float]:
+    """Largest overlaps (m) the contacts can reach with mechanical energy ``energy`` (J).
+
+    The energy above the static state is a sum of non-negative terms, one per contact:
+    ``U(δ) − U(δ0) − U'(δ0)(δ − δ0)`` (zero without precompression beyond ``U(δ)``) and
+    the kinetic energy. For ``U = k δ^(p+1)/(p+1)`` with ``p ≥ 1`` each contact term is
+    at least ``U(δ − δ0)`` (the second derivative of U grows with δ), so no contact can
+    exceed ``δ0 + ((p+1) E / k)^(1/(p+1))``.
+
+    Returns
+    -------
+    d : ndarray
+        Bound for each bead–bead contact, in m.
+    d_left, d_right : float
+        Bounds for the wall contacts, in m (0 where there is no wall).
+    """
+    e = max(float(energy), 0.0)
+
+    def bound(k, p, d0):
+        return d0 + ((p + 1.0) * e / k) ** (1.0 / (p + 1.0))
+
+    d = bound(P.k, P.p, P.delta0) if P.k.size else np.zeros(0)
+    walls = [bound(P.wall_k[s], P.wall_p[s], P.wall_delta0[s]) if P.wall_k[s] > 0 else 0.0 for s in (0, 1)]
+    return np.ascontiguousarray(d), walls[0], walls[1]
+
+
+def default_verlet_step(scene: Scene) -> float:
+    """The default Verlet step (s): :data:`VERLET_SAFETY` times the stability limit ``2 / ω_max``.
+
+    ``ω_max`` is the Gershgorin bound :func:`chainode.kernel.frequency_bound_sq_at` on
+    the chain linearised at the overlaps of :func:`overlap_bound` — every contact at
+    the largest overlap the scene's energy allows, plus its precompression. Without
+    precompression the overlaps scale as ``v^(2/(p+1))`` and the step as
+    ``v^(-(p-1)/(p+1))``: the default step follows the similarity law exactly.
+    A chain with no stiffness at all (at rest, no precompression) gets one step per
+    output interval.
+    """
+    P = scene.kernel_params()
+    y0 = scene.initial_state()
+    d, d_left, d_right = overlap_bound(P, kernel.energy(y0, P))
+    omega2 = kernel.frequency_bound_sq_at(d, d_left, d_right, P)
+    if not omega2 > 0.0:
+        return float(np.min(np.diff(scene.times))) if scene.times.size > 1 else scene.t_end - scene.t_start
+    return VERLET_SAFETY * _verlet.STABILITY_LIMIT / math.sqrt(omega2)
+
+
+def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
+    """Integrate ``scene`` with compiled velocity Verlet (the solver contract of :mod:`.registry`)."""
+    max_num_steps = positive_count("max_num_steps", options.get("max_num_steps", MAX_NUM_STEPS))
+    if options.get("dt") is not None:
+        dt, dt_default = finite_scalar("dt", options["dt"], positive=True, unit="s"), False
+    else:
+        dt, dt_default = default_verlet_step(scene), True
+    P = scene.kernel_params()
+    rec = Recorder(scene, P)
+    times = np.ascontiguousarray(scene.times, dtype=float)
+    Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
+
+    t0 = time.perf_counter()
+    w = _verlet.new_work(scene.initial_state(), scene.t_start)
+    j, status = 0, _verlet.BUFFER_FULL
+    while status == _verlet.BUFFER_FULL:
+        status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+        rec.record_many(j, Yout[:n_filled])
+        j += n_filled
+    wall = time.perf_counter() - t0
+
+    t_reached = float(w.s[_verlet.T])
+    omega_h = float(w.s[_verlet.OMEGA_H_MAX])
+    if status == _verlet.SUCCESS:
+        message = "The solver successfully reached the end of the integration interval."
+    elif status == _verlet.UNSTABLE:
+        h = float(w.s[_verlet.H_WORST])
+        limit = _verlet.STABILITY_LIMIT * h / omega_h
+        message = (f"dt: the step {h:.4g} s is beyond velocity Verlet's stability limit 2/omega_max = "
+                   f"{limit:.4g} s at t = {float(w.s[_verlet.T_WORST]):.6g} s (omega_max dt = {omega_h:.3g} >= 2, "
+                   f"omega_max from the contact stiffness there); use a dt well below the limit "
+                   "(the default dt is safe) or an adaptive method")
+    elif status == _verlet.NOT_FINITE:
+        message = f"the state became inf or NaN by t = {t_reached:.6g} s; reduce dt (now {dt:.4g} s)"
+    else:
+        message = f"too many steps: max_num_steps = {max_num_steps} reached; raise max_num_steps or increase dt"
+    stats = SolverStats(
+        method="verlet", backend="compiled", rtol=float("nan"), atol=None,
+        nrhs=int(w.n[_verlet.NRHS]), njac=0, nsteps=int(w.n[_verlet.NSTEPS]), nreject=0,
+        wall_time=wall, success=status == _verlet.SUCCESS, status=int(status), message=message,
+        t_reached=t_reached,
+        extra={"dt": dt, "dt_default": dt_default, "omega_dt_max": omega_h},
+    )
+    return rec.trajectory(stats)
+
+
+register(MethodInfo(name="dp5", backend="compiled", run=run_dp5, options=DP5_OPTIONS,
+                    description="compiled Dormand–Prince 5(4) with Hairer's PI step control and dense output"))
+register(MethodInfo(name="verlet", backend="compiled", run=run_verlet, options=VERLET_OPTIONS, adaptive=False,
+                    description="compiled fixed-step velocity Verlet (symplectic); option dt in s"))
