@@ -395,7 +395,8 @@ def _integrate_sksundae(P, y0, t_start, times, t_end, rtol, atol, opts, record) 
 
     solver = CVODE(rhsfn, method=opts.family, rtol=rtol, atol=np.asarray(atol, dtype=float), linsolver="band",
                    lband=lb, uband=ub, jacfn=jacfn, max_order=opts.max_order,
-                   max_step=0.0 if math.isinf(opts.max_step) else opts.max_step, min_step=opts.min_step,
+                   max_step=(t_end - t_start) if math.isinf(opts.max_step) else opts.max_step,
+                   min_step=opts.min_step,
                    first_step=opts.first_step, max_num_steps=opts.max_num_steps)
     out = CvodeOutcome(path="sksundae")
     printed = io.StringIO()
