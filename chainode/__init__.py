@@ -39,6 +39,7 @@ from .similarity import (
     lambda_sweep,
     loading_ratio,
     rescale,
+    rescale_dataset,
     scaled_scene,
     scaling_exponents,
 )
@@ -61,6 +62,7 @@ __all__ = [
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun", "rescale",
+    "rescale_dataset",
     "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
     "loading_ratio",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",

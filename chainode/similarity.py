@@ -65,7 +65,7 @@ from .trajectory import Trajectory
 
 __all__ = [
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
-    "rescale", "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
+    "rescale", "rescale_dataset", "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
     "ExponentFit", "fit_exponents", "loading_ratio",
 ]
 
@@ -189,10 +189,10 @@ def _lam(name: str, lam: Any) -> float:
 def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False) -> Scene:
     """The scene struck at ``λ`` times its velocity, sampled where the law maps its times.
 
-    The ``λ``-scene has impact (and striker) velocity ``λ v0`` and the time window and
-    output times of ``scene`` divided by ``λ^((p−1)/(p+1))``, so that its sample ``j``
-    maps exactly onto sample ``j`` of ``scene``. No interpolation is then needed to
-    compare them.
+    The ``λ``-scene has impact (and striker) velocity ``λ v0``, the same start time
+    ``t0`` (the impact) and the output times ``t0 + (t − t0)/λ^((p−1)/(p+1))`` for the
+    output times ``t`` of ``scene``, so that its sample ``j`` maps exactly onto sample
+    ``j`` of ``scene``. No interpolation is then needed to compare them.
 
     Parameters
     ----------
@@ -220,9 +220,10 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
     striker = scene.striker
     if striker is not None:
         striker = replace(striker, velocity=striker.velocity * lam)
-    times = np.asarray(scene.times) / tf
+    t0 = scene.t_start
+    times = t0 + (np.asarray(scene.times) - t0) / tf
     return replace(scene, chain=chain, impact_velocity=scene.impact_velocity * lam,
-                   t_start=scene.t_start / tf, t_end=scene.t_end / tf, t_out=times, striker=striker)
+                   t_end=t0 + (scene.t_end - t0) / tf, t_out=times, striker=striker)
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,7 +235,7 @@ class ScaledRun:
     lam : float
         The run's velocity factor.
     time : ndarray
-        Scaled times ``λ^((p−1)/(p+1)) t``, in s.
+        Scaled times ``t0 + λ^((p−1)/(p+1)) (t − t0)``, in s (``t0`` the impact).
     bead, contact : ndarray of int
         Labels.
     displacement, velocity, force, overlap : ndarray or None
@@ -255,7 +256,7 @@ class ScaledRun:
 
 
 def rescale(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
-    """Map a ``λ``-run onto the reference frame: ``λ^(−2/(p+1)) X(t'/λ^((p−1)/(p+1)))``.
+    """Map a ``λ``-run onto the reference frame: ``λ^(−2/(p+1)) X(t0 + (t' − t0)/λ^((p−1)/(p+1)))``.
 
     Parameters
     ----------
@@ -275,7 +276,8 @@ def rescale(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
     def sc(a, factor):
         return None if a is None else a / factor
 
-    return ScaledRun(lam=lam, time=traj.time * f["time"], bead=traj.bead, contact=traj.contact,
+    t0 = traj.scene.t_start
+    return ScaledRun(lam=lam, time=t0 + (traj.time - t0) * f["time"], bead=traj.bead, contact=traj.contact,
                      displacement=sc(traj.displacement, f["amplitude"]),
                      velocity=sc(traj.velocity, f["velocity"]), force=sc(traj.force, f["force"]),
                      overlap=sc(traj.overlap, f["amplitude"]), energy=traj.energy / f["energy"])
@@ -292,8 +294,8 @@ class Sweep:
     lams : tuple of float
         The velocity factors, in the order of ``runs``.
     runs : tuple of Trajectory
-        One trajectory per ``λ``, sampled at the reference output times divided by
-        ``λ^((p−1)/(p+1))``.
+        One trajectory per ``λ``, sampled at the reference output times mapped by
+        ``t0 + (t − t0)/λ^((p−1)/(p+1))``.
     p : float
         The contact exponent.
     scale_precompression : bool
@@ -340,8 +342,8 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
     """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
 
     Run ``λ`` is :func:`scaled_scene` ``(scene, λ)``: its output times are the scene's
-    divided by ``λ^((p−1)/(p+1))``, so every run, rescaled, lands on the scene's own
-    output times.
+    mapped by ``t0 + (t − t0)/λ^((p−1)/(p+1))``, so every run, rescaled, lands on the
+    scene's own output times.
 
     Parameters
     ----------
@@ -446,6 +448,95 @@ def _reference_index(lams: Sequence[float], reference: float | None) -> int:
     raise InputError(f"reference: {reference!r} is not one of the sweep's lams {list(lams)}")
 
 
+# --------------------------------------------------------------------------- datasets
+def _is_dataset(obj: Any) -> bool:
+    try:
+        import xarray as xr
+    except ImportError:  # pragma: no cover - xarray is a dependency
+        return False
+    return isinstance(obj, xr.Dataset)
+
+
+def _dataset_exponent(ds) -> tuple[np.ndarray, list[Scene], float]:
+    from .dataset import scene_from_dataset
+
+    if "lam" not in ds.coords:
+        raise InputError("ds: expected a chainode dataset with a 'lam' coordinate")
+    lams = np.asarray(ds["lam"].values, dtype=float)
+    scenes = [scene_from_dataset(ds, float(lm)) for lm in lams]
+    ps = {chain_exponent(sc) for sc in scenes}
+    if len(ps) > 1:
+        raise InputError(f"ds: the runs have different contact exponents {sorted(ps)}")
+    return lams, scenes, ps.pop()
+
+
+def rescale_dataset(ds, p: float | None = None):
+    """Every run of a dataset mapped onto the reference (``λ = 1``) frame.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A dataset from :func:`chainode.to_dataset` (dims ``lam, time, bead``).
+    p : float, optional
+        Contact exponent; default: the (single) exponent of the dataset's scenes.
+
+    Returns
+    -------
+    xarray.Dataset
+        A copy in which ``displacement`` and ``overlap`` are divided by
+        ``λ^(2/(p+1))``, ``velocity`` by ``λ``, ``force`` by ``λ^(2p/(p+1))``,
+        ``energy`` by ``λ²``, and ``time_phys`` (s) is replaced by the scaled time
+        ``t0 + λ^((p−1)/(p+1)) (t − t0)``; the global attribute ``rescaled`` is 1 and
+        ``scaling_p`` records ``p``.
+    """
+    if not _is_dataset(ds):
+        raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")
+    lams, scenes, p_ds = _dataset_exponent(ds)
+    e = ScalingExponents(p_ds if p is None else p)
+    import xarray as xr
+
+    lam = xr.DataArray(lams, dims=("lam",), coords={"lam": ds["lam"].values})
+    out = ds.copy()
+    law = {"displacement": e.amplitude, "overlap": e.amplitude, "velocity": e.velocity, "force": e.force,
+           "energy": e.energy}
+    for name, ex in law.items():
+        if name in ds.data_vars:
+            v = ds[name] / lam**ex
+            v.attrs = dict(ds[name].attrs)
+            v.attrs["long_name"] = f"{ds[name].attrs.get('long_name', name)}, divided by lam^{ex:.6g}"
+            out[name] = v.transpose(*ds[name].dims)
+    if "time_phys" in ds.coords or "time_phys" in ds.variables:
+        t0 = xr.DataArray([sc.t_start for sc in scenes], dims=("lam",), coords={"lam": ds["lam"].values})
+        tp = t0 + (ds["time_phys"] - t0) * lam**e.time
+        tp.attrs = dict(ds["time_phys"].attrs)
+        tp.attrs["long_name"] = f"output time mapped to the lam = 1 clock, t0 + (t - t0) lam^{e.time:.6g}"
+        out = out.assign_coords(time_phys=tp.transpose(*ds["time_phys"].dims))
+    out.attrs = dict(ds.attrs)
+    out.attrs["rescaled"] = 1
+    out.attrs["scaling_p"] = float(e.p)
+    return out
+
+
+def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
+    """The runs of a dataset as :class:`ScaledRun` objects (mapped to the λ = 1 frame)."""
+    lams, _, p = _dataset_exponent(ds)
+    r = rescale_dataset(ds, p)
+    runs = []
+    for i, lm in enumerate(lams):
+        def get(name, i=i):
+            return None if name not in r.data_vars else np.asarray(r[name].isel(lam=i).values)
+
+        if "time_phys" in r.variables:
+            t = np.asarray(r["time_phys"].isel(lam=i).values)
+        else:
+            t = np.asarray(r["time"].values)
+        runs.append(ScaledRun(lam=float(lm), time=t, bead=np.asarray(r["bead"].values),
+                              contact=np.asarray(r["contact"].values) if "contact" in r.coords else np.zeros(0, int),
+                              displacement=get("displacement"), velocity=get("velocity"), force=get("force"),
+                              overlap=get("overlap"), energy=get("energy")))
+    return [float(x) for x in lams], runs, p
+
+
 # --------------------------------------------------------------------------- collapse
 @dataclass(frozen=True)
 class CollapseResidual:
@@ -499,9 +590,11 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
 
     Parameters
     ----------
-    sweep : Sweep or sequence of (lam, Trajectory)
-        Runs sampled on one scaled grid (as :func:`lambda_sweep` makes them): run
-        ``λ``'s times times ``λ^((p−1)/(p+1))`` must equal the reference's times.
+    sweep : Sweep, sequence of (lam, Trajectory), or xarray.Dataset
+        Runs sampled on one scaled grid (as :func:`lambda_sweep` makes them; a dataset
+        from :func:`chainode.to_dataset` of such runs, or loaded from its file): run
+        ``λ``'s times, mapped by ``t0 + λ^((p−1)/(p+1)) (t − t0)``, must equal the
+        reference's times.
     reference : float, optional
         The ``λ`` the others are compared with; default the first.
     quantity : {'displacement', 'velocity'}
@@ -511,12 +604,15 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
     -------
     CollapseResidual
     """
-    lams, runs, p_sweep = _pairs(sweep)
-    pe = _exponent_of(runs, p_sweep)
     if quantity not in ("displacement", "velocity"):
         raise InputError(f"quantity: expected 'displacement' or 'velocity', got {quantity!r}")
+    if _is_dataset(sweep):
+        lams, scaled, pe = _dataset_runs(sweep)
+    else:
+        lams, runs, p_sweep = _pairs(sweep)
+        pe = _exponent_of(runs, p_sweep)
+        scaled = [rescale(tr, lm, pe) for lm, tr in zip(lams, runs)]
     iref = _reference_index(lams, reference)
-    scaled = [rescale(tr, lm, pe) for lm, tr in zip(lams, runs)]
     ref = scaled[iref]
     X0 = getattr(ref, quantity)
     if X0 is None:
@@ -634,7 +730,7 @@ def _feature_start(lams, runs, iref, probe):
         x = tr.displacement
         amps.append(float(np.nanmax(np.abs(x))))
         xp = x[:, probe]
-        tarr.append(_crossing_time(tr.time, xp, 0.5 * float(np.nanmax(np.abs(xp)))))
+        tarr.append(_crossing_time(tr.time - tr.scene.t_start, xp, 0.5 * float(np.nanmax(np.abs(xp)))))
     ll = np.log(np.asarray(lams))
     a = np.polyfit(ll, np.log(amps), 1)[0]
     tt = np.asarray(tarr)
@@ -649,7 +745,8 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
     """Fit both exponents of the law by minimising the collapse residual.
 
     For trial exponents ``(a, b)`` each non-reference run is evaluated at the times
-    ``t'/λ^b`` that map onto the reference samples ``t'`` and compared with
+    ``t0 + (t' − t0)/λ^b`` that map onto the reference samples ``t'`` (``t0`` the
+    impact) and compared with
     ``λ^a X_ref(t')``. Those times are not samples of the run: it is evaluated by cubic
     Hermite interpolation of its recorded displacement *and velocity* (error
     ``O(h⁴)`` in the sample spacing ``h``), so runs must be densely sampled; the fit
@@ -710,7 +807,7 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
                 idx.append(int(hit[0]))
             cols.append(np.array(idx))
     X0 = ref.displacement[:, cols[iref]]
-    t0 = ref.time
+    t0 = ref.time - ref.scene.t_start
     scale = float(np.max(np.abs(X0)))
     if not scale > 0:
         raise InputError("sweep: the reference run does not move; nothing to fit")
@@ -721,7 +818,7 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
     splines, spans = [], []
     for i in others:
         tr = runs[i]
-        t = tr.time
+        t = tr.time - tr.scene.t_start
         splines.append(CubicHermiteSpline(t, tr.displacement[:, cols[i]] / scale,
                                           tr.velocity[:, cols[i]] / scale, axis=0))
         spans.append((t[0], t[-1]))

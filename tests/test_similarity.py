@@ -180,3 +180,25 @@ def test_fit_sees_broken_scaling():
     sweep = cn.lambda_sweep(base.with_(chain=base.chain.with_static_force(F0)), (1.0, 1.5, 2.0), rtol=1e-10)
     fit = cn.fit_exponents(sweep)
     assert fit.amplitude > 0.8 + 0.02 and fit.time < 0.2 - 0.02, str(fit)
+
+
+# ----------------------------------------------------------------------------- datasets
+def test_collapse_from_a_saved_dataset_matches_the_sweep(tmp_path):
+    """A sweep with a late impact (t_start > 0) survives to_dataset, netCDF and rescale_dataset."""
+    scene = cn.Scene(cn.Chain.uniform(12), impact_velocity=0.2, t_start=3e-5, t_end=3e-5 + 2e-4, n_out=101)
+    sweep = cn.lambda_sweep(scene, (1.0, 3.0, 8.0), rtol=1e-10)
+    direct = cn.collapse_residual(sweep)
+    ds = cn.to_dataset(list(sweep.runs), lam=list(sweep.lams))
+    assert ds.attrs["time_mapping"] == "scaled"
+    path = cn.save_dataset(ds, tmp_path / "sweep.nc")
+    loaded = cn.load_dataset(path)
+    from_file = cn.collapse_residual(loaded)
+    assert from_file.max == pytest.approx(direct.max, rel=1e-12)
+    np.testing.assert_allclose(from_file.per_bead_rms, direct.per_bead_rms, rtol=1e-12)
+    rs = cn.rescale_dataset(loaded)
+    e = cn.scaling_exponents(1.5)
+    np.testing.assert_allclose(rs.displacement.sel(lam=8.0), loaded.displacement.sel(lam=8.0) / 8.0**e.amplitude,
+                               rtol=1e-15)
+    # rescaled clocks agree: every run's time_phys maps onto the reference's
+    np.testing.assert_allclose(rs.time_phys.sel(lam=8.0), rs.time_phys.sel(lam=1.0), rtol=1e-13)
+    assert rs.attrs["rescaled"] == 1 and rs.attrs["scaling_p"] == 1.5
