@@ -208,7 +208,8 @@ def _lam_values(trajs: list[Trajectory], lam: Any) -> np.ndarray:
         if v[0] == 0.0 or not np.all(np.isfinite(v)):
             raise InputError("lam: cannot infer the factors from the impact velocities (the first run has "
                              "none); give lam, one positive number per trajectory")
-        lams = v / v[0]
+        # ratios of decimal inputs carry round-off (0.3/0.1 = 3.0000000000000004): keep 12 digits
+        lams = np.array([float(f"{r:.12g}") for r in v / v[0]])
     else:
         lams = np.atleast_1d(np.asarray(lam, dtype=float)) if not isinstance(lam, str) else None
         if lams is None or lams.ndim != 1 or lams.size != n:
@@ -297,7 +298,7 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
     lam : float or sequence of float, optional
         The factor λ of each run (dimensionless, > 0, distinct). Default: 1 for a
         single run; for several, each run's impact velocity (m s-1; the striker's if
-        any) divided by that of the first run.
+        any) divided by that of the first run, rounded to 12 significant digits.
     time_coordinate : {'auto', 'physical', 'scaled', 'index'}
         What the 1-D ``time`` coordinate holds (see the module docs); the physical
         times of every run are always in ``time_phys(lam, time)``.

@@ -79,6 +79,8 @@ def test_lam_is_inferred_from_impact_velocities_and_runs_are_sorted(sweep):
     np.testing.assert_allclose(ds["lam"].values, [0.125, 0.25, 1.0], rtol=1e-15)
     np.testing.assert_array_equal(ds["displacement"][-1].values, sweep[2].displacement)
     assert cn.to_dataset(sweep[0])["lam"].values.tolist() == [1.0]
+    three = cn.solve(small_scene(0.1 * 3), method="DOP853", rtol=1e-9)  # 0.3 / 0.1 = 3.0000000000000004
+    assert cn.to_dataset([sweep[0], three])["lam"].values.tolist() == [1.0, 3.0]
 
 
 def test_attributes_have_netcdf_types_and_the_provenance(sweep_ds):
@@ -339,6 +341,19 @@ def test_dataset_holds_only_the_recorded_beads_and_quantities(container_scene):
     assert np.isfinite(part["energy_error"]).all()
 
 
+def test_a_striker_is_bead_zero_of_the_dataset(tmp_path):
+    striker = cn.Striker(radius=2e-3, velocity=0.3)
+    scene = cn.Scene(cn.Chain.uniform(4), striker=striker, t_end=3e-5, n_out=11, beads=[0, 1, 4],
+                     quantities=("displacement", "overlap"))
+    ds = cn.to_dataset(cn.solve(scene))
+    assert ds["bead"].values.tolist() == [0, 1, 4] and ds["contact"].values.tolist() == [0, 1]
+    np.testing.assert_array_equal(ds["radius"].values, [2e-3, 4e-3, 4e-3])
+    np.testing.assert_allclose(ds["mass"].values[0], striker.mass, rtol=1e-15)
+    assert float(ds["impact_velocity"]) == 0.3
+    cn.save_dataset(ds, tmp_path / "striker.nc")
+    assert cn.scene_from_dataset(cn.load_dataset(tmp_path / "striker.nc")).to_dict() == scene.to_dict()
+
+
 def test_recorder_memory_grows_with_what_is_recorded_not_with_the_chain():
     n = 101
     sizes = {}
@@ -375,11 +390,14 @@ def test_a_solve_keeps_memory_for_the_recorded_beads_only():
 
 
 # --------------------------------------------------------------------------- scene round trip
-def test_scene_is_rebuilt_from_a_saved_file_and_resolves_to_the_same_numbers(tmp_path):
+@pytest.mark.parametrize("method", ["RK45", "dp5"])
+def test_scene_is_rebuilt_from_a_saved_file_and_resolves_to_the_same_numbers(tmp_path, method):
     chain = cn.Chain.container(4, 6, 4, right_wall="same", static_force=1e-3)
     scene = cn.Scene(chain, impact_velocity=0.05, t_end=1e-4, n_out=41, beads=[1, 5, 14],
                      quantities=("displacement", "velocity", "overlap", "energy"))
-    ds = cn.to_dataset(cn.solve(scene, method="RK45", rtol=1e-8))
+    if method not in cn.available_methods():
+        pytest.skip(f"method {method} is not available")
+    ds = cn.to_dataset(cn.solve(scene, method=method, rtol=1e-8))
     cn.save_dataset(ds, tmp_path / "scene.nc")
     back = cn.load_dataset(tmp_path / "scene.nc")
     rebuilt = cn.scene_from_dataset(back)
