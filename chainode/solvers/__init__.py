@@ -3,9 +3,11 @@
 See :mod:`chainode.solvers.registry` for the contract every backend follows.
 """
 
-from . import scipy_backend  # noqa: F401  (registers DOP853, RK45, LSODA, Radau)
-from . import compiled  # noqa: F401  (registers dp5, verlet)
-from . import cvode  # noqa: F401  (registers cvode-adams, cvode-bdf)
+from . import (
+    compiled,  # noqa: F401  (registers dp5, verlet)
+    cvode,  # noqa: F401  (registers cvode-adams, cvode-bdf)
+    scipy_backend,  # noqa: F401  (registers DOP853, RK45, LSODA, Radau)
+)
 from .api import resolve_atol, solve
 from .registry import MethodInfo, available_methods, get_method, register
 

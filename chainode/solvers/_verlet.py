@@ -10,7 +10,7 @@ It is symplectic and time-reversible, of order 2, and costs one evaluation of
 :func:`chainode.kernel.rhs` per step (the acceleration at the new positions is the
 next step's first). Energy errors stay bounded, O((ω h)²), instead of drifting —
 as long as the step is below the stability limit ``ω_max h < 2`` of the highest
-linearised frequency. The loop checks that limit after every step with
+linearised frequency. The loop checks that limit before every step with
 :func:`chainode.kernel.frequency_bound_sq` (a Gershgorin upper bound on ω_max² at the
 current overlaps) and stops with :data:`UNSTABLE` rather than return a wrong answer.
 
@@ -142,8 +142,6 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
     if cnt[NRHS] == 0:
         kernel.rhs(w.y, w.dydt, P)
         cnt[NRHS] = 1
-        if not _stable(w, dt, P):
-            return UNSTABLE, n_filled
     while True:
         while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= s[T]:
             Yout[n_filled, :] = w.y
@@ -161,9 +159,9 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
         for k in range(n_sub):
             if cnt[NSTEPS] >= max_num_steps:
                 return TOO_MANY_STEPS, n_filled
-            _step(w, h, P)
-            s[T] = target if k == n_sub - 1 else t_from + (k + 1) * h
             if not _stable(w, h, P):
                 return UNSTABLE, n_filled
+            _step(w, h, P)
+            s[T] = target if k == n_sub - 1 else t_from + (k + 1) * h
         if not _finite(w.y):
             return NOT_FINITE, n_filled
