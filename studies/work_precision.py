@@ -1,0 +1,209 @@
+"""Work–precision study: every chainode method on four scenes, and two baselines.
+
+For each scene (:func:`chainode.benchmark.benchmark_scene`: the granular container, a
+precompressed chain against a wall, a stiff chain of heavy and light beads, a
+1000-bead uniform chain) every registered method runs over its tolerance grid (velocity
+Verlet over step sizes) with :func:`chainode.benchmark.work_precision`: one untimed
+solve for errors and statistics, a warm-up, then several timed runs (median and
+spread). Errors are against a reference made by two independent methods at rtol 1e-13,
+whose disagreement is printed.
+
+On the reference scene (the container) two "user scripts" run side by side with
+chainode in the same process:
+
+- scipy ``solve_ivp(method="DOP853")`` on a plain vectorised numpy right-hand side
+  (the one of ``studies/bench_compiled.py``, checked there against the kernel);
+- scikit-sundae CVODE (Adams, dense linear solver) on the same numpy RHS.
+
+The study prints the time to error 1e-4 of the fastest chainode method against the
+first, and of chainode's ``cvode-adams`` against the second.
+
+Outputs (``--out``, default ``results/work_precision``): one netCDF file per scene
+(method × tolerance), PNG charts (error against time, against RHS calls, achieved
+against requested tolerance, energy error over time), a markdown table; with
+``--docs`` the container's charts are also copied to ``docs/_static/wp_*.png``.
+
+Run: ``python studies/work_precision.py [--quick] [--scenes container stiff] [--repeats 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import statistics
+import sys
+import time
+import warnings
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import chainode as cn
+from chainode import benchmark as B
+from chainode.solvers import resolve_atol
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_compiled import check_numpy_rhs, numpy_rhs_factory  # noqa: E402  (the baseline user RHS)
+
+TARGET = 1e-4
+
+#: Tolerance grids: the full grid for fast methods, shorter ones where a run costs seconds.
+FULL = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+SHORT = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+
+
+def scene_settings(name: str, scene: cn.Scene, quick: bool) -> dict:
+    """Per-method grids for one scene (slow methods get fewer, looser tolerances)."""
+    h = B.verlet_step_scale(scene)
+    verlet = tuple(f * h for f in ((0.5, 0.1, 0.02) if quick else B.DEFAULT_DT_FRACTIONS))
+    full = (1e-3, 1e-5, 1e-7, 1e-9) if quick else FULL
+    short = (1e-3, 1e-5) if quick else SHORT
+    out = {}
+    for m in cn.available_methods():
+        info = cn.solvers.get_method(m)
+        if not info.adaptive:
+            out[m] = verlet
+        elif m == "Radau":
+            out[m] = (1e-3, 1e-4) if name == "long" else short
+        elif info.backend == "scipy" and name == "long":
+            out[m] = short
+        else:
+            out[m] = full
+    return out
+
+
+# ----------------------------------------------------------------------- baselines
+def _timed(fn, repeats: int, warmup: int = 1) -> tuple[float, float, float]:
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts), statistics.median(ts), max(ts)
+
+
+def baseline_curves(scene: cn.Scene, ref: B.Reference, rtols, repeats: int) -> dict:
+    """Error and median time of the two user scripts over ``rtols``."""
+    import sksundae as sun
+
+    chain = scene.chain
+    M = chain.n_beads
+    f_np = numpy_rhs_factory(chain)
+    diff = check_numpy_rhs(chain, f_np)
+    print(f"  numpy RHS against the kernel: max relative difference {diff:.2e}")
+    y0i = scene.initial_state()
+    y0 = np.concatenate([y0i[0::2], y0i[1::2]])
+    tspan = np.asarray(scene.times)
+
+    def split_atol(rtol):
+        a = resolve_atol(scene, rtol, None)   # the same absolute tolerances as chainode's
+        return np.concatenate([a[0::2], a[1::2]])
+
+    def dop853(rtol):
+        sol = solve_ivp(f_np, (scene.t_start, scene.t_end), y0, method="DOP853", t_eval=tspan,
+                        rtol=rtol, atol=split_atol(rtol))
+        return sol.y[:M].T if sol.success else None
+
+    def rhsfn(t, y, yp):
+        yp[:] = f_np(t, y)
+
+    def sundae(rtol):
+        solver = sun.cvode.CVODE(rhsfn, method="Adams", linsolver="dense", rtol=rtol, atol=split_atol(rtol),
+                                 max_num_steps=100_000)
+        sol = solver.solve(tspan, y0)
+        return sol.y[:, :M] if sol.success else None
+
+    out = {}
+    for label, run in (("scipy DOP853 + numpy RHS", dop853), ("scikit-sundae dense + numpy RHS", sundae)):
+        errs, meds = [], []
+        for rtol in rtols:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                x = run(rtol)
+                if x is None:
+                    errs.append(math.nan)
+                    meds.append(math.nan)
+                    continue
+                err = float(np.max(np.abs(x - ref.displacement)) / ref.scale)
+                med = _timed(lambda run=run, rtol=rtol: run(rtol), repeats)[1]
+            errs.append(err)
+            meds.append(med)
+            print(f"  {label:>32} rtol={rtol:.0e}  t={med:.3g} s  err={err:.2e}")
+        out[label] = {"rtol": list(rtols), "error": errs, "time": meds,
+                      "time_to_target": B.time_to_error(errs, meds, TARGET)}
+    return out
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small scenes and short grids (about a minute)")
+    ap.add_argument("--scenes", nargs="+", default=list(B.BENCHMARK_SCENES), choices=B.BENCHMARK_SCENES)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default="results/work_precision")
+    ap.add_argument("--docs", action="store_true", help="copy the container's charts to docs/_static/wp_*.png")
+    ap.add_argument("--no-baselines", action="store_true")
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    summary: dict = {"target_error": TARGET, "scenes": {}}
+    t_all = time.perf_counter()
+    tables = []
+    for name in args.scenes:
+        scene = B.benchmark_scene(name, quick=args.quick)
+        print(f"\n== {name}: {scene.model_chain.n_beads} beads, T = {scene.t_end:.4g} s, "
+              f"{scene.times.size} outputs")
+        t0 = time.perf_counter()
+        ref = B.make_reference(scene)
+        print(f"  reference {ref.methods} at rtol {ref.rtol:g}: uncertainty {ref.uncertainty:.2e} "
+              f"({ref.wall_time:.2f} s)")
+        ds = B.work_precision(scene, settings=scene_settings(name, scene, args.quick), repeats=args.repeats,
+                              reference=ref, name=name, progress=lambda s: print("  " + s))
+        B.save_benchmark(ds, os.path.join(args.out, f"wp_{name}.nc"))
+        paths = B.plot_work_precision(ds, os.path.join(args.out, f"wp_{name}"))
+        table = B.markdown_table(ds)
+        tables.append(f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
+                      f"uncertainty {ref.uncertainty:.2e}\n\n{table}")
+        tte = B.time_to_error_table(ds, TARGET)
+        comp = {str(m): float(c) for m, c in zip(ds["method"].values, ds["compile_time"].values)}
+        summary["scenes"][name] = {"reference_uncertainty": ref.uncertainty, "time_to_target": tte,
+                                   "compile_time": comp, "wall_time": time.perf_counter() - t0}
+        print(f"  time to error {TARGET:g} (s): " + ", ".join(f"{m} {t:.3g}" for m, t in tte.items()))
+        print("  compile/first-call overhead (s): " + ", ".join(f"{m} {t:.2g}" for m, t in comp.items()))
+        if args.docs and name == "container" and not args.quick:
+            os.makedirs("docs/_static", exist_ok=True)
+            for p in paths:
+                shutil.copy(p, os.path.join("docs/_static", os.path.basename(p)))
+        if name == "container" and not args.no_baselines:
+            base = baseline_curves(scene, ref, scene_settings(name, scene, args.quick)["DOP853"], args.repeats)
+            summary["baselines"] = base
+            fastest = min((t, m) for m, t in tte.items() if math.isfinite(t))
+            t_dop = base["scipy DOP853 + numpy RHS"]["time_to_target"]
+            t_sun = base["scikit-sundae dense + numpy RHS"]["time_to_target"]
+            t_cv = tte.get("cvode-adams", math.nan)
+            summary["ratios"] = {
+                "fastest_method": fastest[1],
+                "dop853_numpy_over_fastest": t_dop / fastest[0],
+                "sundae_dense_over_cvode_adams": t_sun / t_cv,
+            }
+            print(f"\n  time to error {TARGET:g} on the reference scene:")
+            print(f"    fastest chainode method {fastest[1]}: {fastest[0]:.3g} s")
+            print(f"    scipy DOP853 + numpy RHS: {t_dop:.3g} s  -> ratio {t_dop / fastest[0]:.1f}x (target >= 20x)")
+            print(f"    chainode cvode-adams: {t_cv:.3g} s; scikit-sundae dense + numpy RHS: {t_sun:.3g} s "
+                  f"-> ratio {t_sun / t_cv:.1f}x (target >= 4x)")
+    with open(os.path.join(args.out, "work_precision.md"), "w") as fh:
+        fh.write(f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
+                 f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables))
+    summary["total_wall_time"] = time.perf_counter() - t_all
+    with open(os.path.join(args.out, "summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=1, default=float)
+    print(f"\ntotal {summary['total_wall_time']:.1f} s; outputs in {args.out}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
