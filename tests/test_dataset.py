@@ -349,7 +349,7 @@ def test_a_striker_is_bead_zero_of_the_dataset(tmp_path):
     assert ds["bead"].values.tolist() == [0, 1, 4] and ds["contact"].values.tolist() == [0, 1]
     np.testing.assert_array_equal(ds["radius"].values, [2e-3, 4e-3, 4e-3])
     np.testing.assert_allclose(ds["mass"].values[0], striker.mass, rtol=1e-15)
-    assert float(ds["impact_velocity"]) == 0.3
+    assert ds["impact_velocity"].values.tolist() == [0.3]
     cn.save_dataset(ds, tmp_path / "striker.nc")
     assert cn.scene_from_dataset(cn.load_dataset(tmp_path / "striker.nc")).to_dict() == scene.to_dict()
 
