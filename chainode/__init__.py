@@ -45,6 +45,7 @@ from .similarity import (
 )
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
+from .sweep import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
 
@@ -66,6 +67,7 @@ __all__ = [
     "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
     "loading_ratio",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
+    "sweep", "open_sweep", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",
 ]

@@ -50,6 +50,13 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep_command
+
+    return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
+                             workers=args.workers)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -69,6 +76,14 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a netCDF file against the chainode data schema (exit 0 if valid)")
     v.add_argument("file", help="a .nc file written by chainode.save_dataset")
     v.set_defaults(func=_validate)
+    w = sub.add_parser("sweep", help="run (or resume) a parameter sweep described by a TOML file")
+    w.add_argument("config", help="the sweep configuration (TOML; see docs/sweep.rst)")
+    w.add_argument("--out", required=True, help="output directory (sweep.json and one netCDF file per block)")
+    where = w.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, help="address of a dask.distributed scheduler (tcp://host:port)")
+    where.add_argument("--local-dask", action="store_true", help="run on a local Dask cluster (127.0.0.1)")
+    w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    w.set_defaults(func=_sweep)
     return p
 
 
