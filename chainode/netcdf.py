@@ -289,8 +289,12 @@ def _check(ds: xr.Dataset, where: str) -> None:
         if isinstance(text, str):
             try:
                 d = json.loads(text)
-                if len(d["scenes"]) != lam.size or not np.allclose(d["lam"], lam, rtol=1e-15, atol=0):
+                known = np.asarray(d["lam"], dtype=float)
+                if len(d["scenes"]) != known.size:
                     problems.append("attribute 'params_json' does not hold one scene per lam")
+                missing = [v for v in lam.tolist() if not np.any(np.isclose(known, v, rtol=1e-12, atol=0))]
+                if missing:  # a subset of the runs (ds.isel(lam=...)) is fine; an unknown run is not
+                    problems.append(f"attribute 'params_json' has no scene for lam = {missing}")
             except (ValueError, KeyError, TypeError) as e:
                 problems.append(f"attribute 'params_json' is not the expected JSON ({type(e).__name__}: {e})")
     if "success" in ds.variables and not np.issubdtype(ds["success"].dtype, np.integer):

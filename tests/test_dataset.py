@@ -407,6 +407,17 @@ def test_scene_is_rebuilt_from_a_saved_file_and_resolves_to_the_same_numbers(tmp
         np.testing.assert_array_equal(again[name].values, back[name].values, err_msg=name)
 
 
+def test_a_subset_of_runs_stays_valid(sweep_ds, tmp_path):
+    part = sweep_ds.isel(lam=[0, 2])
+    cn.save_dataset(part, tmp_path / "part.nc")
+    back = cn.load_dataset(tmp_path / "part.nc")
+    xr.testing.assert_identical(back, part)
+    assert cn.scene_from_dataset(back, lam=8.0).impact_velocity == pytest.approx(0.8)
+    alien = sweep_ds.assign_coords(lam=[1.0, 2.0, 5.0])
+    with pytest.raises(cn.DataError, match=r"no scene for lam = \[5.0\]"):
+        cn.validate_dataset(alien)
+
+
 def test_scene_of_one_run_of_a_sweep(sweep_ds):
     s = cn.scene_from_dataset(sweep_ds, lam=8.0)
     assert s.impact_velocity == pytest.approx(0.8)
