@@ -287,10 +287,10 @@ def scene_from_params(params: Mapping):
     Examples
     --------
     >>> from chainode.sweep import scene_from_params
-    >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 28]})
+    >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 60]})
     Traceback (most recent call last):
     ...
-    chainode.errors.InputError: beads: label 28 is out of range; beads are numbered 1..50
+    chainode.errors.InputError: beads: label 60 is out of range; beads are numbered 1..50
     >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 21]})
     >>> s.impact_velocity, s.chain.n_beads
     (0.4, 50)

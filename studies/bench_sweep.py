@@ -1,0 +1,85 @@
+"""Throughput of a parameter sweep: one process against a process pool, side by side.
+
+The sweep: the granular container (``Chain.container()``: 20 x 4 mm, 100 x 2 mm, 20 x 4 mm
+steel beads), bead 1 struck at ``lam * 0.2 m/s`` for ``lam`` log-spaced in [1, 8], window
+of 2 program time units (2.0204e-3 s) shrunk by ``lam^(-1/5)`` (the self-similar time),
+beads 28 and 140 recorded at 201 output times. Each repeat runs the whole sweep once in
+this process (``workers=1``) and once on a process pool, into fresh directories, and
+counts points per second of wall time, block writes included. Medians over repeats.
+
+Usage::
+
+    python studies/bench_sweep.py                 # 1000 points, 2 workers
+    python studies/bench_sweep.py --points 100    # a quick run
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import chainode as cn
+from chainode.sweep import SweepSpec, _warm_up, open_sweep, sweep
+
+
+def container_lambda_sweep(n_points: int, method: str, rtol: float, block_size: int) -> SweepSpec:
+    return SweepSpec(
+        base={"chain": "container", "v0": 0.2, "t_end": 2.0204e-3, "scale_time": True, "n_out": 201,
+              "beads": [28, 140], "method": method, "rtol": rtol},
+        grid={"lam": {"start": 1.0, "stop": 8.0, "num": n_points, "spacing": "log"}},
+        block_size=block_size, title="benchmark: container lambda sweep")
+
+
+def timed_sweep(spec: SweepSpec, out: Path, workers: int) -> float:
+    t0 = time.perf_counter()
+    r = sweep(spec, out, workers=workers, progress=False)
+    elapsed = time.perf_counter() - t0
+    if not r.complete or r.computed != spec.n_points:
+        raise RuntimeError(f"bench_sweep: the sweep did not finish ({r})")
+    return elapsed
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=1000, help="points of the lambda sweep (default 1000)")
+    ap.add_argument("--workers", type=int, default=2, help="processes of the pool (default 2)")
+    ap.add_argument("--block-size", type=int, default=25, help="points per block (default 25)")
+    ap.add_argument("--repeats", type=int, default=1, help="repeats of the side-by-side pair (default 1)")
+    default_method = "dp5" if "dp5" in cn.available_methods() else "RK45"
+    ap.add_argument("--method", default=default_method, help=f"integration method (default {default_method})")
+    ap.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
+    args = ap.parse_args(argv)
+
+    spec = container_lambda_sweep(args.points, args.method, args.rtol, args.block_size)
+    _warm_up(args.method)  # the compiled code is loaded before any timing, here and (by fork) in workers
+    serial, pooled = [], []
+    with tempfile.TemporaryDirectory(prefix="chainode-bench-sweep-") as tmp:
+        for k in range(args.repeats):
+            pooled.append(timed_sweep(spec, Path(tmp) / f"pool{k}", args.workers))
+            serial.append(timed_sweep(spec, Path(tmp) / f"one{k}", 1))
+            print(f"  repeat {k + 1}: one process {serial[-1]:.2f} s, {args.workers} workers {pooled[-1]:.2f} s, "
+                  f"ratio {serial[-1] / pooled[-1]:.2f}", flush=True)
+        ds = open_sweep(Path(tmp) / "pool0")
+        n_ok, e_max = int(ds.success.sum()), float(ds.energy_error.max())
+        nbytes = ds.nbytes
+    t1, tp = statistics.median(serial), statistics.median(pooled)
+    parent_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(f"chainode sweep benchmark: {args.points} points of the container lambda sweep, method "
+          f"{args.method} (rtol {args.rtol:g}), blocks of {args.block_size}, beads [28, 140]")
+    print(f"  {n_ok}/{args.points} points succeeded; largest energy error {e_max:.2e}; "
+          f"dataset {nbytes / 2**20:.1f} MiB")
+    print(f"  one process     {t1:8.2f} s   {args.points / t1:8.1f} points/s")
+    print(f"  {args.workers} workers       {tp:8.2f} s   {args.points / tp:8.1f} points/s")
+    print(f"  speed-up        {t1 / tp:8.2f} x   (median of {args.repeats})")
+    print(f"  peak memory     parent {parent_mb:.0f} MiB, largest worker {child_mb:.0f} MiB (max RSS)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
