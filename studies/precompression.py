@@ -1,0 +1,249 @@
+"""How precompression breaks self-similarity: the paper's Fig. 3 and a loading curve.
+
+A static force F0 pushes bead 1 of the container against a wall at the right
+(``Chain.container(right_wall="same")``); every contact sits at its own static overlap
+``δ0_c = (F0/k_c)^(1/p)``. The static overlap is a length scale of its own, so
+``X(t; λ v0) = λ^(2/(p+1)) X(λ^((p−1)/(p+1)) t; v0)`` fails, the more so the larger
+``δ0`` is against the overlap ``δ_dyn`` the impact brings (:func:`chainode.loading_ratio`).
+
+1. The paper's Fig. 3: its ``l0 = 1e-4`` has no unit. Read in program units
+   (1e-4 × 10 µm = 1 nm) the scaling is barely broken; read in mm (100 nm) it is broken
+   badly. Both readings are run (F0 from ``static_force_for_overlap(l0, contact=1)``),
+   at λ = 1, 6, 8.
+2. What the paper lacks: the collapse residual and the fitted exponents against
+   ``δ0/δ_dyn`` over five decades.
+3. The check: scaling the static force by ``λ^(2p/(p+1))`` (``δ0`` by ``λ^(2/(p+1))``)
+   restores the collapse to the solver's accuracy.
+
+Files (``--out``, default ``out/precompression``): ``fig3_<reading>.nc`` (the runs),
+``loading.nc`` (the loading curve), and the figures ``fig3.png`` and ``loading.png``
+drawn from them. ``--quick`` runs in seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import chainode as cn
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from self_similarity import BEAD, PU, T_END, V0, _plt, write_summary  # noqa: E402
+
+#: The paper's l0 = 1e-4 in its two readings, in m.
+READINGS = {"program_units": 1e-4 * PU.length, "mm": 1e-4 * 1e-3}
+READING_TEXT = {"program_units": "l0 = 1e-4 program units = 1 nm", "mm": "l0 = 1e-4 mm = 100 nm"}
+
+DEFAULTS = {"method": "RK45", "rtol": 1e-10, "n_out": 1001, "t_end": T_END, "fig3_lams": (1.0, 6.0, 8.0),
+            "fit_lams": (1.0, 2.0, 4.0, 8.0), "ratios": tuple(np.logspace(-5, 0, 11))}
+QUICK = {"method": "RK45", "rtol": 1e-8, "n_out": 201, "t_end": 1.0, "fig3_lams": (1.0, 8.0),
+         "fit_lams": (1.0, 2.0, 8.0), "ratios": (1e-4, 1e-2, 1.0)}
+
+
+def _scene(chain: cn.Chain, n_out: int, t_end: float = T_END) -> cn.Scene:
+    return cn.Scene(chain, impact_velocity=V0, t_end=PU.to_si(t_end, "time"), n_out=n_out)
+
+
+def delta_dyn(chain: cn.Chain) -> float:
+    """The dynamic overlap scale of contact 1 at V0: the two-body collision's largest overlap, m."""
+    return cn.two_body_collision(chain.mass[0], chain.mass[1], chain.k[0], float(chain.p[0]), V0)["delta_max"]
+
+
+def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_lams, fit_lams, ratios,
+        executor=None, verbose: bool = True) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    chain = cn.Chain.container(right_wall="same")
+    d_dyn = delta_dyn(chain)
+    numbers: dict[str, float] = {"delta_dyn": d_dyn}
+    kw = {"method": method, "rtol": rtol, "executor": executor}
+    if verbose:
+        print("chainode: precompression and self-similarity (container, wall at the right, F0 on bead 1)")
+        print(f"  dynamic overlap of contact 1 at {V0} m/s: delta_dyn = {d_dyn:.4g} m; {method}, rtol {rtol:g}")
+    # 1. the paper's Fig. 3, both readings of l0
+    for name, l0 in READINGS.items():
+        F0 = chain.static_force_for_overlap(l0, contact=1)
+        loaded = chain.with_static_force(F0)
+        loaded.check_static_equilibrium()
+        scene = _scene(loaded, n_out, t_end)
+        fixed = cn.lambda_sweep(scene, fig3_lams, **kw)
+        scaled = cn.lambda_sweep(scene, fig3_lams, scale_precompression=True, **kw)
+        r_fixed, r_scaled = cn.collapse_residual(fixed), cn.collapse_residual(scaled)
+        ratio = cn.loading_ratio(loaded, V0)
+        numbers.update({f"{name}_F0": F0, f"{name}_ratio": ratio, f"{name}_residual": r_fixed.max,
+                        f"{name}_residual_bead28": float(r_fixed.per_bead_max[list(r_fixed.bead).index(BEAD)]),
+                        f"{name}_restored_residual": r_scaled.max})
+        for tag, sw in (("fixed", fixed), ("scaled", scaled)):
+            ds = cn.to_dataset(list(sw.runs), lam=list(sw.lams), attrs={
+                "title": f"Precompressed container, {READING_TEXT[name]}, delta0 {tag} with lam",
+                "comment": (f"F0 = {F0:.6g} N on bead 1, wall at the right; static overlap of contact 1 = "
+                            f"{l0:g} m, {ratio:.4g} delta_dyn. delta0_scaling = {tag}."),
+                "references": "the granular-container paper, Fig. 3", "delta0_scaling": tag,
+                "static_overlap_contact1": float(l0), "loading_ratio": float(ratio),
+                "collapse_max": float(cn.collapse_residual(sw).max)})
+            cn.save_dataset(ds, out / f"fig3_{name}_{tag}.nc", overwrite=True)
+        if verbose:
+            print(f"  {READING_TEXT[name]}: F0 = {F0:.4g} N, delta0/delta_dyn = {ratio:.3g}")
+            print(f"      delta0 fixed : collapse residual {r_fixed.max:.3e} (bead {BEAD}: "
+                  f"{numbers[f'{name}_residual_bead28']:.3e})")
+            print(f"      delta0 scaled by lam^(2/(p+1)) (F0 by lam^(2p/(p+1))): {r_scaled.max:.3e}")
+    # 2. the loading curve, 3. its restoration
+    ratios = np.asarray(ratios, dtype=float)
+    lam_cmp = np.asarray([lm for lm in fit_lams if lm != fit_lams[0]])
+    res_lam = np.full((ratios.size, lam_cmp.size), np.nan)
+    res_max, restored = np.full(ratios.size, np.nan), np.full(ratios.size, np.nan)
+    fits = {k: np.full(ratios.size, np.nan) for k in ("amplitude", "time", "amplitude_stderr", "time_stderr",
+                                                       "amplitude_loo", "time_loo")}
+    F0s = np.empty(ratios.size)
+    t0 = time.perf_counter()
+    for i, q in enumerate(ratios):
+        F0s[i] = chain.static_force_for_overlap(q * d_dyn, contact=1)
+        scene = _scene(chain.with_static_force(F0s[i]), n_out, t_end)
+        sw = cn.lambda_sweep(scene, fit_lams, **kw)
+        r = cn.collapse_residual(sw)
+        res_lam[i] = r.per_lam_max[1:]
+        res_max[i] = r.max
+        f = cn.fit_exponents(sw)
+        for k in fits:
+            fits[k][i] = getattr(f, k)
+        restored[i] = cn.collapse_residual(cn.lambda_sweep(scene, (fit_lams[0], fit_lams[-1]),
+                                                           scale_precompression=True, **kw)).max
+        if verbose:
+            print(f"  delta0/delta_dyn = {q:8.2e}: residual (lam = {lam_cmp[-1]:g}) {res_lam[i, -1]:.3e}, fitted "
+                  f"exponents {f.amplitude:.5f} {f.time:.5f}; delta0 scaled: {restored[i]:.2e}")
+    e = cn.scaling_exponents(1.5)
+    import xarray as xr
+
+    ds = xr.Dataset(
+        {"residual": (("ratio", "lam"), res_lam, {"long_name": "collapse residual against lam = 1, delta0 fixed "
+                                                   "(max over time and beads, relative to max |x|)", "units": "1"}),
+         "residual_max": (("ratio",), res_max, {"long_name": "collapse residual, max over lam", "units": "1"}),
+         "restored_residual": (("ratio",), restored, {"long_name": "collapse residual with delta0 scaled by "
+                                                      "lam^(2/(p+1)) (largest lam)", "units": "1"}),
+         "static_force": (("ratio",), F0s, {"long_name": "static force F0", "units": "N"}),
+         **{f"fit_{k}": (("ratio",), v, {"long_name": f"fitted {k.replace('_', ' ')} exponent"
+                                          if "_" not in k else f"fitted exponent: {k.replace('_', ' ')}",
+                                          "units": "1"}) for k, v in fits.items()}},
+        coords={"ratio": ("ratio", ratios, {"long_name": "loading ratio delta0/delta_dyn of contact 1",
+                                            "units": "1"}),
+                "lam": ("lam", lam_cmp, {"long_name": "impact velocity factor lambda", "units": "1"})},
+        attrs={"title": "Self-similarity of the precompressed container against the loading ratio",
+               "comment": (f"delta_dyn = {d_dyn:.6g} m: largest overlap of a two-body collision of beads 1 and 2 "
+                           f"at {V0} m/s. Exponents fitted from lam = {list(fit_lams)}."),
+               "references": "the granular-container paper", "solver_method": method, "rtol": float(rtol),
+               "delta_dyn": float(d_dyn), "theory_amplitude": e.amplitude, "theory_time": e.time,
+               **{k: float(v) for k, v in numbers.items()}})
+    write_summary(ds, out / "loading.nc")
+    if verbose:
+        mono = bool(np.all(np.diff(res_lam[:, -1]) > 0))
+        print(f"  loading curve over {np.log10(ratios[-1] / ratios[0]):.0f} decades: rises monotonically: {mono} "
+              f"({time.perf_counter() - t0:.1f} s)")
+        print(f"  wrote {out / 'loading.nc'} and fig3_*.nc")
+    numbers["loading_monotone"] = float(np.all(np.diff(res_lam[:, -1]) > 0))
+    return numbers
+
+
+def make_figures(out: Path) -> list[Path]:
+    """Draw ``fig3.png`` and ``loading.png`` from the netCDF files in ``out``."""
+    plt = _plt()
+    written = []
+    names = [n for n in READINGS if (out / f"fig3_{n}_fixed.nc").exists()]
+    fig, ax = plt.subplots(2, len(names), figsize=(6.5 * len(names), 8), squeeze=False)
+    colours = ["k", "tab:blue", "tab:red", "tab:green"]
+    for col, name in enumerate(names):
+        ds = cn.load_dataset(out / f"fig3_{name}_fixed.nc")
+        rs = cn.rescale_dataset(ds)
+        rsc = cn.rescale_dataset(cn.load_dataset(out / f"fig3_{name}_scaled.nc"))
+        res = cn.collapse_residual(ds)
+        for j, lm in enumerate(ds.lam.values):
+            c = colours[j % len(colours)]
+            ax[0, col].plot(PU.from_si(ds.time_phys.sel(lam=lm), "time"),
+                            PU.from_si(ds.displacement.sel(lam=lm, bead=BEAD), "length"), color=c,
+                            label=f"λ = {lm:g} ({V0 * lm:g} m/s)")
+            ax[1, col].plot(PU.from_si(rs.time_phys.sel(lam=lm), "time"),
+                            PU.from_si(rs.displacement.sel(lam=lm, bead=BEAD), "length"), color=c,
+                            label=f"λ = {lm:g}, δ0 fixed")
+        lm = ds.lam.values[-1]
+        ax[1, col].plot(PU.from_si(rsc.time_phys.sel(lam=lm), "time"),
+                        PU.from_si(rsc.displacement.sel(lam=lm, bead=BEAD), "length"), ":", color="0.5", lw=2,
+                        label=f"λ = {lm:g}, δ0 × λ^(4/5)")
+        ax[0, col].set(title=f"{READING_TEXT[name]} (δ0/δ_dyn = {ds.attrs['loading_ratio']:.2g}): raw",
+                       xlabel="t (program units)", ylabel=f"x_{BEAD} (program units)")
+        ax[1, col].set(title=f"collapsed with the unloaded law: residual {res.max:.2g}",
+                       xlabel="λ^(1/5) t (program units)", ylabel=f"λ^(-4/5) x_{BEAD} (program units)")
+        ax[0, col].legend(fontsize=8)
+        ax[1, col].legend(fontsize=8)
+    fig.suptitle("precompressed container (wall at the right, F0 on bead 1): the paper's Fig. 3 in both readings")
+    fig.tight_layout()
+    p = out / "fig3.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+
+    import xarray as xr
+
+    with xr.open_dataset(out / "loading.nc") as ld:
+        ld = ld.load()
+    fig, ax = plt.subplots(1, 2, figsize=(13, 4.5))
+    q = ld.ratio.values
+    for lm in ld.lam.values:
+        ax[0].loglog(q, ld.residual.sel(lam=lm), "o-", label=f"δ0 fixed, λ = {lm:g}")
+    ax[0].loglog(q, ld.restored_residual, "s--", color="0.4", label=f"δ0 × λ^(4/5), λ = {ld.lam.values[-1]:g}")
+    for name in READINGS:
+        key = f"{name}_ratio"
+        if key in ld.attrs:
+            ax[0].axvline(ld.attrs[key], color="0.7", lw=1)
+            ax[0].text(ld.attrs[key], 1.0, READING_TEXT[name].split(" = ")[-1],
+                       rotation=90, va="top", ha="right", fontsize=8)
+    ax[0].set(xlabel="δ0 / δ_dyn (contact 1)", ylabel="collapse residual / max|x|",
+              title="collapse against the loading ratio")
+    ax[0].legend(fontsize=8)
+    ax[1].semilogx(q, ld.fit_amplitude, "o-", label="fitted amplitude exponent")
+    ax[1].semilogx(q, ld.fit_time, "s-", label="fitted time exponent")
+    for val, txt in ((ld.attrs["theory_amplitude"], "2/(p+1)"), (ld.attrs["theory_time"], "(p-1)/(p+1)"),
+                     (1.0, "linear: 1"), (0.0, "linear: 0")):
+        ax[1].axhline(val, color="0.6", lw=0.8, ls=":")
+        ax[1].text(q[0], val, txt, fontsize=8, va="bottom")
+    ax[1].set(xlabel="δ0 / δ_dyn (contact 1)", ylabel="exponent", title="exponents fitted by minimising the "
+              "collapse residual")
+    ax[1].legend(fontsize=8)
+    fig.tight_layout()
+    p = out / "loading.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("out/precompression"),
+                    help="output folder (default out/precompression)")
+    ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
+    ap.add_argument("--method", default=None, help="integration method (default RK45)")
+    ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-10)")
+    ap.add_argument("--workers", type=int, default=1, help="processes for the solves (default 1)")
+    args = ap.parse_args(argv)
+    cfg = dict(QUICK if args.quick else DEFAULTS)
+    for k in ("method", "rtol"):
+        if getattr(args, k) is not None:
+            cfg[k] = getattr(args, k)
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(args.workers) as ex:
+            run(args.out, executor=ex, **cfg)
+    else:
+        run(args.out, **cfg)
+    for p in make_figures(args.out):
+        print(f"  wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""Smoke tests: every study's quick mode runs, writes its netCDF and figures, and says the right physics."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import chainode as cn
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+
+
+def run_study(name, out):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, str(STUDIES / name), "--quick", "--out", str(out)], cwd=out.parent,
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc.stdout
+
+
+def assert_png(path):
+    assert path.exists() and path.stat().st_size > 10_000
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_self_similarity_quick(tmp_path):
+    out = tmp_path / "ss"
+    text = run_study("self_similarity.py", out)
+    assert "lam = 6" in text and "lam = 8" in text and "collapse residual" in text
+    ds = cn.load_dataset(out / "self_similarity.nc")
+    assert ds.lam.values.tolist() == [1.0, 6.0, 8.0] and ds.attrs["time_mapping"] == "scaled"
+    # the file alone reproduces the collapse the script printed
+    assert cn.collapse_residual(ds).max == pytest.approx(ds.attrs["collapse_max"], rel=1e-12)
+    assert ds.attrs["collapse_max"] < 1e-3
+    assert abs(ds.attrs["fit_amplitude"] - 0.8) < 1e-6 and abs(ds.attrs["fit_time"] - 0.2) < 1e-6
+    for name in ("fig2_bead28.png", "collapse_all_beads.png", "spacetime.png"):
+        assert_png(out / name)
+
+
+def test_precompression_quick(tmp_path):
+    out = tmp_path / "pc"
+    run_study("precompression.py", out)
+    with xr.open_dataset(out / "loading.nc") as ld:
+        ld = ld.load()
+    assert ld.attrs["mm_residual"] > 1e-2                          # the mm reading breaks the collapse
+    assert ld.attrs["mm_residual"] > ld.attrs["program_units_residual"]
+    assert ld.attrs["mm_restored_residual"] < 1e-2 * ld.attrs["mm_residual"]
+    r = ld.residual.isel(lam=-1).values
+    assert np.all(np.diff(r) > 0) and np.all(ld.restored_residual.values < r)
+    for name in ("program_units", "mm"):
+        for tag in ("fixed", "scaled"):
+            cn.validate_dataset(out / f"fig3_{name}_{tag}.nc")
+    for name in ("fig3.png", "loading.png"):
+        assert_png(out / name)
+
+
+def test_exponents_quick(tmp_path):
+    out = tmp_path / "ex"
+    run_study("exponents.py", out)
+    with xr.open_dataset(out / "exponents.nc") as ds:
+        ds = ds.load()
+    p = ds.p.values
+    np.testing.assert_allclose(ds.amplitude, 2 / (p + 1), atol=1e-6)
+    np.testing.assert_allclose(ds.time, (p - 1) / (p + 1), atol=1e-6)
+    assert (out / "exponents.txt").read_text().count("\n") == p.size + 1
+    assert_png(out / "exponents.png")
