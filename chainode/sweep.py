@@ -585,6 +585,11 @@ def _warm_up(method: str) -> None:
     _WARM.add(method.lower())
 
 
+def _warm_up_all(methods: Sequence[str]) -> None:
+    for method in methods:
+        _warm_up(method)
+
+
 @dataclass(frozen=True)
 class _Layout:
     """What every point of a sweep records.
@@ -1063,9 +1068,16 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     if todo:
         layout = _template_layout(spec)
         swept = _sweep_coordinates(spec)
-        bar = tqdm(total=spec.n_points, initial=resumed, unit="point", desc="sweep",
-                   disable=(None if progress is None else not progress), dynamic_ncols=True)
-        with bar, _executor(executor, workers, scheduler, local_dask) as (ex, n_workers):
+        methods = sorted({str(solver_settings(spec.point_params(i))["method"])
+                          for b in todo for i in spec.block_points(b)})
+        with _executor(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
+            # Start the workers and load the compiled code in them before anything else runs here
+            # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
+            for fut in [ex.submit(_warm_up_all, methods) for _ in range(n_workers)]:
+                fut.result()
+            bar = stack.enter_context(tqdm(total=spec.n_points, initial=resumed, unit="point", desc="sweep",
+                                           disable=(None if progress is None else not progress),
+                                           dynamic_ncols=True))
             window = max(2 * n_workers, 2)
             queue = list(reversed(todo))
             running: dict[Future, int] = {}
