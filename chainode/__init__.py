@@ -20,6 +20,17 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+from .benchmark import (
+    BenchmarkPoint,
+    Reference,
+    benchmark_point,
+    benchmark_scene,
+    make_reference,
+    plot_work_precision,
+    save_benchmark,
+    time_to_error,
+    work_precision,
+)
 from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .dataset import scene_from_dataset, to_dataset
 from .errors import ChainodeError, DataError, InputError, SolverError
@@ -57,6 +68,8 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "__version__",
     "Chain", "Wall", "hertz_constant", "two_body_collision",
+    "Reference", "BenchmarkPoint", "make_reference", "benchmark_point", "work_precision", "time_to_error",
+    "save_benchmark", "plot_work_precision", "benchmark_scene",
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
     "ChainodeError", "DataError", "InputError", "SolverError",
     "KernelParams",

@@ -280,13 +280,14 @@ def classify(success: bool, suspect: bool, error: float, rtol: float, uncertaint
     """Class of a run: :data:`OK`, :data:`FAILED` or :data:`SILENTLY_WRONG`.
 
     A run that reported success is silently wrong if it is ``suspect`` (it failed its
-    own energy check) or, for an adaptive run (finite ``rtol``), if its error against
-    the reference exceeds both ``wrong_factor · rtol`` and ``GREY_FACTOR ·
-    uncertainty``.
+    own energy check), if its error is infinite (it blew up), or, for an adaptive run
+    (finite ``rtol``), if its error against the reference exceeds both
+    ``wrong_factor · rtol`` and ``GREY_FACTOR · uncertainty``. An error of ``nan``
+    means none was measured.
     """
     if not success:
         return FAILED
-    if suspect or not math.isfinite(error):
+    if suspect or error == math.inf:   # nan: no error measured, the energy check decides
         return SILENTLY_WRONG
     if math.isfinite(rtol) and error > wrong_factor * rtol and error > GREY_FACTOR * uncertainty:
         return SILENTLY_WRONG

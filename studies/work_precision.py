@@ -52,24 +52,32 @@ TARGET = 1e-4
 
 #: Tolerance grids: the full grid for fast methods, shorter ones where a run costs seconds.
 FULL = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
-SHORT = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+SHORT = (1e-3, 1e-4, 1e-5, 1e-6)
 
 
 def scene_settings(name: str, scene: cn.Scene, quick: bool) -> dict:
-    """Per-method grids for one scene (slow methods get fewer, looser tolerances)."""
+    """Per-method grids for one scene (slow methods get fewer, looser tolerances).
+
+    scipy's methods step in Python: their tight tolerances cost seconds per run, Radau's
+    (an implicit method with a sparse LU per step) tens of seconds.
+    """
     h = B.verlet_step_scale(scene)
     verlet = tuple(f * h for f in ((0.5, 0.1, 0.02) if quick else B.DEFAULT_DT_FRACTIONS))
-    full = (1e-3, 1e-5, 1e-7, 1e-9) if quick else FULL
-    short = (1e-3, 1e-5) if quick else SHORT
+    if quick:
+        full, scipy_grid, radau = (1e-3, 1e-5, 1e-7, 1e-9), (1e-3, 1e-5, 1e-7), (1e-3, 1e-5)
+    elif name == "long":
+        full, scipy_grid, radau = FULL[:-1], SHORT[:-1], (1e-3,)
+    else:
+        full, scipy_grid, radau = FULL, FULL[:-2], SHORT[:3]
     out = {}
     for m in cn.available_methods():
         info = cn.solvers.get_method(m)
         if not info.adaptive:
             out[m] = verlet
         elif m == "Radau":
-            out[m] = (1e-3, 1e-4) if name == "long" else short
-        elif info.backend == "scipy" and name == "long":
-            out[m] = short
+            out[m] = radau
+        elif info.backend == "scipy":
+            out[m] = scipy_grid
         else:
             out[m] = full
     return out
