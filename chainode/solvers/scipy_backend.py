@@ -22,6 +22,9 @@ __all__ = ["SCIPY_METHODS"]
 _CLASSES = {"DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "Radau": Radau}
 _OPTIONS = ("first_step", "max_step", "max_num_steps")
 
+#: Output times evaluated at once from one step's dense output.
+_BATCH = 8
+
 #: Default limit of accepted steps of one solve: far above any ordinary run.
 MAX_NUM_STEPS = 10_000_000
 
@@ -73,10 +76,13 @@ def _run(name: str):
             if j < times.size and times[j] <= t_now:
                 k = int(np.searchsorted(times, t_now, side="right"))
                 sol = solver.dense_output()
-                Y = sol(times[j:k]).T if k - j > 1 else sol(times[j])[None, :]
-                if times[k - 1] == t_now:  # the step ends on an output time: exact value
-                    Y[-1] = solver.y
-                rec.record_many(j, Y)
+                # evaluate in small batches: memory stays bounded by what is recorded
+                for a in range(j, k, _BATCH):
+                    b = min(a + _BATCH, k)
+                    Y = sol(times[a:b]).T if b - a > 1 else sol(times[a])[None, :]
+                    if b == k and times[k - 1] == t_now:  # the step ends on an output time
+                        Y[-1] = solver.y
+                    rec.record_many(a, Y)
                 j = k
             if status == -3:
                 break
