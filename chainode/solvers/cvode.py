@@ -176,7 +176,8 @@ class CvodeOutcome:
 
     @property
     def success(self) -> bool:
-        return self.flag >= 0 and self.message == ""
+        """CVODE returned no error (whether every output was reached: compare ``n_recorded``)."""
+        return self.flag >= 0
 
 
 def _flag_text(flag: int) -> str:
@@ -307,10 +308,9 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
         out.nreject = out.extra["netf"] + out.extra["ncfn"]
         if flag < 0:
             out.message = _failure_message(flag, out.t_reached, opts, errors)
-        if pack[5] > 0:
-            out.message = (out.message + "; " if out.message else "") + (
-                f"the right-hand side returned non-finite values {int(pack[5])} time(s), first at "
-                f"t = {pack[6]:.6g} s")
+            if pack[5] > 0:   # (CVODE retries with smaller steps: a run that recovers is fine)
+                out.message += (f"; the right-hand side returned non-finite values {int(pack[5])} time(s), "
+                                f"first at t = {pack[6]:.6g} s")
     finally:
         if mem.value:
             lib.CVodeFree(ctypes.byref(mem))
