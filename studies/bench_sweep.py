@@ -16,6 +16,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
 import sys
@@ -35,13 +36,20 @@ def container_lambda_sweep(n_points: int, method: str, rtol: float, block_size: 
         block_size=block_size, title="benchmark: container lambda sweep")
 
 
-def timed_sweep(spec: SweepSpec, out: Path, workers: int) -> float:
-    t0 = time.perf_counter()
+def cpu_seconds() -> float:
+    """CPU time (user + system) of this process and of its finished children, in s."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def timed_sweep(spec: SweepSpec, out: Path, workers: int) -> tuple[float, float]:
+    """Wall time and CPU time (this process and its workers) of the whole sweep, in s."""
+    c0, t0 = cpu_seconds(), time.perf_counter()
     r = sweep(spec, out, workers=workers, progress=False)
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     if not r.complete or r.computed != spec.n_points:
         raise RuntimeError(f"bench_sweep: the sweep did not finish ({r})")
-    return elapsed
+    return elapsed, cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,11 +65,16 @@ def main(argv: list[str] | None = None) -> int:
 
     spec = container_lambda_sweep(args.points, args.method, args.rtol, args.block_size)
     _warm_up(args.method)  # the compiled code is loaded before any timing, here and (by fork) in workers
-    serial, pooled = [], []
+    serial, pooled, serial_cpu, pooled_cpu = [], [], [], []
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="chainode-bench-sweep-") as tmp:
         for k in range(args.repeats):
-            pooled.append(timed_sweep(spec, Path(tmp) / f"pool{k}", args.workers))
-            serial.append(timed_sweep(spec, Path(tmp) / f"one{k}", 1))
+            wall, cpu = timed_sweep(spec, Path(tmp) / f"pool{k}", args.workers)
+            pooled.append(wall)
+            pooled_cpu.append(cpu)
+            wall, cpu = timed_sweep(spec, Path(tmp) / f"one{k}", 1)
+            serial.append(wall)
+            serial_cpu.append(cpu)
             print(f"  repeat {k + 1}: one process {serial[-1]:.2f} s, {args.workers} workers {pooled[-1]:.2f} s, "
                   f"ratio {serial[-1] / pooled[-1]:.2f}", flush=True)
         ds = open_sweep(Path(tmp) / "pool0")
@@ -76,7 +89,12 @@ def main(argv: list[str] | None = None) -> int:
           f"dataset {nbytes / 2**20:.1f} MiB")
     print(f"  one process     {t1:8.2f} s   {args.points / t1:8.1f} points/s")
     print(f"  {args.workers} workers       {tp:8.2f} s   {args.points / tp:8.1f} points/s")
-    print(f"  speed-up        {t1 / tp:8.2f} x   (median of {args.repeats})")
+    print(f"  speed-up        {t1 / tp:8.2f} x   (wall time, median of {args.repeats}; load average "
+          f"{load:.1f} on {os.cpu_count()} cores at the start)")
+    c1, cp = statistics.median(serial_cpu), statistics.median(pooled_cpu)
+    print(f"  CPU time        one process {c1:.2f} s, pool {cp:.2f} s (parent and workers): the pool costs "
+          f"{cp / c1 - 1:+.1%} CPU; on {args.workers} idle cores it could run at most "
+          f"{min(args.workers, args.workers * c1 / cp):.2f} x")
     print(f"  peak memory     parent {parent_mb:.0f} MiB, largest worker {child_mb:.0f} MiB (max RSS)")
     return 0
 
