@@ -11,7 +11,7 @@ A static force F0 pushes bead 1 of the container against a wall at the right
    badly. Both readings are run (F0 from ``static_force_for_overlap(l0, contact=1)``),
    at λ = 1, 6, 8.
 2. What the paper lacks: the collapse residual and the fitted exponents against
-   ``δ0/δ_dyn`` over five decades.
+   ``δ0/δ_dyn`` over six decades.
 3. The check: scaling the static force by ``λ^(2p/(p+1))`` (``δ0`` by ``λ^(2/(p+1))``)
    restores the collapse to the solver's accuracy.
 
@@ -40,7 +40,7 @@ READINGS = {"program_units": 1e-4 * PU.length, "mm": 1e-4 * 1e-3}
 READING_TEXT = {"program_units": "l0 = 1e-4 program units = 1 nm", "mm": "l0 = 1e-4 mm = 100 nm"}
 
 DEFAULTS = {"method": "RK45", "rtol": 1e-10, "n_out": 1001, "t_end": T_END, "fig3_lams": (1.0, 6.0, 8.0),
-            "fit_lams": (1.0, 2.0, 4.0, 8.0), "ratios": tuple(np.logspace(-5, 0, 11))}
+            "fit_lams": (1.0, 2.0, 4.0, 8.0), "ratios": tuple(np.logspace(-6, 0, 13))}
 QUICK = {"method": "RK45", "rtol": 1e-8, "n_out": 201, "t_end": 1.0, "fig3_lams": (1.0, 8.0),
          "fit_lams": (1.0, 2.0, 8.0), "ratios": (1e-4, 1e-2, 1.0)}
 
@@ -96,6 +96,7 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
     lam_cmp = np.asarray([lm for lm in fit_lams if lm != fit_lams[0]])
     res_lam = np.full((ratios.size, lam_cmp.size), np.nan)
     res_max, restored = np.full(ratios.size, np.nan), np.full(ratios.size, np.nan)
+    res_rms = np.full(ratios.size, np.nan)
     fits = {k: np.full(ratios.size, np.nan) for k in ("amplitude", "time", "amplitude_stderr", "time_stderr",
                                                        "amplitude_loo", "time_loo")}
     F0s = np.empty(ratios.size)
@@ -107,6 +108,7 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
         r = cn.collapse_residual(sw)
         res_lam[i] = r.per_lam_max[1:]
         res_max[i] = r.max
+        res_rms[i] = r.per_lam_rms[-1]
         f = cn.fit_exponents(sw)
         for k in fits:
             fits[k][i] = getattr(f, k)
@@ -115,6 +117,9 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
         if verbose:
             print(f"  delta0/delta_dyn = {q:8.2e}: residual (lam = {lam_cmp[-1]:g}) {res_lam[i, -1]:.3e}, fitted "
                   f"exponents {f.amplitude:.5f} {f.time:.5f}; delta0 scaled: {restored[i]:.2e}")
+    rising = np.diff(res_lam[:, -1]) > 0
+    n_up = int(np.argmin(rising)) if not rising.all() else rising.size
+    numbers["monotone_up_to_ratio"] = float(ratios[n_up])
     e = cn.scaling_exponents(1.5)
     import xarray as xr
 
@@ -122,6 +127,8 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
         {"residual": (("ratio", "lam"), res_lam, {"long_name": "collapse residual against lam = 1, delta0 fixed "
                                                    "(max over time and beads, relative to max |x|)", "units": "1"}),
          "residual_max": (("ratio",), res_max, {"long_name": "collapse residual, max over lam", "units": "1"}),
+         "residual_rms": (("ratio",), res_rms, {"long_name": "RMS collapse residual over time and beads, "
+                                                "largest lam, relative to max |x|", "units": "1"}),
          "restored_residual": (("ratio",), restored, {"long_name": "collapse residual with delta0 scaled by "
                                                       "lam^(2/(p+1)) (largest lam)", "units": "1"}),
          "static_force": (("ratio",), F0s, {"long_name": "static force F0", "units": "N"}),
@@ -139,11 +146,11 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
                **{k: float(v) for k, v in numbers.items()}})
     write_summary(ds, out / "loading.nc")
     if verbose:
-        mono = bool(np.all(np.diff(res_lam[:, -1]) > 0))
-        print(f"  loading curve over {np.log10(ratios[-1] / ratios[0]):.0f} decades: rises monotonically: {mono} "
-              f"({time.perf_counter() - t0:.1f} s)")
+        print(f"  loading curve (lam = {lam_cmp[-1]:g}): rises monotonically from delta0/delta_dyn = {ratios[0]:.3g} "
+              f"to {ratios[n_up]:.3g} ({np.log10(ratios[n_up] / ratios[0]):.1f} decades)"
+              + ("" if rising.all() else "; beyond it the residual saturates at O(1): the collapse is lost")
+              + f" ({time.perf_counter() - t0:.1f} s)")
         print(f"  wrote {out / 'loading.nc'} and fig3_*.nc")
-    numbers["loading_monotone"] = float(np.all(np.diff(res_lam[:, -1]) > 0))
     return numbers
 
 
