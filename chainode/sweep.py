@@ -884,8 +884,11 @@ def _dask_executor(scheduler: str | None, local: bool, workers: int | None):
     with ExitStack() as stack:
         if local:
             n = workers or _cpu_count()
+            # Every listening socket on the loopback interface: the scheduler, the workers and the
+            # scheduler's small HTTP server (no dashboard; any free port).
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       host="127.0.0.1", dashboard_address=None))
+                                                       host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                                       scheduler_kwargs={"dashboard": False}))
             client = stack.enter_context(Client(cluster))
         else:
             client = stack.enter_context(Client(scheduler))

@@ -69,8 +69,9 @@ def test_process_pool_and_dask_cluster_give_identical_data(tmp_path):
     spec = tiny_spec()
     sweep(spec, tmp_path / "pool", workers=2, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False}) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert all(w["host"] == "127.0.0.1" for w in cluster.scheduler_info["workers"].values())
         r = sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
     assert r.computed == 8 and r.complete
     a, b = open_sweep(tmp_path / "pool"), open_sweep(tmp_path / "dask")
