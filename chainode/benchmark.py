@@ -79,7 +79,9 @@ DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
 #: Default step sizes of fixed-step methods, as fractions of :func:`verlet_step_scale`.
 DEFAULT_DT_FRACTIONS = (0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)
 #: A successful adaptive run whose error exceeds this many times its ``rtol`` is silently wrong.
-WRONG_FACTOR = 1e4
+#: Error control is local: on the container the global error is honestly 1e3–1e5 × rtol
+#: (the dynamics amplify early errors after t ≈ 1.5 program units), so the bar is high.
+WRONG_FACTOR = 1e6
 #: Points with an error below this many times the reference's uncertainty are greyed out.
 GREY_FACTOR = 10.0
 
@@ -556,10 +558,11 @@ def time_to_error(errors: Sequence[float], times: Sequence[float], target: float
     return best if math.isfinite(best) else float("nan")
 
 
-def time_to_error_table(ds, target: float = 1e-4, *, include_wrong: bool = False) -> dict[str, float]:
+def time_to_error_table(ds, target: float = 1e-4, *, include_wrong: bool = True) -> dict[str, float]:
     """:func:`time_to_error` of every method of a :func:`work_precision` dataset, in s.
 
-    Only ``ok`` runs count unless ``include_wrong``.
+    Every run that reported success counts (its error is measured, not assumed);
+    ``include_wrong=False`` keeps only ``ok`` runs. Failed runs never count.
     """
     out = {}
     for a, m in enumerate(ds["method"].values):

@@ -68,7 +68,7 @@ def scene_settings(name: str, scene: cn.Scene, quick: bool) -> dict:
     elif name == "long":
         full, scipy_grid, radau = FULL[:-1], SHORT[:-1], (1e-3,)
     else:
-        full, scipy_grid, radau = FULL, FULL[:-2], SHORT[:3]
+        full, scipy_grid, radau = FULL, FULL, SHORT[:3]
     out = {}
     for m in cn.available_methods():
         info = cn.solvers.get_method(m)
@@ -187,7 +187,8 @@ def main(argv=None) -> dict:
             for p in paths:
                 shutil.copy(p, os.path.join("docs/_static", os.path.basename(p)))
         if name == "container" and not args.no_baselines:
-            base = baseline_curves(scene, ref, scene_settings(name, scene, args.quick)["DOP853"], args.repeats)
+            base = baseline_curves(scene, ref, FULL[1:] if not args.quick else (1e-3, 1e-5, 1e-7, 1e-9),
+                                   args.repeats)
             summary["baselines"] = base
             fastest = min((t, m) for m, t in tte.items() if math.isfinite(t))
             t_dop = base["scipy DOP853 + numpy RHS"]["time_to_target"]

@@ -46,8 +46,9 @@ def test_classify():
     assert B.classify(False, False, math.nan, 1e-6) == B.FAILED
     assert B.classify(True, True, 1e-9, 1e-6) == B.SILENTLY_WRONG          # energy check failed
     assert B.classify(True, False, math.inf, 1e-6) == B.SILENTLY_WRONG     # blew up
-    assert B.classify(True, False, 1e-3, 1e-8) == B.SILENTLY_WRONG         # 1e5 x what was asked
-    assert B.classify(True, False, 1e-3, 1e-8, uncertainty=1e-3) == B.OK  # within the reference's reach
+    assert B.classify(True, False, 1e-1, 1e-8) == B.SILENTLY_WRONG         # 1e7 x what was asked
+    assert B.classify(True, False, 1e-1, 1e-8, uncertainty=1e-1) == B.OK  # within the reference's reach
+    assert B.classify(True, False, 1e-4, 1e-8) == B.OK                     # 1e4 x: global error, honest
     assert B.classify(True, False, 1e-5, 1e-6) == B.OK
     assert B.classify(True, False, 1.0, math.nan) == B.OK                  # fixed step: no rtol to miss
     assert B.classify(True, False, math.nan, 1e-6) == B.OK                 # no error measured
