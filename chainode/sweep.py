@@ -1051,7 +1051,7 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     -------
     SweepResult
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     t0 = time.perf_counter()
     spec = _coerce_spec(config)
