@@ -22,6 +22,7 @@ Run: ``python studies/bench_compiled.py [--target 1e-4] [--repeats 7]``.
 from __future__ import annotations
 
 import argparse
+import builtins
 import math
 import statistics
 import time
@@ -174,7 +175,14 @@ def main(argv=None) -> dict:
     ap.add_argument("--target", type=float, default=1e-4, help="relative error to reach (default 1e-4)")
     ap.add_argument("--repeats", type=int, default=7, help="timed repeats per method (default 7)")
     ap.add_argument("--ref-rtol", type=float, default=1e-13, help="rtol of the two reference runs")
+    ap.add_argument("--save", default=None, help="also write the printed report to this text file")
     args = ap.parse_args(argv)
+    lines = []
+
+    def print(*parts):                      # the report goes to stdout and, with --save, to a file
+        text = " ".join(str(p) for p in parts)
+        lines.append(text)
+        builtins.print(text, flush=True)
 
     scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201)
     print(f"scene: container, M = {scene.chain.n_beads}, v0 = 0.2 m/s, T = {T2:.5g} s, "
@@ -213,6 +221,9 @@ def main(argv=None) -> dict:
     print("\nratios of medians:")
     for k, v in ratios.items():
         print(f"  {k:22s} {v:7.1f}x")
+    if args.save:
+        with open(args.save, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
     return {"agreement": agreement, "chosen": chosen, "timing": timing, "ratios": ratios}
 
 
