@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "studies_dir", "available_studies"]
 
 
 def _container(args: argparse.Namespace) -> int:
@@ -57,10 +58,106 @@ def _sweep(args: argparse.Namespace) -> int:
                              workers=args.workers)
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .run_config import load_run_config, run_config, summary
+
+    cfg = load_run_config(args.config)
+    result = run_config(cfg, args.out, overwrite=True if args.overwrite else None)
+    print(summary(result, cfg))
+    s = result.trajectory.stats
+    if not s.success:
+        print(f"chainode: error: {s.method}: {s.message} (status {s.status}); the partial run was written to "
+              f"{result.path}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def studies_dir() -> Path:
+    """The ``studies/`` folder of the source checkout the package runs from.
+
+    Raises
+    ------
+    InputError
+        If there is none (the package was installed from a wheel, not a checkout).
+    """
+    from .errors import InputError
+
+    d = Path(__file__).resolve().parent.parent / "studies"
+    if not d.is_dir():
+        raise InputError(f"study: no studies/ folder next to the package (looked for {d}); the studies ship with "
+                         "the source checkout: clone it and 'pip install -e .'")
+    return d
+
+
+def available_studies() -> dict[str, tuple[Path, str]]:
+    """Study name -> (script, first line of its docstring), for every script in ``studies/``."""
+    import ast
+
+    out = {}
+    for script in sorted(studies_dir().glob("*.py")):
+        if script.name.startswith("_"):
+            continue
+        try:
+            doc = ast.get_docstring(ast.parse(script.read_text(encoding="utf-8"))) or ""
+        except (SyntaxError, UnicodeDecodeError, OSError):
+            doc = ""
+        out[script.stem] = (script, doc.strip().splitlines()[0] if doc.strip() else "")
+    return out
+
+
+def _study(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from .errors import InputError
+
+    studies = available_studies()
+    if args.list or args.name is None:
+        width = max(map(len, studies), default=0)
+        print(f"studies in {studies_dir()} (chainode study NAME [args...]; NAME --help for a study's options):")
+        for name, (_, doc) in studies.items():
+            print(f"  {name:<{width}}  {doc}")
+        return 0
+    name = args.name.replace("-", "_").removesuffix(".py")
+    if name not in studies:
+        raise InputError(f"study: unknown study {args.name!r}; available: {', '.join(studies)}")
+    proc = subprocess.run([sys.executable, str(studies[name][0]), *args.args], check=False)
+    return proc.returncode
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .netcdf import load_dataset
+    from .plotting import default_bead, plot_dataset
+
+    ds = load_dataset(args.file)
+    bead = default_bead(ds) if args.bead is None else args.bead
+    out = Path(args.out) if args.out is not None else Path(args.file).with_suffix(".png")
+    fig = plot_dataset(ds, bead, out, lam=args.lam)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    print(f"{out}: bead {bead} for lam = {', '.join(f'{v:g}' for v in ds['lam'].values)}, and a space-time picture")
+    return 0
+
+
+_EPILOG = """\
+examples:
+  chainode container --method dp5 --rtol 1e-9       the paper's scene, summarised
+  chainode run studies/run_container.toml           one scene from a config -> netCDF
+  chainode plot out/run_container.nc --bead 28      a figure from a saved dataset
+  chainode info out/run_container.nc                what a netCDF file holds
+  chainode sweep studies/sweep_container_lambda.toml --out results/lam
+  chainode study self_similarity --quick            a study script, arguments passed on
+  chainode study --list                             the studies available
+
+exit status: 0 success, 1 a chainode error (the message is on stderr), 2 a usage error.
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(prog="chainode", description="Numerical studies of granular chains.")
+    p = argparse.ArgumentParser(prog="chainode", description="Numerical studies of granular chains.",
+                                epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"chainode {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     c = sub.add_parser("container", help="solve the paper's granular container and print a summary")
@@ -84,6 +181,40 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--local-dask", action="store_true", help="run on a local Dask cluster (127.0.0.1)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     w.set_defaults(func=_sweep)
+    raw = argparse.RawDescriptionHelpFormatter
+    r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
+                       description="Build the chain and scene of CONFIG, solve it, write the result with "
+                                   "chainode.save_dataset and print a summary. A failed solve is written too "
+                                   "(success = 0) and exits with status 1.",
+                       epilog="tables of CONFIG: [chain] [scene] [solver] [output]; an unknown key is an error "
+                              "naming it\n(see the CLI page of the documentation).\n\nexample:\n"
+                              "  chainode run studies/run_container.toml --out container.nc --overwrite",
+                       formatter_class=raw)
+    r.add_argument("config", help="the run configuration (TOML)")
+    r.add_argument("--out", default=None, help="netCDF file to write (default: [output] path of CONFIG)")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    r.set_defaults(func=_run)
+    s = sub.add_parser("study", help="run one of the study scripts of studies/ by name",
+                       description="Run studies/NAME.py with the arguments that follow NAME, with this "
+                                   "Python; the exit status is the script's.",
+                       epilog="examples:\n  chainode study --list\n  chainode study exponents --help\n"
+                              "  chainode study self_similarity --quick --out out/ss", formatter_class=raw)
+    s.add_argument("--list", action="store_true", help="list the studies and exit")
+    s.add_argument("name", nargs="?", help="the study (a script name in studies/, without .py)")
+    s.add_argument("args", nargs=argparse.REMAINDER, help="arguments passed on to the study")
+    s.set_defaults(func=_study)
+    g = sub.add_parser("plot", help="draw a figure from a chainode netCDF file",
+                       description="Left: the displacement of one bead against time for every lam; right: a "
+                                   "space-time picture (bead against time, velocity as colour) of one run. "
+                                   "Program units (10 um, 1.0102 ms).",
+                       epilog="example:\n  chainode plot out/self_similarity/self_similarity.nc --bead 28 "
+                              "--out fig.png", formatter_class=raw)
+    g.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    g.add_argument("--bead", type=int, default=None, help="1-based bead label (default 28 if recorded, else the "
+                                                          "middle recorded bead)")
+    g.add_argument("--lam", type=float, default=None, help="run of the space-time picture (default the first)")
+    g.add_argument("--out", default=None, help="image file to write (default FILE with .png)")
+    g.set_defaults(func=_plot)
     return p
 
 
@@ -91,9 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import ChainodeError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:                      # --help, --version (0) and usage errors (2)
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     if not getattr(args, "command", None):
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return 2
     try:
         return int(args.func(args) or 0)

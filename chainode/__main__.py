@@ -1,0 +1,7 @@
+"""``python -m chainode``: the ``chainode`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

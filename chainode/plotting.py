@@ -1,0 +1,209 @@
+"""Figures from chainode datasets: bead time series and space-time pictures.
+
+matplotlib is imported only when a function here is called, with the non-interactive
+``Agg`` backend unless a backend was chosen already (figures go to files). Every
+function takes a dataset made by :func:`chainode.to_dataset` or read by
+:func:`chainode.load_dataset` (dims ``lam``, ``time``, ``bead``); times and
+displacements are drawn in a :class:`~chainode.UnitSystem`, by default the paper's
+program units (10 µm, 1.0102 ms).
+
+Examples
+--------
+>>> import chainode as cn
+>>> from chainode.plotting import plot_dataset
+>>> scene = cn.Scene(cn.Chain.uniform(8), impact_velocity=0.1, t_end=8e-5, n_out=41)
+>>> ds = cn.to_dataset([cn.solve(scene.with_(impact_velocity=0.1 * lam), method="DOP853", rtol=1e-8)
+...                     for lam in (1, 2)])
+>>> fig = plot_dataset(ds, bead=4)
+>>> [ax.get_title() for ax in fig.axes[:2]]
+['bead 4', 'lam = 1: velocity']
+>>> import matplotlib.pyplot as plt; plt.close(fig)
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .units import PROGRAM_UNITS, UnitSystem
+
+__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset"]
+
+
+def _pyplot():
+    """matplotlib.pyplot, with the Agg backend unless one was chosen already."""
+    import matplotlib
+
+    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _require(ds: Any, name: str) -> None:
+    if not hasattr(ds, "data_vars") or "lam" not in ds.dims or "bead" not in ds.dims:
+        raise InputError("ds: expected a chainode dataset with dims (lam, time, bead)")
+    if name not in ds:
+        recorded = [q for q in ("displacement", "velocity") if q in ds]
+        raise InputError(f"quantity: {name!r} was not recorded in this dataset; recorded: {recorded or 'none'}")
+
+
+def default_bead(ds: Any) -> int:
+    """The bead to plot when none is asked for: 28 (the paper's) if recorded, else the middle one.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A chainode dataset.
+
+    Returns
+    -------
+    int
+        A recorded 1-based bead label.
+    """
+    labels = [int(b) for b in ds["bead"].values]
+    return 28 if 28 in labels else labels[len(labels) // 2]
+
+
+def _lam_label(lam: float) -> str:
+    return f"lam = {lam:g}"
+
+
+def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement", units: UnitSystem = PROGRAM_UNITS,
+              ax: Any = None):
+    """One bead's displacement (or velocity) against time, one line per ``lam``.
+
+    Each run is drawn against its own physical times (``time_phys``), so a λ-sweep shows
+    the raw, uncollapsed motion.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A chainode dataset.
+    bead : int, optional
+        1-based label of a recorded bead; default :func:`default_bead`.
+    quantity : {'displacement', 'velocity'}
+        What to draw.
+    units : UnitSystem
+        Units of both axes; default the program units.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    _require(ds, quantity)
+    bead = default_bead(ds) if bead is None else bead
+    labels = [int(b) for b in ds["bead"].values]
+    if bead not in labels:
+        raise InputError(f"bead: bead {bead} was not recorded; recorded beads: {_ranges(labels)}")
+    if ax is None:
+        _, ax = _pyplot().subplots(figsize=(6.4, 4.0))
+    kind = "length" if quantity == "displacement" else "velocity"
+    for i in range(ds.sizes["lam"]):
+        run = ds.isel(lam=i)
+        t = units.from_si(run["time_phys"].values, "time")
+        y = units.from_si(run[quantity].sel(bead=bead).values, kind)
+        ax.plot(t, y, lw=1.2, label=_lam_label(float(run["lam"])))
+    ax.set_xlabel(f"time ({units.label('time')})")
+    ax.set_ylabel(f"{quantity} ({units.label(kind)})")
+    ax.set_title(f"bead {bead}")
+    if ds.sizes["lam"] > 1:
+        ax.legend(fontsize="small", ncol=1 + ds.sizes["lam"] // 8)
+    return ax
+
+
+def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = None,
+                   units: UnitSystem = PROGRAM_UNITS, ax: Any = None):
+    """A space-time picture of one run: bead against time, the quantity as colour.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A chainode dataset.
+    lam : float, optional
+        Which run (a value of the ``lam`` coordinate); default the first (smallest).
+    quantity : {'velocity', 'displacement'}, optional
+        The colour; default velocity if recorded, else displacement.
+    units : UnitSystem
+        Units of time and of the colour scale; default the program units.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; default a new figure.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    if quantity is None:
+        quantity = "velocity" if hasattr(ds, "data_vars") and "velocity" in ds else "displacement"
+    _require(ds, quantity)
+    lams = [float(v) for v in ds["lam"].values]
+    if lam is None:
+        lam = lams[0]
+    matches = [i for i, v in enumerate(lams) if np.isclose(v, lam, rtol=1e-9, atol=0.0)]
+    if not matches:
+        raise InputError(f"lam: no run at lam = {lam:g}; runs at {', '.join(f'{v:g}' for v in lams)}")
+    run = ds.isel(lam=matches[0])
+    if ax is None:
+        _, ax = _pyplot().subplots(figsize=(6.4, 4.0))
+    kind = "length" if quantity == "displacement" else "velocity"
+    t = units.from_si(run["time_phys"].values, "time")
+    z = units.from_si(run[quantity].values, kind)          # (time, bead)
+    vmax = float(np.nanmax(np.abs(z))) if np.isfinite(z).any() else 1.0
+    vmax = vmax if vmax > 0 else 1.0
+    cmap, vmin = ("RdBu_r", -vmax) if quantity == "velocity" else ("viridis", float(np.nanmin(z)))
+    im = ax.pcolormesh(t, ds["bead"].values, z.T, cmap=cmap, vmin=vmin, vmax=vmax, shading="nearest",
+                       rasterized=True)
+    ax.figure.colorbar(im, ax=ax, label=f"{quantity} ({units.label(kind)})")
+    ax.set_xlabel(f"time ({units.label('time')})")
+    ax.set_ylabel("bead")
+    ax.set_title(f"{_lam_label(float(run['lam']))}: {quantity}")
+    return ax
+
+
+def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | None = None, *,
+                 lam: float | None = None, units: UnitSystem = PROGRAM_UNITS, dpi: int = 150):
+    """The figure ``chainode plot`` draws: a bead's displacement for every ``lam`` and a space-time picture.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A chainode dataset with ``displacement`` recorded.
+    bead : int, optional
+        The bead of the left panel; default :func:`default_bead`.
+    path : str or path-like, optional
+        Save the figure there (PNG, or any format matplotlib knows by the suffix).
+    lam : float, optional
+        The run of the space-time picture; default the first.
+    units : UnitSystem
+        Units of the axes; default the program units.
+    dpi : int
+        Resolution of the saved file, dots per inch.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(ds, "displacement")
+    plt = _pyplot()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.0, 4.2), layout="constrained")
+    plot_bead(ds, bead, units=units, ax=a1)
+    plot_spacetime(ds, lam, units=units, ax=a2)
+    title = ds.attrs.get("title")
+    if title:
+        fig.suptitle(str(title), fontsize="medium")
+    if path is not None:
+        fig.savefig(os.fspath(path), dpi=dpi)
+    return fig
+
+
+def _ranges(labels: list[int]) -> str:
+    from .dataset import _label_ranges
+
+    return _label_ranges(np.asarray(labels))
