@@ -32,8 +32,8 @@ import numba
 import numpy as np
 
 __all__ = [
-    "KernelParams", "LBAND", "UBAND", "rhs", "jacobian_banded", "banded_to_dense",
-    "frequency_bound_sq", "frequency_bound_sq_at",
+    "KernelParams", "LBAND", "UBAND", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
+    "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
     "contact_force", "overlaps", "forces", "net_forces", "energy", "energy_series",
     "Counter", "scipy_functions",
 ]
@@ -99,26 +99,56 @@ def contact_potential(k, p, d):
 
 
 @_jit
-def rhs(y, dydt, P):
-    """Write ``dy/dt`` of the interleaved state ``y`` into ``dydt`` (in place)."""
+def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
+    """``dy/dt`` of the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1`` (in place).
+
+    Only ``dydt[2 lo : 2 hi]`` is written; ``y`` is the full state, and a contact
+    reaching outside the window (``c_lo = lo − 1`` or ``c_hi = hi``) reads the
+    neighbour's displacement from ``y`` and acts on the bead inside only. A contact
+    left out (``c_lo = lo``: the window's left end free) exerts no force. The walls and
+    external forces act when bead 1 or bead M is in the window. :func:`rhs` is this
+    function over the whole chain (``0, M, 0, M − 1``): the equations are written once.
+    """
     M = P.inv_mass.shape[0]
-    for i in range(M):
+    for i in range(lo, hi):
         dydt[2 * i] = y[2 * i + 1]
         dydt[2 * i + 1] = 0.0
     # bead–bead contacts: +f on the left bead is −x direction
-    for c in range(M - 1):
+    c0, c1 = c_lo, c_hi
+    if c0 < c1 and c0 < lo:                  # contact lo−1: acts on bead lo only
+        d = P.delta0[c0] + y[2 * c0] - y[2 * c0 + 2]
+        dydt[2 * c0 + 3] += contact_force(P.k[c0], P.p[c0], d)
+        c0 += 1
+    right_edge = c0 < c1 and c1 >= hi       # contact hi−1: acts on bead hi−1 only
+    if right_edge:
+        c1 -= 1
+    for c in range(c0, c1):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
         f = contact_force(P.k[c], P.p[c], d)
         dydt[2 * c + 1] -= f
         dydt[2 * c + 3] += f
-    if P.wall_k[0] > 0.0:
-        dydt[1] += contact_force(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
-    if P.wall_k[1] > 0.0:
-        dydt[2 * M - 1] -= contact_force(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
-    dydt[1] += P.external[0]
-    dydt[2 * M - 1] += P.external[1]
-    for i in range(M):
+    if right_edge:
+        d = P.delta0[c1] + y[2 * c1] - y[2 * c1 + 2]
+        dydt[2 * c1 + 1] -= contact_force(P.k[c1], P.p[c1], d)
+    if lo == 0 and hi > 0:
+        if P.wall_k[0] > 0.0:
+            dydt[1] += contact_force(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
+    if hi == M and lo < M:
+        if P.wall_k[1] > 0.0:
+            dydt[2 * M - 1] -= contact_force(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
+    if lo == 0 and hi > 0:
+        dydt[1] += P.external[0]
+    if hi == M and lo < M:
+        dydt[2 * M - 1] += P.external[1]
+    for i in range(lo, hi):
         dydt[2 * i + 1] *= P.inv_mass[i]
+
+
+@_jit
+def rhs(y, dydt, P):
+    """Write ``dy/dt`` of the interleaved state ``y`` into ``dydt`` (in place)."""
+    M = P.inv_mass.shape[0]
+    rhs_window(y, dydt, P, 0, M, 0, M - 1)
 
 
 @_jit
@@ -165,13 +195,26 @@ def frequency_bound_sq_at(d, d_left, d_right, P):
     exact for two equal beads, tight for long uniform chains, high where masses differ
     (by 20 % in ω² for one contact between masses in ratio 8).
     """
+    return frequency_bound_sq_rows(d, d_left, d_right, P, 0, P.inv_mass.shape[0])
+
+
+@_jit
+def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
+    """The Gershgorin bound of :func:`frequency_bound_sq_at` over the rows (beads) ``i0 .. i1−1`` (s-2).
+
+    Reads the overlaps ``d[i0−1 .. i1−1]`` (m; global contact indices) that touch those beads.
+    """
     M = P.inv_mass.shape[0]
     s_left = 0.0          # stiffness of the contact on the left of bead i
     off_left = 0.0        # its off-diagonal entry s / sqrt(m_(i-1) m_i)
-    if P.wall_k[0] > 0.0:
-        s_left = contact_stiffness(P.wall_k[0], P.wall_p[0], d_left)
+    if i0 == 0:
+        if P.wall_k[0] > 0.0:
+            s_left = contact_stiffness(P.wall_k[0], P.wall_p[0], d_left)
+    elif i0 < i1:
+        s_left = contact_stiffness(P.k[i0 - 1], P.p[i0 - 1], d[i0 - 1])
+        off_left = s_left * math.sqrt(P.inv_mass[i0 - 1] * P.inv_mass[i0])
     best = 0.0
-    for i in range(M):
+    for i in range(i0, i1):
         if i < M - 1:
             s_right = contact_stiffness(P.k[i], P.p[i], d[i])
             off_right = s_right * math.sqrt(P.inv_mass[i] * P.inv_mass[i + 1])
@@ -192,10 +235,19 @@ def frequency_bound_sq(y, P, work):
     ``work`` is scratch space of at least ``M − 1`` floats (no allocation, so a compiled
     integrator can call this every step).
     """
+    return frequency_bound_sq_window(y, P, work, 0, P.inv_mass.shape[0])
+
+
+@_jit
+def frequency_bound_sq_window(y, P, work, lo, hi):
+    """:func:`frequency_bound_sq_rows` of the beads ``lo .. hi−1`` at the state ``y`` (s-2).
+
+    Fills ``work[c]`` (m) for the contacts touching the window only.
+    """
     M = P.inv_mass.shape[0]
-    for c in range(M - 1):
+    for c in range(max(lo - 1, 0), min(hi, M - 1)):
         work[c] = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-    return frequency_bound_sq_at(work, P.wall_delta0[0] - y[0], P.wall_delta0[1] + y[2 * M - 2], P)
+    return frequency_bound_sq_rows(work, P.wall_delta0[0] - y[0], P.wall_delta0[1] + y[2 * M - 2], P, lo, hi)
 
 
 def banded_to_dense(ab: np.ndarray, lband: int = LBAND, uband: int = UBAND) -> np.ndarray:

@@ -87,7 +87,9 @@ class DP5Work(NamedTuple):
     vectors of the last accepted step ``[s[T_OLD], s[T]]``; ``s`` floats (time, last
     time, next step, last step, previous error, end time, largest step, all in s
     except the error); ``n`` integers (accepted steps, rejected attempts, RHS calls,
-    whether the last attempt was rejected, whether a step was taken).
+    whether the last attempt was rejected, whether a step was taken); ``edge`` the
+    displacements (m) of the first and last integrated bead at the 7 stages of the last
+    attempt (what an integration over a window of the chain checks at its ends).
     """
 
     y: np.ndarray
@@ -98,6 +100,7 @@ class DP5Work(NamedTuple):
     rcont: np.ndarray
     s: np.ndarray
     n: np.ndarray
+    edge: np.ndarray
 
 
 def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -> DP5Work:
@@ -109,7 +112,8 @@ def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -
     s = np.zeros(7)
     s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
     return DP5Work(y=np.array(y0, dtype=float), k1=np.zeros(n), k=np.zeros((6, n)), y_stage=np.zeros(n),
-                   y_new=np.zeros(n), rcont=np.zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64))
+                   y_new=np.zeros(n), rcont=np.zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64),
+                   edge=np.zeros((7, 2)))
 
 
 @_jit
@@ -119,14 +123,22 @@ def initial_step(w, rtol, atol, P):
     ``h = 0.01 ‖y‖/‖f‖``, then one explicit Euler step estimates the second
     derivative and ``h = min(100 h, (0.01 / max(‖f'‖, ‖f‖))^(1/5), h_max)``.
     """
+    M = w.y.shape[0] // 2
+    return initial_step_window(w, rtol, atol, P, 0, M, 0, M - 1, 1.0)
+
+
+@_jit
+def initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, atol_scale):
+    """:func:`initial_step` on the beads ``lo .. hi−1`` (contacts ``c_lo .. c_hi−1``, see
+    :func:`chainode.kernel.rhs_window`), with the absolute tolerance multiplied by ``atol_scale``."""
     y, f0 = w.y, w.k1
     f1, y1 = w.k[0], w.y_new
-    n = y.shape[0]
-    kernel.rhs(y, f0, P)
+    s0, s1 = 2 * lo, 2 * hi
+    kernel.rhs_window(y, f0, P, lo, hi, c_lo, c_hi)
     dnf = 0.0
     dny = 0.0
-    for i in range(n):
-        sk = atol[i] + rtol * abs(y[i])
+    for i in range(s0, s1):
+        sk = atol[i] * atol_scale + rtol * abs(y[i])
         dnf += (f0[i] / sk) ** 2
         dny += (y[i] / sk) ** 2
     span = w.s[T_END] - w.s[T]
@@ -136,12 +148,14 @@ def initial_step(w, rtol, atol, P):
     else:
         h = math.sqrt(dny / dnf) * 0.01
     h = min(h, h_max)
-    for i in range(n):
+    for i in range(y.shape[0]):
+        y1[i] = y[i]
+    for i in range(s0, s1):
         y1[i] = y[i] + h * f0[i]
-    kernel.rhs(y1, f1, P)
+    kernel.rhs_window(y1, f1, P, lo, hi, c_lo, c_hi)
     der2 = 0.0
-    for i in range(n):
-        sk = atol[i] + rtol * abs(y[i])
+    for i in range(s0, s1):
+        sk = atol[i] * atol_scale + rtol * abs(y[i])
         der2 += ((f1[i] - f0[i]) / sk) ** 2
     der2 = math.sqrt(der2) / h
     der12 = max(der2, math.sqrt(dnf))
@@ -153,10 +167,16 @@ def initial_step(w, rtol, atol, P):
 @_jit
 def _dense(w, t, out):
     """The continuous extension of the last accepted step, evaluated at time ``t``."""
+    _dense_range(w, t, out, 0, out.shape[0])
+
+
+@_jit
+def _dense_range(w, t, out, s0, s1):
+    """:func:`_dense` for the states ``s0 .. s1−1`` only."""
     theta = (t - w.s[T_OLD]) / w.s[H_OLD]
     theta1 = 1.0 - theta
     r = w.rcont
-    for i in range(out.shape[0]):
+    for i in range(s0, s1):
         out[i] = r[0, i] + theta * (r[1, i] + theta1 * (r[2, i] + theta * (r[3, i] + theta1 * r[4, i])))
 
 
@@ -184,28 +204,46 @@ def _attempt(w, h, P):
     into ``w.y_new``, its derivative (stage 7) into ``w.k[5]``, the error vector
     (4th minus 5th order, times h) into ``w.y_stage``. 6 RHS calls.
     """
-    y, k1, ys, yn = w.y, w.k1, w.y_stage, w.y_new
+    M = w.y.shape[0] // 2
+    _attempt_window(w, h, P, 0, M, 0, M - 1)
+
+
+@_jit
+def _attempt_window(w, h, P, lo, hi, c_lo, c_hi):
+    """:func:`_attempt` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``
+    (:func:`chainode.kernel.rhs_window`); states outside the window are not touched.
+    The displacements of beads ``lo`` and ``hi − 1`` at the 7 stages go to ``w.edge``.
+    """
+    y, k1, ys, yn, edge = w.y, w.k1, w.y_stage, w.y_new, w.edge
     k2, k3, k4, k5, k6, k7 = w.k[0], w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
-    n = y.shape[0]
-    for i in range(n):
+    s0, s1 = 2 * lo, 2 * hi
+    a, b = s0, s1 - 2
+    edge[0, 0], edge[0, 1] = y[a], y[b]
+    for i in range(s0, s1):
         ys[i] = y[i] + h * A21 * k1[i]
-    kernel.rhs(ys, k2, P)
-    for i in range(n):
+    edge[1, 0], edge[1, 1] = ys[a], ys[b]
+    kernel.rhs_window(ys, k2, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-    kernel.rhs(ys, k3, P)
-    for i in range(n):
+    edge[2, 0], edge[2, 1] = ys[a], ys[b]
+    kernel.rhs_window(ys, k3, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-    kernel.rhs(ys, k4, P)
-    for i in range(n):
+    edge[3, 0], edge[3, 1] = ys[a], ys[b]
+    kernel.rhs_window(ys, k4, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-    kernel.rhs(ys, k5, P)
-    for i in range(n):
+    edge[4, 0], edge[4, 1] = ys[a], ys[b]
+    kernel.rhs_window(ys, k5, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         ys[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
-    kernel.rhs(ys, k6, P)
-    for i in range(n):
+    edge[5, 0], edge[5, 1] = ys[a], ys[b]
+    kernel.rhs_window(ys, k6, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
-    kernel.rhs(yn, k7, P)
-    for i in range(n):
+    edge[6, 0], edge[6, 1] = yn[a], yn[b]
+    kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
+    for i in range(s0, s1):
         ys[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
     w.n[NRHS] += 6
 
@@ -213,21 +251,33 @@ def _attempt(w, h, P):
 @_jit
 def _error_norm(w, rtol, atol):
     """``sqrt(mean((e_i / sk_i)²))``, ``sk_i = atol_i + rtol max(|y_i|, |y_new,i|)``."""
+    n = w.y.shape[0]
+    return _error_norm_range(w, rtol, atol, 0, n, 1.0, n)
+
+
+@_jit
+def _error_norm_range(w, rtol, atol, s0, s1, atol_scale, count):
+    """``sqrt(Σ_(s0 ≤ i < s1) (e_i / sk_i)² / count)``, ``sk_i = atol_scale atol_i + rtol max(|y_i|, |y_new,i|)``."""
     y, yn, e = w.y, w.y_new, w.y_stage
-    n = y.shape[0]
     acc = 0.0
-    for i in range(n):
-        sk = atol[i] + rtol * max(abs(y[i]), abs(yn[i]))
+    for i in range(s0, s1):
+        sk = atol[i] * atol_scale + rtol * max(abs(y[i]), abs(yn[i]))
         acc += (e[i] / sk) ** 2
-    return math.sqrt(acc / n)
+    return math.sqrt(acc / count)
 
 
 @_jit
 def _accept(w, h):
     """Store the dense-output coefficients of the step just taken and move to its end."""
+    _accept_range(w, h, 0, w.y.shape[0])
+
+
+@_jit
+def _accept_range(w, h, s0, s1):
+    """:func:`_accept` for the states ``s0 .. s1−1``."""
     y, yn, k1, r = w.y, w.y_new, w.k1, w.rcont
     k3, k4, k5, k6, k7 = w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
-    for i in range(y.shape[0]):
+    for i in range(s0, s1):
         dy = yn[i] - y[i]
         bspl = h * k1[i] - dy
         r[0, i] = y[i]
@@ -239,6 +289,40 @@ def _accept(w, h):
         k1[i] = k7[i]                       # FSAL
     w.s[T_OLD] = w.s[T]
     w.s[H_OLD] = h
+
+
+@_jit
+def _control(w, h, err):
+    """Hairer's step-size control after an attempt of size ``h`` with error norm ``err``.
+
+    Returns True if the step is accepted (``err <= 1``): ``s[H]`` is then the next step
+    (PI controller; no growth right after a rejection), the step counts are updated and
+    the caller must still call :func:`_accept`. Otherwise ``s[H]`` shrinks (by the I part
+    only; by ``FACMIN`` after an overflow) and the rejection is counted.
+    """
+    s, cnt = w.s, w.n
+    if not math.isfinite(err):              # overflow in a stage: shrink as much as allowed
+        cnt[NREJECT] += 1
+        cnt[REJECTED] = 1
+        s[H] = h * FACMIN
+        return False
+    fac_err = err ** ALPHA
+    if err <= 1.0:                          # accepted: PI controller
+        fac = fac_err / s[ERR_OLD] ** BETA
+        fac = max(1.0 / FACMAX, min(1.0 / FACMIN, fac / SAFE))
+        h_new = h / fac
+        s[ERR_OLD] = max(err, 1e-4)
+        cnt[NSTEPS] += 1
+        cnt[STARTED] = 1
+        if cnt[REJECTED] == 1:              # no growth right after a rejection
+            h_new = min(h_new, h)
+        cnt[REJECTED] = 0
+        s[H] = min(h_new, s[H_MAX])
+        return True
+    s[H] = h / min(1.0 / FACMIN, fac_err / SAFE)   # rejected: shrink by the I part only
+    cnt[NREJECT] += 1
+    cnt[REJECTED] = 1
+    return False
 
 
 @_jit
@@ -289,27 +373,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
             h = t_end - s[T]
         _attempt(w, h, P)
         err = _error_norm(w, rtol, atol)
-        if not math.isfinite(err):          # overflow in a stage: shrink as much as allowed
-            cnt[NREJECT] += 1
-            cnt[REJECTED] = 1
-            s[H] = h * FACMIN
-            continue
-        fac_err = err ** ALPHA
-        if err <= 1.0:                      # accepted: PI controller
-            fac = fac_err / s[ERR_OLD] ** BETA
-            fac = max(1.0 / FACMAX, min(1.0 / FACMIN, fac / SAFE))
-            h_new = h / fac
-            s[ERR_OLD] = max(err, 1e-4)
+        if _control(w, h, err):
             _accept(w, h)
             s[T] = t_end if last else s[T_OLD] + h
-            cnt[NSTEPS] += 1
-            cnt[STARTED] = 1
-            if cnt[REJECTED] == 1:          # no growth right after a rejection
-                h_new = min(h_new, h)
-            cnt[REJECTED] = 0
-            s[H] = min(h_new, s[H_MAX])
             j, n_filled = _emit(w, t_out, j, Yout, n_filled)
-        else:                               # rejected: shrink by the I part only
-            s[H] = h / min(1.0 / FACMIN, fac_err / SAFE)
-            cnt[NREJECT] += 1
-            cnt[REJECTED] = 1
