@@ -38,7 +38,7 @@ from .kernel import KernelParams
 from .materials import STEEL, Material
 from .netcdf import load_dataset, save_dataset, validate_dataset
 from .plotting import plot_bead, plot_dataset, plot_spacetime
-from .run_config import RunConfig, load_run_config, run_config
+from .run_config import RunConfig, load_run_config, run_from_config
 from .scene import QUANTITIES, Scene, Striker
 from .similarity import (
     CollapseResidual,
@@ -77,7 +77,7 @@ __all__ = [
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",
-    "RunConfig", "load_run_config", "run_config", "plot_dataset", "plot_bead", "plot_spacetime",
+    "RunConfig", "load_run_config", "run_from_config", "plot_dataset", "plot_bead", "plot_spacetime",
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun", "rescale",
     "rescale_dataset",
     "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",

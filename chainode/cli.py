@@ -59,10 +59,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .run_config import load_run_config, run_config, summary
+    from .run_config import load_run_config, run_from_config, summary
 
     cfg = load_run_config(args.config)
-    result = run_config(cfg, args.out, overwrite=True if args.overwrite else None)
+    result = run_from_config(cfg, args.out, overwrite=True if args.overwrite else None)
     print(summary(result, cfg))
     s = result.trajectory.stats
     if not s.success:

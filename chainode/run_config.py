@@ -53,7 +53,7 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_config"]
+__all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_config", "summary"]
 
 #: The tables of a run configuration and the keys each allows. The keys of ``chain``,
 #: ``scene`` and ``solver`` are sweep parameters (:data:`chainode.sweep.PARAMETERS`),
@@ -206,7 +206,7 @@ def load_run_config(path: str | os.PathLike) -> RunConfig:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What :func:`run_config` produced.
+    """What :func:`run_from_config` produced.
 
     Attributes
     ----------
@@ -223,7 +223,7 @@ class RunResult:
     path: Path | None
 
 
-def run_config(config: RunConfig | Mapping | str | os.PathLike, output: str | os.PathLike | None = None, *,
+def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str | os.PathLike | None = None, *,
                overwrite: bool | None = None, write: bool = True) -> RunResult:
     """Build, solve and save the scene of a run configuration.
 
@@ -258,9 +258,9 @@ def run_config(config: RunConfig | Mapping | str | os.PathLike, output: str | os
     --------
     >>> import tempfile, pathlib
     >>> import chainode as cn
-    >>> from chainode.run_config import run_config
+    >>> from chainode.run_config import run_from_config
     >>> folder = pathlib.Path(tempfile.mkdtemp())
-    >>> r = run_config({"chain": {"builder": "uniform", "n_beads": 4},
+    >>> r = run_from_config({"chain": {"builder": "uniform", "n_beads": 4},
     ...                 "scene": {"impact_velocity": 0.1, "t_end": 4e-5, "n_out": 9},
     ...                 "solver": {"method": "DOP853", "rtol": 1e-9}}, folder / "run.nc")
     >>> r.path.name, bool(r.trajectory.stats.success)
@@ -286,10 +286,8 @@ def run_config(config: RunConfig | Mapping | str | os.PathLike, output: str | os
         overwrite = cfg.overwrite
     scene = cfg.scene()
     traj = solve(scene, raise_on_failure=False, **cfg.solver_settings())
-    attrs = {"history": f"chainode run {cfg.source}" if cfg.source else "chainode.run_config.run_config"}
-    if cfg.title:
-        attrs["title"] = cfg.title
-    ds = to_dataset(traj, attrs=attrs)
+    ds = to_dataset(traj, attrs={"title": cfg.title} if cfg.title else None)
+    ds.attrs["history"] += f"; run by chainode.run_from_config from {cfg.source or 'a configuration'}"
     written = None
     if write:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
