@@ -5,7 +5,9 @@ steel beads), bead 1 struck at ``lam * 0.2 m/s`` for ``lam`` log-spaced in [1, 8
 of 2 program time units (2.0204e-3 s) shrunk by ``lam^(-1/5)`` (the self-similar time),
 beads 28 and 140 recorded at 201 output times. Each repeat runs the whole sweep once in
 this process (``workers=1``) and once on a process pool, into fresh directories, and
-counts points per second of wall time, block writes included. Medians over repeats.
+counts points per second of wall time, block writes included. Medians and minima over
+repeats; the CPU time of both runs (this process and its workers) shows the pool's own
+cost whatever else the machine is doing.
 
 Usage::
 
@@ -91,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {args.workers} workers       {tp:8.2f} s   {args.points / tp:8.1f} points/s")
     print(f"  speed-up        {t1 / tp:8.2f} x   (wall time, median of {args.repeats}; load average "
           f"{load:.1f} on {os.cpu_count()} cores at the start)")
+    print(f"  speed-up (best) {min(serial) / min(pooled):8.2f} x   (fastest run of each, the least disturbed by "
+          "other work on the machine)")
     c1, cp = statistics.median(serial_cpu), statistics.median(pooled_cpu)
     print(f"  CPU time        one process {c1:.2f} s, pool {cp:.2f} s (parent and workers): the pool costs "
           f"{cp / c1 - 1:+.1%} CPU; on {args.workers} idle cores it could run at most "
