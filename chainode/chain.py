@@ -264,6 +264,15 @@ class Chain:
             ``'rigid'`` an undeformable wall, a number is the contact constant in N m-p.
         static_force : float
             Precompression F0, in N.
+
+        Examples
+        --------
+        >>> import chainode as cn
+        >>> chain = cn.Chain.from_beads([4e-3, 2e-3, 2e-3], cn.STEEL, right_wall="rigid", static_force=0.5)
+        >>> chain.n_contacts, chain.right_wall is not None, f"{chain.mass[0] / chain.mass[1]:g}"
+        (2, True, '8')
+        >>> cn.Chain.from_beads([2e-3] * 3, p=2.5, k=1e14).p.tolist()     # a general exponent needs k
+        [2.5, 2.5]
         """
         radius = finite_array("radii", radii, positive=True, unit="m")
         M = radius.shape[0]
@@ -329,6 +338,31 @@ class Chain:
 
         The defaults are the paper's scene: 20 steel beads of radius 4 mm, 100 of 2 mm,
         20 of 4 mm, free ends.
+
+        Parameters
+        ----------
+        n_left, n_middle, n_right : int
+            Numbers of large beads, small beads, large beads (>= 0, not all zero).
+        r_large, r_small : float
+            Radii of the large and small beads, in m.
+        material : Material
+            Material of every bead (masses ``(4/3) π R³ ρ``). Default :data:`STEEL`.
+        left_wall, right_wall : None, 'none', 'same', 'rigid', Material, Wall or float
+            Wall at each end, as in :meth:`from_beads`.
+        static_force : float
+            Precompression F0, in N.
+
+        Examples
+        --------
+        >>> import chainode as cn
+        >>> chain = cn.Chain.container()                       # the paper's 140 beads
+        >>> chain.n_beads, chain.radius[[0, 20, 139]].tolist()
+        (140, [0.004, 0.002, 0.004])
+        >>> [f"{k:.4g}" for k in chain.k[[0, 19, 20]]]         # k_aa, k_ab, k_bb in N m-1.5
+        ['6.651e+09', '5.43e+09', '4.703e+09']
+        >>> loaded = cn.Chain.container(right_wall="same", static_force=1.0)   # precompressed by 1 N
+        >>> bool(loaded.static_residual() < 1e-12)
+        True
         """
         nl = _count("n_left", n_left)
         nm = _count("n_middle", n_middle)

@@ -481,6 +481,16 @@ def scene_from_dataset(ds: xr.Dataset, lam: float | None = None) -> Scene:
     Scene
         Solving it with the dataset's ``solver_method`` and ``rtol`` reproduces the
         stored numbers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.1, t_end=5e-5, n_out=11)
+    >>> ds = cn.to_dataset(cn.solve(scene, method="DOP853", rtol=1e-8))
+    >>> again = cn.solve(cn.scene_from_dataset(ds), method=ds.attrs["solver_method"], rtol=ds.attrs["rtol"])
+    >>> bool(np.array_equal(again.displacement, ds.displacement.isel(lam=0).values))
+    True
     """
     if not isinstance(ds, xr.Dataset):
         raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")

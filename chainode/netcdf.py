@@ -115,6 +115,22 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
         For a bad argument, or when ``path`` exists and ``overwrite`` is False.
     DataError
         If ``ds`` is not a valid chainode dataset.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, shutil
+    >>> import xarray as xr
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.1, t_end=5e-5, n_out=11)
+    >>> ds = cn.to_dataset(cn.solve(scene, method="DOP853", rtol=1e-8))
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> path = cn.save_dataset(ds, folder / "run.nc")
+    >>> xr.testing.assert_identical(cn.load_dataset(path), ds)       # the round trip is exact
+    >>> cn.save_dataset(ds, path)                                     # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    chainode.errors.InputError: overwrite: ... already exists; pass overwrite=True to replace it
+    >>> shutil.rmtree(folder)
     """
     if not isinstance(ds, xr.Dataset):
         raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")
@@ -197,6 +213,16 @@ def load_dataset(path: str | os.PathLike) -> xr.Dataset:
     DataError
         If the file does not exist, is not netCDF, is truncated or corrupt, or is
         not a chainode dataset; the message says which.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> cn.load_dataset("no-such-file.nc")
+    Traceback (most recent call last):
+    ...
+    chainode.errors.DataError: path: no such file 'no-such-file.nc'
+
+    See :func:`save_dataset` for a round trip.
     """
     try:
         p = Path(os.fspath(path))

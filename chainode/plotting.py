@@ -97,6 +97,16 @@ def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement
     Returns
     -------
     matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> from chainode.plotting import plot_bead
+    >>> scene = cn.Scene(cn.Chain.uniform(4), impact_velocity=0.1, t_end=5e-5, n_out=21)
+    >>> ax = plot_bead(cn.to_dataset(cn.solve(scene, method="DOP853", rtol=1e-8)), 2)
+    >>> ax.get_xlabel(), ax.get_ylabel()
+    ('time (program units)', 'displacement (program units)')
+    >>> import matplotlib.pyplot as plt; plt.close(ax.figure)
     """
     _require(ds, quantity)
     bead = default_bead(ds) if bead is None else bead
@@ -139,6 +149,16 @@ def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = 
     Returns
     -------
     matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> from chainode.plotting import plot_spacetime
+    >>> scene = cn.Scene(cn.Chain.uniform(4), impact_velocity=0.1, t_end=5e-5, n_out=21)
+    >>> ax = plot_spacetime(cn.to_dataset(cn.solve(scene, method="DOP853", rtol=1e-8)))
+    >>> ax.get_title(), ax.get_ylabel()
+    ('lam = 1: velocity', 'bead')
+    >>> import matplotlib.pyplot as plt; plt.close(ax.figure)
     """
     if quantity is None:
         quantity = "velocity" if hasattr(ds, "data_vars") and "velocity" in ds else "displacement"
@@ -189,6 +209,10 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    See the module's example; ``chainode plot FILE.nc`` draws this figure from a file.
     """
     _require(ds, "displacement")
     plt = _pyplot()

@@ -191,6 +191,17 @@ def load_run_config(path: str | os.PathLike) -> RunConfig:
     ------
     InputError
         If the file is missing or not valid TOML, or for an unknown table or key.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from chainode.run_config import load_run_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run.toml"
+    >>> _ = path.write_text('[chain]\\nbuilder = "uniform"\\nn_beads = 3\\n\\n[solver]\\nmethod = "dp5"\\n')
+    >>> cfg = load_run_config(path)
+    >>> cfg.scene().chain.n_beads, cfg.solver_settings()["method"], cfg.output is None
+    (3, 'dp5', True)
+    >>> import shutil; shutil.rmtree(path.parent)
     """
     p = Path(path)
     try:

@@ -147,6 +147,16 @@ def chain_exponent(chain: Chain | Scene) -> float:
     InputError
         If the contacts (walls and striker included) do not all share one ``p``: the law
         ``X(t; λ v0) = λ^(2/(p+1)) X(λ^((p−1)/(p+1)) t; v0)`` then does not exist.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> cn.chain_exponent(cn.Chain.container())
+    1.5
+    >>> cn.chain_exponent(cn.Chain.from_beads([2e-3] * 3, p=[1.5, 2.0], k=1e10))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    chainode.errors.InputError: chain: self-similarity needs one contact exponent p for every contact ...
     """
     if isinstance(chain, Scene):
         chain = chain.model_chain
@@ -170,6 +180,13 @@ def loading_ratio(chain: Chain, impact_velocity: float, contact: int = 1) -> flo
     ``δ_dyn`` is the largest overlap of a head-on collision of the contact's two beads at
     ``impact_velocity`` (m s-1) without precompression,
     ``((p+1) μ v²/(2k))^(1/(p+1))``: the overlap scale the impact brings.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> loaded = cn.Chain.container(right_wall="same", static_force=1.0)     # 1 N
+    >>> round(cn.loading_ratio(loaded, impact_velocity=0.2), 3)
+    0.124
     """
     from .chain import two_body_collision
 
@@ -208,6 +225,14 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
     Returns
     -------
     Scene
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=2.0204e-3)
+    >>> fast = cn.scaled_scene(scene, 8.0)
+    >>> fast.impact_velocity, round(scene.t_end / fast.t_end, 5)     # velocity x 8, clock x 8^(1/5)
+    (1.6, 1.51572)
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
@@ -266,6 +291,16 @@ def rescale(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
         Its velocity factor λ.
     p : float, optional
         Contact exponent; default: the (single) exponent of ``traj.scene``.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(6, radius=2e-3), impact_velocity=0.1, t_end=6e-5, n_out=61)
+    >>> sweep = cn.lambda_sweep(scene, (1, 8), method="DOP853", rtol=1e-11)
+    >>> y = cn.rescale(sweep.runs[1], 8.0)          # displacement / 8^(4/5), time * 8^(1/5)
+    >>> x = sweep.runs[0]
+    >>> bool(abs(y.displacement - x.displacement).max() < 1e-7 * abs(x.displacement).max())
+    True
     """
     if not isinstance(traj, Trajectory):
         raise InputError(f"traj: expected a chainode Trajectory, got {type(traj).__name__}")
@@ -377,6 +412,16 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
     Returns
     -------
     Sweep
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(10, radius=2e-3), impact_velocity=0.1, t_end=1e-4, n_out=401)
+    >>> sweep = cn.lambda_sweep(scene, (1, 2, 4), method="DOP853", rtol=1e-11)
+    >>> sweep.lams, sweep.p, [run.impact_velocity for run in (r.scene for r in sweep.runs)]
+    ((1.0, 2.0, 4.0), 1.5, [0.1, 0.2, 0.4])
+    >>> bool(cn.collapse_residual(sweep).max < 1e-7)    # the law holds to the solver's accuracy
+    True
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
@@ -488,6 +533,16 @@ def rescale_dataset(ds, p: float | None = None):
         ``energy`` by ``λ²``, and ``time_phys`` (s) is replaced by the scaled time
         ``t0 + λ^((p−1)/(p+1)) (t − t0)``; the global attribute ``rescaled`` is 1 and
         ``scaling_p`` records ``p``.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(6, radius=2e-3), impact_velocity=0.1, t_end=6e-5, n_out=61)
+    >>> sweep = cn.lambda_sweep(scene, (1, 8), method="DOP853", rtol=1e-11)
+    >>> ds = cn.rescale_dataset(cn.to_dataset(list(sweep.runs), lam=sweep.lams))
+    >>> x = ds.displacement
+    >>> bool(abs(x.sel(lam=8.0) - x.sel(lam=1.0)).max() < 1e-7 * abs(x.sel(lam=1.0)).max()), ds.attrs["rescaled"]
+    (True, 1)
     """
     if not _is_dataset(ds):
         raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")
@@ -603,6 +658,14 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
     Returns
     -------
     CollapseResidual
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(10, radius=2e-3), impact_velocity=0.1, t_end=1e-4, n_out=201)
+    >>> res = cn.collapse_residual(cn.lambda_sweep(scene, (1, 8), method="DOP853", rtol=1e-11))
+    >>> bool(res.max < 1e-7), res.per_bead_max.shape, res.reference
+    (True, (10,), 1.0)
     """
     if quantity not in ("displacement", "velocity"):
         raise InputError(f"quantity: expected 'displacement' or 'velocity', got {quantity!r}")
@@ -774,6 +837,14 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
     Returns
     -------
     ExponentFit
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(10, radius=2e-3), impact_velocity=0.1, t_end=1e-4, n_out=401)
+    >>> fit = cn.fit_exponents(cn.lambda_sweep(scene, (1, 2, 4), method="DOP853", rtol=1e-11))
+    >>> round(fit.amplitude, 6), round(fit.time, 6), fit.amplitude_theory, fit.time_theory
+    (0.8, 0.2, 0.8, 0.2)
     """
     from scipy.interpolate import CubicHermiteSpline
     from scipy.optimize import least_squares

@@ -1050,6 +1050,24 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, shutil
+    >>> import chainode as cn
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 4, "t_end": 4e-5, "n_out": 5,
+    ...                           "method": "DOP853", "rtol": 1e-8},
+    ...                     grid={"lam": [1.0, 2.0, 4.0]}, block_size=2)
+    >>> r = cn.sweep(spec, folder / "lam", workers=1, progress=False)     # in this process
+    >>> r.n_points, r.n_blocks, r.computed, r.failed, r.complete
+    (3, 2, 3, 0, True)
+    >>> cn.sweep(spec, folder / "lam", workers=1, progress=False).resumed   # nothing left to do
+    3
+    >>> ds = cn.open_sweep(folder / "lam")
+    >>> dict(ds.sizes), ds.lam.values.tolist()
+    ({'point': 3, 'time': 5, 'bead': 4}, [1.0, 2.0, 4.0])
+    >>> shutil.rmtree(folder)
     """
     from tqdm import tqdm
 
@@ -1127,6 +1145,10 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False):
         Dims ``point``, ``time``, ``bead`` (and ``contact``); the swept parameters are
         coordinates along ``point``; per-point statistics (``success``, ``message``,
         ``nrhs``, ...) are variables along it. Loaded into memory.
+
+    Examples
+    --------
+    See :func:`sweep`.
     """
     import xarray as xr
 

@@ -158,6 +158,18 @@ class Trajectory:
     energy : ndarray, shape (n_times,)
         Mechanical energy above the static state, in J.
     stats : SolverStats
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=1.0102e-3, n_out=201,
+    ...                  beads=[1, 28, 140])
+    >>> traj = cn.solve(scene, method="dp5", rtol=1e-8)
+    >>> traj.bead.tolist(), traj.displacement.shape, traj.stats.method
+    ([1, 28, 140], (201, 3), 'dp5')
+    >>> t28 = cn.PROGRAM_UNITS.from_si(traj.arrival_time(28), "time")   # about 0.37 program time units
+    >>> bool(0.3 < t28 < 0.45), bool(traj.energy_error < 1e-5)
+    (True, True)
     """
 
     scene: Scene

@@ -69,5 +69,12 @@ def get_method(name: str) -> MethodInfo:
 
 
 def available_methods() -> list[str]:
-    """Names of every registered method."""
+    """Names of every registered method.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> {"dp5", "verlet", "cvode-adams", "cvode-bdf", "DOP853", "RK45", "LSODA", "Radau"} <= set(cn.available_methods())
+    True
+    """
     return [m.name for m in _METHODS.values()]
