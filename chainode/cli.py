@@ -139,6 +139,23 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Wrap descriptions and epilogs by paragraph; keep paragraphs with indented lines (examples) as they are."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        import textwrap
+
+        out = []
+        for para in text.strip("\n").split("\n\n"):
+            lines = para.splitlines()
+            if any(line.startswith("  ") for line in lines):
+                out.append("\n".join(indent + line for line in lines))
+            else:
+                out.append(textwrap.fill(" ".join(para.split()), width, initial_indent=indent,
+                                         subsequent_indent=indent))
+        return "\n\n".join(out)
+
+
 _EPILOG = """\
 examples:
   chainode container --method dp5 --rtol 1e-9       the paper's scene, summarised
@@ -157,23 +174,40 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     p = argparse.ArgumentParser(prog="chainode", description="Numerical studies of granular chains.",
-                                epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+                                epilog=_EPILOG, formatter_class=_HelpFormatter)
     p.add_argument("--version", action="version", version=f"chainode {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    c = sub.add_parser("container", help="solve the paper's granular container and print a summary")
+    raw = _HelpFormatter
+    c = sub.add_parser("container", help="solve the paper's granular container and print a summary",
+                       description="The paper's granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads, "
+                                   "free ends), bead 1 struck at --velocity: solver statistics, energy drift and "
+                                   "when the wave reaches beads 28 and 140.",
+                       epilog="examples:\n  chainode container\n  chainode container --method dp5 --rtol 1e-9\n"
+                              "  chainode container --velocity 1.6 --t-end 1.32", formatter_class=raw)
     c.add_argument("--velocity", type=float, default=0.2, help="impact velocity of bead 1, m/s (default 0.2)")
     c.add_argument("--t-end", type=float, default=2.0, help="end time in program time units (default 2)")
     c.add_argument("--n-out", type=int, default=2001, help="number of output times (default 2001)")
     c.add_argument("--method", default="RK45", help="integration method (default RK45)")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
     c.set_defaults(func=_container)
-    i = sub.add_parser("info", help="print a summary of a chainode netCDF file")
+    i = sub.add_parser("info", help="print a summary of a chainode netCDF file",
+                       description="Provenance, method and tolerances, dims, recorded beads and variables, and "
+                                   "one line per run of a file written by chainode.save_dataset.",
+                       epilog="example:\n  chainode info out/run_container.nc", formatter_class=raw)
     i.add_argument("file", help="a .nc file written by chainode.save_dataset")
     i.set_defaults(func=_info)
-    v = sub.add_parser("validate", help="check a netCDF file against the chainode data schema (exit 0 if valid)")
+    v = sub.add_parser("validate", help="check a netCDF file against the chainode data schema (exit 0 if valid)",
+                       description="Check a file against the chainode data schema: exit 0 if it is valid, 1 "
+                                   "with every problem listed if not.",
+                       epilog="example:\n  chainode validate out/run_container.nc", formatter_class=raw)
     v.add_argument("file", help="a .nc file written by chainode.save_dataset")
     v.set_defaults(func=_validate)
-    w = sub.add_parser("sweep", help="run (or resume) a parameter sweep described by a TOML file")
+    w = sub.add_parser("sweep", help="run (or resume) a parameter sweep described by a TOML file",
+                       description="Run the points of a sweep configuration, one netCDF file per block in --out; "
+                                   "running it again resumes it.",
+                       epilog="examples:\n  chainode sweep studies/sweep_container_lambda.toml --out results/lam "
+                              "--workers 2\n  chainode sweep CONFIG.toml --out DIR --scheduler tcp://host:8786\n"
+                              "  chainode sweep CONFIG.toml --out DIR --local-dask", formatter_class=raw)
     w.add_argument("config", help="the sweep configuration (TOML; see docs/sweep.rst)")
     w.add_argument("--out", required=True, help="output directory (sweep.json and one netCDF file per block)")
     where = w.add_mutually_exclusive_group()
@@ -181,7 +215,6 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--local-dask", action="store_true", help="run on a local Dask cluster (127.0.0.1)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     w.set_defaults(func=_sweep)
-    raw = argparse.RawDescriptionHelpFormatter
     r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
                        description="Build the chain and scene of CONFIG, solve it, write the result with "
                                    "chainode.save_dataset and print a summary. A failed solve is written too "
@@ -219,6 +252,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``chainode`` command with ``argv`` (default: the process's arguments).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name.
+
+    Returns
+    -------
+    int
+        The exit status: 0 success, 1 a chainode error (its message printed on standard
+        error), 2 a usage error. ``--help`` and ``--version`` return 0.
+
+    Examples
+    --------
+    >>> from chainode.cli import main
+    >>> main(["--version"])                      # doctest: +ELLIPSIS
+    chainode ...
+    0
+    """
     from .errors import ChainodeError
 
     parser = build_parser()
