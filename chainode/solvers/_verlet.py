@@ -75,13 +75,20 @@ def new_work(y0: np.ndarray, t0: float) -> VerletWork:
 @_jit
 def _step(w, h, P):
     """One kick–drift–kick step of size ``h`` (s); one RHS call."""
+    m = w.y.shape[0] // 2
+    _step_window(w, h, P, 0, m, 0, m - 1)
+
+
+@_jit
+def _step_window(w, h, P, lo, hi, c_lo, c_hi):
+    """:func:`_step` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``
+    (:func:`chainode.kernel.rhs_window`); the other beads are not touched."""
     y, a = w.y, w.dydt
-    m = y.shape[0] // 2
-    for i in range(m):
+    for i in range(lo, hi):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
         y[2 * i] += h * y[2 * i + 1]
-    kernel.rhs(y, a, P)
-    for i in range(m):
+    kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
+    for i in range(lo, hi):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
     w.n[NSTEPS] += 1
     w.n[NRHS] += 1
@@ -90,7 +97,13 @@ def _step(w, h, P):
 @_jit
 def _stable(w, h, P):
     """Record ``ω_max h`` at the current state; False past the stability limit."""
-    omega_h = math.sqrt(kernel.frequency_bound_sq(w.y, P, w.scratch)) * h
+    return _stable_window(w, h, P, 0, w.y.shape[0] // 2)
+
+
+@_jit
+def _stable_window(w, h, P, lo, hi):
+    """:func:`_stable` with ω_max bounded over the beads ``lo .. hi−1`` (the ones integrated)."""
+    omega_h = math.sqrt(kernel.frequency_bound_sq_window(w.y, P, w.scratch, lo, hi)) * h
     if omega_h > w.s[OMEGA_H_MAX]:
         w.s[OMEGA_H_MAX] = omega_h
         w.s[T_WORST] = w.s[T]
@@ -100,7 +113,12 @@ def _stable(w, h, P):
 
 @_jit
 def _finite(y):
-    for i in range(y.shape[0]):
+    return _finite_range(y, 0, y.shape[0])
+
+
+@_jit
+def _finite_range(y, s0, s1):
+    for i in range(s0, s1):
         if not math.isfinite(y[i]):
             return False
     return True

@@ -6,11 +6,18 @@ registered with :func:`chainode.solve`:
 
 - ``'dp5'``: Hairer's DOPRI5 — the Dormand–Prince 5(4) pair with local
   extrapolation, FSAL, the PI step-size controller (β = 0.04) and 4th-order dense
-  output at the scene's times. Options ``first_step`` and ``max_step`` (s) and
-  ``max_num_steps`` (accepted steps, default 10 000 000).
+  output at the scene's times. Options ``first_step`` and ``max_step`` (s),
+  ``max_num_steps`` (accepted steps, default 10 000 000), ``active`` and ``active_norm``.
 - ``'verlet'``: fixed-step velocity Verlet. Options ``dt`` (s; default
-  :func:`default_verlet_step`) and ``max_num_steps``. Steps past the stability limit
+  :func:`default_verlet_step`), ``max_num_steps`` and ``active``. Steps past the stability limit
   ``ω_max dt < 2`` are detected during the run and fail the solve.
+
+``active=True`` integrates only the window of beads that move and advances the others
+exactly (at rest, or ballistic once their contact forces are negligible; see
+:mod:`chainode.solvers._active`); ``active=False`` integrates every bead at every step.
+The default (``active=None``) is on for chains of at least :data:`ACTIVE_MIN_BEADS` beads.
+``active_norm='active'`` (default) measures DP5's error on the window, ``'chain'`` over the
+whole chain as a full integration does.
 
 Status codes: 0 success; −1 step-size underflow (dp5); −3 ``max_num_steps`` reached;
 −4 Verlet stability limit exceeded; −5 the state became inf/NaN (verlet).
@@ -25,16 +32,21 @@ import numpy as np
 
 from .. import kernel
 from .._validate import finite_scalar, positive_count
+from ..errors import InputError
 from ..scene import Scene
 from ..trajectory import Recorder, SolverStats, Trajectory
-from . import _dopri, _verlet
+from . import _active, _dopri, _verlet
 from .registry import MethodInfo, register
 
-__all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
+__all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
            "overlap_bound", "run_dp5", "run_verlet"]
 
-DP5_OPTIONS = ("first_step", "max_step", "max_num_steps")
-VERLET_OPTIONS = ("dt", "max_num_steps")
+DP5_OPTIONS = ("first_step", "max_step", "max_num_steps", "active", "active_norm")
+VERLET_OPTIONS = ("dt", "max_num_steps", "active")
+
+#: Chains this long (beads, striker included) integrate only the active window by default;
+#: shorter ones have too few beads at rest to gain from it.
+ACTIVE_MIN_BEADS = 100
 
 #: Default limit of accepted steps of one solve: far above any ordinary run.
 MAX_NUM_STEPS = 10_000_000
@@ -55,6 +67,20 @@ def _atol_scalar(atol: np.ndarray) -> float | None:
     return float(atol[0]) if np.all(atol == atol[0]) else None
 
 
+def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
+    active = options.get("active")
+    if active is None:
+        active = n_beads >= ACTIVE_MIN_BEADS
+    if not isinstance(active, (bool, np.bool_)):
+        raise InputError(f"active: expected True (integrate the moving window only), False (every bead) "
+                         f"or None (True from {ACTIVE_MIN_BEADS} beads on), got {active!r}")
+    norm = options.get("active_norm", "active") if norm_allowed else "active"
+    if norm not in ("active", "chain"):
+        raise InputError(f"active_norm: expected 'active' (error measured on the window) or 'chain' "
+                         f"(over every bead, as a full integration), got {norm!r}")
+    return bool(active), norm
+
+
 # ------------------------------------------------------------------------ dp5
 def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
     """Integrate ``scene`` with the compiled DOPRI5 loop (the solver contract of :mod:`.registry`)."""
@@ -66,6 +92,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     first_step = None
     if options.get("first_step") is not None:
         first_step = finite_scalar("first_step", options["first_step"], positive=True, unit="s")
+    active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
     P = scene.kernel_params()
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
@@ -73,13 +100,18 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
 
     t0 = time.perf_counter()
-    w = _dopri.new_work(scene.initial_state(), scene.t_start, scene.t_end, 0.0, h_max)
-    h_guess = _dopri.initial_step(w, rtol, atol, P)
+    y0 = scene.initial_state()
+    w = _dopri.new_work(y0, scene.t_start, scene.t_end, 0.0, h_max)
+    aw = _active.new_active_work(y0, P, atol, norm) if active else None
+    h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
     h0 = h_guess if first_step is None else min(first_step, h_max)
     w.s[_dopri.H] = h0
     j, status = 0, _dopri.BUFFER_FULL
     while status == _dopri.BUFFER_FULL:
-        status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
+        if active:
+            status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P)
+        else:
+            status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
         rec.record_many(j, Yout[:n_filled])
         j += n_filled
     wall = time.perf_counter() - t0
@@ -98,7 +130,8 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
         nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, success=status == _dopri.SUCCESS,
         status=int(status), message=message, t_reached=t_reached,
-        extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD])},
+        extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD]),
+               **(_active.active_stats(aw) if active else {"active": False})},
     )
     return rec.trajectory(stats)
 
@@ -157,16 +190,22 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         dt, dt_default = finite_scalar("dt", options["dt"], positive=True, unit="s"), False
     else:
         dt, dt_default = default_verlet_step(scene), True
+    active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads)
     P = scene.kernel_params()
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
 
     t0 = time.perf_counter()
-    w = _verlet.new_work(scene.initial_state(), scene.t_start)
+    y0 = scene.initial_state()
+    w = _verlet.new_work(y0, scene.t_start)
+    aw = _active.new_active_work(y0, P, np.ascontiguousarray(atol, dtype=float)) if active else None
     j, status = 0, _verlet.BUFFER_FULL
     while status == _verlet.BUFFER_FULL:
-        status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+        if active:
+            status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+        else:
+            status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
         rec.record_many(j, Yout[:n_filled])
         j += n_filled
     wall = time.perf_counter() - t0
@@ -191,7 +230,8 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         nrhs=int(w.n[_verlet.NRHS]), njac=0, nsteps=int(w.n[_verlet.NSTEPS]), nreject=0,
         wall_time=wall, success=status == _verlet.SUCCESS, status=int(status), message=message,
         t_reached=t_reached,
-        extra={"dt": dt, "dt_default": dt_default, "omega_dt_max": omega_h},
+        extra={"dt": dt, "dt_default": dt_default, "omega_dt_max": omega_h,
+               **(_active.active_stats(aw) if active else {"active": False})},
     )
     return rec.trajectory(stats)
 

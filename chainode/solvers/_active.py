@@ -1,0 +1,475 @@
+"""Integrate only what moves: the active window of a long chain (compiled DP5 and Verlet).
+
+A wave crossing a long chain sets only a few beads in motion at a time: ahead of it
+the beads rest in their static state, behind it they fly apart or drift. These loops
+integrate the beads of one window ``lo .. hi−1`` and advance the others exactly:
+
+- **ahead** (beads ``hi ..``): at rest in the static state, ``x = 0``, ``v = 0``. The
+  window keeps at least :data:`REST_BUFFER` beads exactly at rest at its front and
+  grows by :data:`GROW` beads when the wave eats into them (a DP5 step carries a
+  disturbance at most 3 beads, a Verlet step 1 bead). After each attempt the contact
+  ``hi−1`` is checked at every stage: its force must equal the static force exactly,
+  so that bead ``hi`` would not have moved in a full integration either; otherwise
+  the window grows and the step is tried again. With precompression every contact
+  is closed and this test sees any motion of the loaded chain: the window then
+  spreads as fast as the motion does.
+- **behind** (beads ``.. lo−1``): frozen into ballistic motion ``x(t) = x_f + v_f (t − t_f)``.
+  Bead ``lo`` is frozen when no wall or external force acts on it and the forces of
+  its contacts are negligible (below :data:`ETA` of the local velocity tolerance per
+  step: ``f ≤ η m v_tol / h``, ``v_tol`` the absolute velocity tolerance in its
+  max-norm meaning, ``atol_v √(2M)``), now and, for the contact behind it, up to the
+  end of the run. A frozen bead is decoupled: the contact between it and the window
+  exerts no force (momentum stays exact). Before each step and at every stage the
+  force that contact would carry is checked; when it is no longer negligible the
+  bead is thawed (at its exact ballistic state) and the step repeated. Behind a
+  solitary wave the contacts carry only tolerance-level forces (their overlaps
+  scale with rtol): without this threshold they would keep the whole tail active.
+
+The error norm (DP5) is the RMS over the window's states with ``atol`` scaled by
+``√(2M / n_window)``: an error concentrated on one state counts as in the full
+chain's norm (the meaning of chainode's default ``atol``), but relative errors are
+no longer diluted by the resting beads, so the accuracy per tolerance does not fall
+with M. ``norm='chain'`` keeps the full chain's norm instead (the run then takes the
+steps a full integration takes).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .. import kernel
+from . import _dopri, _verlet
+
+__all__ = ["ActiveWork", "new_active_work", "initial_window", "dp5_initial_step", "advance_dp5",
+           "advance_verlet", "REST_BUFFER", "GROW", "ETA", "FREEZE_FRACTION", "APPROACH_FRACTION", "active_stats"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+#: Beads exactly at rest kept at the front of the window.
+REST_BUFFER = 4
+#: Beads added to the front at a time.
+GROW = 4
+#: Smallest window left when beads are frozen.
+KEEP = 4
+#: A contact force is negligible below ``ETA · m v_tol / h`` (its impulse per step, ``ETA`` of the tolerance).
+ETA = 0.01
+#: A bead is frozen only if its contact forces stay below this fraction of the negligible force.
+FREEZE_FRACTION = 0.1
+#: Steps ahead over which the contact at the window's back is extrapolated before freezing.
+FREEZE_LOOKAHEAD = 20.0
+#: Two frozen neighbours may approach each other at most at this fraction of the velocity tolerance
+#: (unless their contact stays negligible up to the end of the run).
+APPROACH_FRACTION = 0.1
+#: Steps ahead over which a frozen neighbour's contact is extrapolated before each step.
+THAW_LOOKAHEAD = 2.0
+
+# slots of ActiveWork.iw
+LO, HI, NORM_CHAIN, N_FREEZE, N_THAW, N_GROW, N_RETRY, SUM_ACTIVE, MAX_ACTIVE, N_STEPS, BEAD_RHS = range(11)
+# stage times of DOPRI5 (c_1 .. c_7) for the checks at the window's ends
+_C = np.array([0.0, _dopri.C2, _dopri.C3, _dopri.C4, _dopri.C5, 1.0, 1.0])
+
+
+class ActiveWork(NamedTuple):
+    """The window and the frozen beads.
+
+    ``iw`` integers (window ``[lo, hi)``, the norm flag and counters: freezes, thaws,
+    front extensions, repeated attempts, Σ and max of the window size over steps,
+    steps, bead-derivative evaluations); ``xf`` (m), ``vf`` (m s-1), ``tf`` (s) the
+    frozen beads' state and time of freezing; ``mvtol`` (N s) ``ETA m_i v_tol,i``
+    (divided by the step it is the negligible force); ``vtol`` (m s-1) the velocity
+    tolerance of each bead; ``c`` the DOPRI5 stage times.
+    """
+
+    iw: np.ndarray
+    xf: np.ndarray
+    vf: np.ndarray
+    tf: np.ndarray
+    mvtol: np.ndarray
+    vtol: np.ndarray
+    c: np.ndarray
+
+
+def initial_window(y0: np.ndarray) -> tuple[int, int]:
+    """The first window: bead 1 up to the last bead not at rest in ``y0``, plus :data:`GROW` beads."""
+    M = y0.shape[0] // 2
+    moving = np.flatnonzero((y0[0::2] != 0.0) | (y0[1::2] != 0.0))
+    last = int(moving[-1]) if moving.size else 0
+    return 0, min(M, last + 1 + GROW)
+
+
+def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, norm: str = "active") -> ActiveWork:
+    """A fresh :class:`ActiveWork` for the initial state ``y0`` and absolute tolerances ``atol``."""
+    M = y0.shape[0] // 2
+    lo, hi = initial_window(y0)
+    iw = np.zeros(11, dtype=np.int64)
+    iw[LO], iw[HI], iw[NORM_CHAIN] = lo, hi, 1 if norm == "chain" else 0
+    vtol = np.asarray(atol, dtype=float)[1::2] * math.sqrt(2 * M)
+    mvtol = ETA * vtol / P.inv_mass
+    return ActiveWork(iw=iw, xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M), mvtol=mvtol, vtol=vtol, c=_C.copy())
+
+
+def active_stats(aw: ActiveWork) -> dict:
+    """The window statistics for :attr:`SolverStats.extra`."""
+    iw = aw.iw
+    n = int(iw[N_STEPS])
+    return {"active": True, "active_norm": "chain" if iw[NORM_CHAIN] else "active",
+            "active_mean": float(iw[SUM_ACTIVE]) / n if n else float(iw[HI] - iw[LO]),
+            "active_max": int(max(iw[MAX_ACTIVE], iw[HI] - iw[LO])),
+            "active_final": [int(iw[LO]), int(iw[HI])], "n_freeze": int(iw[N_FREEZE]),
+            "n_thaw": int(iw[N_THAW]), "n_grow": int(iw[N_GROW]), "n_retry": int(iw[N_RETRY]),
+            "bead_rhs": int(iw[BEAD_RHS])}
+
+
+# --------------------------------------------------------------- the window
+@_jit
+def _contacts(lo, hi, M):
+    """Contacts of the window: the back one left out (frozen neighbour), the front one in."""
+    return lo, min(hi, M - 1)
+
+
+@_jit
+def _ballistic_x(aw, i, t):
+    return aw.xf[i] + aw.vf[i] * (t - aw.tf[i])
+
+
+@_jit
+def _negligible(aw, c, h):
+    """The negligible force (N) of contact ``c`` at step ``h``."""
+    return min(aw.mvtol[c], aw.mvtol[c + 1]) / h
+
+
+@_jit
+def _grow_front(aw, y, deriv, P):
+    """Add :data:`GROW` beads (at rest) to the front; their derivatives into ``deriv``."""
+    M = P.inv_mass.shape[0]
+    hi = aw.iw[HI]
+    if hi >= M:
+        return False
+    new_hi = min(M, hi + GROW)
+    kernel.rhs_window(y, deriv, P, hi, new_hi, hi - 1, min(new_hi, M - 1))
+    aw.iw[BEAD_RHS] += new_hi - hi
+    aw.iw[HI] = new_hi
+    aw.iw[N_GROW] += 1
+    return True
+
+
+@_jit
+def _thaw(aw, y, deriv, P, t):
+    """Bring the frozen bead ``lo − 1`` back into the window at its exact ballistic state."""
+    M = P.inv_mass.shape[0]
+    g = aw.iw[LO] - 1
+    y[2 * g] = _ballistic_x(aw, g, t)
+    y[2 * g + 1] = aw.vf[g]
+    aw.iw[LO] = g
+    hi2 = min(g + 2, aw.iw[HI])
+    c_lo = g if g > 0 else 0
+    kernel.rhs_window(y, deriv, P, g, hi2, c_lo, min(hi2, M - 1))
+    aw.iw[BEAD_RHS] += hi2 - g
+    aw.iw[N_THAW] += 1
+
+
+@_jit
+def _freeze(aw, y, deriv, P, t):
+    """Freeze bead ``lo`` into ballistic motion; bead ``lo + 1`` loses that contact."""
+    M = P.inv_mass.shape[0]
+    i = aw.iw[LO]
+    aw.xf[i] = y[2 * i]
+    aw.vf[i] = y[2 * i + 1]
+    aw.tf[i] = t
+    lo = i + 1
+    aw.iw[LO] = lo
+    kernel.rhs_window(y, deriv, P, lo, lo + 1, lo, min(lo + 1, M - 1))
+    aw.iw[BEAD_RHS] += 1
+    aw.iw[N_FREEZE] += 1
+
+
+@_jit
+def _can_freeze(aw, y, P, t, h, t_end):
+    """Whether bead ``lo`` may be frozen now (see the module docstring)."""
+    M = P.inv_mass.shape[0]
+    i = aw.iw[LO]
+    if i + KEEP >= aw.iw[HI] or i + 1 >= M:
+        return False
+    x, v = y[2 * i], y[2 * i + 1]
+    if i == 0:
+        if P.external[0] != 0.0:
+            return False
+        if P.wall_k[0] > 0.0 and not (P.wall_delta0[0] - x < 0.0 and v >= 0.0):
+            return False
+    else:
+        # the contact behind it joins two frozen beads: negligible now, and they approach each
+        # other at a tolerance-level speed at most, or it stays negligible up to the end of the run
+        g = i - 1
+        xg = _ballistic_x(aw, g, t)
+        f_neg = FREEZE_FRACTION * _negligible(aw, g, h)
+        d = P.delta0[g] + xg - x
+        if kernel.contact_force(P.k[g], P.p[g], d) > f_neg:
+            return False
+        u = max(aw.vf[g] - v, 0.0)
+        if (u > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i])
+                and kernel.contact_force(P.k[g], P.p[g], d + u * (t_end - t)) > f_neg):
+            return False
+    # the contact in front of it becomes the window's back: negligible for a while
+    d = P.delta0[i] + x - y[2 * i + 2] + max(v - y[2 * i + 3], 0.0) * FREEZE_LOOKAHEAD * h
+    return kernel.contact_force(P.k[i], P.p[i], d) <= FREEZE_FRACTION * _negligible(aw, i, h)
+
+
+@_jit
+def _adjust(aw, y, deriv, P, t, h, t_end):
+    """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze."""
+    M = P.inv_mass.shape[0]
+    # front: keep REST_BUFFER beads exactly at rest
+    while aw.iw[HI] < M:
+        hi = aw.iw[HI]
+        q = 0
+        while q < REST_BUFFER and hi - 1 - q >= aw.iw[LO]:
+            i = hi - 1 - q
+            if y[2 * i] != 0.0 or y[2 * i + 1] != 0.0:
+                break
+            q += 1
+        if q >= REST_BUFFER:
+            break
+        _grow_front(aw, y, deriv, P)
+    # back: thaw a frozen neighbour about to touch
+    while aw.iw[LO] > 0:
+        lo = aw.iw[LO]
+        g = lo - 1
+        xg = _ballistic_x(aw, g, t)
+        d = P.delta0[g] + xg - y[2 * lo] + max(aw.vf[g] - y[2 * lo + 1], 0.0) * THAW_LOOKAHEAD * h
+        if kernel.contact_force(P.k[g], P.p[g], d) <= _negligible(aw, g, h):
+            break
+        _thaw(aw, y, deriv, P, t)
+    # back: freeze what no longer moves
+    while _can_freeze(aw, y, P, t, h, t_end):
+        _freeze(aw, y, deriv, P, t)
+    lo = aw.iw[LO]
+    if lo > 0:                       # the frozen neighbour at its exact state (read by checks)
+        y[2 * lo - 2] = _ballistic_x(aw, lo - 1, t)
+        y[2 * lo - 1] = aw.vf[lo - 1]
+
+
+@_jit
+def _back_ok(aw, P, x_lo, t_stage, h):
+    """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m)."""
+    g = aw.iw[LO] - 1
+    d = P.delta0[g] + _ballistic_x(aw, g, t_stage) - x_lo
+    return kernel.contact_force(P.k[g], P.p[g], d) <= _negligible(aw, g, h)
+
+
+@_jit
+def _front_ok(aw, y, P, x_last):
+    """The front contact carries exactly its static force with bead ``hi − 1`` at ``x_last`` (m)."""
+    b = aw.iw[HI] - 1
+    f = kernel.contact_force(P.k[b], P.p[b], P.delta0[b] + x_last - y[2 * b + 2])
+    return f == kernel.contact_force(P.k[b], P.p[b], P.delta0[b] - y[2 * b + 2])
+
+
+@_jit
+def _record_step(aw):
+    n = aw.iw[HI] - aw.iw[LO]
+    aw.iw[SUM_ACTIVE] += n
+    aw.iw[N_STEPS] += 1
+    if n > aw.iw[MAX_ACTIVE]:
+        aw.iw[MAX_ACTIVE] = n
+
+
+@_jit
+def _fill_outside(aw, t, row):
+    """Frozen beads at their ballistic state at time ``t`` (s); the beads ahead stay as they are."""
+    for i in range(aw.iw[LO]):
+        row[2 * i] = _ballistic_x(aw, i, t)
+        row[2 * i + 1] = aw.vf[i]
+
+
+# --------------------------------------------------------------------- DP5
+@_jit
+def _atol_scale(aw, M):
+    n_w = 2 * (aw.iw[HI] - aw.iw[LO])
+    if aw.iw[NORM_CHAIN] == 1:
+        return 1.0, 2 * M
+    return math.sqrt(2.0 * M / n_w), n_w
+
+
+@_jit
+def dp5_initial_step(w, aw, rtol, atol, P):
+    """Hairer's starting step on the first window (:func:`chainode.solvers._dopri.initial_step_window`)."""
+    M = P.inv_mass.shape[0]
+    lo, hi = aw.iw[LO], aw.iw[HI]
+    scale, _ = _atol_scale(aw, M)
+    c_lo, c_hi = _contacts(lo, hi, M)
+    aw.iw[BEAD_RHS] += 2 * (hi - lo)
+    return _dopri.initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, scale)
+
+
+@_jit
+def _emit_dp5(w, aw, t_out, j, Yout, n_filled):
+    """:func:`chainode.solvers._dopri._emit` with the window's dense output and exact values outside it."""
+    t = w.s[_dopri.T]
+    s0, s1 = 2 * aw.iw[LO], 2 * aw.iw[HI]
+    while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
+        row = Yout[n_filled]
+        row[:] = w.y
+        if t_out[j] != t and w.n[_dopri.STARTED] != 0:
+            _dopri._dense_range(w, t_out[j], row, s0, s1)
+        _fill_outside(aw, t_out[j], row)
+        j += 1
+        n_filled += 1
+    return j, n_filled
+
+
+@_jit
+def _dp5_ends_ok(w, aw, P, h):
+    """0 if both ends of the window held at every stage of the last attempt; 1 back, 2 front failed."""
+    M = P.inv_mass.shape[0]
+    t = w.s[_dopri.T]
+    edge = w.edge
+    lo, hi = aw.iw[LO], aw.iw[HI]
+    if lo > 0:                      # the contact with the frozen bead g stays negligible
+        g = lo - 1
+        k, p, f_neg = P.k[g], P.p[g], _negligible(aw, g, h)
+        base = P.delta0[g] + _ballistic_x(aw, g, t)
+        vg = aw.vf[g]
+        for st in range(7):
+            if kernel.contact_force(k, p, base + vg * (aw.c[st] * h) - edge[st, 0]) > f_neg:
+                return 1
+    if hi < M:                      # the front contact carries exactly its static force
+        b = hi - 1
+        k, p = P.k[b], P.p[b]
+        d_static = P.delta0[b] - w.y[2 * b + 2]
+        f_static = kernel.contact_force(k, p, d_static)
+        for st in range(7):
+            x = edge[st, 1]
+            if x != 0.0 and kernel.contact_force(k, p, d_static + x) != f_static:
+                return 2
+    return 0
+
+
+@_jit
+def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
+    """:func:`chainode.solvers._dopri.advance` on the active window (same arguments, plus ``aw``)."""
+    s, cnt = w.s, w.n
+    M = P.inv_mass.shape[0]
+    t_end = s[_dopri.T_END]
+    n_filled = 0
+    j, n_filled = _emit_dp5(w, aw, t_out, j, Yout, n_filled)
+    while True:
+        if n_filled == Yout.shape[0] and j < t_out.shape[0]:
+            return _dopri.BUFFER_FULL, n_filled
+        if s[_dopri.T] >= t_end:
+            return _dopri.SUCCESS, n_filled
+        if cnt[_dopri.NSTEPS] >= max_num_steps:
+            return _dopri.TOO_MANY_STEPS, n_filled
+        h = min(s[_dopri.H], s[_dopri.H_MAX])
+        if 0.1 * h <= abs(s[_dopri.T]) * _dopri.UROUND:
+            return _dopri.STEP_UNDERFLOW, n_filled
+        last = s[_dopri.T] + 1.01 * h >= t_end
+        if last:
+            h = t_end - s[_dopri.T]
+        _adjust(aw, w.y, w.k1, P, s[_dopri.T], h, t_end)
+        lo, hi = aw.iw[LO], aw.iw[HI]
+        c_lo, c_hi = _contacts(lo, hi, M)
+        _dopri._attempt_window(w, h, P, lo, hi, c_lo, c_hi)
+        aw.iw[BEAD_RHS] += 6 * (hi - lo)
+        bad = _dp5_ends_ok(w, aw, P, h)
+        if bad != 0:                            # the window was too small: widen it, same step again
+            aw.iw[N_RETRY] += 1
+            if bad == 1:
+                _thaw(aw, w.y, w.k1, P, s[_dopri.T])
+            else:
+                _grow_front(aw, w.y, w.k1, P)
+            continue
+        scale, count = _atol_scale(aw, M)
+        err = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count)
+        if _dopri._control(w, h, err):
+            _dopri._accept_range(w, h, 2 * lo, 2 * hi)
+            s[_dopri.T] = t_end if last else s[_dopri.T_OLD] + h
+            _record_step(aw)
+            j, n_filled = _emit_dp5(w, aw, t_out, j, Yout, n_filled)
+
+
+# ------------------------------------------------------------------ Verlet
+@_jit
+def _emit_verlet(w, aw, t_out, j, Yout, n_filled):
+    t = w.s[_verlet.T]
+    while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
+        row = Yout[n_filled]
+        row[:] = w.y
+        _fill_outside(aw, t, row)
+        j += 1
+        n_filled += 1
+    return j, n_filled
+
+
+@_jit
+def _verlet_ends_ok(w, aw, P, h):
+    """0 if the ends of the window hold at the positions the next step will reach; 1 back, 2 front failed.
+
+    The predicted displacements are computed with the very operations of the step.
+    """
+    M = P.inv_mass.shape[0]
+    y, a = w.y, w.dydt
+    lo, hi = aw.iw[LO], aw.iw[HI]
+    if lo > 0:
+        vh = y[2 * lo + 1] + 0.5 * h * a[2 * lo + 1]
+        xn = y[2 * lo] + h * vh
+        if not _back_ok(aw, P, xn, w.s[_verlet.T] + h, h):
+            return 1
+    if hi < M:
+        b = hi - 1
+        vh = y[2 * b + 1] + 0.5 * h * a[2 * b + 1]
+        xn = y[2 * b] + h * vh
+        if not _front_ok(aw, y, P, xn):
+            return 2
+    return 0
+
+
+@_jit
+def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
+    """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw``)."""
+    s, cnt = w.s, w.n
+    M = P.inv_mass.shape[0]
+    n_filled = 0
+    if cnt[_verlet.NRHS] == 0:
+        lo, hi = aw.iw[LO], aw.iw[HI]
+        c_lo, c_hi = _contacts(lo, hi, M)
+        kernel.rhs_window(w.y, w.dydt, P, lo, hi, c_lo, c_hi)
+        aw.iw[BEAD_RHS] += hi - lo
+        cnt[_verlet.NRHS] = 1
+    while True:
+        j, n_filled = _emit_verlet(w, aw, t_out, j, Yout, n_filled)
+        if n_filled == Yout.shape[0] and j < t_out.shape[0]:
+            return _verlet.BUFFER_FULL, n_filled
+        if s[_verlet.T] >= t_end:
+            return _verlet.SUCCESS, n_filled
+        target = t_out[j] if j < t_out.shape[0] else t_end
+        t_from = s[_verlet.T]
+        ratio = (target - t_from) / dt
+        n_sub = max(1, int(math.ceil(ratio * (1.0 - 1e-12))))
+        h = (target - t_from) / n_sub
+        for k in range(n_sub):
+            if cnt[_verlet.NSTEPS] >= max_num_steps:
+                return _verlet.TOO_MANY_STEPS, n_filled
+            _adjust(aw, w.y, w.dydt, P, s[_verlet.T], h, t_end)
+            while True:
+                bad = _verlet_ends_ok(w, aw, P, h)
+                if bad == 0:
+                    break
+                aw.iw[N_RETRY] += 1
+                if bad == 1:
+                    _thaw(aw, w.y, w.dydt, P, s[_verlet.T])
+                elif not _grow_front(aw, w.y, w.dydt, P):
+                    break
+            lo, hi = aw.iw[LO], aw.iw[HI]
+            if not _verlet._stable_window(w, h, P, lo, hi):
+                return _verlet.UNSTABLE, n_filled
+            c_lo, c_hi = _contacts(lo, hi, M)
+            _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
+            aw.iw[BEAD_RHS] += hi - lo
+            s[_verlet.T] = target if k == n_sub - 1 else t_from + (k + 1) * h
+            _record_step(aw)
+        if not _verlet._finite_range(w.y, 2 * aw.iw[LO], 2 * aw.iw[HI]):
+            return _verlet.NOT_FINITE, n_filled
