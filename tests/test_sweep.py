@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -30,13 +31,20 @@ def drop_timing(ds):
 def counting_builder(params):
     """A builder that appends one line per scene it builds to params['log'] (any process)."""
     params = dict(params)
+    warmed = params.get("method", "RK45").lower() in sys.modules["chainode.sweep"]._WARM
     with open(params.pop("log"), "a") as f:
-        f.write(f"{os.getpid()}\n")
+        f.write(f"{os.getpid()} {int(warmed)}\n")
     return scene_from_params(params)
 
 
 def n_built(log):
     return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+def worker_lines(log, parent=None):
+    """(pid, warmed) of every scene built outside the process ``parent``."""
+    rows = [tuple(map(int, line.split())) for line in log.read_text().splitlines()]
+    return [r for r in rows if r[0] != (parent or os.getpid())]
 
 
 # ----------------------------------------------------------------------------- the data
@@ -112,6 +120,9 @@ def test_interrupted_sweep_resumes_without_recomputing_or_losing(tmp_path):
     # is built once more in the parent to learn what is recorded)
     assert n_built(log) - built_before == 4 + 1
     assert built_first == 2 + 1
+    # the workers loaded the compiled code before their first point (once per process, by a warm-up)
+    rows = worker_lines(log)
+    assert rows and all(warmed for _, warmed in rows)
     for p in blocks:  # the finished blocks were left alone
         assert (p.stat().st_ino, p.stat().st_mtime_ns) == stamps[p.name]
     again = sweep(spec, out, workers=2, progress=False)
