@@ -1,0 +1,252 @@
+"""Integrating only the active window of a chain (compiled DP5 and Verlet, option ``active``)."""
+
+import math
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from conftest import rel_max_error
+
+import chainode as cn
+from chainode import kernel
+from chainode.solvers import _active, compiled
+
+D = 8e-3          # bead diameter of Chain.uniform's default radius, m
+
+
+def _solve(*args, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cn.SuspectResultWarning)
+        return cn.solve(*args, **kw)
+
+
+def _solitary_time(n_beads: float, v_m: float = 0.13) -> float:
+    """Time (s) for a solitary wave of peak bead velocity ``v_m`` (m s-1) to cross ``n_beads`` steel beads."""
+    chain = cn.Chain.uniform(2)
+    c = math.sqrt(chain.k[0] * D**2.5 / chain.mass[0])
+    v_s = (16 / 25) ** 0.2 * c**0.8 * v_m**0.2
+    return n_beads * D / v_s
+
+
+# ------------------------------------------------------------------ kernel
+@pytest.mark.parametrize("chain", [cn.Chain.container(), cn.Chain.uniform(9, left_wall="rigid", right_wall="same",
+                                                                              static_force=2.0)])
+def test_rhs_window_is_the_full_rhs_on_the_window(chain):
+    P = chain.kernel_params()
+    M = chain.n_beads
+    rng = np.random.default_rng(3)
+    y = np.zeros(2 * M)
+    y[0::2] = rng.normal(scale=1e-6, size=M)
+    y[1::2] = rng.normal(size=M)
+    full = np.empty(2 * M)
+    kernel.rhs(y, full, P)
+    for lo, hi in [(0, M), (0, 1), (M - 1, M), (2, M - 3)]:
+        part = np.full(2 * M, np.nan)
+        kernel.rhs_window(y, part, P, lo, hi, max(lo - 1, 0), min(hi, M - 1))
+        np.testing.assert_array_equal(part[2 * lo:2 * hi], full[2 * lo:2 * hi])
+        assert np.all(np.isnan(part[:2 * lo])) and np.all(np.isnan(part[2 * hi:]))
+    # the back contact left out: bead lo feels only its right neighbour
+    lo = 3
+    part = np.empty(2 * M)
+    kernel.rhs_window(y, part, P, lo, M, lo, M - 1)
+    f_back = P.k[lo - 1] * max(P.delta0[lo - 1] + y[2 * lo - 2] - y[2 * lo], 0.0) ** P.p[lo - 1]
+    assert part[2 * lo + 1] == pytest.approx(full[2 * lo + 1] - f_back * P.inv_mass[lo], rel=1e-12, abs=1e-9)
+    w = np.zeros(M - 1)
+    assert kernel.frequency_bound_sq_window(y, P, w, 0, M) == kernel.frequency_bound_sq(y, P, w)
+
+
+# ------------------------------------------------------------------ container
+@pytest.fixture(scope="module")
+def container_reference(container_scene):
+    return cn.solve(container_scene, method="dp5", rtol=1e-12, active=False)
+
+
+@pytest.mark.parametrize("rtol", [1e-8, 1e-10])
+def test_container_active_is_as_accurate_as_full_integration(container_scene, container_reference, rtol):
+    ref = container_reference.displacement
+    full = _solve(container_scene, method="dp5", rtol=rtol, active=False)
+    act = _solve(container_scene, method="dp5", rtol=rtol, active=True)
+    e_full, e_act = rel_max_error(full.displacement, ref), rel_max_error(act.displacement, ref)
+    assert e_act < 3 * e_full
+    assert act.stats.extra["active"] and not full.stats.extra["active"]
+    assert act.stats.extra["active_mean"] < container_scene.chain.n_beads
+    assert act.energy_error < 3 * full.energy_error
+
+
+def _per_time(a, b, scale):
+    return np.max(np.abs(a - b), axis=1) / scale
+
+
+def test_container_with_the_chain_norm_takes_the_steps_of_full_integration(container_scene, container_reference):
+    """With the full chain's error norm the window changes nothing but the work: until beads
+    are frozen the runs agree to roundoff, afterwards they differ by less than full
+    integration's own error, at every output time."""
+    rtol = 1e-8
+    ref = container_reference.displacement
+    scale = np.max(np.abs(ref))
+    full = _solve(container_scene, method="dp5", rtol=rtol, active=False)
+    act = _solve(container_scene, method="dp5", rtol=rtol, active=True, active_norm="chain")
+    early = container_scene.times < cn.PROGRAM_UNITS.to_si(0.6, "time")
+    assert rel_max_error(act.displacement[early], full.displacement[early]) < 1e-12
+    assert np.all(_per_time(act.displacement, full.displacement, scale)
+                  <= _per_time(full.displacement, ref, scale))
+    assert abs(act.stats.nsteps - full.stats.nsteps) <= 0.01 * full.stats.nsteps
+    assert act.stats.extra["bead_rhs"] < 0.9 * full.stats.nrhs * container_scene.chain.n_beads
+
+
+def test_verlet_active_is_full_verlet(container_scene):
+    full = cn.solve(container_scene, method="verlet", active=False)
+    act = cn.solve(container_scene, method="verlet", active=True)
+    assert act.stats.nsteps == full.stats.nsteps
+    assert rel_max_error(act.displacement, full.displacement) < 1e-9
+    assert abs(act.energy_error - full.energy_error) < 1e-9
+
+
+# ------------------------------------------------------------------ long uniform chain
+@pytest.fixture(scope="module")
+def uniform_runs():
+    """A 1000-bead chain, the wave run over its first ~150 beads; every bead recorded."""
+    M = 1000
+    scene = cn.Scene(cn.Chain.uniform(M), impact_velocity=0.2, t_end=_solitary_time(150), n_out=11)
+    runs = {"ref": cn.solve(scene, method="dp5", rtol=1e-12, active=False)}
+    for act in (False, True):
+        runs[act] = _solve(scene, method="dp5", rtol=1e-8, active=act)
+    return scene, runs
+
+
+def test_uniform_chain_agrees_with_full_integration(uniform_runs):
+    scene, runs = uniform_runs
+    ref = runs["ref"]
+    e_full = rel_max_error(runs[False].displacement, ref.displacement)
+    e_act = rel_max_error(runs[True].displacement, ref.displacement)
+    assert e_act < e_full and e_act < 1e3 * 1e-8
+    ex = runs[True].stats.extra
+    # only a few dozen beads move at a time: the window is a small part of the chain
+    assert ex["active_max"] < 0.1 * scene.chain.n_beads and ex["n_freeze"] > 100
+    assert ex["bead_rhs"] < 0.05 * runs[False].stats.nrhs * scene.chain.n_beads
+    # beads far ahead of the wave: exactly at rest, as in the full integration
+    ahead = slice(ex["active_final"][1], None)
+    assert np.all(runs[True].displacement[:, ahead] == 0.0) and np.all(runs[False].displacement[:, ahead] == 0.0)
+
+
+def test_uniform_chain_energy_and_momentum_include_the_inactive_beads(uniform_runs):
+    scene, runs = uniform_runs
+    act, full = runs[True], runs[False]
+    P = scene.kernel_params()
+    m = scene.chain.mass
+    # the recorded energy is that of the whole chain, frozen and resting beads included
+    y = np.empty(2 * scene.chain.n_beads)
+    for j in (0, 5, 10):
+        y[0::2], y[1::2] = act.displacement[j], act.velocity[j]
+        assert act.energy[j] == pytest.approx(kernel.energy(y, P), rel=1e-12)
+    assert act.energy[0] == pytest.approx(0.5 * m[0] * 0.2**2, rel=1e-14)
+    assert act.energy_error < 2 * full.energy_error
+    # frozen beads keep their momentum: the total is exact
+    np.testing.assert_allclose(act.velocity @ m, m[0] * 0.2, rtol=1e-12)
+
+
+def test_accuracy_per_tolerance_does_not_fall_with_the_chain_length():
+    """The same wave over its first 100 beads, in chains of 200 and 1000 beads: the active runs
+    are the same run (the error is measured where the wave is), full integration's error grows."""
+    t_end = _solitary_time(100)
+    errors = {}
+    for M in (200, 1000):
+        scene = cn.Scene(cn.Chain.uniform(M), impact_velocity=0.2, t_end=t_end, n_out=6, beads=list(range(1, 121)))
+        ref = cn.solve(scene, method="dp5", rtol=1e-12, active=False).displacement
+        for act in (False, True):
+            tr = _solve(scene, method="dp5", rtol=1e-8, active=act)
+            errors[M, act] = (rel_max_error(tr.displacement, ref), tr.stats.nsteps)
+    assert errors[1000, True][1] == pytest.approx(errors[200, True][1], abs=2)
+    assert errors[1000, True][0] == pytest.approx(errors[200, True][0], rel=0.05)
+    assert errors[1000, False][0] > 1.5 * errors[200, False][0]       # diluted by the resting beads
+    assert errors[1000, True][0] < errors[1000, False][0]
+
+
+# ------------------------------------------------------------------ precompression, walls
+def test_precompressed_chain_the_whole_loaded_chain_can_move():
+    """Every contact is closed: the window must follow every bead the load couples, as far as
+    the full integration moves them at all (numerically, beyond the physical sound front)."""
+    chain = cn.Chain.uniform(300, right_wall="same", static_force=1.0)
+    c0 = D * math.sqrt(1.5 * chain.k[0] * math.sqrt(chain.delta0[0]) / chain.mass[0])
+    scene = cn.Scene(chain, impact_velocity=0.05, t_end=100 * D / c0, n_out=11)
+    ref = cn.solve(scene, method="dp5", rtol=1e-12, active=False).displacement
+    full = _solve(scene, method="dp5", rtol=1e-8, active=False)
+    act = _solve(scene, method="dp5", rtol=1e-8, active=True)
+    assert rel_max_error(act.displacement, ref) < 2 * rel_max_error(full.displacement, ref)
+    ex = act.stats.extra
+    assert ex["n_freeze"] == 0 and ex["active_final"][0] == 0
+    moved = np.flatnonzero(np.any(full.displacement != 0.0, axis=0))
+    assert ex["active_final"][1] > moved.max()            # every bead the full run moved was integrated
+    assert np.all(act.displacement[:, ex["active_final"][1]:] == 0.0)
+    v_full = cn.solve(scene, method="verlet", active=False)
+    v_act = cn.solve(scene, method="verlet", active=True)
+    assert rel_max_error(v_act.displacement, v_full.displacement) < 1e-12
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+def test_left_wall_and_striker_agree_with_full_integration(method):
+    """Bead 1 against a wall is frozen only while it flies away from it; a striker bounces back."""
+    kw = {"rtol": 1e-9} if method == "dp5" else {}
+    for scene in (cn.Scene(cn.Chain.uniform(150, left_wall="rigid"), impact_velocity=0.2,
+                           t_end=_solitary_time(60), n_out=11),
+                  cn.Scene(cn.Chain.uniform(150), striker=cn.Striker(radius=2e-3, velocity=0.3),
+                           t_end=_solitary_time(60), n_out=11)):
+        full = _solve(scene, method=method, active=False, **kw)
+        if method == "verlet":
+            act = cn.solve(scene, method=method, active=True)
+            assert rel_max_error(act.displacement, full.displacement) < 1e-9
+            assert rel_max_error(act.velocity, full.velocity) < 1e-8
+            continue
+        ref = cn.solve(scene, method=method, rtol=1e-12, active=False).displacement
+        scale = np.max(np.abs(ref))
+        chain_norm = _solve(scene, method=method, active=True, active_norm="chain", **kw)
+        assert np.all(_per_time(chain_norm.displacement, full.displacement, scale)
+                      <= 0.1 * _per_time(full.displacement, ref, scale) + 1e-14)
+        act = _solve(scene, method=method, active=True, **kw)
+        assert rel_max_error(act.displacement, ref) < 2 * rel_max_error(full.displacement, ref)
+        assert act.stats.extra["n_freeze"] > 0
+
+
+# ------------------------------------------------------------------ options, loops
+def test_active_options_are_checked_and_the_default_follows_the_length(container_scene):
+    with pytest.raises(cn.InputError, match="^active: expected True"):
+        cn.solve(container_scene, method="dp5", active="yes")
+    with pytest.raises(cn.InputError, match="^active_norm: expected 'active'"):
+        cn.solve(container_scene, method="dp5", active_norm="max")
+    with pytest.raises(cn.InputError, match="^active_norm: not an option of method 'verlet'"):
+        cn.solve(container_scene, method="verlet", active_norm="chain")
+    short = cn.Scene(cn.Chain.uniform(compiled.ACTIVE_MIN_BEADS - 1), impact_velocity=0.1, t_end=1e-5, n_out=3)
+    assert not cn.solve(short, method="dp5").stats.extra["active"]
+    assert cn.solve(container_scene.with_(n_out=3), method="dp5").stats.extra["active"]
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+def test_active_loops_resume_with_a_small_output_buffer(container_scene, method, monkeypatch):
+    scene = container_scene.with_(t_end=container_scene.times[60], n_out=61, beads=[1, 28, 140])
+    a = cn.solve(scene, method=method, active=True)
+    monkeypatch.setattr(compiled, "_BUFFER_FLOATS", 3 * 2 * scene.chain.n_beads)
+    b = cn.solve(scene, method=method, active=True)
+    np.testing.assert_array_equal(a.displacement, b.displacement)
+    assert a.stats.extra["bead_rhs"] == b.stats.extra["bead_rhs"]
+
+
+def test_active_loops_are_loaded_from_the_cache_in_a_new_process():
+    code = ("import chainode as cn\n"
+            "from chainode.solvers import _active\n"
+            "s = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-4, n_out=3)\n"
+            "cn.solve(s, method='dp5', active=True); cn.solve(s, method='verlet', active=True)\n"
+            "print(sum(_active.advance_dp5.stats.cache_hits.values()),"
+            " sum(_active.advance_dp5.stats.cache_misses.values()),"
+            " sum(_active.advance_verlet.stats.cache_hits.values()))\n")
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    hits, misses, vhits = (int(v) for v in out.stdout.split())
+    assert hits >= 1 and misses == 0 and vhits >= 1
+
+
+def test_initial_window_covers_the_moving_beads():
+    y0 = np.zeros(2 * 50)
+    y0[2 * 3 + 1] = 0.1
+    assert _active.initial_window(y0) == (0, 4 + _active.GROW)
