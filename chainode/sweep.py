@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from .dataset import _jsonable
 from .errors import ChainodeError, DataError, InputError
 
 __all__ = [
@@ -693,18 +694,6 @@ def _run_block(builder: str | None, items: list[tuple[int, dict]], layout: _Layo
     for method in dict.fromkeys(str(solver_settings(p)["method"]) for _, p in items):
         _warm_up(method)
     return [_solve_point(builder, params, layout) for _, params in items]
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 # --------------------------------------------------------------------------- blocks on disk
