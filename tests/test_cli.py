@@ -240,3 +240,13 @@ def test_python_m_chainode(tmp_path):
     r = chainode("run")
     assert r.returncode == 2 and "usage:" in r.stderr
     assert chainode("--version").stdout.strip() == f"chainode {cn.__version__}"
+
+
+def test_study_without_a_checkout_says_where_it_looked(tmp_path, monkeypatch, capsys):
+    import chainode.cli as cli
+
+    monkeypatch.setattr(cli, "__file__", str(tmp_path / "site-packages" / "chainode" / "cli.py"))
+    assert main(["study", "exponents"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("chainode: error: study: no studies/ folder next to the package")
+    assert str(tmp_path / "site-packages" / "studies") in err
