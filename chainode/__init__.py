@@ -58,7 +58,7 @@ from .similarity import (
 )
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
-from .sweep import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
+from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
 

@@ -52,7 +52,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .sweep import run_sweep_command
+    from .sweeps import run_sweep_command
 
     return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
                              workers=args.workers)

@@ -3,7 +3,7 @@
 A run configuration has four tables. Every key is optional except where said; a key
 not listed below is an :class:`~chainode.InputError` naming it. Units are SI (m, s,
 m s-1, N); the defaults are those of the sweep parameters
-(:data:`chainode.sweep.PARAMETERS`, listed in the sweep guide), so a run and a sweep
+(:data:`chainode.sweeps.PARAMETERS`, listed in the sweep guide), so a run and a sweep
 point with the same values build the same scene.
 
 ``[chain]``
@@ -56,7 +56,7 @@ from .errors import InputError
 __all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_config", "summary"]
 
 #: The tables of a run configuration and the keys each allows. The keys of ``chain``,
-#: ``scene`` and ``solver`` are sweep parameters (:data:`chainode.sweep.PARAMETERS`),
+#: ``scene`` and ``solver`` are sweep parameters (:data:`chainode.sweeps.PARAMETERS`),
 #: except ``chain.builder`` (the sweep's ``chain``) and ``scene.impact_velocity``
 #: (the sweep's ``v0`` at ``lam = 1``).
 SECTIONS: dict[str, tuple[str, ...]] = {
@@ -77,7 +77,7 @@ class RunConfig:
     Parameters
     ----------
     params : mapping
-        Sweep parameters (:data:`chainode.sweep.PARAMETERS`) describing the chain, the
+        Sweep parameters (:data:`chainode.sweeps.PARAMETERS`) describing the chain, the
         scene and the solver, SI units.
     output : str or path-like, optional
         The netCDF file to write.
@@ -100,7 +100,7 @@ class RunConfig:
     source: str | None = None
 
     def __post_init__(self) -> None:
-        from .sweep import resolve_params
+        from .sweeps import resolve_params
 
         resolve_params(self.params)              # names and types, with the key in the message
         if not isinstance(self.overwrite, bool):
@@ -140,7 +140,7 @@ class RunConfig:
                 else:
                     params[_RENAMED.get(key, key)] = value
         try:
-            from .sweep import resolve_params
+            from .sweeps import resolve_params
 
             resolve_params(params)
         except InputError as e:
@@ -150,7 +150,7 @@ class RunConfig:
 
     def scene(self):
         """The :class:`~chainode.Scene` this configuration describes."""
-        from .sweep import scene_from_params
+        from .sweeps import scene_from_params
 
         try:
             return scene_from_params(self.params)
@@ -159,7 +159,7 @@ class RunConfig:
 
     def solver_settings(self) -> dict:
         """Keyword arguments of :func:`chainode.solve` (method, tolerances, options)."""
-        from .sweep import solver_settings
+        from .sweeps import solver_settings
 
         return solver_settings(self.params)
 

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import chainode as cn
-from chainode.sweep import SweepSpec, _warm_up, open_sweep, sweep
+from chainode.sweeps import SweepSpec, _warm_up, open_sweep, sweep
 
 
 def container_lambda_sweep(n_points: int, method: str, rtol: float, block_size: int) -> SweepSpec:

@@ -11,7 +11,7 @@ import xarray as xr
 
 import chainode as cn
 from chainode.cli import main
-from chainode.sweep import SweepSpec, open_sweep, scene_from_params, solver_settings, sweep
+from chainode.sweeps import SweepSpec, open_sweep, scene_from_params, solver_settings, sweep
 
 #: A five-bead steel chain struck at lam * 0.2 m/s; the wave leaves bead 5 before t_end.
 BASE = {"chain": "uniform", "n_beads": 5, "radius": 4e-3, "t_end": 1.5e-4, "n_out": 21, "method": "RK45"}
@@ -31,7 +31,7 @@ def drop_timing(ds):
 def counting_builder(params):
     """A builder that appends one line per scene it builds to params['log'] (any process)."""
     params = dict(params)
-    warmed = params.get("method", "RK45").lower() in sys.modules["chainode.sweep"]._WARM
+    warmed = params.get("method", "RK45").lower() in sys.modules["chainode.sweeps"]._WARM
     with open(params.pop("log"), "a") as f:
         f.write(f"{os.getpid()} {int(warmed)}\n")
     return scene_from_params(params)

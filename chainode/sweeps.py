@@ -287,7 +287,7 @@ def scene_from_params(params: Mapping):
 
     Examples
     --------
-    >>> from chainode.sweep import scene_from_params
+    >>> from chainode.sweeps import scene_from_params
     >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 60]})
     Traceback (most recent call last):
     ...
@@ -338,7 +338,7 @@ def solver_settings(params: Mapping) -> dict:
 
     Examples
     --------
-    >>> from chainode.sweep import solver_settings
+    >>> from chainode.sweeps import solver_settings
     >>> solver_settings({"lam": 2.0, "rtol": 1e-6})
     {'method': 'RK45', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001}
     """
