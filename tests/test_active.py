@@ -219,7 +219,8 @@ def test_active_options_are_checked_and_the_default_follows_the_length(container
         cn.solve(container_scene, method="verlet", active_norm="chain")
     short = cn.Scene(cn.Chain.uniform(compiled.ACTIVE_MIN_BEADS - 1), impact_velocity=0.1, t_end=1e-5, n_out=3)
     assert not cn.solve(short, method="dp5").stats.extra["active"]
-    assert cn.solve(container_scene.with_(n_out=3), method="dp5").stats.extra["active"]
+    long = cn.Scene(cn.Chain.uniform(compiled.ACTIVE_MIN_BEADS), impact_velocity=0.1, t_end=1e-5, n_out=3)
+    assert cn.solve(long, method="dp5").stats.extra["active"]
 
 
 @pytest.mark.parametrize("method", ["dp5", "verlet"])

@@ -15,7 +15,11 @@ registered with :func:`chainode.solve`:
 ``active=True`` integrates only the window of beads that move and advances the others
 exactly (at rest, or ballistic once their contact forces are negligible; see
 :mod:`chainode.solvers._active`); ``active=False`` integrates every bead at every step.
-The default (``active=None``) is on for chains of at least :data:`ACTIVE_MIN_BEADS` beads.
+The default (``active=None``) is on for chains of at least :data:`ACTIVE_MIN_BEADS` beads:
+on shorter chains the window's bookkeeping can cost more than it saves once the wave has
+spread over most of the chain (the 140-bead container over T = 2: about 1.6x slower with
+the window, its mean size 94 beads), though a single traverse pays from ~150 beads on;
+pass ``active=True`` there.
 ``active_norm='active'`` (default) measures DP5's error on the window, ``'chain'`` over the
 whole chain as a full integration does.
 
@@ -46,7 +50,7 @@ VERLET_OPTIONS = ("dt", "max_num_steps", "active")
 
 #: Chains this long (beads, striker included) integrate only the active window by default;
 #: shorter ones have too few beads at rest to gain from it.
-ACTIVE_MIN_BEADS = 100
+ACTIVE_MIN_BEADS = 500
 
 #: Default limit of accepted steps of one solve: far above any ordinary run.
 MAX_NUM_STEPS = 10_000_000
