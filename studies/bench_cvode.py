@@ -29,54 +29,46 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
 import chainode as cn
-from chainode import kernel
 from chainode.solvers import resolve_atol
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_compiled import check_numpy_rhs as check_baseline  # noqa: E402  (the one numpy baseline)
+from bench_compiled import numpy_rhs_factory  # noqa: E402
 
 T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
 
 
 # ------------------------------------------------------------------ user script
 def numpy_rhs(chain: cn.Chain, calls: list | None = None):
-    """The baseline user's right-hand side: state ``[x_1..x_M, v_1..v_M]`` (m, m s-1), free ends.
+    """The baseline user's right-hand side in scikit-sundae's form ``rhs(t, y, yp)``.
 
-    ``calls[0]`` counts the calls (scikit-sundae's nfev leaves out the finite-difference
-    Jacobian's).
+    The equations are the numpy ones of ``studies/bench_compiled.py`` (state
+    ``[x_1..x_M, v_1..v_M]``, free ends), checked there against the kernel. ``calls[0]``
+    counts the calls (scikit-sundae's nfev leaves out the finite-difference Jacobian's).
     """
-    M = chain.n_beads
-    inv_m, k, p, d0 = 1.0 / chain.mass, chain.k, chain.p, chain.delta0
+    f = numpy_rhs_factory(chain)
     calls = [0] if calls is None else calls
 
     def rhs(t, y, yp):
         calls[0] += 1
-        x, v = y[:M], y[M:]
-        f = k * np.maximum(d0 + x[:-1] - x[1:], 0.0) ** p
-        a = np.zeros(M)
-        a[:-1] -= f
-        a[1:] += f
-        yp[:M] = v
-        yp[M:] = a * inv_m
+        yp[:] = f(t, y)
 
     return rhs
 
 
 def check_numpy_rhs(scene: cn.Scene) -> None:
     """The baseline solves the same equations as the kernel (same numbers at a random state)."""
-    M = scene.chain.n_beads
-    rng = np.random.default_rng(1)
-    xs, vs = scene.characteristic_scales()
-    y = np.empty(2 * M)
-    y[0::2], y[1::2] = rng.normal(0, xs, M), rng.normal(0, vs, M)
-    ref = np.empty(2 * M)
-    kernel.rhs(y, ref, scene.kernel_params())
-    yp = np.empty(2 * M)
-    numpy_rhs(scene.chain)(0.0, np.concatenate([y[0::2], y[1::2]]), yp)
-    np.testing.assert_allclose(np.concatenate([ref[0::2], ref[1::2]]), yp, rtol=1e-13, atol=0)
+    diff = check_baseline(scene.chain, numpy_rhs_factory(scene.chain))
+    if not diff < 1e-13:
+        raise RuntimeError(f"the numpy baseline differs from the kernel by {diff:.3g}")
 
 
 class Baseline:
