@@ -38,6 +38,11 @@ def _info(args: argparse.Namespace) -> int:
     from .dataset import describe_dataset
     from .netcdf import load_dataset
 
+    if Path(args.file).is_dir():
+        from .sweeps import describe_sweep, open_sweep
+
+        print(describe_sweep(open_sweep(args.file, partial=True), name=args.file))
+        return 0
     print(describe_dataset(load_dataset(args.file), name=args.file))
     return 0
 
@@ -45,6 +50,13 @@ def _info(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from .netcdf import load_dataset
 
+    if Path(args.file).is_dir():
+        from .sweeps import open_sweep
+
+        ds = open_sweep(args.file)
+        print(f"{args.file}: complete chainode sweep ({ds.attrs['n_blocks_present']} blocks, "
+              f"{ds.sizes['point']} points, {int(ds['success'].sum())} succeeded)")
+        return 0
     ds = load_dataset(args.file)
     print(f"{args.file}: valid chainode dataset (schema {ds.attrs['chainode_schema_version']}, "
           f"{ds.sizes['lam']} run(s), {int(ds['success'].sum())} succeeded)")
@@ -190,17 +202,19 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--method", default="RK45", help="integration method (default RK45)")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
     c.set_defaults(func=_container)
-    i = sub.add_parser("info", help="print a summary of a chainode netCDF file",
+    i = sub.add_parser("info", help="print a summary of a chainode netCDF file or sweep folder",
                        description="Provenance, method and tolerances, dims, recorded beads and variables, and "
-                                   "one line per run of a file written by chainode.save_dataset.",
-                       epilog="example:\n  chainode info out/run_container.nc", formatter_class=raw)
-    i.add_argument("file", help="a .nc file written by chainode.save_dataset")
+                                   "one line per run of a file written by chainode.save_dataset; for a sweep "
+                                   "folder the points, swept parameters and outcomes.",
+                       epilog="examples:\n  chainode info out/run_container.nc\n  chainode info results/lam",
+                       formatter_class=raw)
+    i.add_argument("file", help="a .nc file written by chainode.save_dataset, or a folder written by chainode sweep")
     i.set_defaults(func=_info)
     v = sub.add_parser("validate", help="check a netCDF file against the chainode data schema (exit 0 if valid)",
                        description="Check a file against the chainode data schema: exit 0 if it is valid, 1 "
                                    "with every problem listed if not.",
                        epilog="example:\n  chainode validate out/run_container.nc", formatter_class=raw)
-    v.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    v.add_argument("file", help="a .nc file written by chainode.save_dataset, or a folder written by chainode sweep")
     v.set_defaults(func=_validate)
     w = sub.add_parser("sweep", help="run (or resume) a parameter sweep described by a TOML file",
                        description="Run the points of a sweep configuration, one netCDF file per block in --out; "

@@ -262,6 +262,9 @@ def validate_dataset(path_or_ds: xr.Dataset | str | os.PathLike) -> xr.Dataset:
 
 def _check(ds: xr.Dataset, where: str) -> None:
     version = ds.attrs.get("chainode_schema_version")
+    if version is None and "sweep_format" in ds.attrs:
+        raise DataError(f"{where}: one block of a chainode sweep, not a dataset of runs; open the sweep's "
+                        "folder instead (chainode.open_sweep(DIR), chainode info DIR, chainode validate DIR)")
     if version is None:
         raise DataError(f"{where}: not a chainode dataset (no 'chainode_schema_version' attribute)")
     if str(version) != SCHEMA_VERSION:

@@ -1169,6 +1169,37 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False):
     return ds
 
 
+def describe_sweep(ds, name: str = "sweep") -> str:
+    """A readable summary of a sweep opened with :func:`open_sweep`.
+
+    Examples
+    --------
+    See :func:`sweep`; ``chainode info DIR`` prints this.
+    """
+    n = ds.sizes["point"]
+    ok = int(ds["success"].sum())
+    suspect = int(ds["suspect"].sum()) if "suspect" in ds else 0
+    lines = [f"{name}: chainode parameter sweep, {n} of {int(ds.attrs.get('n_points', n))} points "
+             f"({ds.attrs.get('n_blocks_present', '?')} of {ds.attrs.get('n_blocks', '?')} blocks)",
+             f"  title      {ds.attrs.get('title', '')}",
+             f"  outcome    {ok} succeeded, {n - ok} failed, {suspect} flagged suspect"]
+    swept = str(ds.attrs.get("swept", "")).split()
+    for key in swept:
+        if key not in ds.coords:
+            continue
+        v = ds[key].values
+        if np.issubdtype(v.dtype, np.number):
+            lines.append(f"  swept      {key}: {np.unique(v).size} values, {np.nanmin(v):g} .. {np.nanmax(v):g}")
+        else:
+            lines.append(f"  swept      {key}: {sorted({str(x) for x in v})}")
+    lines.append(f"  recorded   {ds.attrs.get('quantities', '')} of beads {ds['bead'].values.tolist()} "
+                 f"at {ds.sizes['time']} output times")
+    if n - ok:
+        bad = ds["message"].values[ds["success"].values == 0]
+        lines.append(f"  first failure: {bad[0]}")
+    return "\n".join(lines)
+
+
 def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, scheduler: str | None = None,
                       local_dask: bool = False, workers: int | None = None) -> int:
     """``chainode sweep CONFIG.toml --out DIR``: run or resume a sweep and print a summary.
