@@ -111,6 +111,8 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None
         if name not in info.options:
             raise InputError(f"{name}: not an option of method {info.name!r}; its options are "
                              f"{list(info.options) or 'none'}")
+    if not isinstance(raise_on_failure, (bool, np.bool_)):
+        raise InputError(f"raise_on_failure: expected True or False, got {raise_on_failure!r}")
     if energy_bound is not None:
         energy_bound = finite_scalar("energy_bound", energy_bound, positive=True)
     scene.chain.check_static_equilibrium()

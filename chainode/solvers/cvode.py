@@ -440,6 +440,10 @@ def _integrate_sksundae(P, y0, t_start, times, t_end, rtol, atol, opts, record) 
 def _make_run(name: str):
     def run(scene, rtol, atol, options):
         opts = parse_options(name, options)
+        span = scene.t_end - scene.t_start
+        if opts.min_step > span:
+            raise InputError(f"min_step: {opts.min_step!r} s exceeds the time window t_end - t_start = {span!r} s; "
+                             "give a smaller step (default 0)")
         P = scene.kernel_params()
         rec = Recorder(scene, P)
         out = integrate(P, scene.initial_state(), scene.t_start, scene.times, scene.t_end, rtol, atol, opts,

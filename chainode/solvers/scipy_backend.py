@@ -14,6 +14,7 @@ from scipy.integrate import DOP853, LSODA, RK45, Radau
 
 from .. import kernel
 from .._validate import finite_scalar, positive_count
+from ..errors import InputError
 from ..trajectory import Recorder, SolverStats
 from .registry import MethodInfo, register
 
@@ -43,6 +44,10 @@ def _run(name: str):
         for opt in ("first_step", "max_step"):
             if options.get(opt) is not None:
                 kw[opt] = finite_scalar(opt, options[opt], positive=True, unit="s")
+        span = scene.t_end - scene.t_start
+        if kw.get("first_step", 0.0) > span:
+            raise InputError(f"first_step: {kw['first_step']!r} s exceeds the time window t_end - t_start = "
+                             f"{span!r} s; give a smaller step or None (estimated)")
         if name == "LSODA":
             fun, jac = kernel.scipy_functions(P, counter, jac="banded")
             kw.update(jac=jac, lband=kernel.LBAND, uband=kernel.UBAND)
