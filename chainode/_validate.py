@@ -15,6 +15,8 @@ def finite_scalar(name: str, value: Any, *, positive: bool = False,
     """Return ``value`` as a float, raising :class:`InputError` if it is unusable."""
     if isinstance(value, bool):
         raise InputError(f"{name}: expected a number{_u(unit)}, got a bool ({value!r})")
+    if isinstance(value, (str, bytes)):
+        raise InputError(f"{name}: expected a number{_u(unit)}, got the string {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -33,9 +35,12 @@ def finite_array(name: str, value: Any, *, ndim: int = 1, positive: bool = False
                  unit: str = "") -> np.ndarray:
     """Return ``value`` as a read-only float64 array after checking it."""
     try:
+        raw = np.asarray(value)
         a = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise InputError(f"{name}: expected an array of numbers{_u(unit)}, got {value!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise InputError(f"{name}: expected an array of numbers{_u(unit)}, got {raw.dtype.name} values ({value!r})")
     if a.ndim == 0 and ndim == 1:
         raise InputError(f"{name}: expected a 1-D array{_u(unit)}, got the scalar {value!r}")
     if a.ndim != ndim:

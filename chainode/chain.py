@@ -28,6 +28,9 @@ __all__ = ["Wall", "Chain", "hertz_constant", "two_body_collision"]
 
 HERTZ_EXPONENT = 1.5
 
+#: How a wall's contact constant was obtained.
+WALL_KINDS = ("same", "rigid", "material", "given")
+
 #: Largest net static force on any bead, relative to F0, that counts as equilibrium.
 STATIC_RESIDUAL_BOUND = 1e-12
 
@@ -55,6 +58,10 @@ def hertz_constant(radius_1: float, radius_2: float | None, material_1: Material
     >>> f"{hertz_constant(4e-3, 4e-3, STEEL):.4g}"
     '6.651e+09'
     """
+    if not isinstance(material_1, Material):
+        raise InputError(f"material_1: expected a Material, got {material_1!r}")
+    if material_2 is not None and not isinstance(material_2, Material):
+        raise InputError(f"material_2: expected a Material or None (the same as material_1), got {material_2!r}")
     R1 = finite_scalar("radius_1", radius_1, positive=True, unit="m")
     if radius_2 is None or (isinstance(radius_2, float) and math.isinf(radius_2)):
         R_star = R1
@@ -133,6 +140,8 @@ class Wall:
     def __post_init__(self) -> None:
         object.__setattr__(self, "k", finite_scalar("wall k", self.k, positive=True))
         object.__setattr__(self, "p", exponent("wall p", self.p))
+        if self.kind not in WALL_KINDS:
+            raise InputError(f"wall kind: expected one of {WALL_KINDS}, got {self.kind!r}")
 
     def to_dict(self) -> dict:
         return {"k": self.k, "p": self.p, "kind": self.kind}
@@ -205,15 +214,14 @@ class Chain:
     materials: tuple[Material, ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        r = np.asarray(self.radius, dtype=float) if not isinstance(self.radius, (list, tuple)) else self.radius
-        radius = finite_array("radius", r, positive=True, unit="m")
+        radius = finite_array("radius", self.radius, positive=True, unit="m")
         M = radius.shape[0]
         if M == 0:
             raise InputError("radius: the chain is empty; give at least one bead")
         mass = finite_array("mass", self.mass, positive=True, size=M, unit="kg")
-        k = finite_array("k", np.atleast_1d(np.asarray(self.k, dtype=float)) if M > 1 else
-                         np.zeros(0), positive=True, size=M - 1, unit="N m-p")
-        p_in = np.asarray(self.p, dtype=float) if not isinstance(self.p, str) else self.p
+        k_in = [self.k] if np.ndim(self.k) == 0 else self.k
+        k = finite_array("k", k_in if M > 1 else np.zeros(0), positive=True, size=M - 1, unit="N m-p")
+        p_in = self.p
         if np.ndim(p_in) == 0:
             p_val = exponent("p", p_in)
             p = np.full(M - 1, p_val)
@@ -230,7 +238,11 @@ class Chain:
                                  "accept 'same', 'rigid', a Material or a number")
         F0 = finite_scalar("static_force", self.static_force, nonnegative=True, unit="N")
         if self.materials is not None:
-            mats = tuple(self.materials)
+            try:
+                mats = tuple(self.materials)
+            except TypeError:
+                raise InputError(f"materials: expected {M} Material objects, one per bead, or None; "
+                                 f"got {self.materials!r}") from None
             if len(mats) != M or not all(isinstance(m, Material) for m in mats):
                 raise InputError(f"materials: expected {M} Material objects, one per bead")
             object.__setattr__(self, "materials", mats)
@@ -281,7 +293,10 @@ class Chain:
         if isinstance(materials, Material):
             mats = (materials,) * M
         else:
-            mats = tuple(materials)
+            try:
+                mats = tuple(materials)
+            except TypeError:
+                raise InputError(f"materials: expected one Material or {M} of them, got {materials!r}") from None
             if len(mats) != M:
                 raise InputError(f"materials: expected one Material or {M} of them, got {len(mats)}")
             for i, m in enumerate(mats):
@@ -326,6 +341,7 @@ class Chain:
         """
         n = _count("n_beads", n_beads, minimum=1)
         r = finite_scalar("radius", radius, positive=True, unit="m")
+        _material("material", material)
         return cls.from_beads([r] * n, material, p=p, k=k, left_wall=left_wall,
                               right_wall=right_wall, static_force=static_force)
 
@@ -371,6 +387,7 @@ class Chain:
             raise InputError("n_left, n_middle, n_right: the container is empty; give at least one bead")
         a = finite_scalar("r_large", r_large, positive=True, unit="m")
         b = finite_scalar("r_small", r_small, positive=True, unit="m")
+        _material("material", material)
         radii = [a] * nl + [b] * nm + [a] * nr
         return cls.from_beads(radii, material, left_wall=left_wall, right_wall=right_wall,
                               static_force=static_force)
@@ -512,3 +529,9 @@ def _count(name: str, value: Any, minimum: int = 0) -> int:
     if value < minimum:
         raise InputError(f"{name}: expected a whole number >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _material(name: str, value: Any) -> Material:
+    if not isinstance(value, Material):
+        raise InputError(f"{name}: expected a Material (for instance chainode.STEEL), got {value!r}")
+    return value

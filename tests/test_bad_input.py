@@ -44,3 +44,69 @@ def test_cvode_min_step_beyond_window(method):
 @pytest.mark.parametrize("value", ["no", 1, None])
 def test_solve_raise_on_failure_must_be_bool(value):
     _check(lambda: cn.solve(_small_scene(), method="dp5", raise_on_failure=value), "raise_on_failure")
+
+
+# ----------------------------------------------------------------------------- materials, chains, walls
+_NOT_MATERIAL = ["steel", ["a", "b"], None, True, 2.5, NAN, 1j]
+
+
+@pytest.mark.parametrize("value", _NOT_MATERIAL)
+def test_uniform_material_must_be_a_material(value):
+    _check(lambda: cn.Chain.uniform(3, material=value), "material")
+
+
+@pytest.mark.parametrize("value", _NOT_MATERIAL)
+def test_container_material_must_be_a_material(value):
+    _check(lambda: cn.Chain.container(2, 2, 2, material=value), "material")
+
+
+@pytest.mark.parametrize("value", [None, True, 2.5, NAN, 1j])
+def test_from_beads_materials_not_a_sequence(value):
+    _check(lambda: cn.Chain.from_beads([1e-3, 1e-3], value), "materials")
+
+
+@pytest.mark.parametrize("value", [True, 2.5, 1j])
+def test_chain_materials_not_a_sequence(value):
+    _check(lambda: cn.Chain(radius=[1e-3, 1e-3], mass=[1.0, 1.0], k=[1e9], p=1.5, materials=value), "materials")
+
+
+@pytest.mark.parametrize("field,value", [
+    ("radius", "abc"), ("radius", {}), ("radius", 1j), ("radius", ["1e-3", "1e-3"]), ("radius", [True, True]),
+    ("mass", ["a", "b"]), ("mass", [True, True]),
+    ("k", "abc"), ("k", ["a"]), ("k", {}), ("k", 1j), ("k", True), ("k", "1e9"),
+    ("p", ["a"]), ("p", {}), ("p", 1j), ("p", "1.5"),
+    ("static_force", "1.0"),
+])
+def test_chain_fields_wrong_types(field, value):
+    # these reached numpy's float conversion and raised its ValueError/TypeError, or were accepted
+    kw = dict(radius=[1e-3, 1e-3], mass=[1.0, 1.0], k=[1e9], p=1.5)
+    kw[field] = value
+    _check(lambda: cn.Chain(**kw), field)
+
+
+@pytest.mark.parametrize("arg,value", [("material_1", "steel"), ("material_1", None), ("material_1", 2.0),
+                                       ("material_2", "steel"), ("material_2", [cn.STEEL])])
+def test_hertz_constant_materials(arg, value):
+    kw = {"material_1": cn.STEEL, arg: value}
+    _check(lambda: cn.hertz_constant(1e-3, 1e-3, **kw), arg)
+
+
+@pytest.mark.parametrize("value", ["", "steel", None, 3, ["same"]])
+def test_wall_kind(value):
+    _check(lambda: cn.Wall(k=1e9, kind=value), "wall kind")
+
+
+def test_wall_kinds_of_the_builders_pass():
+    for spec in ("same", "rigid", cn.STEEL, 1e10):
+        assert cn.Chain.uniform(2, right_wall=spec).right_wall.kind in ("same", "rigid", "material", "given")
+
+
+@pytest.mark.parametrize("build,name", [
+    (lambda: cn.Striker(radius="1e-3", velocity=0.1), "striker radius"),
+    (lambda: cn.Striker(radius=1e-3, velocity="fast"), "striker velocity"),
+    (lambda: cn.Material("2e11", 0.3, 7800.0), "youngs_modulus"),
+    (lambda: cn.two_body_collision(1.0, 1.0, 1.0, "1.5", 1.0), "p"),
+    (lambda: cn.Chain.uniform(3, radius="2e-3"), "radius"),
+])
+def test_numbers_given_as_strings(build, name):
+    _check(build, name)
