@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -151,12 +151,14 @@ class Scene:
         times.setflags(write=False)
         lo = 0 if self.striker is not None else 1
         if self.beads is not None:
-            try:
-                labels = [int(b) for b in self.beads]
-            except (TypeError, ValueError):
-                raise InputError(f"beads: expected bead labels (whole numbers), got {self.beads!r}") from None
-            if any(isinstance(b, float) and not float(b).is_integer() for b in self.beads):
-                raise InputError(f"beads: labels must be whole numbers, got {self.beads!r}")
+            if isinstance(self.beads, (str, bytes)) or np.ndim(self.beads) != 1:
+                raise InputError(f"beads: expected a sequence of bead labels (whole numbers), got {self.beads!r}")
+            for b in self.beads:
+                if isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer, float, np.floating)):
+                    raise InputError(f"beads: labels must be whole numbers, got {b!r} in {self.beads!r}")
+                if not float(b).is_integer():
+                    raise InputError(f"beads: labels must be whole numbers, got {b!r} in {self.beads!r}")
+            labels = [int(b) for b in self.beads]
             if not labels:
                 raise InputError("beads: give at least one bead label to record, or None for all")
             for b in labels:
@@ -168,12 +170,18 @@ class Scene:
             object.__setattr__(self, "beads", tuple(sorted(labels)))
         if isinstance(self.quantities, str):
             raise InputError(f"quantities: expected a sequence of names, e.g. ({self.quantities!r},)")
-        qs = tuple(self.quantities)
+        try:
+            qs = tuple(self.quantities)
+        except TypeError:
+            raise InputError(f"quantities: expected a sequence of names from {QUANTITIES}, "
+                             f"got {self.quantities!r}") from None
         for q in qs:
-            if q not in QUANTITIES:
+            if not isinstance(q, str) or q not in QUANTITIES:
                 raise InputError(f"quantities: unknown quantity {q!r}; choose from {QUANTITIES}")
         if not qs:
             raise InputError(f"quantities: record at least one of {QUANTITIES}")
+        if len(set(qs)) != len(qs):
+            raise InputError(f"quantities: a quantity is repeated in {qs}")
         object.__setattr__(self, "quantities", qs)
         object.__setattr__(self, "impact_velocity", v0)
         object.__setattr__(self, "t_start", t0)
@@ -261,6 +269,10 @@ class Scene:
 
     def with_(self, **changes) -> "Scene":
         """A copy with some fields changed (validated again)."""
+        allowed = [f.name for f in fields(self) if f.init]
+        for name in changes:
+            if name not in allowed:
+                raise InputError(f"{name}: not a field of Scene; its fields are {allowed}")
         return replace(self, **changes)
 
     def to_dict(self) -> dict:

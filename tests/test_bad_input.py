@@ -110,3 +110,28 @@ def test_wall_kinds_of_the_builders_pass():
 ])
 def test_numbers_given_as_strings(build, name):
     _check(build, name)
+
+
+# ----------------------------------------------------------------------------- scenes
+@pytest.mark.parametrize("value", [None, True, 3, 2.5, NAN, 1j, ["velocity", None], ["energy", "energy"]])
+def test_scene_quantities(value):
+    chain = cn.Chain.uniform(3)
+    _check(lambda: cn.Scene(chain, quantities=value), "quantities")
+
+
+@pytest.mark.parametrize("value", [[True, 2], ["1"], ["a", "b"], [None], 3, "12", [[1, 2]], [1.5]])
+def test_scene_beads(value):
+    chain = cn.Chain.uniform(3)
+    _check(lambda: cn.Scene(chain, beads=value), "beads")
+
+
+def test_scene_beads_whole_floats_and_numpy_ints_still_pass():
+    chain = cn.Chain.uniform(3)
+    assert cn.Scene(chain, beads=[3.0, np.int64(1)]).beads == (1, 3)
+
+
+def test_scene_with_unknown_field():
+    scene = _small_scene()
+    _check(lambda: scene.with_(t_stop=1.0), "t_stop")
+    _check(lambda: scene.with_(_times=None), "_times")
+    assert scene.with_(n_out=5).times.size == 5
