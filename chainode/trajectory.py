@@ -204,7 +204,9 @@ class Trajectory:
         """The time series of ``quantity`` for bead ``label`` (1-based)."""
         from .errors import InputError
 
-        arr = getattr(self, quantity, None)
+        if isinstance(label, (bool, np.bool_)) or not isinstance(label, (int, np.integer)):
+            raise InputError(f"label: expected a whole-number bead label (1-based; 0 is a striker), got {label!r}")
+        arr = getattr(self, quantity, None) if isinstance(quantity, str) else None
         if quantity not in ("displacement", "velocity") or arr is None:
             raise InputError(f"quantity: {quantity!r} was not recorded; recorded: "
                              f"{[q for q in ('displacement', 'velocity') if getattr(self, q) is not None]}")
@@ -221,7 +223,12 @@ class Trajectory:
         never does.
         """
         x = np.abs(self.bead_series(label))
-        thr = 0.01 * np.nanmax(x) if threshold is None else float(threshold)
+        if threshold is None:
+            thr = 0.01 * np.nanmax(x)
+        else:
+            from ._validate import finite_scalar
+
+            thr = finite_scalar("threshold", threshold, positive=True, unit="m")
         if not np.isfinite(thr) or thr <= 0:
             return float("nan")
         hit = np.flatnonzero(x >= thr)

@@ -135,3 +135,25 @@ def test_scene_with_unknown_field():
     _check(lambda: scene.with_(t_stop=1.0), "t_stop")
     _check(lambda: scene.with_(_times=None), "_times")
     assert scene.with_(n_out=5).times.size == 5
+
+
+# ----------------------------------------------------------------------------- trajectories
+@pytest.fixture(scope="module")
+def small_traj():
+    return cn.solve(_small_scene(), method="dp5", rtol=1e-8)
+
+
+@pytest.mark.parametrize("label", [True, "2", None, 1.5, [1, 2], NAN, 99, 0])
+def test_bead_series_label(small_traj, label):
+    _check(lambda: small_traj.bead_series(label), "label")
+    _check(lambda: small_traj.arrival_time(label), "label")
+
+
+@pytest.mark.parametrize("value", ["a", -1.0, 0.0, NAN, INF, [1e-9]])
+def test_arrival_time_threshold(small_traj, value):
+    # a negative, zero or NaN threshold used to give NaN ("never arrives") without a word
+    _check(lambda: small_traj.arrival_time(2, threshold=value), "threshold")
+
+
+def test_bead_series_quantity_not_a_string(small_traj):
+    _check(lambda: small_traj.bead_series(2, None), "quantity")
