@@ -190,8 +190,11 @@ def loading_ratio(chain: Chain, impact_velocity: float, contact: int = 1) -> flo
     """
     from .chain import two_body_collision
 
+    if not isinstance(chain, Chain):
+        raise InputError(f"chain: expected a chainode Chain, got {type(chain).__name__}")
     v = finite_scalar("impact_velocity", impact_velocity, positive=True, unit="m s-1")
-    if not isinstance(contact, (int, np.integer)) or not 1 <= contact <= chain.n_contacts:
+    if (isinstance(contact, (bool, np.bool_)) or not isinstance(contact, (int, np.integer))
+            or not 1 <= contact <= chain.n_contacts):
         raise InputError(f"contact: expected a contact label in 1..{chain.n_contacts}, got {contact!r}")
     c = int(contact) - 1
     d = two_body_collision(chain.mass[c], chain.mass[c + 1], chain.k[c], chain.p[c], v)["delta_max"]
@@ -353,6 +356,7 @@ class Sweep:
 
     def run(self, lam: float) -> Trajectory:
         """The run at velocity factor ``lam``."""
+        lam = _lam("lam", lam)
         for lm, tr in zip(self.lams, self.runs):
             if math.isclose(lm, lam, rel_tol=1e-12):
                 return tr
@@ -433,6 +437,12 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
         raise InputError("lams: give at least one velocity factor")
     if np.unique(lam_arr).size != lam_arr.size:
         raise InputError(f"lams: the velocity factors must be distinct, got {lam_arr.tolist()}")
+    if executor is not None and not callable(getattr(executor, "map", None)):
+        raise InputError(f"executor: expected a concurrent.futures.Executor (or None), got {executor!r}")
+    from .solvers.registry import get_method
+
+    if get_method(method).adaptive:
+        rtol = finite_scalar("rtol", rtol)
     if isinstance(atol, str):
         if atol not in ("fixed", "scaled"):
             raise InputError(f"atol: expected 'fixed', 'scaled', None, a number or an array, got {atol!r}")
@@ -442,8 +452,6 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
     else:
         mode = "given"
     if mode == "fixed":
-        from .solvers.registry import get_method
-
         info = get_method(method)
         atol_value = resolve_atol(scene, rtol if info.adaptive else 1e-8, None)
     elif mode == "scaled":
@@ -471,6 +479,8 @@ def _pairs(sweep: Sweep | Sequence[tuple[float, Trajectory]]) -> tuple[list[floa
             raise InputError(f"sweep: expected (lam, Trajectory) pairs, got a {type(tr).__name__}")
     if len(lams) < 2:
         raise InputError("sweep: a collapse needs at least two runs")
+    if len(set(lams)) != len(lams):
+        raise InputError(f"sweep: the velocity factors must be distinct, got {lams}")
     return lams, runs, None
 
 
@@ -858,6 +868,18 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
     window = finite_scalar("window", window, positive=True)
     if window > 1:
         raise InputError(f"window: must lie in (0, 1], got {window!r}")
+    if not isinstance(leave_one_out, (bool, np.bool_)):
+        raise InputError(f"leave_one_out: expected True or False, got {leave_one_out!r}")
+    if beads is not None:
+        if isinstance(beads, (str, bytes)) or np.ndim(beads) != 1 or len(beads) == 0:
+            raise InputError(f"beads: expected a non-empty sequence of bead labels, or None for all; got {beads!r}")
+        for b in beads:
+            if (isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer, float, np.floating))
+                    or not float(b).is_integer()):
+                raise InputError(f"beads: labels must be whole numbers, got {b!r} in {beads!r}")
+    if start is not None:
+        if isinstance(start, (str, bytes)) or np.ndim(start) != 1 or len(start) != 2:
+            raise InputError(f"start: expected two starting exponents (amplitude, time), got {start!r}")
     iref = _reference_index(lams, reference)
     for lm, tr in zip(lams, runs):
         if tr.displacement is None or tr.velocity is None:

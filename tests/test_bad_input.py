@@ -157,3 +157,46 @@ def test_arrival_time_threshold(small_traj, value):
 
 def test_bead_series_quantity_not_a_string(small_traj):
     _check(lambda: small_traj.bead_series(2, None), "quantity")
+
+
+# ----------------------------------------------------------------------------- similarity
+@pytest.fixture(scope="module")
+def small_sweep():
+    scene = cn.Scene(cn.Chain.uniform(6, radius=2e-3), impact_velocity=0.1, t_end=6e-5, n_out=61)
+    return cn.lambda_sweep(scene, (1, 2, 4), method="dp5", rtol=1e-10)
+
+
+def test_lambda_sweep_rtol_and_executor():
+    scene = _small_scene()
+    _check(lambda: cn.lambda_sweep(scene, (1, 2), method="dp5", rtol="1e-8"), "rtol")
+    _check(lambda: cn.lambda_sweep(scene, (1, 2), method="dp5", executor=3), "executor")
+
+
+@pytest.mark.parametrize("lams", [[], [1, -2], [1, 1], [1, NAN], [1, INF], "abc", ["a", "b"], None, [1, 0], 2.0,
+                                  [[1, 2]]])
+def test_lambda_sweep_bad_lams(lams):
+    _check(lambda: cn.lambda_sweep(_small_scene(), lams, method="dp5"), "lams")
+
+
+def test_collapse_and_fit_with_repeated_lams(small_sweep):
+    # a repeated λ used to give a collapse residual of 0 and a least-squares failure deep in LAPACK
+    pairs = [small_sweep.pairs()[0], small_sweep.pairs()[0]]
+    _check(lambda: cn.collapse_residual(pairs), "sweep")
+    _check(lambda: cn.fit_exponents(pairs), "sweep")
+
+
+@pytest.mark.parametrize("kw,name", [
+    ({"beads": ["a"]}, "beads"), ({"beads": []}, "beads"), ({"beads": [None]}, "beads"), ({"beads": 3}, "beads"),
+    ({"beads": [1.5]}, "beads"), ({"beads": [99]}, "beads"), ({"start": (1.0,)}, "start"),
+    ({"start": "ab"}, "start"), ({"start": (NAN, 0.2)}, "start"), ({"leave_one_out": "x"}, "leave_one_out"),
+    ({"window": NAN}, "window"), ({"reference": 5.0}, "reference"),
+])
+def test_fit_exponents_bad_arguments(small_sweep, kw, name):
+    _check(lambda: cn.fit_exponents(small_sweep, **kw), name)
+
+
+def test_sweep_run_and_loading_ratio(small_sweep):
+    _check(lambda: small_sweep.run("a"), "lam")
+    _check(lambda: small_sweep.run(3.0), "lam")
+    _check(lambda: cn.loading_ratio(None, 0.1), "chain")
+    _check(lambda: cn.loading_ratio(cn.Chain.uniform(3), 0.1, contact=True), "contact")
