@@ -53,6 +53,30 @@ def _require(ds: Any, name: str) -> None:
         raise InputError(f"quantity: {name!r} was not recorded in this dataset; recorded: {recorded or 'none'}")
 
 
+def _check_units(units: Any) -> None:
+    if not isinstance(units, UnitSystem):
+        raise InputError(f"units: expected a chainode UnitSystem (chainode.PROGRAM_UNITS or chainode.SI), "
+                         f"got {units!r}")
+
+
+def _check_lam(lam: Any) -> float:
+    from ._validate import finite_scalar
+
+    return finite_scalar("lam", lam, positive=True)
+
+
+def _check_bead(ds: Any, bead: Any) -> int:
+    """A recorded bead label: ``bead``, or :func:`default_bead` for None."""
+    if bead is None:
+        return default_bead(ds)
+    if isinstance(bead, (bool, np.bool_)) or not isinstance(bead, (int, np.integer)):
+        raise InputError(f"bead: expected a whole-number bead label (1-based), got {bead!r}")
+    labels = [int(b) for b in ds["bead"].values]
+    if bead not in labels:
+        raise InputError(f"bead: bead {bead} was not recorded; recorded beads: {_ranges(labels)}")
+    return int(bead)
+
+
 def default_bead(ds: Any) -> int:
     """The bead to plot when none is asked for: 28 (the paper's) if recorded, else the middle one.
 
@@ -109,10 +133,8 @@ def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement
     >>> import matplotlib.pyplot as plt; plt.close(ax.figure)
     """
     _require(ds, quantity)
-    bead = default_bead(ds) if bead is None else bead
-    labels = [int(b) for b in ds["bead"].values]
-    if bead not in labels:
-        raise InputError(f"bead: bead {bead} was not recorded; recorded beads: {_ranges(labels)}")
+    _check_units(units)
+    bead = _check_bead(ds, bead)
     if ax is None:
         _, ax = _pyplot().subplots(figsize=(6.4, 4.0))
     kind = "length" if quantity == "displacement" else "velocity"
@@ -163,9 +185,9 @@ def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = 
     if quantity is None:
         quantity = "velocity" if hasattr(ds, "data_vars") and "velocity" in ds else "displacement"
     _require(ds, quantity)
+    _check_units(units)
     lams = [float(v) for v in ds["lam"].values]
-    if lam is None:
-        lam = lams[0]
+    lam = lams[0] if lam is None else _check_lam(lam)
     matches = [i for i, v in enumerate(lams) if np.isclose(v, lam, rtol=1e-9, atol=0.0)]
     if not matches:
         raise InputError(f"lam: no run at lam = {lam:g}; runs at {', '.join(f'{v:g}' for v in lams)}")
@@ -215,6 +237,12 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
     See the module's example; ``chainode plot FILE.nc`` draws this figure from a file.
     """
     _require(ds, "displacement")
+    _check_units(units)
+    _check_bead(ds, bead)
+    if lam is not None:
+        _check_lam(lam)
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"path: expected a file name (str or path-like) or None, got {path!r}")
     plt = _pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.0, 4.2), layout="constrained")
     plot_bead(ds, bead, units=units, ax=a1)

@@ -200,3 +200,35 @@ def test_sweep_run_and_loading_ratio(small_sweep):
     _check(lambda: small_sweep.run(3.0), "lam")
     _check(lambda: cn.loading_ratio(None, 0.1), "chain")
     _check(lambda: cn.loading_ratio(cn.Chain.uniform(3), 0.1, contact=True), "contact")
+
+
+# ----------------------------------------------------------------------------- plots
+@pytest.fixture(scope="module")
+def small_ds(small_sweep):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    return cn.to_dataset(list(small_sweep.runs), lam=small_sweep.lams)
+
+
+@pytest.mark.parametrize("bead", [99, 0, True, "2", 1.5, [1, 2], NAN])
+def test_plot_bead_not_recorded_or_not_a_label(small_ds, bead):
+    import matplotlib.pyplot as plt
+
+    n_figs = len(plt.get_fignums())
+    _check(lambda: cn.plot_bead(small_ds, bead), "bead")
+    _check(lambda: cn.plot_dataset(small_ds, bead), "bead")
+    assert len(plt.get_fignums()) == n_figs          # no figure is left behind by a refused call
+
+
+@pytest.mark.parametrize("call,name", [
+    (lambda ds: cn.plot_spacetime(ds, "a"), "lam"),
+    (lambda ds: cn.plot_spacetime(ds, 99.0), "lam"),
+    (lambda ds: cn.plot_bead(ds, 2, units="si"), "units"),
+    (lambda ds: cn.plot_spacetime(ds, units=None), "units"),
+    (lambda ds: cn.plot_dataset(ds, 2, path=3), "path"),
+    (lambda ds: cn.plot_dataset(ds, 2, lam=NAN), "lam"),
+])
+def test_plot_arguments(small_ds, call, name):
+    _check(lambda: call(small_ds), name)
