@@ -203,6 +203,8 @@ def load_run_config(path: str | os.PathLike) -> RunConfig:
     (3, 'dp5', True)
     >>> import shutil; shutil.rmtree(path.parent)
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"config: expected the path of a TOML file (str or path-like), got {path!r}")
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -288,8 +290,17 @@ def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str
         cfg = config
     elif isinstance(config, Mapping):
         cfg = RunConfig.from_dict(config)
-    else:
+    elif isinstance(config, (str, os.PathLike)):
         cfg = load_run_config(config)
+    else:
+        raise InputError(f"config: expected a RunConfig, a mapping of tables or the path of a TOML file, "
+                         f"got {config!r}")
+    if output is not None and not isinstance(output, (str, os.PathLike)):
+        raise InputError(f"output: expected a file name (str or path-like) or None, got {output!r}")
+    if overwrite is not None and not isinstance(overwrite, bool):
+        raise InputError(f"overwrite: expected True, False or None (the configuration's), got {overwrite!r}")
+    if not isinstance(write, bool):
+        raise InputError(f"write: expected True or False, got {write!r}")
     path = output if output is not None else cfg.output
     if write and path is None:
         raise InputError("output.path: give the netCDF file to write in [output] or on the command line (--out)")

@@ -232,3 +232,19 @@ def test_plot_bead_not_recorded_or_not_a_label(small_ds, bead):
 ])
 def test_plot_arguments(small_ds, call, name):
     _check(lambda: call(small_ds), name)
+
+
+# ----------------------------------------------------------------------------- run configurations
+@pytest.mark.parametrize("value", [None, 3, ["run.toml"], 2.5])
+def test_run_config_wrong_types(value):
+    _check(lambda: cn.load_run_config(value), "config")
+    _check(lambda: cn.run_from_config(value, write=False), "config")
+
+
+def test_run_from_config_arguments(tmp_path):
+    cfg = {"chain": {"builder": "uniform", "n_beads": 3}, "scene": {"t_end": 3e-5, "n_out": 5},
+           "solver": {"method": "dp5"}}
+    _check(lambda: cn.run_from_config(cfg, output=3), "output")
+    _check(lambda: cn.run_from_config(cfg, output=tmp_path / "r.nc", overwrite="yes"), "overwrite")
+    _check(lambda: cn.run_from_config(cfg, write="no"), "write")
+    assert not (tmp_path / "r.nc").exists()
