@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from . import kernel
+from ._validate import finite_array, finite_scalar
 from .chain import HERTZ_EXPONENT, Chain
 from .errors import InputError
 from .scene import Scene
@@ -216,9 +217,7 @@ def collapse_residual(scene: Scene, method: str, lam: float = 8.0, *, rtol: floa
     """
     from . import similarity
 
-    lam = float(lam)
-    if not (math.isfinite(lam) and lam > 0 and lam != 1.0):
-        raise InputError(f"lam: expected a positive velocity factor other than 1, got {lam!r}")
+    lam = _collapse_lam("lam", lam)
     if scene.model_chain.static_force > 0 or scene.impact_velocity == 0:
         return float("nan")
     try:
@@ -335,6 +334,13 @@ def _solve_quiet(scene: Scene, method: str, kw: Mapping[str, Any]) -> tuple[Traj
             return None, f"{type(exc).__name__}: {exc}"
 
 
+def _collapse_lam(name: str, lam: Any) -> float:
+    lam = finite_scalar(name, lam, positive=True)
+    if lam == 1.0:
+        raise InputError(f"{name}: expected a positive velocity factor other than 1, got {lam!r}")
+    return lam
+
+
 def benchmark_point(scene: Scene, method: str, reference: Reference, setting: float, *,
                     repeats: int = 3, warmup: int = 1, collapse_lam: float | None = 8.0,
                     wrong_factor: float = WRONG_FACTOR, options: Mapping[str, Any] | None = None) -> BenchmarkPoint:
@@ -348,9 +354,12 @@ def benchmark_point(scene: Scene, method: str, reference: Reference, setting: fl
     if not isinstance(warmup, int) or warmup < 0:
         raise InputError(f"warmup: expected a whole number >= 0, got {warmup!r}")
     info = get_method(method)
-    setting = float(setting)
-    if not (math.isfinite(setting) and setting > 0):
-        raise InputError(f"setting: expected a positive rtol or step size, got {setting!r}")
+    if not isinstance(reference, Reference):
+        raise InputError(f"reference: expected a chainode Reference (see make_reference), "
+                         f"got {type(reference).__name__}")
+    setting = finite_scalar("setting", setting, positive=True)
+    if collapse_lam is not None:
+        collapse_lam = _collapse_lam("collapse_lam", collapse_lam)
     kw = dict(options or {})
     if info.adaptive:
         kw["rtol"] = setting
@@ -437,13 +446,38 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
     """
     import xarray as xr
 
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
+    if isinstance(methods, (str, bytes)):
+        raise InputError(f"methods: expected a sequence of method names, e.g. [{methods!r}]")
     methods = list(available_methods() if methods is None else methods)
     if not methods:
         raise InputError("methods: give at least one method")
     infos = [get_method(m) for m in methods]
+    if settings is not None and not isinstance(settings, Mapping):
+        raise InputError(f"settings: expected a mapping of method name to a sequence of settings, got {settings!r}")
     settings = dict(settings or {})
+    names = {i.name.lower() for i in infos}
+    for key in settings:
+        if not isinstance(key, str) or key.lower() not in names:
+            raise InputError(f"settings: {key!r} is not one of the methods benchmarked ({[i.name for i in infos]})")
     lower = {k.lower(): v for k, v in settings.items()}
-    grids = [tuple(float(v) for v in lower.get(i.name.lower(), default_settings(i.name, scene))) for i in infos]
+    grids = []
+    for i in infos:
+        g = lower.get(i.name.lower())
+        if g is None:
+            grids.append(tuple(default_settings(i.name, scene)))
+            continue
+        arr = finite_array(f"settings[{i.name!r}]", g, positive=True)
+        if arr.size == 0:
+            raise InputError(f"settings[{i.name!r}]: give at least one rtol (or dt in s)")
+        grids.append(tuple(float(v) for v in arr))
+    if reference is not None and not isinstance(reference, Reference):
+        raise InputError(f"reference: expected a chainode Reference (see make_reference) or None, "
+                         f"got {type(reference).__name__}")
+    wrong_factor = finite_scalar("wrong_factor", wrong_factor, positive=True)
+    if collapse_lam is not None:
+        collapse_lam = _collapse_lam("collapse_lam", collapse_lam)
     if reference is None:
         reference = make_reference(scene)
     n_tol = max(len(g) for g in grids)
@@ -533,6 +567,18 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
 
 
 # ------------------------------------------------------------------------- analysis
+def _numbers(name: str, value: Any) -> np.ndarray:
+    """A 1-D float array of ``value`` (NaN allowed: a failed point)."""
+    try:
+        raw = np.asarray(value)
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected a sequence of numbers, got {value!r}") from None
+    if a.ndim != 1 or (raw.size and raw.dtype.kind not in "iuf"):
+        raise InputError(f"{name}: expected a 1-D sequence of numbers, got {value!r}")
+    return a
+
+
 def time_to_error(errors: Sequence[float], times: Sequence[float], target: float = 1e-4) -> float:
     """The cost of reaching ``target`` error along one work–precision curve.
 
@@ -541,8 +587,8 @@ def time_to_error(errors: Sequence[float], times: Sequence[float], target: float
     neighbours on either side of ``target`` the time is interpolated in log–log. The
     result is the smallest such time, ``nan`` if the curve never gets there.
     """
-    e = np.asarray(errors, dtype=float)
-    t = np.asarray(times, dtype=float)
+    e, t = _numbers("errors", errors), _numbers("times", times)
+    target = finite_scalar("target", target, positive=True)
     if e.shape != t.shape:
         raise InputError(f"times: expected as many values as errors ({e.size}), got {t.size}")
     good = np.isfinite(e) & np.isfinite(t) & (e > 0) & (t > 0)
@@ -605,6 +651,9 @@ def markdown_table(ds) -> str:
 
 def save_benchmark(ds, path: str | os.PathLike) -> str:
     """Write a :func:`work_precision` dataset to netCDF atomically (temporary file, then rename)."""
+    _check_benchmark_dataset(ds)
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"path: expected a file name (str or path-like), got {path!r}")
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
@@ -618,6 +667,13 @@ def save_benchmark(ds, path: str | os.PathLike) -> str:
             os.remove(tmp)
         raise
     return path
+
+
+def _check_benchmark_dataset(ds) -> None:
+    import xarray as xr
+
+    if not isinstance(ds, xr.Dataset) or "method" not in ds.dims:
+        raise InputError(f"ds: expected the xarray.Dataset of work_precision (dim 'method'), got {type(ds).__name__}")
 
 
 # ---------------------------------------------------------------------------- charts
@@ -650,6 +706,9 @@ def plot_work_precision(ds, prefix: str | os.PathLike, *, energy_setting: int | 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    _check_benchmark_dataset(ds)
+    if not isinstance(prefix, (str, os.PathLike)):
+        raise InputError(f"prefix: expected a file name prefix (str or path-like), got {prefix!r}")
     prefix = os.fspath(prefix)
     os.makedirs(os.path.dirname(os.path.abspath(prefix)), exist_ok=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]

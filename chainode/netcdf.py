@@ -233,7 +233,7 @@ def load_dataset(path: str | os.PathLike) -> xr.Dataset:
     try:
         ds = xr.load_dataset(p, engine="netcdf4", decode_times=False, decode_timedelta=False)
     except Exception as e:  # noqa: BLE001 - every read failure becomes one clear error
-        raise DataError(f"{str(p)!r} cannot be read as netCDF: it is not a netCDF file, or it is truncated or "
+        raise DataError(f"path: {str(p)!r} cannot be read as netCDF: it is not a netCDF file, or it is truncated or "
                         f"corrupt ({type(e).__name__}: {e})") from None
     _check(ds, where=str(p))
     return ds

@@ -248,3 +248,66 @@ def test_run_from_config_arguments(tmp_path):
     _check(lambda: cn.run_from_config(cfg, output=tmp_path / "r.nc", overwrite="yes"), "overwrite")
     _check(lambda: cn.run_from_config(cfg, write="no"), "write")
     assert not (tmp_path / "r.nc").exists()
+
+
+# ----------------------------------------------------------------------------- benchmarks and files
+@pytest.mark.parametrize("kw,name", [
+    ({"methods": ["zzz"]}, "method"),
+    ({"methods": "dp5"}, "methods"),
+    ({"methods": []}, "methods"),
+    ({"settings": {"zzz": [1e-6]}}, "settings"),
+    ({"settings": {"RK45": [1e-6]}}, "settings"),          # a method that is not benchmarked
+    ({"settings": {"dp5": "a"}}, "settings"),
+    ({"settings": {"dp5": [NAN]}}, "settings"),
+    ({"settings": {"dp5": []}}, "settings"),
+    ({"settings": [1e-6]}, "settings"),
+    ({"reference": 3}, "reference"),
+    ({"wrong_factor": NAN}, "wrong_factor"),
+    ({"collapse_lam": -1.0}, "collapse_lam"),
+    ({"collapse_lam": "8"}, "collapse_lam"),
+])
+def test_work_precision_arguments(kw, name):
+    # every case is refused before any solve (the reference alone would take seconds)
+    kw = {"methods": ["dp5"], "repeats": 1, "warmup": 0, **kw}
+    _check(lambda: cn.work_precision(_small_scene(), **kw), name)
+
+
+def test_work_precision_scene():
+    _check(lambda: cn.work_precision(None, methods=["dp5"]), "scene")
+
+
+def test_benchmark_point_arguments():
+    scene = _small_scene()
+    ref = cn.make_reference(scene, methods=["dp5", "DOP853"], rtol=1e-11)
+    _check(lambda: cn.benchmark_point(scene, "dp5", None, 1e-6), "reference")
+    _check(lambda: cn.benchmark_point(scene, "dp5", ref, "a"), "setting")
+    _check(lambda: cn.benchmark_point(scene, "dp5", ref, 1e-6, collapse_lam=1.0), "collapse_lam")
+
+
+@pytest.mark.parametrize("args,kw,name", [
+    (("ab", "cd"), {}, "errors"), (([1e-3], ["x"]), {}, "times"), (([[1e-3]], [[1.0]]), {}, "errors"),
+    (([1e-3, 1e-5], [1.0, 2.0]), {"target": NAN}, "target"),
+    (([1e-3, 1e-5], [1.0, 2.0]), {"target": -1.0}, "target"),
+    (([1e-3, 1e-5], [1.0]), {}, "times"),
+])
+def test_time_to_error_arguments(args, kw, name):
+    _check(lambda: cn.time_to_error(*args, **kw), name)
+
+
+def test_time_to_error_keeps_failed_points():
+    # NaN marks a failed point: allowed, and skipped
+    assert cn.time_to_error([1e-3, NAN, 1e-5], [1.0, 5.0, 3.0], target=1e-4) == pytest.approx(
+        math.exp(math.log(1.0) + 0.5 * (math.log(3.0) - math.log(1.0))))
+
+
+def test_benchmark_files_arguments(tmp_path):
+    _check(lambda: cn.save_benchmark(None, tmp_path / "b.nc"), "ds")
+    _check(lambda: cn.plot_work_precision(None, tmp_path / "wp"), "ds")
+    assert not os.listdir(tmp_path)
+
+
+def test_load_dataset_junk_names_the_path(tmp_path):
+    junk = tmp_path / "junk.nc"
+    junk.write_text("junk")
+    with pytest.raises(cn.DataError, match=r"^path\b"):
+        cn.load_dataset(junk)
