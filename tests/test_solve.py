@@ -52,5 +52,9 @@ def test_lsoda_and_radau_use_the_analytic_jacobian():
     # LSODA stays on its non-stiff Adams branch here; any Jacobian it asks for is ours
     lsoda = cn.solve(scene, method="LSODA", rtol=1e-6)
     assert lsoda.stats.njac == lsoda.stats.extra["scipy_njev"]
+    # and the answer is right: against DOP853 at rtol 1e-12, a global error within 1000 rtol
+    ref = cn.solve(scene, method="DOP853", rtol=1e-12)
+    scale = np.max(np.abs(ref.displacement))
     for t in (radau, lsoda):
-        assert np.isfinite(t.displacement).all()
+        assert np.max(np.abs(t.displacement - ref.displacement)) < 1e-3 * scale, t.stats.method
+        assert t.energy_error < 1e-4, t.stats.method
