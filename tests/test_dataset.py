@@ -338,7 +338,9 @@ def test_dataset_holds_only_the_recorded_beads_and_quantities(container_scene):
                                   full["displacement"].sel(bead=[1, 28, 140]).values)
     np.testing.assert_array_equal(part["force"].values, full["force"].sel(contact=[1, 28]).values)
     np.testing.assert_array_equal(part["radius"].values, [4e-3, 2e-3, 4e-3])
-    assert np.isfinite(part["energy_error"]).all()
+    # energy is checked over the whole chain even when it is not recorded: the same run, the same check
+    np.testing.assert_array_equal(part["energy_error"].values, full["energy_error"].values)
+    assert float(part["energy_error"].max()) < 1e-6
 
 
 def test_a_striker_is_bead_zero_of_the_dataset(tmp_path):
