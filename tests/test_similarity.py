@@ -107,7 +107,7 @@ def test_unloaded_container_collapses(container_sweep):
     assert res.max <= 1e-7, str(res)
     assert res.per_lam_max[0] == 0.0 and res.per_lam_max[1] > 0 and res.per_lam_max[2] > 0
     assert res.per_bead_max.shape == (140,) and np.nanmax(res.per_bead_max) == pytest.approx(res.max)
-    assert res.rms <= res.max
+    assert 0 < res.rms < res.max
     # the comparison is not blind: the λ-runs themselves are far from the reference
     ref, run8 = container_sweep.runs[0], container_sweep.runs[2]
     assert np.max(np.abs(run8.displacement - ref.displacement)) / res.scale > 1.0
@@ -168,8 +168,11 @@ def test_fitted_exponents_match_theory(p):
     assert fit.amplitude_theory == e.amplitude and fit.time_theory == e.time
     assert abs(fit.amplitude - e.amplitude) < 1e-5, str(fit)
     assert abs(fit.time - e.time) < 1e-5, str(fit)
-    assert fit.interpolation_error < 1e-4
-    assert math.isfinite(fit.amplitude_loo) and math.isfinite(fit.time_stderr)
+    # what is achieved (RK45 at rtol 1e-12): ~1e-9 or better for every p, and error bars as small
+    assert abs(fit.amplitude - e.amplitude) < 1e-8 and abs(fit.time - e.time) < 1e-8, str(fit)
+    for err in (fit.amplitude_stderr, fit.time_stderr, fit.amplitude_loo, fit.time_loo):
+        assert 0 < err < 1e-8, str(fit)
+    assert fit.interpolation_error < 1e-6
 
 
 def test_fit_sees_broken_scaling():
