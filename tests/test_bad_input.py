@@ -46,6 +46,23 @@ def test_solve_raise_on_failure_must_be_bool(value):
     _check(lambda: cn.solve(_small_scene(), method="dp5", raise_on_failure=value), "raise_on_failure")
 
 
+@pytest.mark.parametrize("active", [False, True])
+@pytest.mark.parametrize("dt", [1e-300, 5e-324])
+def test_verlet_tiny_step_is_not_one_giant_step(dt, active):
+    # the step count per output interval overflowed an integer and became 1: the whole interval in one
+    # step, reported as a success; now the run stops on max_num_steps with steps no larger than dt
+    traj = cn.solve(_small_scene(), method="verlet", dt=dt, active=active, max_num_steps=1000,
+                    raise_on_failure=False)
+    assert not traj.success and traj.stats.status == -3 and traj.stats.nsteps == 1000
+    assert np.isnan(traj.displacement[1:]).all()
+
+
+def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
+    # the starting-step estimate divided by a zero step (ZeroDivisionError from the compiled loop)
+    traj = cn.solve(_small_scene(), method="dp5", atol=1e-300, raise_on_failure=False)
+    assert not traj.success and traj.stats.message.startswith("step size underflow")
+
+
 # ----------------------------------------------------------------------------- materials, chains, walls
 _NOT_MATERIAL = ["steel", ["a", "b"], None, True, 2.5, NAN, 1j]
 

@@ -447,9 +447,7 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
             return _verlet.SUCCESS, n_filled
         target = t_out[j] if j < t_out.shape[0] else t_end
         t_from = s[_verlet.T]
-        ratio = (target - t_from) / dt
-        n_sub = max(1, int(math.ceil(ratio * (1.0 - 1e-12))))
-        h = (target - t_from) / n_sub
+        n_sub, h = _verlet.substeps(t_from, target, dt, max_num_steps - cnt[_verlet.NSTEPS])
         for k in range(n_sub):
             if cnt[_verlet.NSTEPS] >= max_num_steps:
                 return _verlet.TOO_MANY_STEPS, n_filled

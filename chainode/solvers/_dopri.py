@@ -148,6 +148,8 @@ def initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, atol_scale):
     else:
         h = math.sqrt(dny / dnf) * 0.01
     h = min(h, h_max)
+    if not h > 0.0:  # ‖f‖ overflowed (an absolute tolerance near the smallest double): a tiny trial step
+        h = min(1e-6 * span, h_max)
     for i in range(y.shape[0]):
         y1[i] = y[i]
     for i in range(s0, s1):

@@ -125,6 +125,24 @@ def _finite_range(y, s0, s1):
 
 
 @_jit
+def substeps(t_from, target, dt, room):
+    """Steps from ``t_from`` to ``target`` (s): ``ceil((target − t_from)/dt)`` of equal size ``h <= dt``.
+
+    The count is kept in floating point, so that a step far below the interval (even
+    one whose count overflows an integer) still gives ``h <= dt``; when it exceeds the
+    ``room`` left under ``max_num_steps``, ``room + 1`` is returned so that the loop stops
+    on the limit with steps of the requested size.
+    """
+    n = np.ceil((target - t_from) / dt * (1.0 - 1e-12))
+    if not n >= 1.0:
+        n = 1.0
+    h = (target - t_from) / n
+    if n > room:
+        return max(room, 0) + 1, h
+    return int(n), h
+
+
+@_jit
 def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
     """Step until every output from ``t_out[j]`` on is written and ``t_end`` reached,
     or until ``Yout`` is full.
@@ -171,9 +189,7 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
             return SUCCESS, n_filled
         target = t_out[j] if j < t_out.shape[0] else t_end
         t_from = s[T]
-        ratio = (target - t_from) / dt
-        n_sub = max(1, int(math.ceil(ratio * (1.0 - 1e-12))))
-        h = (target - t_from) / n_sub
+        n_sub, h = substeps(t_from, target, dt, max_num_steps - cnt[NSTEPS])
         for k in range(n_sub):
             if cnt[NSTEPS] >= max_num_steps:
                 return TOO_MANY_STEPS, n_filled
