@@ -46,6 +46,50 @@ def test_solve_raise_on_failure_must_be_bool(value):
     _check(lambda: cn.solve(_small_scene(), method="dp5", raise_on_failure=value), "raise_on_failure")
 
 
+@pytest.mark.parametrize("method", ["dp5", "DOP853", "RK45", "LSODA", "Radau"])
+def test_max_step_that_cannot_reach_the_end(method):
+    # 4e7 steps under a cap of 1e7: scipy used to grind through ten million Python-level steps first
+    _check(lambda: cn.solve(_small_scene(), method=method, max_step=1e-12), "max_step")
+    _check(lambda: cn.solve(_small_scene(), method=method, max_step=1e-7, max_num_steps=10), "max_step")
+
+
+@pytest.mark.parametrize("active", [False, True])
+@pytest.mark.parametrize("dt", [1e-300, 5e-324])
+def test_verlet_tiny_step_is_not_one_giant_step(dt, active):
+    # the step count per output interval overflowed an integer and became 1: the whole interval in one
+    # step, reported as a success; now the run stops on max_num_steps with steps no larger than dt
+    traj = cn.solve(_small_scene(), method="verlet", dt=dt, active=active, max_num_steps=1000,
+                    raise_on_failure=False)
+    assert not traj.success and traj.stats.status == -3 and traj.stats.nsteps == 1000
+    assert np.isnan(traj.displacement[1:]).all()
+
+
+def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
+    # the starting-step estimate divided by a zero step (ZeroDivisionError from the compiled loop)
+    traj = cn.solve(_small_scene(), method="dp5", atol=1e-300, raise_on_failure=False)
+    assert not traj.success and traj.stats.message.startswith("step size underflow")
+
+
+# ----------------------------------------------------------------------------- solve options
+@pytest.mark.parametrize("method", ["DOP853", "RK45", "LSODA", "Radau"])
+def test_scipy_first_step_beyond_window(method):
+    # scipy raised its own "`first_step` exceeds bounds." from inside solve_ivp's machinery
+    scene = _small_scene()
+    _check(lambda: cn.solve(scene, method=method, first_step=2.5), "first_step")
+
+
+@pytest.mark.parametrize("method", ["cvode-adams", "cvode-bdf"])
+def test_cvode_min_step_beyond_window(method):
+    # used to start CVODE and come back as a failed, NaN-filled trajectory
+    scene = _small_scene()
+    _check(lambda: cn.solve(scene, method=method, min_step=1.0, raise_on_failure=False), "min_step")
+
+
+@pytest.mark.parametrize("value", ["no", 1, None])
+def test_solve_raise_on_failure_must_be_bool(value):
+    _check(lambda: cn.solve(_small_scene(), method="dp5", raise_on_failure=value), "raise_on_failure")
+
+
 @pytest.mark.parametrize("active", [False, True])
 @pytest.mark.parametrize("dt", [1e-300, 5e-324])
 def test_verlet_tiny_step_is_not_one_giant_step(dt, active):

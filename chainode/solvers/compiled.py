@@ -93,6 +93,9 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     h_max = span
     if options.get("max_step") is not None:
         h_max = min(span, finite_scalar("max_step", options["max_step"], positive=True, unit="s"))
+        if span / h_max > max_num_steps:
+            raise InputError(f"max_step: {h_max!r} s needs at least {span / h_max:.3g} steps over the window of "
+                             f"{span!r} s, more than max_num_steps = {max_num_steps}; raise max_num_steps or the step")
     first_step = None
     if options.get("first_step") is not None:
         first_step = finite_scalar("first_step", options["first_step"], positive=True, unit="s")

@@ -45,6 +45,10 @@ def _run(name: str):
             if options.get(opt) is not None:
                 kw[opt] = finite_scalar(opt, options[opt], positive=True, unit="s")
         span = scene.t_end - scene.t_start
+        if "max_step" in kw and span / kw["max_step"] > max_num_steps:
+            raise InputError(f"max_step: {kw['max_step']!r} s needs at least {span / kw['max_step']:.3g} steps over "
+                             f"the window of {span!r} s, more than max_num_steps = {max_num_steps}; raise "
+                             "max_num_steps or the step")
         if kw.get("first_step", 0.0) > span:
             raise InputError(f"first_step: {kw['first_step']!r} s exceeds the time window t_end - t_start = "
                              f"{span!r} s; give a smaller step or None (estimated)")
