@@ -70,41 +70,13 @@ def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
     assert not traj.success and traj.stats.message.startswith("step size underflow")
 
 
-# ----------------------------------------------------------------------------- solve options
-@pytest.mark.parametrize("method", ["DOP853", "RK45", "LSODA", "Radau"])
-def test_scipy_first_step_beyond_window(method):
-    # scipy raised its own "`first_step` exceeds bounds." from inside solve_ivp's machinery
-    scene = _small_scene()
-    _check(lambda: cn.solve(scene, method=method, first_step=2.5), "first_step")
-
-
-@pytest.mark.parametrize("method", ["cvode-adams", "cvode-bdf"])
-def test_cvode_min_step_beyond_window(method):
-    # used to start CVODE and come back as a failed, NaN-filled trajectory
-    scene = _small_scene()
-    _check(lambda: cn.solve(scene, method=method, min_step=1.0, raise_on_failure=False), "min_step")
-
-
-@pytest.mark.parametrize("value", ["no", 1, None])
-def test_solve_raise_on_failure_must_be_bool(value):
-    _check(lambda: cn.solve(_small_scene(), method="dp5", raise_on_failure=value), "raise_on_failure")
-
-
-@pytest.mark.parametrize("active", [False, True])
-@pytest.mark.parametrize("dt", [1e-300, 5e-324])
-def test_verlet_tiny_step_is_not_one_giant_step(dt, active):
-    # the step count per output interval overflowed an integer and became 1: the whole interval in one
-    # step, reported as a success; now the run stops on max_num_steps with steps no larger than dt
-    traj = cn.solve(_small_scene(), method="verlet", dt=dt, active=active, max_num_steps=1000,
-                    raise_on_failure=False)
-    assert not traj.success and traj.stats.status == -3 and traj.stats.nsteps == 1000
-    assert np.isnan(traj.displacement[1:]).all()
-
-
-def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
-    # the starting-step estimate divided by a zero step (ZeroDivisionError from the compiled loop)
-    traj = cn.solve(_small_scene(), method="dp5", atol=1e-300, raise_on_failure=False)
-    assert not traj.success and traj.stats.message.startswith("step size underflow")
+@pytest.mark.parametrize("kw", [{"atol": 1e-300}, {"first_step": 5e-324}])
+def test_radau_linear_algebra_failure_is_a_failed_run(kw):
+    # scipy's sparse LU raised "Factor is exactly singular" straight through solve()
+    traj = cn.solve(_small_scene(), method="Radau", raise_on_failure=False, **kw)
+    assert not traj.success and traj.stats.status == -1 and "Radau step failed" in traj.stats.message
+    with pytest.raises(cn.SolverError, match="^Radau: Radau step failed"):
+        cn.solve(_small_scene(), method="Radau", **kw)
 
 
 # ----------------------------------------------------------------------------- materials, chains, walls

@@ -71,7 +71,12 @@ def _run(name: str):
         nsteps, nreject, message, status = 0, 0, "", 0
         while solver.status == "running":
             before = counter.nrhs
-            msg = solver.step()
+            try:
+                msg = solver.step()
+            except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                # scipy's own linear algebra gave up (Radau's LU on a subnormal step, ...): a failed run
+                message, status = f"{name} step failed at t = {solver.t:.6g} s: {type(exc).__name__}: {exc}", -1
+                break
             if solver.status == "failed":
                 message, status = str(msg), -1
                 break
