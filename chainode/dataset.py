@@ -429,6 +429,8 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
         p = ps.pop()
         ds.attrs["contact_exponent"] = p
         ds.attrs["time_scaling_exponent"] = time_scaling_exponent(p)
+    if attrs is not None and not isinstance(attrs, dict):
+        raise InputError(f"attrs: expected a dict of extra global attributes, got {type(attrs).__name__}")
     for k, v in (attrs or {}).items():
         if isinstance(v, bool) or not isinstance(v, (str, int, float, np.integer, np.floating)):
             raise InputError(f"attrs: attribute {k!r} must be a str, int or float (netCDF cannot store "

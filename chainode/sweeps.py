@@ -555,6 +555,8 @@ def load_sweep_config(path: str | os.PathLike) -> SweepSpec:
     InputError
         If the file is missing, not valid TOML, or has an unknown key (named).
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"path: expected the path of a TOML file, got {type(path).__name__}")
     p = Path(path)
     try:
         with open(p, "rb") as f:
@@ -840,7 +842,7 @@ def _read_block(path: Path):
     try:
         return xr.load_dataset(path, engine="netcdf4", decode_times=False, decode_timedelta=False)
     except Exception as e:  # noqa: BLE001 - every read failure becomes one clear error
-        raise DataError(f"{str(path)!r} cannot be read as netCDF ({type(e).__name__}: {e}); delete it and run "
+        raise DataError(f"path: {str(path)!r} cannot be read as netCDF ({type(e).__name__}: {e}); delete it and run "
                         "the sweep again to recompute that block") from None
 
 # --------------------------------------------------------------------------- executors

@@ -42,3 +42,11 @@ def test_an_incomplete_sweep_fails_validation_but_is_described(sweep_dir, tmp_pa
     assert "1 of 3 blocks missing" in capsys.readouterr().err
     ds = open_sweep(part, partial=True)
     assert "5 of 8 points (2 of 3 blocks)" in describe_sweep(ds)
+
+
+def test_bad_arguments_of_the_file_functions_are_named():
+    with pytest.raises(ValueError, match="^path"):
+        cn.load_sweep_config(None)
+    scene = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-5, n_out=3)
+    with pytest.raises(ValueError, match="^attrs"):
+        cn.to_dataset(cn.solve(scene, method="RK45"), attrs=3)
