@@ -70,7 +70,7 @@ def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
     assert not traj.success and traj.stats.message.startswith("step size underflow")
 
 
-@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")   # scipy, on the way down
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")   # scipy and numpy overflow on the way down
 @pytest.mark.parametrize("kw", [{"atol": 1e-300}, {"first_step": 5e-324}])
 def test_radau_linear_algebra_failure_is_a_failed_run(kw):
     # scipy's sparse LU raised "Factor is exactly singular" straight through solve()
