@@ -140,7 +140,12 @@ def _plot(args: argparse.Namespace) -> int:
     from .netcdf import load_dataset
     from .plotting import default_bead, plot_dataset
 
-    ds = load_dataset(args.file)
+    if Path(args.file).is_dir():  # a sweep over lam alone, as a dataset of runs
+        from .sweeps import lam_dataset
+
+        ds = lam_dataset(args.file)
+    else:
+        ds = load_dataset(args.file)
     bead = default_bead(ds) if args.bead is None else args.bead
     out = Path(args.out) if args.out is not None else Path(args.file).with_suffix(".png")
     fig = plot_dataset(ds, bead, out, lam=args.lam)
@@ -256,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Program units (10 um, 1.0102 ms).",
                        epilog="example:\n  chainode plot out/self_similarity/self_similarity.nc --bead 28 "
                               "--out fig.png", formatter_class=raw)
-    g.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    g.add_argument("file", help="a .nc file written by chainode.save_dataset, or the folder of a sweep over lam alone")
     g.add_argument("--bead", type=int, default=None, help="1-based bead label (default 28 if recorded, else the "
                                                           "middle recorded bead)")
     g.add_argument("--lam", type=float, default=None, help="run of the space-time picture (default the first)")

@@ -60,7 +60,7 @@ from .errors import ChainodeError, DataError, InputError
 __all__ = [
     "PARAMETERS", "SOLVER_KEYS", "Parameter", "SweepSpec", "SweepResult",
     "scene_from_params", "solver_settings", "resolve_params", "sweep", "open_sweep", "load_sweep_config",
-    "run_sweep_command",
+    "run_sweep_command", "describe_sweep", "lam_dataset",
 ]
 
 #: Version of the on-disk layout of a sweep directory.
@@ -1169,6 +1169,87 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False):
         ds.attrs.pop(key, None)
     ds.attrs["n_blocks_present"] = len(present)
     return ds
+
+
+def lam_dataset(ds):
+    """A sweep over ``lam`` alone as a dataset of runs: dims ``(lam, time, bead)``.
+
+    The result has the layout of :func:`~chainode.to_dataset` (it passes
+    :func:`~chainode.validate_dataset`, and :func:`~chainode.save_dataset`,
+    :func:`~chainode.rescale_dataset`, :func:`~chainode.collapse_residual`,
+    :func:`~chainode.scene_from_dataset` and ``chainode plot`` take it).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset or path
+        A sweep opened with :func:`open_sweep`, or its folder.
+
+    Raises
+    ------
+    InputError
+        If the sweep varies anything but ``lam`` (then there is no single run per lam).
+
+    Examples
+    --------
+    >>> import tempfile, chainode as cn
+    >>> from chainode.sweeps import lam_dataset
+    >>> spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 4, "t_end": 5e-5, "n_out": 11,
+    ...                           "method": "RK45", "scale_time": True}, grid={"lam": [1.0, 8.0]})
+    >>> out = tempfile.mkdtemp()
+    >>> _ = cn.sweep(spec, out, workers=1, progress=False)
+    >>> runs = lam_dataset(out)
+    >>> dict(runs.sizes), float(cn.collapse_residual(runs).max) < 1e-6
+    ({'lam': 2, 'time': 11, 'bead': 4}, True)
+    """
+    from .dataset import SCHEMA_VERSION, VARIABLE_ATTRS, _jsonable
+    from .netcdf import validate_dataset
+    from .solvers import get_method
+
+    if isinstance(ds, (str, os.PathLike)):
+        ds = open_sweep(ds)
+    if "sweep_format" not in ds.attrs or "point" not in ds.dims:
+        raise InputError("ds: expected a sweep opened with chainode.open_sweep (or its folder)")
+    swept = str(ds.attrs.get("swept", "")).split()
+    if swept != ["lam"]:
+        raise InputError(f"ds: only a sweep over lam alone is a dataset of runs; this one sweeps {swept or 'nothing'}"
+                         "; select points with ds.isel(point=...) and compare them directly")
+    spec = SweepSpec.from_dict(json.loads(ds.attrs["sweep_json"]))
+    lams = ds["lam"].values
+    if np.unique(lams).size != lams.size:
+        raise InputError("ds: the sweep repeats a value of lam")
+    for name in ("radius", "mass"):
+        if not (ds[name] == ds[name].isel(point=0)).all():
+            raise InputError(f"ds: the bead {name} differs between points; no single chain")
+    out = ds.drop_vars(["radius", "mass", "solver_method"]).swap_dims(point="lam").drop_vars("point")
+    out = out.sortby("lam")
+    out["lam"].attrs = dict(VARIABLE_ATTRS["lam"])
+    out["radius"] = ds["radius"].isel(point=0, drop=True)
+    out["mass"] = ds["mass"].isel(point=0, drop=True)
+    method = str(ds["solver_method"].values[0])
+    settings = solver_settings(spec.point_params(0))
+    atol = settings.get("atol")
+    order = np.argsort(lams)
+    scenes = [scene_from_params(spec.point_params(int(i))).to_dict() for i in ds["point"].values[order]]
+    attrs = {k: v for k, v in ds.attrs.items()
+             if k not in ("sweep_format", "n_blocks", "n_points", "swept", "sweep_json", "n_blocks_present")}
+    attrs.update({
+        "history": f"{_now()} converted by chainode.sweeps.lam_dataset from a sweep over lam",
+        "comment": attrs.get("comment", "").replace("one block of a chainode parameter sweep; open the directory "
+                                                    "with chainode.open_sweep. ", ""),
+        "chainode_schema_version": SCHEMA_VERSION, "solver_method": method,
+        "solver_backend": get_method(method).backend, "rtol": float(settings.get("rtol", float("nan"))),
+        "atol": float(atol) if np.ndim(atol) == 0 and atol is not None else float("nan"),
+        "params_json": json.dumps(_jsonable({"lam": np.sort(lams).tolist(), "scenes": scenes}), sort_keys=True,
+                                  allow_nan=False),
+    })
+    out.attrs = attrs
+    return validate_dataset(out)
+
+
+def _now() -> str:
+    import datetime as _dt
+
+    return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
 
 
 def describe_sweep(ds, name: str = "sweep") -> str:

@@ -50,3 +50,42 @@ def test_bad_arguments_of_the_file_functions_are_named():
     scene = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-5, n_out=3)
     with pytest.raises(ValueError, match="^attrs"):
         cn.to_dataset(cn.solve(scene, method="RK45"), attrs=3)
+
+
+@pytest.fixture(scope="module")
+def lam_sweep_dir(tmp_path_factory):
+    from test_sweep import BASE
+
+    out = tmp_path_factory.mktemp("sweeps") / "lam"
+    spec = cn.SweepSpec(base={**BASE, "scale_time": True, "rtol": 1e-11}, grid={"lam": [4.0, 1.0, 8.0]},
+                        block_size=2)
+    sweep(spec, out, workers=1, progress=False)
+    return out
+
+
+def test_a_lam_sweep_is_a_dataset_of_runs(lam_sweep_dir, tmp_path):
+    import xarray as xr
+
+    from chainode.sweeps import lam_dataset
+
+    runs = lam_dataset(lam_sweep_dir)
+    assert runs["lam"].values.tolist() == [1.0, 4.0, 8.0] and runs["displacement"].dims == ("lam", "time", "bead")
+    # the runs are the solves of their scenes, in lam order, and they collapse (Hertz, scaled window)
+    again = cn.solve(cn.scene_from_dataset(runs, lam=8.0), method="RK45", rtol=1e-11)
+    assert again.displacement == pytest.approx(runs["displacement"].sel(lam=8.0).values, abs=0, rel=0)
+    assert float(cn.collapse_residual(runs).max) < 1e-8
+    cn.save_dataset(runs, tmp_path / "runs.nc")
+    xr.testing.assert_identical(cn.load_dataset(tmp_path / "runs.nc"), runs)
+
+
+def test_plot_takes_a_lam_sweep_folder(lam_sweep_dir, tmp_path, capsys):
+    out = tmp_path / "lam.png"
+    assert main(["plot", str(lam_sweep_dir), "--bead", "3", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_sweep_of_more_than_lam_is_not_a_dataset_of_runs(sweep_dir):
+    from chainode.sweeps import lam_dataset
+
+    with pytest.raises(ValueError, match=r"^ds: only a sweep over lam alone.*\['lam', 'rtol'\]"):
+        lam_dataset(sweep_dir)
