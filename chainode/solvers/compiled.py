@@ -40,7 +40,7 @@ from ..errors import InputError
 from ..scene import Scene
 from ..trajectory import Recorder, SolverStats, Trajectory
 from . import _active, _dopri, _verlet
-from .registry import MethodInfo, register
+from .registry import MethodInfo, register, scalar_atol
 
 __all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
            "overlap_bound", "run_dp5", "run_verlet"]
@@ -65,10 +65,6 @@ _BUFFER_FLOATS = 1 << 22
 def _buffer(n_times: int, n_state: int) -> np.ndarray:
     rows = max(1, min(n_times, _BUFFER_FLOATS // max(n_state, 1)))
     return np.empty((rows, n_state))
-
-
-def _atol_scalar(atol: np.ndarray) -> float | None:
-    return float(atol[0]) if np.all(atol == atol[0]) else None
 
 
 def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
@@ -133,7 +129,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
         message = (f"too many steps: max_num_steps = {max_num_steps} reached; raise max_num_steps "
                    "or loosen rtol")
     stats = SolverStats(
-        method="dp5", backend="compiled", rtol=rtol, atol=_atol_scalar(atol),
+        method="dp5", backend="compiled", rtol=rtol, atol=scalar_atol(atol),
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
         nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, success=status == _dopri.SUCCESS,
         status=int(status), message=message, t_reached=t_reached,

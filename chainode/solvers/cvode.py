@@ -34,7 +34,7 @@ from .._validate import finite_scalar, positive_count
 from ..errors import InputError, SolverError
 from ..trajectory import Recorder, SolverStats
 from . import _sundials
-from .registry import MethodInfo, register
+from .registry import MethodInfo, register, scalar_atol
 
 __all__ = ["CVODE_METHODS", "CvodeOptions", "CvodeOutcome", "parse_options", "integrate", "fast_path_status",
            "MAX_NUM_STEPS", "IMPLEMENTATIONS", "NONLINEAR_SOLVERS"]
@@ -456,7 +456,7 @@ def _make_run(name: str):
         extra["flag"] = _sundials.FLAG_NAMES.get(out.flag, (str(out.flag),))[0]
         stats = SolverStats(
             method=name, backend="sundials-ctypes" if out.path == "ctypes" else "scikit-sundae", rtol=rtol,
-            atol=float(atol[0]) if np.all(atol == atol[0]) else None, nrhs=out.nrhs, njac=out.njac,
+            atol=scalar_atol(atol), nrhs=out.nrhs, njac=out.njac,
             nsteps=out.nsteps, nreject=out.nreject, wall_time=out.wall_time, success=success, status=status,
             message=message, t_reached=out.t_reached, extra=extra,
         )

@@ -20,9 +20,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import InputError
 
-__all__ = ["MethodInfo", "register", "get_method", "available_methods"]
+__all__ = ["MethodInfo", "register", "get_method", "available_methods", "scalar_atol"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +80,8 @@ def available_methods() -> list[str]:
     True
     """
     return [m.name for m in _METHODS.values()]
+
+
+def scalar_atol(atol: np.ndarray) -> float | None:
+    """The ``SolverStats.atol`` of a per-state tolerance: its value if all states share it, else None."""
+    return float(atol[0]) if np.all(atol == atol[0]) else None

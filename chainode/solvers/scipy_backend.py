@@ -16,7 +16,7 @@ from .. import kernel
 from .._validate import finite_scalar, positive_count
 from ..errors import InputError
 from ..trajectory import Recorder, SolverStats
-from .registry import MethodInfo, register
+from .registry import MethodInfo, register, scalar_atol
 
 __all__ = ["SCIPY_METHODS"]
 
@@ -108,7 +108,7 @@ def _run(name: str):
             message = "The solver successfully reached the end of the integration interval."
         stats = SolverStats(
             method=name, backend="scipy", rtol=rtol,
-            atol=float(atol[0]) if np.all(atol == atol[0]) else None,
+            atol=scalar_atol(atol),
             nrhs=counter.nrhs, njac=counter.njac, nsteps=nsteps,
             nreject=nreject if stages else None, wall_time=wall, success=success,
             status=status, message=message, t_reached=float(solver.t),
