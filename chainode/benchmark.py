@@ -58,6 +58,7 @@ from . import kernel
 from ._validate import finite_array, finite_scalar
 from .chain import HERTZ_EXPONENT, Chain
 from .errors import InputError
+from .plotting import save_figure
 from .scene import Scene
 from .solvers.api import SuspectResultWarning, solve
 from .solvers.registry import available_methods, get_method
@@ -734,8 +735,7 @@ def plot_work_precision(ds, prefix: str | os.PathLike, *, energy_setting: int | 
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         path = f"{prefix}_{suffix}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path)
         paths.append(path)
 
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
@@ -759,8 +759,7 @@ def plot_work_precision(ds, prefix: str | os.PathLike, *, energy_setting: int | 
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     path = f"{prefix}_tolerance.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     paths.append(path)
 
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
@@ -778,8 +777,7 @@ def plot_work_precision(ds, prefix: str | os.PathLike, *, energy_setting: int | 
     ax.legend(fontsize=7)
     fig.tight_layout()
     path = f"{prefix}_energy.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     paths.append(path)
     return paths
 

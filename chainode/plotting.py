@@ -31,7 +31,34 @@ import numpy as np
 from .errors import InputError
 from .units import PROGRAM_UNITS, UnitSystem
 
-__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset"]
+__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure"]
+
+
+def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
+    """Write ``fig`` to ``path`` atomically (a temporary file in the same folder, then a rename).
+
+    An interrupted write leaves the previous figure, if any, in place. The format follows
+    the file name's suffix. Returns ``path``; closes the figure unless ``close=False``.
+    """
+    import tempfile
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"path: expected a file name (str or path-like), got {path!r}")
+    target = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(target))
+    suffix = os.path.splitext(target)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip(".") or None)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    if close:
+        _pyplot().close(fig)
+    return path
 
 
 def _pyplot():
@@ -251,7 +278,7 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
     if title:
         fig.suptitle(str(title), fontsize="medium")
     if path is not None:
-        fig.savefig(os.fspath(path), dpi=dpi)
+        save_figure(fig, path, dpi=dpi, close=False)
     return fig
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import chainode as cn
+from chainode.plotting import save_figure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from self_similarity import _plt, write_summary  # noqa: E402
@@ -145,8 +146,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     ax[1].legend(fontsize=8)
     fig.tight_layout()
     p = out / "exponents.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p, dpi=110)
     return [p]
 
 

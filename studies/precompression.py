@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 import chainode as cn
+from chainode.plotting import save_figure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from self_similarity import BEAD, PU, T_END, V0, _plt, write_summary  # noqa: E402
@@ -187,8 +188,7 @@ def make_figures(out: Path) -> list[Path]:
     fig.suptitle("precompressed container (wall at the right, F0 on bead 1): the paper's Fig. 3 in both readings")
     fig.tight_layout()
     p = out / "fig3.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p, dpi=110)
     written.append(p)
 
     import xarray as xr
@@ -220,8 +220,7 @@ def make_figures(out: Path) -> list[Path]:
     ax[1].legend(fontsize=8)
     fig.tight_layout()
     p = out / "loading.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p, dpi=110)
     written.append(p)
     return written
 

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import chainode as cn
+from chainode.plotting import save_figure
 
 PU = cn.PROGRAM_UNITS
 #: The reference impact velocity, m s-1.
@@ -178,8 +179,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
                  f"({ds.attrs.get('solver_method', '')}, rtol {ds.attrs.get('rtol', float('nan')):g})")
     fig.tight_layout()
     p = out / "fig2_bead28.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    save_figure(fig, p, dpi=120)
     written.append(p)
 
     # the collapse of every bead
@@ -195,8 +195,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     p = out / "collapse_all_beads.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
+    save_figure(fig, p, dpi=120)
     written.append(p)
 
     # space-time picture: velocity as colour, 0.2 and 1.6 m/s, raw and rescaled
@@ -220,8 +219,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     fig.suptitle("the wave in the container: velocity of every bead (colour clipped at 25 % of the peak)")
     fig.tight_layout()
     p = out / "spacetime.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p, dpi=110)
     written.append(p)
     return written
 

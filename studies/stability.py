@@ -33,6 +33,7 @@ import numpy as np
 
 import chainode as cn
 from chainode import benchmark as B
+from chainode.plotting import save_figure
 
 warnings.simplefilter("ignore", cn.SuspectResultWarning)
 
@@ -167,8 +168,7 @@ def charts(res: dict, out: str) -> list[str]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(os.path.join(out, "stability_verlet.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, paths[-1])
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     st = res["stiff"]
@@ -186,8 +186,7 @@ def charts(res: dict, out: str) -> list[str]:
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     paths.append(os.path.join(out, "stability_stiff.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, paths[-1])
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.2))
     lo = res["loose"]
@@ -205,8 +204,7 @@ def charts(res: dict, out: str) -> list[str]:
     axs[0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
     paths.append(os.path.join(out, "stability_loose.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, paths[-1])
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     t = np.array(res["damping"]["time"])
@@ -217,8 +215,7 @@ def charts(res: dict, out: str) -> list[str]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(os.path.join(out, "stability_damping.png"))
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, paths[-1])
     return paths
 
 
