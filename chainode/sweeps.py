@@ -1201,13 +1201,15 @@ def lam_dataset(ds):
     >>> dict(runs.sizes), float(cn.collapse_residual(runs).max) < 1e-6
     ({'lam': 2, 'time': 11, 'bead': 4}, True)
     """
+    import xarray as xr
+
     from .dataset import SCHEMA_VERSION, VARIABLE_ATTRS, _jsonable
     from .netcdf import validate_dataset
     from .solvers import get_method
 
     if isinstance(ds, (str, os.PathLike)):
         ds = open_sweep(ds)
-    if "sweep_format" not in ds.attrs or "point" not in ds.dims:
+    if not isinstance(ds, xr.Dataset) or "sweep_format" not in ds.attrs or "point" not in ds.dims:
         raise InputError("ds: expected a sweep opened with chainode.open_sweep (or its folder)")
     swept = str(ds.attrs.get("swept", "")).split()
     if swept != ["lam"]:
@@ -1259,6 +1261,10 @@ def describe_sweep(ds, name: str = "sweep") -> str:
     --------
     See :func:`sweep`; ``chainode info DIR`` prints this.
     """
+    import xarray as xr
+
+    if not isinstance(ds, xr.Dataset) or "sweep_format" not in ds.attrs or "point" not in ds.dims:
+        raise InputError("ds: expected a sweep opened with chainode.open_sweep")
     n = ds.sizes["point"]
     ok = int(ds["success"].sum())
     suspect = int(ds["suspect"].sum()) if "suspect" in ds else 0

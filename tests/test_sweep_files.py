@@ -89,3 +89,14 @@ def test_a_sweep_of_more_than_lam_is_not_a_dataset_of_runs(sweep_dir):
 
     with pytest.raises(ValueError, match=r"^ds: only a sweep over lam alone.*\['lam', 'rtol'\]"):
         lam_dataset(sweep_dir)
+
+
+@pytest.mark.parametrize("bad", [3, None, "no/such/folder"])
+def test_lam_dataset_and_describe_sweep_need_a_sweep(bad):
+    from chainode.sweeps import lam_dataset
+
+    with pytest.raises(ValueError, match="^(ds|path)"):
+        lam_dataset(bad)
+    if not isinstance(bad, str):
+        with pytest.raises(ValueError, match="^ds"):
+            describe_sweep(bad)
