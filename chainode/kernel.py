@@ -276,10 +276,17 @@ def overlaps(x: np.ndarray, P: KernelParams) -> np.ndarray:
     return P.delta0 + x[..., :-1] - x[..., 1:]
 
 
-def forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
-    """Compressive forces f_c of the bead–bead contacts (N) for displacements ``x`` (m)."""
+def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None) -> np.ndarray:
+    """Compressive forces f_c of the bead–bead contacts (N) for displacements ``x`` (m).
+
+    ``contacts`` (0-based indices) selects some contacts; default all. The vectorised form
+    of :func:`contact_force`.
+    """
     d = overlaps(x, P)
-    return P.k * np.maximum(d, 0.0) ** P.p
+    k, p = P.k, P.p
+    if contacts is not None:
+        d, k, p = d[..., contacts], k[contacts], p[contacts]
+    return k * np.maximum(d, 0.0) ** p
 
 
 def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:

@@ -112,13 +112,10 @@ class Recorder:
             self.displacement[j] = x[self.idx]
         if self.velocity is not None:
             self.velocity[j] = y[1::2][self.idx]
-        if self.overlap is not None or self.force is not None:
-            d = kernel.overlaps(x, self.params)[self.cidx]
-            if self.overlap is not None:
-                self.overlap[j] = d
-            if self.force is not None:
-                P = self.params
-                self.force[j] = P.k[self.cidx] * np.maximum(d, 0.0) ** P.p[self.cidx]
+        if self.overlap is not None:
+            self.overlap[j] = kernel.overlaps(x, self.params)[self.cidx]
+        if self.force is not None:
+            self.force[j] = kernel.forces(x, self.params, self.cidx)
         self.energy[j] = kernel.energy(y, self.params)
         self.n_recorded = max(self.n_recorded, j + 1)
 

@@ -89,3 +89,17 @@ def test_program_units():
     assert pu.from_si(0.2, "velocity") == pytest.approx(20.204, rel=1e-4)
     assert pu.scale("force") == pytest.approx(2.3126e-4, rel=1e-4)
     assert pu.to_si(pu.from_si(1.234, "energy"), "energy") == pytest.approx(1.234)
+
+
+def test_vectorised_forces_match_the_compiled_contact_law():
+    chain = cn.Chain.from_beads([2e-3] * 5, cn.STEEL, p=[2.5, 2.0, 1.5, 3.0], k=[1e13, 3e11, 5e9, 1e16])
+    P = chain.kernel_params()
+    x = np.array([3e-7, 1e-7, 2e-7, -1e-7, 0.0])
+    d = kernel.overlaps(x, P)
+    scalar = [kernel.contact_force(P.k[c], P.p[c], d[c]) for c in range(4)]
+    np.testing.assert_allclose(kernel.forces(x, P), scalar, rtol=1e-14)
+    np.testing.assert_array_equal(kernel.forces(x, P, np.array([1, 3])), kernel.forces(x, P)[[1, 3]])
+    # a recorded force is the kernel's force of the recorded displacements
+    scene = cn.Scene(chain, impact_velocity=0.1, t_end=2e-6, n_out=5, quantities=("displacement", "force"))
+    traj = cn.solve(scene, method="DOP853", rtol=1e-10, energy_bound=None)
+    np.testing.assert_allclose(traj.force, kernel.forces(traj.displacement, P), rtol=1e-14, atol=0)
