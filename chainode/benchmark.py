@@ -41,11 +41,9 @@ the reference's own uncertainty).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import statistics
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -57,7 +55,9 @@ import numpy as np
 from . import kernel
 from ._validate import finite_array, finite_scalar
 from .chain import HERTZ_EXPONENT, Chain
+from .encoding import global_attrs, provenance, scene_record, write_netcdf
 from .errors import InputError
+from .files import file_path
 from .plotting import save_figure
 from .scene import Scene
 from .solvers.api import SuspectResultWarning, solve
@@ -547,24 +547,20 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
     coords = {"method": ("method", np.array([i.name for i in infos], dtype=str)),
               "tolerance": ("tolerance", np.arange(n_tol), {"long_name": "index into the method's setting grid"}),
               "time": ("time", np.asarray(scene.times), {"long_name": "output time", "units": "s"})}
-    from . import __version__
-
     attrs = {
-        "title": f"chainode work-precision benchmark{': ' + name if name else ''}",
-        "Conventions": "CF-1.11", "source": f"chainode {__version__} chainode.benchmark.work_precision",
-        "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} created",
-        "comment": "timings exclude compilation; failed runs carry NaN timings and errors",
+        **global_attrs(
+            title=f"chainode work-precision benchmark{': ' + name if name else ''}",
+            source=f"chainode {provenance()['chainode_version']} chainode.benchmark.work_precision",
+            history="created by chainode.benchmark.work_precision",
+            comment="timings exclude compilation; failed runs carry NaN timings and errors"),
         "scene_name": name, "n_beads": int(scene.model_chain.n_beads),
         "reference_methods": " ".join(reference.methods), "reference_rtol": reference.rtol,
         "reference_uncertainty": reference.uncertainty, "reference_wall_time": reference.wall_time,
         "repeats": int(repeats), "warmup": int(warmup), "wrong_factor": float(wrong_factor),
         "grey_factor": GREY_FACTOR, "collapse_lam": float("nan") if collapse_lam is None else float(collapse_lam),
-        "params_json": json.dumps(scene.to_dict()),
+        **scene_record([scene], lam=[1.0])[1],
     }
-    ds = xr.Dataset(data, coords=coords, attrs=attrs)
-    for v in ("tolerance", "time"):
-        ds[v].encoding["_FillValue"] = None
-    return ds
+    return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 # ------------------------------------------------------------------------- analysis
@@ -651,23 +647,13 @@ def markdown_table(ds) -> str:
 
 
 def save_benchmark(ds, path: str | os.PathLike) -> str:
-    """Write a :func:`work_precision` dataset to netCDF atomically (temporary file, then rename)."""
+    """Write a :func:`work_precision` dataset to netCDF atomically, with the package's encoding.
+
+    The folder is created if needed; an existing file is replaced. Returns ``path`` as a str.
+    """
     _check_benchmark_dataset(ds)
-    if not isinstance(path, (str, os.PathLike)):
-        raise InputError(f"path: expected a file name (str or path-like), got {path!r}")
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".nc.tmp", dir=d)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    write_netcdf(ds, file_path(path), make_folder=True)
+    return os.fspath(path)
 
 
 def _check_benchmark_dataset(ds) -> None:

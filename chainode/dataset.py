@@ -29,19 +29,22 @@ is chosen by ``time_coordinate`` (the global attribute ``time_mapping`` says whi
 
 from __future__ import annotations
 
-import datetime as _dt
-import functools
-import json
 import math
-import platform
 from collections.abc import Sequence
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _pkg_version
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
+from .encoding import (
+    REFERENCES,
+    check_attribute_value,
+    global_attrs,
+    json_text,
+    provenance,
+    read_scene_record,
+    scene_record,
+)
 from .errors import DataError, InputError
 from .scene import Scene
 from .trajectory import Trajectory
@@ -143,31 +146,6 @@ def scaled_output_times(t_ref: Any, lam: float, p: float = 1.5, t_start: float =
         raise InputError(f"lam: must be a finite number > 0, got {lam!r}")
     t = np.asarray(t_ref, dtype=float)
     return t_start + (t - t_start) / lam ** time_scaling_exponent(p)
-
-
-@functools.lru_cache(maxsize=1)
-def provenance() -> dict[str, str]:
-    """Versions of the software that made a dataset (flat, string-valued)."""
-
-    def ver(name: str) -> str:
-        try:
-            return _pkg_version(name)
-        except PackageNotFoundError:
-            return "not installed"
-
-    try:
-        import sksundae
-
-        sundials = str(sksundae.SUNDIALS_VERSION)
-    except Exception:  # noqa: BLE001 - any failure to import means "not available"
-        sundials = "not available"
-    return {
-        "chainode_version": ver("chainode"), "sundials_version": sundials,
-        "scikit_sundae_version": ver("scikit-sundae"), "scipy_version": ver("scipy"),
-        "numpy_version": np.__version__, "xarray_version": xr.__version__,
-        "netcdf4_version": ver("netCDF4"), "numba_version": ver("numba"),
-        "python_version": platform.python_version(),
-    }
 
 
 def _impact_speed(scene: Scene) -> float:
@@ -394,35 +372,31 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
                        VARIABLE_ATTRS["message"])
     data["t_reached"] = ("lam", np.array([float(t.stats.t_reached) for t in trajs]), VARIABLE_ATTRS["t_reached"])
     data["energy_error"] = ("lam", np.array([t.energy_error for t in trajs]), VARIABLE_ATTRS["energy_error"])
-    data["solver_extra"] = ("lam", np.array([json.dumps(_jsonable(t.stats.extra), sort_keys=True)
-                                             for t in trajs], dtype=object), VARIABLE_ATTRS["solver_extra"])
+    data["solver_extra"] = ("lam", np.array([json_text(t.stats.extra) for t in trajs], dtype=object),
+                            VARIABLE_ATTRS["solver_extra"])
+    record_vars, record_attrs = scene_record([t.scene for t in trajs], lam=lams)
+    data.update(record_vars)
 
     ds = xr.Dataset(data_vars=data, coords=coords)
     n_ok = int(sum(t.stats.success for t in trajs))
     first_scene = trajs[0].scene
-    now = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
-    prov = provenance()
     ds.attrs = {
-        "Conventions": "CF-1.11",
-        "title": (f"chainode trajectories of a chain of {first_scene.chain.n_beads} beads, "
-                  f"{n_lam} run(s) over lam"),
-        "institution": "not specified",
-        "source": f"chainode {prov['chainode_version']}, method {method} ({backend})",
-        "history": f"{now} created by chainode.to_dataset from {n_lam} trajectories ({n_ok} succeeded)",
-        "references": ("Nesterenko, Dynamics of Heterogeneous Materials (Springer, 2001); "
-                       "Coste, Falcon & Fauve, Phys. Rev. E 56, 6104 (1997)"),
-        "comment": ("Simulated 1-D granular chain, power-law contacts F = k delta^p; SI units; time is "
-                    f"simulation time, not calendar time. time_mapping = {mapping}: see time_phys for the "
-                    "physical output times of each run. Failed runs are NaN past t_reached, success = 0."),
+        **global_attrs(
+            title=(f"chainode trajectories of a chain of {first_scene.chain.n_beads} beads, "
+                   f"{n_lam} run(s) over lam"),
+            source=f"chainode {provenance()['chainode_version']}, method {method} ({backend})",
+            history=f"created by chainode.to_dataset from {n_lam} trajectories ({n_ok} succeeded)",
+            references=REFERENCES,
+            comment=("Simulated 1-D granular chain, power-law contacts F = k delta^p; SI units; time is "
+                     f"simulation time, not calendar time. time_mapping = {mapping}: see time_phys for the "
+                     "physical output times of each run. Failed runs are NaN past t_reached, success = 0.")),
         "chainode_schema_version": SCHEMA_VERSION,
-        **prov,
         "solver_method": method, "solver_backend": backend, "rtol": rtol, "atol": atol,
         "atol_kind": "per-state, scaled to each scene" if math.isnan(atol) else "scalar",
         "time_mapping": mapping,
         "quantities": " ".join(q for q in ("displacement", "velocity", "force", "overlap", "energy")
                                if q in quantities),
-        "params_json": json.dumps({"lam": lams.tolist(), "scenes": [t.scene.to_dict() for t in trajs]},
-                                  sort_keys=True, allow_nan=False),
+        **record_attrs,
     }
     ps = {_uniform_exponent(t.scene) for t in trajs}
     if len(ps) == 1 and None not in ps:  # one exponent p for every contact of every run
@@ -432,40 +406,9 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
     if attrs is not None and not isinstance(attrs, dict):
         raise InputError(f"attrs: expected a dict of extra global attributes, got {type(attrs).__name__}")
     for k, v in (attrs or {}).items():
-        if isinstance(v, bool) or not isinstance(v, (str, int, float, np.integer, np.floating)):
-            raise InputError(f"attrs: attribute {k!r} must be a str, int or float (netCDF cannot store "
-                             f"{type(v).__name__}), got {v!r}")
+        check_attribute_value(k, v)
         ds.attrs[str(k)] = v
     return ds
-
-
-def _jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars and arrays turned into plain Python for JSON."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
-def _scenes_json(ds: xr.Dataset) -> dict:
-    text = ds.attrs.get("params_json")
-    if not isinstance(text, str):
-        raise DataError("params_json: the dataset has no params_json attribute; it was not written by "
-                        "chainode.to_dataset")
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise DataError(f"params_json: not valid JSON ({e})") from None
-    if not isinstance(d, dict) or not isinstance(d.get("scenes"), list) or not isinstance(d.get("lam"), list):
-        raise DataError("params_json: expected a JSON object with 'lam' and 'scenes' lists")
-    if len(d["scenes"]) != len(d["lam"]):
-        raise DataError(f"params_json: {len(d['scenes'])} scenes for {len(d['lam'])} lam values")
-    return d
 
 
 def scene_from_dataset(ds: xr.Dataset, lam: float | None = None) -> Scene:
@@ -496,7 +439,7 @@ def scene_from_dataset(ds: xr.Dataset, lam: float | None = None) -> Scene:
     """
     if not isinstance(ds, xr.Dataset):
         raise InputError(f"ds: expected an xarray.Dataset, got {type(ds).__name__}")
-    d = _scenes_json(ds)
+    d = read_scene_record(ds)
     lams = np.asarray(d["lam"], dtype=float)
     if lam is None:
         if lams.size != 1:
@@ -538,7 +481,7 @@ def describe_dataset(ds: xr.Dataset, name: str = "dataset") -> str:
     """
     a = ds.attrs
     try:
-        n_chain = {len(s["chain"]["radius"]) for s in _scenes_json(ds)["scenes"]}
+        n_chain = {len(s["chain"]["radius"]) for s in read_scene_record(ds)["scenes"]}
         n_chain_text = " / ".join(str(n) for n in sorted(n_chain))
     except DataError:
         n_chain_text = "?"

@@ -1,11 +1,13 @@
 """netCDF files of chainode datasets: save, load and validate.
 
-Files are netCDF-4 (HDF5) written by the ``netcdf4`` engine, compressed with zlib
-(level 1–4) and the shuffle filter, with Fletcher-32 checksums (so a corrupted chunk
-is an error, not silently wrong numbers), the ``(lam, time, ...)`` arrays chunked so
-that no chunk spans two runs (one ``lam`` per chunk). Writes are atomic: the file is written to a temporary file in the
-target folder and then renamed into place, so a failed write leaves the old file (or
-none) untouched. Encoding rules (see ``docs/data.rst``):
+Files are written by the package's one netCDF encoder (:mod:`chainode.encoding`):
+netCDF-4 (HDF5) through the ``netcdf4`` engine, compressed with zlib (level 1–4) and
+the shuffle filter, with Fletcher-32 checksums (so a corrupted chunk is an error, not
+silently wrong numbers), the ``(lam, time, ...)`` arrays chunked so that no chunk
+spans two runs (one ``lam`` per chunk). Writes are atomic (:mod:`chainode.files`): the
+file is written to a temporary file in the target folder and then renamed into place,
+so a failed write leaves the old file (or none) untouched; the file is group-readable
+where the umask says so. Encoding rules (see ``docs/data.rst``):
 
 - coordinates never carry a ``_FillValue`` (CF forbids missing coordinate values,
   xarray would otherwise add NaN);
@@ -17,18 +19,16 @@ none) untouched. Encoding rules (see ``docs/data.rst``):
 
 from __future__ import annotations
 
-import contextlib
-import json
 import os
-import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import xarray as xr
 
 from .dataset import BEAD_QUANTITIES, CONTACT_QUANTITIES, SCHEMA_VERSION, TIME_MAPPINGS
+from .encoding import SCENE_RECORD_ATTR, read_netcdf, read_scene_record, write_netcdf
 from .errors import DataError, InputError
+from .files import file_path
 
 __all__ = ["save_dataset", "load_dataset", "validate_dataset", "REQUIRED_ATTRS", "REQUIRED_VARIABLES",
            "BULK_VARIABLES"]
@@ -57,32 +57,7 @@ BULK_VARIABLES: dict[str, tuple[str, ...]] = {
     "energy": ("lam", "time"),
 }
 
-#: Upper bound on the size of one chunk, in bytes (a chunk never spans two lam).
-CHUNK_BYTES = 4 * 2**20
-
 _DTYPES = {"float64": np.float64, "float32": np.float32}
-
-
-def _encoding(ds: xr.Dataset, complevel: int) -> dict[str, dict[str, Any]]:
-    enc: dict[str, dict[str, Any]] = {}
-    for name, var in ds.variables.items():
-        e: dict[str, Any] = {}
-        is_float = np.issubdtype(var.dtype, np.floating)
-        if name in ds.coords or not is_float:
-            e["_FillValue"] = None
-        if var.dtype.kind in "OUS":
-            enc[name] = e
-            continue
-        if var.ndim >= 1 and var.size > 0:  # compressed and checksummed (HDF5 filters need chunks)
-            e.update(zlib=True, complevel=complevel, shuffle=True, fletcher32=True)
-            shape = list(var.shape)
-            if var.ndim >= 2 and var.dims[0] == "lam":  # the (lam, time, ...) arrays: one lam per chunk
-                shape[0] = 1
-                row_bytes = int(np.prod(shape[2:], dtype=np.int64)) * var.dtype.itemsize
-                shape[1] = max(1, min(shape[1], CHUNK_BYTES // max(row_bytes, 1)))
-            e["chunksizes"] = tuple(shape)
-        enc[name] = e
-    return enc
 
 
 def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = False,
@@ -140,12 +115,7 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
         raise InputError(f"dtype: expected 'float64' or 'float32', got {dtype!r}")
     if isinstance(complevel, bool) or not isinstance(complevel, (int, np.integer)) or not 1 <= complevel <= 4:
         raise InputError(f"complevel: expected a whole number from 1 to 4, got {complevel!r}")
-    try:
-        path = Path(os.fspath(path))
-    except TypeError:
-        raise InputError(f"path: expected a file name, got {path!r}") from None
-    if path.is_dir():
-        raise InputError(f"path: {str(path)!r} is a folder; give a file name")
+    path = file_path(path)
     if path.exists() and not overwrite:
         raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it")
     folder = path.parent if str(path.parent) else Path(".")
@@ -156,43 +126,7 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
     for name in BULK_VARIABLES:
         if name in out.data_vars and out[name].dtype != _DTYPES[dtype]:
             out[name] = out[name].astype(_DTYPES[dtype])
-    encoding = _encoding(out, int(complevel))
-
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        out.to_netcdf(tmp, mode="w", format="NETCDF4", engine="netcdf4", encoding=encoding)
-        os.chmod(tmp, 0o666 & ~_umask())
-        if overwrite:
-            os.replace(tmp, path)
-        else:
-            _rename_no_clobber(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-    return path
-
-
-def _rename_no_clobber(tmp: Path, path: Path) -> None:
-    """Rename ``tmp`` to ``path`` unless ``path`` appeared meanwhile (a hard link is atomic)."""
-    try:
-        os.link(tmp, path)
-    except FileExistsError:
-        raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it") from None
-    except OSError:  # file systems without hard links: fall back to a checked rename
-        if path.exists():
-            raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it") from None
-        os.replace(tmp, path)
-        return
-    tmp.unlink()
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    return write_netcdf(out, path, overwrite=overwrite, complevel=int(complevel))
 
 
 def load_dataset(path: str | os.PathLike) -> xr.Dataset:
@@ -224,18 +158,8 @@ def load_dataset(path: str | os.PathLike) -> xr.Dataset:
 
     See :func:`save_dataset` for a round trip.
     """
-    try:
-        p = Path(os.fspath(path))
-    except TypeError:
-        raise InputError(f"path: expected a file name, got {path!r}") from None
-    if not p.is_file():
-        raise DataError(f"path: no such file {str(p)!r}")
-    try:
-        ds = xr.load_dataset(p, engine="netcdf4", decode_times=False, decode_timedelta=False)
-    except Exception as e:  # noqa: BLE001 - every read failure becomes one clear error
-        raise DataError(f"path: {str(p)!r} cannot be read as netCDF: it is not a netCDF file, or it is truncated or "
-                        f"corrupt ({type(e).__name__}: {e})") from None
-    _check(ds, where=str(p))
+    ds = read_netcdf(path)
+    _check(ds, where=str(Path(os.fspath(path))))
     return ds
 
 
@@ -314,18 +238,14 @@ def _check(ds: xr.Dataset, where: str) -> None:
         lam = np.asarray(ds["lam"].values, dtype=float)
         if not (np.all(np.isfinite(lam)) and np.all(lam > 0) and np.unique(lam).size == lam.size):
             problems.append(f"coordinate 'lam' must hold distinct finite values > 0, got {lam.tolist()}")
-        text = ds.attrs.get("params_json")
-        if isinstance(text, str):
+        if isinstance(ds.attrs.get(SCENE_RECORD_ATTR), str):
             try:
-                d = json.loads(text)
-                known = np.asarray(d["lam"], dtype=float)
-                if len(d["scenes"]) != known.size:
-                    problems.append("attribute 'params_json' does not hold one scene per lam")
+                known = np.asarray(read_scene_record(ds)["lam"], dtype=float)
                 missing = [v for v in lam.tolist() if not np.any(np.isclose(known, v, rtol=1e-12, atol=0))]
                 if missing:  # a subset of the runs (ds.isel(lam=...)) is fine; an unknown run is not
-                    problems.append(f"attribute 'params_json' has no scene for lam = {missing}")
-            except (ValueError, KeyError, TypeError) as e:
-                problems.append(f"attribute 'params_json' is not the expected JSON ({type(e).__name__}: {e})")
+                    problems.append(f"attribute {SCENE_RECORD_ATTR!r} has no scene for lam = {missing}")
+            except (DataError, ValueError, TypeError) as e:
+                problems.append(f"attribute {SCENE_RECORD_ATTR!r} is not the expected scene record ({e})")
     if "success" in ds.variables and not np.issubdtype(ds["success"].dtype, np.integer):
         problems.append(f"variable 'success' must be an integer flag (0/1), got dtype {ds['success'].dtype}")
     if problems:

@@ -29,33 +29,23 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .files import atomic_path, file_path
 from .units import PROGRAM_UNITS, UnitSystem
 
 __all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure"]
 
 
 def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
-    """Write ``fig`` to ``path`` atomically (a temporary file in the same folder, then a rename).
+    """Write ``fig`` to ``path`` atomically, through :func:`chainode.files.atomic_path`.
 
-    An interrupted write leaves the previous figure, if any, in place. The format follows
-    the file name's suffix. Returns ``path``; closes the figure unless ``close=False``.
+    An interrupted write leaves the previous figure, if any, in place; the file is
+    group-readable where the umask says so. The format follows the file name's suffix
+    (PNG without one). Returns ``path``; closes the figure unless ``close=False``.
     """
-    import tempfile
-
-    if not isinstance(path, (str, os.PathLike)):
-        raise InputError(f"path: expected a file name (str or path-like), got {path!r}")
-    target = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(target))
-    suffix = os.path.splitext(target)[1] or ".png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, format=suffix.lstrip(".") or None)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    target = file_path(path)
+    fmt = target.suffix.lstrip(".") or "png"
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=fmt)
     if close:
         _pyplot().close(fig)
     return path

@@ -41,7 +41,6 @@ import importlib
 import json
 import math
 import os
-import tempfile
 import time
 import tomllib
 import warnings
@@ -54,8 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from .dataset import _jsonable
+from .encoding import global_attrs, json_text, provenance, read_netcdf, scene_record, timestamp, write_netcdf
 from .errors import ChainodeError, DataError, InputError
+from .files import write_json
 
 __all__ = [
     "PARAMETERS", "SOLVER_KEYS", "Parameter", "SweepSpec", "SweepResult",
@@ -655,7 +655,7 @@ def _record(traj, scene) -> dict:
                   "suspect": bool(getattr(s, "suspect", False)), "status": int(s.status),
                   "t_reached": float(s.t_reached), "message": str(s.message),
                   "energy_error": float(traj.energy_error),
-                  "solver_extra": json.dumps(_jsonable(s.extra), sort_keys=True)},
+                  "solver_extra": json_text(s.extra)},
     }
 
 
@@ -716,7 +716,7 @@ _BULK = {
 def _coord_array(key: str, values: list) -> np.ndarray:
     """A swept parameter's values as one array (numbers, strings, booleans, or JSON text)."""
     if any(isinstance(v, (list, tuple, dict)) for v in values):  # tables and lists of explicit points
-        return np.array([json.dumps(_jsonable(v), sort_keys=True) for v in values], dtype=object)
+        return np.array([json_text(v) for v in values], dtype=object)
     if all(isinstance(v, (bool, np.bool_)) for v in values):
         return np.array(values, dtype=np.int8)
     if all(isinstance(v, str) for v in values):
@@ -725,7 +725,7 @@ def _coord_array(key: str, values: list) -> np.ndarray:
         if all(isinstance(v, (int, np.integer)) for v in values):
             return np.array(values, dtype=np.int64)
         return np.array([np.nan if v is None else float(v) for v in values])
-    return np.array([json.dumps(_jsonable(v), sort_keys=True) for v in values], dtype=object)
+    return np.array([json_text(v) for v in values], dtype=object)
 
 
 def _attrs(name: str) -> dict:
@@ -751,8 +751,6 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
                    swept: dict[str, np.ndarray]):
     """One block of points as a Dataset with dims (point, time, bead[, contact])."""
     import xarray as xr
-
-    from .dataset import provenance
 
     idx = list(spec.block_points(block))
     time_attrs = dict(_attrs("time"))
@@ -789,19 +787,15 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
             vals = [missing if v is None else v for v in vals]
         data[name] = ("point", np.array(vals, dtype=dtype), _attrs(name))
     ds = xr.Dataset(data, coords=coords)
-    prov = provenance()
     ds.attrs = {
-        "Conventions": "CF-1.11",
-        "title": spec.title,
-        "institution": "not specified",
-        "source": f"chainode {prov['chainode_version']} parameter sweep",
-        "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} block {block} of "
-                   f"{spec.n_blocks} written by chainode.sweep",
-        "references": "Coste, Falcon & Fauve, Phys. Rev. E 56, 6104 (1997)",
-        "comment": ("one block of a chainode parameter sweep; open the directory with chainode.open_sweep. "
-                    "SI units; time is simulation time. A point that failed is NaN past t_reached, "
-                    "success = 0, with its message."),
-        **prov,
+        **global_attrs(
+            title=spec.title,
+            source=f"chainode {provenance()['chainode_version']} parameter sweep",
+            history=f"block {block} of {spec.n_blocks} written by chainode.sweep",
+            references="Coste, Falcon & Fauve, Phys. Rev. E 56, 6104 (1997)",
+            comment=("one block of a chainode parameter sweep; open the directory with chainode.open_sweep. "
+                     "SI units; time is simulation time. A point that failed is NaN past t_reached, "
+                     "success = 0, with its message.")),
         "sweep_format": SWEEP_FORMAT,
         "time_mapping": layout.mapping,
         "quantities": " ".join(q for q in _BULK if q in data),
@@ -814,36 +808,13 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
     return ds
 
 
-def _encoding(ds) -> dict:
-    """No fill value on coordinates and integers (CF; integers stay integers); NaN on float data."""
-    enc = {}
-    for name, var in ds.variables.items():
-        if name in ds.coords or var.dtype.kind in "iub":
-            enc[name] = {"_FillValue": None}
-    return enc
-
-
 def _write_block(ds, path: Path) -> None:
-    """Write ``ds`` to ``path`` atomically (a temporary file renamed into place)."""
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    """Write ``ds`` to ``path`` atomically with the package's netCDF encoding."""
+    write_netcdf(ds, path)
 
 
 def _read_block(path: Path):
-    import xarray as xr
-
-    try:
-        return xr.load_dataset(path, engine="netcdf4", decode_times=False, decode_timedelta=False)
-    except Exception as e:  # noqa: BLE001 - every read failure becomes one clear error
-        raise DataError(f"path: {str(path)!r} cannot be read as netCDF ({type(e).__name__}: {e}); delete it and run "
-                        "the sweep again to recompute that block") from None
+    return read_netcdf(path, remedy="delete it and run the sweep again to recompute that block")
 
 # --------------------------------------------------------------------------- executors
 def _cpu_count() -> int:
@@ -961,8 +932,6 @@ def _coerce_spec(config) -> SweepSpec:
 
 def _prepare_dir(spec: SweepSpec, out: Path) -> None:
     """Create ``out`` and write the resolved configuration, or check it is the same sweep."""
-    from . import __version__
-
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / CONFIG_FILE
     resolved = {"format": SWEEP_FORMAT, "n_points": spec.n_points, "n_blocks": spec.n_blocks,
@@ -979,12 +948,8 @@ def _prepare_dir(spec: SweepSpec, out: Path) -> None:
             raise InputError(f"out: {out} holds a different sweep (its {CONFIG_FILE} differs from this "
                              "configuration); use a new directory to run this one")
         return
-    resolved["chainode_version"] = __version__
-    fd, tmp = tempfile.mkstemp(prefix=CONFIG_FILE + ".", suffix=".tmp", dir=out)
-    with os.fdopen(fd, "w") as f:
-        json.dump(resolved, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, cfg_path)
+    resolved["chainode_version"] = provenance()["chainode_version"]
+    write_json(cfg_path, resolved)
 
 
 def _template_layout(spec: SweepSpec) -> _Layout:
@@ -1203,7 +1168,7 @@ def lam_dataset(ds):
     """
     import xarray as xr
 
-    from .dataset import SCHEMA_VERSION, VARIABLE_ATTRS, _jsonable
+    from .dataset import SCHEMA_VERSION, VARIABLE_ATTRS
     from .netcdf import validate_dataset
     from .solvers import get_method
 
@@ -1235,23 +1200,16 @@ def lam_dataset(ds):
     attrs = {k: v for k, v in ds.attrs.items()
              if k not in ("sweep_format", "n_blocks", "n_points", "swept", "sweep_json", "n_blocks_present")}
     attrs.update({
-        "history": f"{_now()} converted by chainode.sweeps.lam_dataset from a sweep over lam",
+        "history": f"{timestamp()} converted by chainode.sweeps.lam_dataset from a sweep over lam",
         "comment": attrs.get("comment", "").replace("one block of a chainode parameter sweep; open the directory "
                                                     "with chainode.open_sweep. ", ""),
         "chainode_schema_version": SCHEMA_VERSION, "solver_method": method,
         "solver_backend": get_method(method).backend, "rtol": float(settings.get("rtol", float("nan"))),
         "atol": float(atol) if np.ndim(atol) == 0 and atol is not None else float("nan"),
-        "params_json": json.dumps(_jsonable({"lam": np.sort(lams).tolist(), "scenes": scenes}), sort_keys=True,
-                                  allow_nan=False),
     })
+    attrs.update(scene_record(scenes, lam=np.sort(lams))[1])
     out.attrs = attrs
     return validate_dataset(out)
-
-
-def _now() -> str:
-    import datetime as _dt
-
-    return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
 
 
 def describe_sweep(ds, name: str = "sweep") -> str:

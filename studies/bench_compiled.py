@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 
 import chainode as cn
 from chainode import kernel
+from chainode.files import write_text
 from chainode.solvers import resolve_atol
 
 T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
@@ -222,8 +223,7 @@ def main(argv=None) -> dict:
     for k, v in ratios.items():
         print(f"  {k:22s} {v:7.1f}x")
     if args.save:
-        with open(args.save, "w", encoding="utf-8") as fh:
-            fh.write("\n".join(lines) + "\n")
+        write_text(args.save, "\n".join(lines) + "\n")
     return {"agreement": agreement, "chosen": chosen, "timing": timing, "ratios": ratios}
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import chainode as cn
+from chainode.files import write_text
 from chainode.plotting import save_figure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -106,11 +107,11 @@ def run(out: Path, *, method: str, rtol: float, n_beads: int, n_out: int, lams, 
                            "references": "chainode studies/exponents.py", "solver_method": method,
                            "rtol": float(rtol)})
     write_summary(ds, out / "exponents.nc")
-    with open(out / "exponents.txt", "w", encoding="utf-8") as fh:
-        fh.write("p\tk (N m-p)\tamplitude\t2/(p+1)\ttime\t(p-1)/(p+1)\tamplitude LOO\ttime LOO\n")
-        for r in rows:
-            fh.write(f"{r['p']:g}\t{r['k']:.6g}\t{r['amplitude']:.10f}\t{r['amplitude_theory']:.10f}\t"
-                     f"{r['time']:.10f}\t{r['time_theory']:.10f}\t{r['amplitude_loo']:.2e}\t{r['time_loo']:.2e}\n")
+    lines = ["p\tk (N m-p)\tamplitude\t2/(p+1)\ttime\t(p-1)/(p+1)\tamplitude LOO\ttime LOO"]
+    lines += [f"{r['p']:g}\t{r['k']:.6g}\t{r['amplitude']:.10f}\t{r['amplitude_theory']:.10f}\t"
+              f"{r['time']:.10f}\t{r['time_theory']:.10f}\t{r['amplitude_loo']:.2e}\t{r['time_loo']:.2e}"
+              for r in rows]
+    write_text(out / "exponents.txt", "\n".join(lines) + "\n")
     if verbose:
         worst = max(max(abs(r["amplitude"] - r["amplitude_theory"]), abs(r["time"] - r["time_theory"])) for r in rows)
         print(f"  largest |fit - theory| over every p and both exponents: {worst:.2e}")

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import chainode as cn
+from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import save_figure
 
 PU = cn.PROGRAM_UNITS
@@ -116,17 +117,12 @@ def write_summary(ds, path: Path) -> Path:
     Adds the CF global attributes and the software versions; float coordinates get no
     fill value (CF forbids one on coordinates).
     """
-    from chainode.dataset import provenance
-
     ds = ds.copy()
-    ds.attrs = {"Conventions": "CF-1.11", "institution": "chainode", "source": f"chainode {cn.__version__}",
-                "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} written by chainode studies",
-                **provenance(), **ds.attrs}
-    enc = {name: {"_FillValue": None} for name in ds.coords}
-    tmp = path.with_name(path.name + ".tmp")
-    ds.to_netcdf(tmp, encoding=enc)
-    os.replace(tmp, path)
-    return path
+    ds.attrs = {**global_attrs(title=str(ds.attrs.get("title", "chainode study summary")),
+                               source=f"chainode {cn.__version__} studies", history="written by chainode studies",
+                               comment=str(ds.attrs.get("comment", "a summary of a chainode study"))),
+                **ds.attrs}
+    return write_netcdf(ds, path)
 
 
 # ----------------------------------------------------------------------------- figures

@@ -23,7 +23,6 @@ Run: ``python studies/stability.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import time
@@ -33,6 +32,7 @@ import numpy as np
 
 import chainode as cn
 from chainode import benchmark as B
+from chainode.files import write_json, write_text
 from chainode.plotting import save_figure
 
 warnings.simplefilter("ignore", cn.SuspectResultWarning)
@@ -261,10 +261,8 @@ def main(argv=None) -> dict:
         print(f"{name}: {time.perf_counter() - t:.1f} s")
     paths = charts(res, args.out)
     fm = failure_map(res)
-    with open(os.path.join(args.out, "stability.md"), "w") as fh:
-        fh.write(fm)
-    with open(os.path.join(args.out, "stability.json"), "w") as fh:
-        json.dump(res, fh, default=float)
+    write_text(os.path.join(args.out, "stability.md"), fm)
+    write_json(os.path.join(args.out, "stability.json"), res, default=float, indent=None, sort_keys=False)
     if args.docs:
         import shutil
 

@@ -29,7 +29,6 @@ Run: ``python studies/work_precision.py [--quick] [--scenes container stiff] [--
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import shutil
@@ -43,6 +42,7 @@ from scipy.integrate import solve_ivp
 
 import chainode as cn
 from chainode import benchmark as B
+from chainode.files import write_json, write_text
 from chainode.solvers import resolve_atol
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -204,12 +204,11 @@ def main(argv=None) -> dict:
             print(f"    scipy DOP853 + numpy RHS: {t_dop:.3g} s  -> ratio {t_dop / fastest[0]:.1f}x (target >= 20x)")
             print(f"    chainode cvode-adams: {t_cv:.3g} s; scikit-sundae dense + numpy RHS: {t_sun:.3g} s "
                   f"-> ratio {t_sun / t_cv:.1f}x (target >= 4x)")
-    with open(os.path.join(args.out, "work_precision.md"), "w") as fh:
-        fh.write(f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
-                 f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables))
+    write_text(os.path.join(args.out, "work_precision.md"),
+               f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
+               f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables))
     summary["total_wall_time"] = time.perf_counter() - t_all
-    with open(os.path.join(args.out, "summary.json"), "w") as fh:
-        json.dump(summary, fh, indent=1, default=float)
+    write_json(os.path.join(args.out, "summary.json"), summary, indent=1, sort_keys=False, default=float)
     print(f"\ntotal {summary['total_wall_time']:.1f} s; outputs in {args.out}")
     return summary
 

@@ -1,0 +1,157 @@
+"""Files chainode writes: the one atomic writer.
+
+Every file the package writes (datasets, sweep blocks and ``sweep.json``, figures,
+benchmark results, the summaries of the studies) goes through :func:`atomic_path`:
+the content is written to a temporary file in the target's own folder, given the
+permissions a newly created file gets under the process's umask (``0o666 & ~umask``:
+group-readable under the usual ``022`` or ``002``, so a results folder shared by a
+group stays readable), and only then renamed into place. A reader therefore sees
+either the old file or the complete new one, never a part; an interrupted or failed
+write leaves the old file (or none) untouched and removes its temporary file.
+
+Temporary files are named ``.<name>.<random>.tmp`` beside their target
+(:data:`TEMP_SUFFIX`), so a folder's leftovers from a killed process are easy to find.
+
+Examples
+--------
+>>> import pathlib, tempfile, shutil
+>>> from chainode.files import atomic_path, write_text
+>>> folder = pathlib.Path(tempfile.mkdtemp())
+>>> with atomic_path(folder / "notes.txt") as tmp:
+...     _ = tmp.write_text("complete or absent\\n")
+>>> (folder / "notes.txt").read_text()
+'complete or absent\\n'
+>>> _ = write_text(folder / "notes.txt", "replaced\\n")
+>>> sorted(p.name for p in folder.iterdir())        # no temporary file is left behind
+['notes.txt']
+>>> shutil.rmtree(folder)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+
+__all__ = ["TEMP_SUFFIX", "atomic_path", "write_text", "write_json", "file_path", "new_file_mode", "current_umask"]
+
+#: Suffix of the temporary files :func:`atomic_path` writes beside their target.
+TEMP_SUFFIX = ".tmp"
+
+
+def current_umask() -> int:
+    """The process's file-mode creation mask (read without changing it for long)."""
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The permission bits an ordinary new file gets under the current umask (``0o666 & ~umask``)."""
+    return 0o666 & ~current_umask()
+
+
+def file_path(path: Any, name: str = "path") -> Path:
+    """``path`` as a :class:`~pathlib.Path` of a file to write, or an :class:`InputError` naming ``name``."""
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"{name}: expected a file name (str or path-like), got {path!r}")
+    p = Path(os.fspath(path))
+    if not str(p) or p.is_dir():
+        raise InputError(f"{name}: {str(p)!r} is a folder; give a file name")
+    return p
+
+
+def _exists_error(path: Path) -> InputError:
+    return InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder: bool = False,
+                name: str = "path") -> Iterator[Path]:
+    """Write a file atomically: yield a temporary path to write; rename it into place on success.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write.
+    overwrite : bool
+        Replace an existing file (default). With False an existing ``path`` is an
+        :class:`~chainode.errors.InputError`, checked before anything is written and
+        again at the rename (which then does not replace a file that appeared meanwhile).
+    make_folder : bool
+        Create the target's folder (and its parents) if missing. Default False: a
+        missing folder is an InputError.
+    name : str
+        The argument name used in error messages.
+
+    Yields
+    ------
+    pathlib.Path
+        A path in the target's folder, not yet existing as far as the caller is
+        concerned (an empty file may be there): write the whole content to it.
+
+    Notes
+    -----
+    The file gets mode ``0o666 & ~umask``, like a file created by ``open``. If the
+    body raises, the temporary file is removed and the target is left as it was.
+    """
+    if not isinstance(overwrite, bool):
+        raise InputError(f"overwrite: expected True or False, got {overwrite!r}")
+    target = file_path(path, name)
+    folder = target.parent
+    if make_folder:
+        folder.mkdir(parents=True, exist_ok=True)
+    elif not folder.is_dir():
+        raise InputError(f"{name}: the folder {str(folder)!r} does not exist")
+    if not overwrite and target.exists():
+        raise _exists_error(target)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=TEMP_SUFFIX, dir=folder)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.chmod(tmp, new_file_mode())
+        if overwrite:
+            os.replace(tmp, target)
+        else:
+            _rename_no_clobber(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def _rename_no_clobber(tmp: Path, path: Path) -> None:
+    """Rename ``tmp`` to ``path`` unless ``path`` appeared meanwhile (a hard link is atomic)."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise _exists_error(path) from None
+    except OSError:  # file systems without hard links: fall back to a checked rename
+        if path.exists():
+            raise _exists_error(path) from None
+        os.replace(tmp, path)
+        return
+    tmp.unlink()
+
+
+def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = True, make_folder: bool = False,
+               name: str = "path") -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; return the path written."""
+    with atomic_path(path, overwrite=overwrite, make_folder=make_folder, name=name) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(os.fspath(path))
+
+
+def write_json(path: str | os.PathLike, obj: Any, *, overwrite: bool = True, make_folder: bool = False,
+               name: str = "path", **dump_kw: Any) -> Path:
+    """Write ``obj`` as JSON (indented, sorted keys, a final newline) to ``path`` atomically."""
+    dump_kw = {"indent": 2, "sort_keys": True, **dump_kw}
+    return write_text(path, json.dumps(obj, **dump_kw) + "\n", overwrite=overwrite, make_folder=make_folder,
+                      name=name)

@@ -1,0 +1,114 @@
+"""The one atomic writer and the one netCDF encoder: permissions, atomicity, encoding."""
+
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import chainode as cn
+from chainode import benchmark as B
+from chainode.encoding import netcdf_encoding, read_netcdf, timestamp, write_netcdf
+from chainode.files import atomic_path, new_file_mode, write_json, write_text
+
+
+@pytest.fixture
+def umask():
+    """Set the process umask for one test, and restore it afterwards."""
+    old = os.umask(0o022)
+    os.umask(old)
+    yield os.umask
+    os.umask(old)
+
+
+def mode(path):
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+@pytest.mark.parametrize("mask, expected", [(0o022, 0o644), (0o002, 0o664), (0o077, 0o600), (0o027, 0o640)])
+def test_the_writer_honours_the_umask(tmp_path, umask, mask, expected):
+    umask(mask)
+    assert new_file_mode() == expected
+    p = write_text(tmp_path / "a.txt", "x\n")
+    assert mode(p) == expected
+    assert os.umask(mask) == mask  # reading the umask left it as it was
+
+
+def test_every_file_the_package_writes_is_group_readable_under_umask_022(tmp_path, umask):
+    umask(0o022)
+    scene = cn.Scene(cn.Chain.uniform(4), impact_velocity=0.1, t_end=2e-5, n_out=5)
+    ds = cn.to_dataset(cn.solve(scene, method="RK45", rtol=1e-6))
+    written = [cn.save_dataset(ds, tmp_path / "run.nc")]
+    out = tmp_path / "sweep"
+    spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 3, "t_end": 2e-5, "n_out": 5, "method": "RK45"},
+                        grid={"lam": [1.0, 2.0]}, block_size=1)
+    cn.sweep(spec, out, workers=1, progress=False)
+    written += sorted(out.iterdir())
+    bench = xr.Dataset({"nrhs": (("method",), np.array([10, 20]))}, coords={"method": ["a", "b"]})
+    written.append(B.save_benchmark(bench, tmp_path / "bench" / "wp.nc"))
+    from chainode.plotting import _pyplot, save_figure
+
+    fig, ax = _pyplot().subplots()
+    ax.plot([0, 1])
+    written.append(save_figure(fig, tmp_path / "fig.png"))
+    names = {os.path.basename(p) for p in written}
+    assert {"run.nc", "sweep.json", "block_000000.nc", "block_000001.nc", "wp.nc", "fig.png"} <= names
+    for p in written:
+        assert mode(p) == 0o644, (p, oct(mode(p)))
+        assert mode(p) & stat.S_IRGRP
+
+
+def test_an_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    target = write_text(tmp_path / "a.txt", "old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise KeyboardInterrupt
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_no_clobber_and_bad_paths_name_the_argument(tmp_path):
+    target = write_json(tmp_path / "a.json", {"b": 1, "a": [1, 2]})
+    assert json.loads(target.read_text()) == {"a": [1, 2], "b": 1}
+    with pytest.raises(cn.InputError, match="^overwrite: .* already exists"):
+        write_text(target, "new", overwrite=False)
+    assert json.loads(target.read_text()) == {"a": [1, 2], "b": 1}
+    with pytest.raises(cn.InputError, match="^path: .* is a folder"):
+        write_text(tmp_path, "x")
+    with pytest.raises(cn.InputError, match="^path: the folder .* does not exist"):
+        write_text(tmp_path / "no" / "a.txt", "x")
+    with pytest.raises(cn.InputError, match="^path: expected a file name"):
+        write_text(3, "x")
+    assert write_text(tmp_path / "new" / "a.txt", "x", make_folder=True).read_text() == "x"
+
+
+def test_the_encoder_compresses_checksums_and_keeps_types(tmp_path):
+    ds = xr.Dataset(
+        {"energy": (("point", "time"), np.arange(12.0).reshape(3, 4), {"long_name": "e", "units": "J"}),
+         "nrhs": (("point",), np.array([1, 2, 3], dtype=np.int64), {"long_name": "n", "units": "1"}),
+         "message": (("point",), np.array(["a", "b", "c"], dtype=object), {"long_name": "m"})},
+        coords={"point": ("point", np.arange(3)), "time": ("time", np.linspace(0, 1, 4))})
+    enc = netcdf_encoding(ds)
+    assert enc["energy"]["zlib"] and enc["energy"]["fletcher32"] and enc["energy"]["chunksizes"] == (1, 4)
+    assert enc["time"]["_FillValue"] is None and enc["nrhs"]["_FillValue"] is None
+    assert "_FillValue" not in enc["energy"]  # float data keeps the NaN fill value of failed runs
+    path = write_netcdf(ds, tmp_path / "b.nc")
+    back = read_netcdf(path)
+    xr.testing.assert_identical(back, ds)
+    assert back["nrhs"].dtype == np.int64 and back["energy"].encoding["fletcher32"]
+    # a corrupted file is an error that says so, with the caller's remedy
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(cn.DataError, match="cannot be read as netCDF.*; recompute it"):
+        read_netcdf(path, remedy="recompute it")
+
+
+def test_every_netcdf_file_has_the_same_timestamp_format(tmp_path):
+    import re
+
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", timestamp())
+    scene = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-5, n_out=3)
+    ds = cn.to_dataset(cn.solve(scene, method="RK45", rtol=1e-6))
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ created by chainode.to_dataset", ds.attrs["history"])
