@@ -38,6 +38,18 @@ from .kernel import KernelParams
 from .materials import STEEL, Material
 from .netcdf import load_dataset, save_dataset, validate_dataset
 from .plotting import plot_bead, plot_dataset, plot_spacetime
+from .restitution import (
+    RESTITUTION_C1,
+    RESTITUTION_C2,
+    clipping_gain,
+    damping_for_restitution,
+    damping_ratio,
+    dashpot_restitution,
+    dimensionless_damping,
+    dimensionless_restitution,
+    restitution_series,
+    viscoelastic_epsilon,
+)
 from .run_config import RunConfig, load_run_config, run_from_config
 from .scene import QUANTITIES, Scene, Striker
 from .similarity import (
@@ -86,4 +98,6 @@ __all__ = [
     "sweep", "open_sweep", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",
+    "RESTITUTION_C1", "RESTITUTION_C2", "viscoelastic_epsilon", "restitution_series", "dimensionless_damping",
+    "damping_ratio", "dashpot_restitution", "dimensionless_restitution", "clipping_gain", "damping_for_restitution",
 ]
