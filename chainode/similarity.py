@@ -119,6 +119,28 @@ class ScalingExponents:
         """Energies scale as ``λ²``."""
         return 2.0 * self.velocity
 
+    def damping(self, q: float, r: float = 1.0) -> float:
+        """Exponent ``σ`` with which a damping constant must scale, ``c → λ^σ c``, to keep the law.
+
+        For a damping force ``c δ^q |δ̇|^(r−1) δ̇`` (``q`` the power of the overlap, ``r`` of
+        the rate; background damping on a bead: ``q = 0``),
+        ``σ = (2p − 2q − r(p+1))/(p+1)``: put ``X = α Y(β t)`` with ``α = λ^(2/(p+1))``,
+        ``β = λ^((p−1)/(p+1))``; the damping force grows by ``c_λ/c · α^(q+r) β^r`` and must
+        grow as the elastic force does, by ``α^p``. Viscoelastic Hertz (``q = 1/2``, ``r = 1``):
+        ``−1/5``, a damping time scaling like every other time; a linear dashpot or background
+        damping (``q = 0``): ``(p−1)/(p+1)``; Hunt–Crossley (``q = p``): ``−1``.
+
+        Examples
+        --------
+        >>> import chainode as cn
+        >>> e = cn.scaling_exponents(1.5)
+        >>> round(e.damping(0.5), 12), round(e.damping(0.0), 12), round(e.damping(1.5), 12)
+        (-0.2, 0.2, -1.0)
+        """
+        q = finite_scalar("q", q, nonnegative=True)
+        r = finite_scalar("r", r, positive=True)
+        return (2.0 * self.p - 2.0 * q - r * (self.p + 1.0)) / (self.p + 1.0)
+
     def factors(self, lam: float) -> dict[str, float]:
         """The factors ``λ^exponent`` for ``amplitude``, ``time``, ``velocity``, ``force``, ``energy``."""
         lam = finite_scalar("lam", lam, positive=True)
