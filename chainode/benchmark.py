@@ -48,7 +48,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -64,6 +64,9 @@ from .solvers.api import SuspectResultWarning, solve
 from .solvers.registry import available_methods, get_method
 from .trajectory import Trajectory
 
+if TYPE_CHECKING:
+    import xarray as xr
+
 __all__ = [
     "OK", "FAILED", "SILENTLY_WRONG", "CLASS_NAMES", "DEFAULT_RTOLS", "WRONG_FACTOR",
     "Reference", "BenchmarkPoint", "make_reference", "displacement_error", "collapse_residual",
@@ -72,6 +75,7 @@ __all__ = [
     "plot_work_precision", "benchmark_scene", "BENCHMARK_SCENES", "STIFF_MASS_RATIO",
 ]
 
+#: Codes of the run classes (:func:`classify`): a run is ok, failed, or silently wrong.
 OK, FAILED, SILENTLY_WRONG = 0, 1, 2
 #: Names of the run classes, indexed by their code.
 CLASS_NAMES = ("ok", "failed", "silently wrong")
@@ -105,7 +109,7 @@ class Reference:
     rtol : float
         Their relative tolerance.
     uncertainty : float
-        Their disagreement, in the :func:`displacement_error` measure.
+        Their disagreement, in the :func:`chainode.benchmark.displacement_error` measure.
     wall_time : float
         What making it cost, in s.
     """
@@ -409,7 +413,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
                    settings: Mapping[str, Sequence[float]] | None = None, *, repeats: int = 3,
                    warmup: int = 1, reference: Reference | None = None, collapse_lam: float | None = 8.0,
                    wrong_factor: float = WRONG_FACTOR, options: Mapping[str, Mapping[str, Any]] | None = None,
-                   name: str = "", progress: Callable[[str], None] | None = None):
+                   name: str = "", progress: Callable[[str], None] | None = None) -> xr.Dataset:
     """Run every method over its grid on ``scene`` and collect a dataset.
 
     Parameters
@@ -646,7 +650,7 @@ def markdown_table(ds) -> str:
     return "\n".join(lines) + "\n"
 
 
-def save_benchmark(ds, path: str | os.PathLike) -> str:
+def save_benchmark(ds: xr.Dataset, path: str | os.PathLike) -> str:
     """Write a :func:`work_precision` dataset to netCDF atomically, with the package's encoding.
 
     The folder is created if needed; an existing file is replaced. Returns ``path`` as a str.
@@ -677,7 +681,7 @@ def _markers(ax, x, y, rc, below, color, label):
     return line
 
 
-def plot_work_precision(ds, prefix: str | os.PathLike, *, energy_setting: int | None = None) -> list[str]:
+def plot_work_precision(ds: xr.Dataset, prefix: str | os.PathLike, *, energy_setting: int | None = None) -> list[str]:
     """Write the four charts of a :func:`work_precision` dataset as PNG files.
 
     ``<prefix>_time.png`` (error against median wall time), ``<prefix>_nrhs.png``

@@ -16,13 +16,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._validate import exponent, finite_array, finite_scalar
 from .errors import ChainodeError, InputError
 from .materials import STEEL, Material
+
+if TYPE_CHECKING:
+    from .kernel import KernelParams
 
 __all__ = ["Wall", "Chain", "hertz_constant", "two_body_collision"]
 
@@ -453,7 +456,7 @@ class Chain:
                              f"or 'left_wall'/'right_wall', got {contact!r}")
         return float(self.k[c - 1] * l0 ** self.p[c - 1])
 
-    def kernel_params(self):
+    def kernel_params(self) -> KernelParams:
         """The arrays the compiled kernel works on (see :mod:`chainode.kernel`)."""
         from .kernel import KernelParams
 

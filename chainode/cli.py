@@ -6,7 +6,20 @@ import argparse
 import sys
 from pathlib import Path
 
-__all__ = ["main", "build_parser", "studies_dir", "available_studies"]
+__all__ = ["main", "build_parser", "studies_dir", "available_studies", "MAX_CONTAINER_T_END"]
+
+#: Longest ``chainode container --t-end``, in s: about 1000 program time units, some 700 traverses
+#: of the wave and far past the container's predictability horizon (t ≈ 1.5 program units). A
+#: larger value is almost surely a time meant in program units or ms.
+MAX_CONTAINER_T_END = 1.0
+
+
+def _refuse_overwrite(path: Path, overwrite: bool, what: str) -> None:
+    """The command line's refusal to replace a file: it names ``--overwrite``."""
+    from .errors import InputError
+
+    if path.exists() and not overwrite:
+        raise InputError(f"--overwrite: {str(path)!r} already exists; pass --overwrite to replace the {what}")
 
 
 def _container(args: argparse.Namespace) -> int:
@@ -14,10 +27,14 @@ def _container(args: argparse.Namespace) -> int:
 
     from . import PROGRAM_UNITS as PU
     from . import Chain, Scene, solve
+    from .errors import InputError
 
+    if not args.t_end > 0 or args.t_end > MAX_CONTAINER_T_END:
+        raise InputError(f"--t-end: expected an end time in s (SI, as t_end in TOML files) in (0, "
+                         f"{MAX_CONTAINER_T_END:g}], got {args.t_end:g}; 2 program time units are "
+                         f"{PU.to_si(2.0, 'time'):.5g} s, i.e. --t-end {PU.to_si(2.0, 'time'):.5g}")
     chain = Chain.container()
-    scene = Scene(chain, impact_velocity=args.velocity, t_end=PU.to_si(args.t_end, "time"),
-                  n_out=args.n_out)
+    scene = Scene(chain, impact_velocity=args.velocity, t_end=args.t_end, n_out=args.n_out)
     traj = solve(scene, method=args.method, rtol=args.rtol)
     s = traj.stats
     t28 = PU.from_si(traj.arrival_time(28), "time")
@@ -67,13 +84,16 @@ def _sweep(args: argparse.Namespace) -> int:
     from .sweeps import run_sweep_command
 
     return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
-                             workers=args.workers)
+                             workers=args.workers, progress=args.progress)
 
 
 def _run(args: argparse.Namespace) -> int:
     from .run_config import load_run_config, run_from_config, summary
 
     cfg = load_run_config(args.config)
+    target = args.out if args.out is not None else cfg.output
+    if target is not None and not cfg.overwrite:            # before the solve, not after it
+        _refuse_overwrite(Path(target), args.overwrite, "dataset (or set overwrite = true in [output])")
     result = run_from_config(cfg, args.out, overwrite=True if args.overwrite else None)
     print(summary(result, cfg))
     s = result.trajectory.stats
@@ -148,6 +168,7 @@ def _plot(args: argparse.Namespace) -> int:
         ds = load_dataset(args.file)
     bead = default_bead(ds) if args.bead is None else args.bead
     out = Path(args.out) if args.out is not None else Path(args.file).with_suffix(".png")
+    _refuse_overwrite(out, args.overwrite, "figure")
     fig = plot_dataset(ds, bead, out, lam=args.lam)
     import matplotlib.pyplot as plt
 
@@ -200,9 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "free ends), bead 1 struck at --velocity: solver statistics, energy drift and "
                                    "when the wave reaches beads 28 and 140.",
                        epilog="examples:\n  chainode container\n  chainode container --method dp5 --rtol 1e-9\n"
-                              "  chainode container --velocity 1.6 --t-end 1.32", formatter_class=raw)
+                              "  chainode container --velocity 1.6 --t-end 1.3335e-3", formatter_class=raw)
     c.add_argument("--velocity", type=float, default=0.2, help="impact velocity of bead 1, m/s (default 0.2)")
-    c.add_argument("--t-end", type=float, default=2.0, help="end time in program time units (default 2)")
+    c.add_argument("--t-end", type=float, default=2.0204e-3,
+                   help="end time in s, SI like t_end in TOML files (default 2.0204e-3 s = 2 program time units)")
     c.add_argument("--n-out", type=int, default=2001, help="number of output times (default 2001)")
     c.add_argument("--method", default="RK45", help="integration method (default RK45)")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
@@ -233,6 +255,12 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", default=None, help="address of a dask.distributed scheduler (tcp://host:port)")
     where.add_argument("--local-dask", action="store_true", help="run on a local Dask cluster (127.0.0.1)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    shown = w.add_mutually_exclusive_group()
+    shown.add_argument("--progress", action="store_true", default=None,
+                       help="report progress: a bar on a terminal, one line per update (at most every 10 s) "
+                            "on standard error otherwise, e.g. in a batch job's log (default: a bar on a "
+                            "terminal only)")
+    shown.add_argument("--quiet", dest="progress", action="store_false", help="no progress report")
     w.set_defaults(func=_sweep)
     r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
                        description="Build the chain and scene of CONFIG, solve it, write the result with "
@@ -266,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "middle recorded bead)")
     g.add_argument("--lam", type=float, default=None, help="run of the space-time picture (default the first)")
     g.add_argument("--out", default=None, help="image file to write (default FILE with .png)")
+    g.add_argument("--overwrite", action="store_true", help="replace an existing image file")
     g.set_defaults(func=_plot)
     return p
 

@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "KernelParams", "LBAND", "UBAND", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
@@ -63,7 +64,7 @@ class KernelParams(NamedTuple):
     external: np.ndarray
 
     @classmethod
-    def make(cls, **arrays) -> "KernelParams":
+    def make(cls, **arrays: npt.ArrayLike) -> "KernelParams":
         return cls(**{n: np.ascontiguousarray(a, dtype=np.float64).copy() for n, a in arrays.items()})
 
 

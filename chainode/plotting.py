@@ -24,13 +24,17 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import InputError
 from .files import atomic_path, file_path
 from .units import PROGRAM_UNITS, UnitSystem
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure"]
 
@@ -116,7 +120,7 @@ def _lam_label(lam: float) -> str:
 
 
 def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement", units: UnitSystem = PROGRAM_UNITS,
-              ax: Any = None):
+              ax: Axes | None = None) -> Axes:
     """One bead's displacement (or velocity) against time, one line per ``lam``.
 
     Each run is drawn against its own physical times (``time_phys``), so a λ-sweep shows
@@ -169,7 +173,7 @@ def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement
 
 
 def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = None,
-                   units: UnitSystem = PROGRAM_UNITS, ax: Any = None):
+                   units: UnitSystem = PROGRAM_UNITS, ax: Axes | None = None) -> Axes:
     """A space-time picture of one run: bead against time, the quantity as colour.
 
     Parameters
@@ -227,7 +231,7 @@ def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = 
 
 
 def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | None = None, *,
-                 lam: float | None = None, units: UnitSystem = PROGRAM_UNITS, dpi: int = 150):
+                 lam: float | None = None, units: UnitSystem = PROGRAM_UNITS, dpi: int = 150) -> Figure:
     """The figure ``chainode plot`` draws: a bead's displacement for every ``lam`` and a space-time picture.
 
     Parameters

@@ -49,9 +49,12 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .scene import Scene
 
 __all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_config", "summary"]
 
@@ -148,7 +151,7 @@ class RunConfig:
         return cls(params=params, output=out.get("path"), overwrite=out.get("overwrite", False),
                    title=out.get("title"), dtype=out.get("dtype", "float64"), source=source)
 
-    def scene(self):
+    def scene(self) -> Scene:
         """The :class:`~chainode.Scene` this configuration describes."""
         from .sweeps import scene_from_params
 
@@ -306,6 +309,9 @@ def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str
         raise InputError("output.path: give the netCDF file to write in [output] or on the command line (--out)")
     if overwrite is None:
         overwrite = cfg.overwrite
+    if write and not overwrite and Path(path).exists():       # refuse before the solve, not after it
+        raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True (or set [output] "
+                         "overwrite = true) to replace it")
     scene = cfg.scene()
     traj = solve(scene, raise_on_failure=False, **cfg.solver_settings())
     ds = to_dataset(traj, attrs={"title": cfg.title} if cfg.title else None)

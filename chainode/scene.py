@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,6 +13,9 @@ from ._validate import finite_array, finite_scalar
 from .chain import HERTZ_EXPONENT, Chain, hertz_constant, two_body_collision
 from .errors import InputError
 from .materials import STEEL, Material
+
+if TYPE_CHECKING:
+    from .kernel import KernelParams
 
 __all__ = ["Striker", "Scene", "QUANTITIES"]
 
@@ -232,7 +235,7 @@ class Scene:
         """0-based indices of the recorded beads in the integrated state."""
         return self.bead_labels - self.label_offset
 
-    def kernel_params(self):
+    def kernel_params(self) -> KernelParams:
         """Kernel arrays of the integrated chain (striker included)."""
         return self.model_chain.kernel_params()
 
@@ -267,7 +270,7 @@ class Scene:
             d = 1e-9
         return d, d / (self.t_end - self.t_start)
 
-    def with_(self, **changes) -> "Scene":
+    def with_(self, **changes: Any) -> "Scene":
         """A copy with some fields changed (validated again)."""
         allowed = [f.name for f in fields(self) if f.init]
         for name in changes:

@@ -52,7 +52,7 @@ import math
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -62,6 +62,9 @@ from .errors import InputError
 from .scene import Scene
 from .solvers import resolve_atol, solve
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = [
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
@@ -399,7 +402,7 @@ def _solve_one(args):
 
 def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, method: str = "RK45",
                  rtol: float = 1e-10, atol: Any = "fixed", scale_precompression: bool = False,
-                 executor: Executor | None = None, **options) -> Sweep:
+                 executor: Executor | None = None, **options: Any) -> Sweep:
     """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
 
     Run ``λ`` is :func:`scaled_scene` ``(scene, λ)``: its output times are the scene's
@@ -547,7 +550,7 @@ def _dataset_exponent(ds) -> tuple[np.ndarray, list[Scene], float]:
     return lams, scenes, ps.pop()
 
 
-def rescale_dataset(ds, p: float | None = None):
+def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
     """Every run of a dataset mapped onto the reference (``λ = 1``) frame.
 
     Parameters

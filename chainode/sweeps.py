@@ -41,6 +41,7 @@ import importlib
 import json
 import math
 import os
+import sys
 import time
 import tomllib
 import warnings
@@ -49,13 +50,17 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExe
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .encoding import global_attrs, json_text, provenance, read_netcdf, scene_record, timestamp, write_netcdf
 from .errors import ChainodeError, DataError, InputError
 from .files import write_json
+from .progress import progress_bar
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = [
     "PARAMETERS", "SOLVER_KEYS", "Parameter", "SweepSpec", "SweepResult",
@@ -854,9 +859,35 @@ def _dask_executor(scheduler: str | None, local: bool, workers: int | None):
             client = stack.enter_context(Client(cluster))
         else:
             client = stack.enter_context(Client(scheduler))
-            n = workers or max(1, sum(w.get("nthreads", 1)
-                                      for w in client.scheduler_info().get("workers", {}).values()))
+            n = workers or _dask_threads(client)
         yield client.get_executor(), n
+
+
+def _is_dask_client(obj: Any) -> bool:
+    """True for a ``distributed.Client`` (checked without importing dask)."""
+    if "distributed" not in sys.modules:
+        return False
+    from distributed import Client
+
+    return isinstance(obj, Client)
+
+
+def _active_dask_client() -> Any:
+    """The ``distributed.Client`` made current in this process, if any (dask itself is not imported)."""
+    if "distributed" not in sys.modules:
+        return None
+    from distributed import default_client
+
+    try:
+        client = default_client()
+    except ValueError:                       # no client
+        return None
+    return None if getattr(client, "status", "running") in ("closed", "closing") else client
+
+
+def _dask_threads(client: Any) -> int:
+    workers = client.scheduler_info().get("workers", {}).values()
+    return max(1, sum(w.get("nthreads", 1) for w in workers))
 
 
 @contextmanager
@@ -868,9 +899,16 @@ def _executor(executor: Executor | None, workers: int | None, scheduler: str | N
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"workers: expected a whole number >= 1, got {workers!r}")
     if executor is not None:
+        if _is_dask_client(executor):
+            yield executor.get_executor(), workers or _dask_threads(executor)
+            return
         if not isinstance(executor, Executor):
-            raise InputError(f"executor: expected a concurrent.futures.Executor, got {executor!r}")
+            raise InputError(f"executor: expected a concurrent.futures.Executor or a dask.distributed Client, "
+                             f"got {executor!r}")
         yield executor, workers or getattr(executor, "_max_workers", None) or _cpu_count()
+        return
+    if not given and workers is None and (client := _active_dask_client()) is not None:
+        yield client.get_executor(), _dask_threads(client)
         return
     if scheduler is not None or local_dask:
         with _dask_executor(scheduler, bool(local_dask), workers) as out:
@@ -990,14 +1028,20 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     workers : int, optional
         Worker processes (default: one per core). ``1`` without an executor or
         scheduler runs in this process.
-    executor : concurrent.futures.Executor, optional
-        Run the blocks on it (it is not shut down here).
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Run the blocks on it (it is not shut down here); a ``dask.distributed``
+        ``Client`` runs them on its cluster. Default: the active ``Client`` if one was
+        created in this process (and ``scheduler``, ``local_dask`` and ``workers`` are
+        not given), otherwise a process pool.
     scheduler : str, optional
         Address of a ``dask.distributed`` scheduler (``'tcp://host:8786'``).
     local_dask : bool
         Start a local Dask cluster (``workers`` processes on 127.0.0.1) for this sweep.
     progress : bool, optional
-        Show a progress bar; default: when standard error is a terminal.
+        ``None`` (default): a bar when standard error is a terminal, else progress lines
+        through :mod:`logging` (logger ``chainode.progress``, shown when logging is
+        configured); ``True``: a bar on a terminal, else progress lines (on standard
+        error if logging is not configured); ``False``: none.
     max_blocks : int, optional
         Compute at most this many blocks, then return; the rest waits for a later call.
     on_block : callable, optional
@@ -1025,8 +1069,6 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     ({'point': 3, 'time': 5, 'bead': 4}, [1.0, 2.0, 4.0])
     >>> shutil.rmtree(folder)
     """
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
     spec = _coerce_spec(config)
     if max_blocks is not None and (isinstance(max_blocks, bool) or not isinstance(max_blocks, int)
@@ -1052,9 +1094,8 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
             # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
             for fut in [ex.submit(_warm_up_all, methods) for _ in range(n_workers)]:
                 fut.result()
-            bar = stack.enter_context(tqdm(total=spec.n_points, initial=resumed, unit="point", desc="sweep",
-                                           disable=(None if progress is None else not progress),
-                                           dynamic_ncols=True))
+            bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
+                                                   progress=progress))
             window = max(2 * n_workers, 2)
             queue = list(reversed(todo))
             running: dict[Future, int] = {}
@@ -1084,7 +1125,7 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
                        elapsed=time.perf_counter() - t0)
 
 
-def open_sweep(path: str | os.PathLike, *, partial: bool = False):
+def open_sweep(path: str | os.PathLike, *, partial: bool = False) -> xr.Dataset:
     """Open a sweep directory as one :class:`xarray.Dataset` along ``point``.
 
     Parameters
@@ -1248,7 +1289,7 @@ def describe_sweep(ds, name: str = "sweep") -> str:
 
 
 def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, scheduler: str | None = None,
-                      local_dask: bool = False, workers: int | None = None) -> int:
+                      local_dask: bool = False, workers: int | None = None, progress: bool | None = None) -> int:
     """``chainode sweep CONFIG.toml --out DIR``: run or resume a sweep and print a summary.
 
     Returns the exit status: 0 when every block is written (failed points are
@@ -1259,7 +1300,7 @@ def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, sche
              else "this process" if workers == 1 else f"{workers or _cpu_count()} worker processes")
     print(f"chainode sweep: {spec.n_points} points in {spec.n_blocks} blocks of {spec.block_size}, "
           f"swept {', '.join(spec.swept) or 'nothing'}; on {where}")
-    r = sweep(spec, out, workers=workers, scheduler=scheduler, local_dask=local_dask)
+    r = sweep(spec, out, workers=workers, scheduler=scheduler, local_dask=local_dask, progress=progress)
     print(f"  computed {r.computed} points ({r.failed} failed), {r.resumed} already done, "
           f"in {r.elapsed:.2f} s")
     print(f"  output    {r.path}{os.sep} ({CONFIG_FILE} and {r.n_blocks} block files); "

@@ -167,6 +167,8 @@ class Trajectory:
     >>> t28 = cn.PROGRAM_UNITS.from_si(traj.arrival_time(28), "time")   # about 0.37 program time units
     >>> bool(0.3 < t28 < 0.45), bool(traj.energy_error < 1e-5)
     (True, True)
+    >>> traj.success, traj.status                  # as scipy's OdeResult: success, status, message
+    (True, 0)
     """
 
     scene: Scene
@@ -182,7 +184,18 @@ class Trajectory:
 
     @property
     def success(self) -> bool:
+        """True when the solver reached ``t_end`` (as ``scipy.integrate.solve_ivp``'s ``success``)."""
         return self.stats.success
+
+    @property
+    def status(self) -> int:
+        """The solver's status code: 0 success, negative a failure (see :attr:`message`)."""
+        return self.stats.status
+
+    @property
+    def message(self) -> str:
+        """The solver's own words on how the run ended (why it stopped, for a failure)."""
+        return self.stats.message
 
     @property
     def energy_error(self) -> float:

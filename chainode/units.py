@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ._validate import finite_scalar
 from .errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+    import xarray as xr
 
 __all__ = ["UnitSystem", "SI", "PROGRAM_UNITS"]
 
@@ -63,11 +68,11 @@ class UnitSystem:
             raise InputError(f"kind: unknown quantity {kind!r}; use one of {sorted(DIMENSIONS)}") from None
         return self.length**a * self.mass**b * self.time**c
 
-    def from_si(self, value, kind: str):
+    def from_si(self, value: float | np.ndarray | xr.DataArray, kind: str) -> float | np.ndarray | xr.DataArray:
         """Convert ``value`` given in SI into this system."""
         return value / self.scale(kind)
 
-    def to_si(self, value, kind: str):
+    def to_si(self, value: float | np.ndarray | xr.DataArray, kind: str) -> float | np.ndarray | xr.DataArray:
         """Convert ``value`` given in this system into SI."""
         return value * self.scale(kind)
 

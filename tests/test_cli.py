@@ -213,7 +213,7 @@ def test_study_lists_runs_and_rejects(capfd):
 
 
 def test_container_summary(capsys):
-    assert main(["container", "--t-end", "0.6", "--n-out", "121", "--method", "DOP853", "--rtol", "1e-7"]) == 0
+    assert main(["container", "--t-end", "6.0612e-4", "--n-out", "121", "--method", "DOP853", "--rtol", "1e-7"]) == 0
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if "bead 28 at" in ln)
     t28 = float(line.split("t = ")[1].split()[0])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -49,9 +50,9 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
     return np.array(finite_array("atol", atol, positive=True, size=n))
 
 
-def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol=None,
+def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,
           raise_on_failure: bool = True, energy_bound: float | None = ENERGY_BOUND,
-          **options) -> Trajectory:
+          **options: Any) -> Trajectory:
     """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
 
     Parameters

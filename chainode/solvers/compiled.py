@@ -14,7 +14,7 @@ registered with :func:`chainode.solve`:
 
 ``active=True`` integrates only the window of beads that move and advances the others
 exactly (at rest, or ballistic once their contact forces are negligible; see
-:mod:`chainode.solvers._active`); ``active=False`` integrates every bead at every step.
+``chainode.solvers._active``); ``active=False`` integrates every bead at every step.
 The default (``active=None``) is on for chains of at least :data:`ACTIVE_MIN_BEADS` beads:
 on shorter chains the window's bookkeeping can cost more than it saves once the wave has
 spread over most of the chain (the 140-bead container over T = 2: about 1.6x slower with
