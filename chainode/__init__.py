@@ -33,7 +33,7 @@ from .benchmark import (
 )
 from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .dataset import scene_from_dataset, to_dataset
-from .errors import ChainodeError, DataError, InputError, SolverError
+from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
 from .kernel import KernelParams
 from .materials import STEEL, Material
 from .netcdf import load_dataset, save_dataset, validate_dataset
@@ -85,7 +85,7 @@ __all__ = [
     "Reference", "BenchmarkPoint", "make_reference", "benchmark_point", "work_precision", "time_to_error",
     "save_benchmark", "plot_work_precision", "benchmark_scene",
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
-    "ChainodeError", "DataError", "InputError", "SolverError",
+    "ChainodeError", "DataError", "InputError", "SolverError", "WriteError",
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",

@@ -72,16 +72,33 @@ def _validate(args: argparse.Namespace) -> int:
 
         ds = open_sweep(args.file)
         print(f"{args.file}: complete chainode sweep ({ds.attrs['n_blocks_present']} blocks, "
-              f"{ds.sizes['point']} points, {int(ds['success'].sum())} succeeded)")
+              f"{ds.sizes['point']} points: {_outcomes(ds)})")
         return 0
     ds = load_dataset(args.file)
     print(f"{args.file}: valid chainode dataset (schema {ds.attrs['chainode_schema_version']}, "
-          f"{ds.sizes['lam']} run(s), {int(ds['success'].sum())} succeeded)")
+          f"{ds.sizes['lam']} run(s): {_outcomes(ds)})")
     return 0
 
 
+def _outcomes(ds) -> str:
+    """'n succeeded, n suspect, n failed': a suspect run (energy check failed) is not counted as a success."""
+    import numpy as np
+
+    ok = np.asarray(ds["success"].values, dtype=bool)
+    suspect = np.asarray(ds["suspect"].values, dtype=bool) & ok if "suspect" in ds else np.zeros_like(ok)
+    text = f"{int((ok & ~suspect).sum())} succeeded, {int(suspect.sum())} suspect, {int((~ok).sum())} failed"
+    if suspect.any():
+        text += " (suspect: the solver reported success but the energy check failed; tighten rtol)"
+    return text
+
+
 def _sweep(args: argparse.Namespace) -> int:
+    from .errors import InputError
     from .sweeps import run_sweep_command
+
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise InputError(f"--out: {args.out!r} is a file; give the folder of the sweep (a new one, or the "
+                         "folder of the sweep to resume)")
 
     return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
                              workers=args.workers, progress=args.progress)
@@ -100,6 +117,11 @@ def _run(args: argparse.Namespace) -> int:
     if not s.success:
         print(f"chainode: error: {s.method}: {s.message} (status {s.status}); the partial run was written to "
               f"{result.path}", file=sys.stderr)
+        return 1
+    if s.suspect:
+        print(f"chainode: error: {s.method}: the result is suspect: the solver reported success but the energy "
+              f"changed by {result.trajectory.energy_error:.3g} (relative), more than energy_bound; tighten "
+              f"[solver] rtol. The run was written to {result.path} with suspect = 1", file=sys.stderr)
         return 1
     return 0
 
@@ -168,6 +190,9 @@ def _plot(args: argparse.Namespace) -> int:
         ds = load_dataset(args.file)
     bead = default_bead(ds) if args.bead is None else args.bead
     out = Path(args.out) if args.out is not None else Path(args.file).with_suffix(".png")
+    from .plotting import check_figure_path
+
+    check_figure_path(out, "--out")
     _refuse_overwrite(out, args.overwrite, "figure")
     fig = plot_dataset(ds, bead, out, lam=args.lam)
     import matplotlib.pyplot as plt
@@ -204,7 +229,8 @@ examples:
   chainode study self_similarity --quick            a study script, arguments passed on
   chainode study --list                             the studies available
 
-exit status: 0 success, 1 a chainode error (the message is on stderr), 2 a usage error.
+exit status: 0 success, 1 a chainode error or a failed or suspect run (the message is on
+stderr), 2 a usage error, 130 interrupted (Ctrl-C).
 """
 
 
@@ -311,7 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         The exit status: 0 success, 1 a chainode error (its message printed on standard
-        error), 2 a usage error. ``--help`` and ``--version`` return 0.
+        error) or a failed or suspect run, 2 a usage error, 130 an interrupt (Ctrl-C).
+        ``--help`` and ``--version`` return 0.
 
     Examples
     --------
@@ -335,6 +362,10 @@ def main(argv: list[str] | None = None) -> int:
     except ChainodeError as e:
         print(f"chainode: error: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:                    # Ctrl-C: files already written are complete, the rest is not
+        print("chainode: interrupted; every file written before the interrupt is complete (a sweep resumes "
+              "where it stopped when run again)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

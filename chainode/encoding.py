@@ -34,8 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DataError, InputError
+from .errors import DataError, InputError, WriteError
 from .files import atomic_path
+from .interrupts import deferred_interrupt, to_netcdf
 
 __all__ = [
     "CONVENTIONS", "CHUNK_BYTES", "COMPLEVEL", "REFERENCES", "provenance", "timestamp", "global_attrs",
@@ -161,8 +162,15 @@ def write_netcdf(ds, path: str | os.PathLike, *, overwrite: bool = True, complev
     if isinstance(complevel, bool) or not isinstance(complevel, (int, np.integer)) or not 1 <= complevel <= 4:
         raise InputError(f"complevel: expected a whole number from 1 to 4, got {complevel!r}")
     encoding = netcdf_encoding(ds, int(complevel))
-    with atomic_path(path, overwrite=overwrite, make_folder=make_folder) as tmp:
-        ds.to_netcdf(tmp, mode="w", format="NETCDF4", engine="netcdf4", encoding=encoding)
+    # Ctrl-C inside the HDF5 library could deadlock xarray's clean-up: it is held back and acted on
+    # between two chunks (the write abandoned, the target left as it was), see chainode.interrupts
+    with deferred_interrupt(repr(os.fspath(path))) as held, \
+            atomic_path(path, overwrite=overwrite, make_folder=make_folder) as tmp:
+        try:
+            to_netcdf(ds, tmp, encoding, held)
+        except (OSError, RuntimeError) as e:  # "NetCDF: HDF error": disk full, file-size limit, ...
+            raise WriteError(f"path: writing {os.fspath(path)!r} failed ({type(e).__name__}: {e}); the disk may "
+                             "be full or the folder not writable; the file was left as it was") from None
     return Path(os.fspath(path))
 
 

@@ -6,7 +6,7 @@ where there is one, says what would be accepted instead.
 
 from __future__ import annotations
 
-__all__ = ["ChainodeError", "InputError", "SolverError", "DataError"]
+__all__ = ["ChainodeError", "InputError", "SolverError", "DataError", "WriteError"]
 
 
 class ChainodeError(Exception):
@@ -43,3 +43,11 @@ class SolverError(ChainodeError, RuntimeError):
 
 class DataError(ChainodeError, ValueError):
     """A file or dataset is not a valid chainode dataset."""
+
+
+class WriteError(ChainodeError, OSError):
+    """A file could not be written (disk full, a file-size limit, permissions, a failing file system).
+
+    The message names the file. Writes are atomic, so the target is left as it was
+    (the old file, or none). Subclasses :class:`OSError`.
+    """

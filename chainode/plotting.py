@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure"]
+__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure", "check_figure_path"]
 
 
 def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
@@ -46,6 +46,7 @@ def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
     group-readable where the umask says so. The format follows the file name's suffix
     (PNG without one). Returns ``path``; closes the figure unless ``close=False``.
     """
+    check_figure_path(path)
     target = file_path(path)
     fmt = target.suffix.lstrip(".") or "png"
     with atomic_path(target) as tmp:
@@ -53,6 +54,30 @@ def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
     if close:
         _pyplot().close(fig)
     return path
+
+
+def check_figure_path(path: Any, name: str = "path") -> None:
+    """An InputError naming ``name`` unless ``path`` is a file name whose suffix matplotlib can write.
+
+    A name without a suffix is written as PNG. Checked before a figure is drawn, so that a
+    wrong suffix does not cost the drawing (and does not surface as matplotlib's ValueError).
+    """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"{name}: expected a file name (str or path-like), got {path!r}")
+    target = os.fspath(path)
+    if not target or os.path.isdir(target):
+        raise InputError(f"{name}: {target!r} is a folder; give the image file to write")
+    suffix = os.path.splitext(target)[1].lower().lstrip(".")
+    if suffix:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        known = FigureCanvasBase.get_supported_filetypes()
+        if suffix not in known:
+            raise InputError(f"{name}: matplotlib cannot write a {suffix!r} image ({target!r}); use one of the "
+                             f"suffixes {', '.join('.' + k for k in sorted(known))}")
+    folder = os.path.dirname(os.path.abspath(target))
+    if not os.path.isdir(folder):
+        raise InputError(f"{name}: the folder {folder!r} does not exist")
 
 
 def _pyplot():
@@ -262,8 +287,8 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
     _check_bead(ds, bead)
     if lam is not None:
         _check_lam(lam)
-    if path is not None and not isinstance(path, (str, os.PathLike)):
-        raise InputError(f"path: expected a file name (str or path-like) or None, got {path!r}")
+    if path is not None:
+        check_figure_path(path)
     plt = _pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.0, 4.2), layout="constrained")
     plot_bead(ds, bead, units=units, ax=a1)

@@ -213,6 +213,9 @@ def load_run_config(path: str | os.PathLike) -> RunConfig:
         text = p.read_text(encoding="utf-8")
     except OSError as e:
         raise InputError(f"config: cannot read {str(p)!r} ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"config: {str(p)!r} is not UTF-8 text (byte {e.start}: {e.reason}); TOML files are "
+                         "UTF-8: save it with that encoding") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -318,7 +321,11 @@ def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str
     ds.attrs["history"] += f"; run by chainode.run_from_config from {cfg.source or 'a configuration'}"
     written = None
     if write:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        try:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"output.path: cannot create the folder {str(Path(path).parent)!r} of {str(path)!r} "
+                             f"({e.strerror or e}); give a path whose folders are folders") from None
         written = save_dataset(ds, path, overwrite=bool(overwrite), dtype=cfg.dtype)
     return RunResult(trajectory=traj, dataset=ds, path=written)
 

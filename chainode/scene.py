@@ -24,6 +24,31 @@ QUANTITIES = ("displacement", "velocity", "force", "overlap", "energy")
 DEFAULT_QUANTITIES = ("displacement", "velocity", "energy")
 
 
+def _physical_memory() -> int | None:
+    """Bytes of physical memory of this machine, or None where the platform does not say."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+
+
+def _check_recording_fits(n_times: int, n_beads: int, n_quantities: int, name: str) -> None:
+    """An InputError naming ``name`` if the recorded arrays cannot fit in this machine's memory.
+
+    Each output time holds ``n_quantities`` float64 values per recorded bead (contact
+    quantities have one fewer column, counted as a bead's) plus the time and the energy.
+    """
+    need = 8.0 * n_times * (n_beads * n_quantities + 2)
+    have = _physical_memory()
+    if have is not None and need > have:
+        raise InputError(f"{name}: {n_times} output times of {n_beads} recorded bead(s) and {n_quantities} "
+                         f"quantities need {need / 2**30:.3g} GiB for the recorded arrays, more than this "
+                         f"machine's memory ({have / 2**30:.3g} GiB); record fewer output times (n_out, t_out) "
+                         "or fewer beads (beads=...)")
+
+
 @dataclass(frozen=True)
 class Striker:
     """A free bead that arrives from the left and strikes bead 1.
@@ -150,8 +175,7 @@ class Scene:
         else:
             if isinstance(self.n_out, bool) or not isinstance(self.n_out, (int, np.integer)) or self.n_out < 2:
                 raise InputError(f"n_out: expected a whole number >= 2 of output times, got {self.n_out!r}")
-            times = np.linspace(t0, t1, int(self.n_out))
-        times.setflags(write=False)
+            times = None  # made below, once the size of the recording is known to fit in memory
         lo = 0 if self.striker is not None else 1
         if self.beads is not None:
             if isinstance(self.beads, (str, bytes)) or np.ndim(self.beads) != 1:
@@ -185,6 +209,12 @@ class Scene:
             raise InputError(f"quantities: record at least one of {QUANTITIES}")
         if len(set(qs)) != len(qs):
             raise InputError(f"quantities: a quantity is repeated in {qs}")
+        n_times = int(self.n_out) if times is None else times.size
+        n_beads = len(self.beads) if self.beads is not None else self.chain.n_beads + (1 - lo)
+        _check_recording_fits(n_times, n_beads, len(qs), "n_out" if times is None else "t_out")
+        if times is None:
+            times = np.linspace(t0, t1, n_times)
+        times.setflags(write=False)
         object.__setattr__(self, "quantities", qs)
         object.__setattr__(self, "impact_velocity", v0)
         object.__setattr__(self, "t_start", t0)

@@ -37,7 +37,6 @@ Examples
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import os
@@ -421,8 +420,9 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         if self.builder is not None:
-            if not isinstance(self.builder, str) or self.builder.count(":") != 1:
-                raise InputError(f"builder: expected 'module:function', got {self.builder!r}")
+            from .builders import check_builder
+
+            check_builder(self.builder)
         known = self.builder is None
         if not isinstance(self.base, Mapping):
             raise InputError(f"base: expected a table of parameters, got {self.base!r}")
@@ -615,13 +615,9 @@ class _Layout:
 
 
 def _load_builder(ref: str | None) -> Callable:
-    if ref is None:
-        return scene_from_params
-    module, _, name = ref.partition(":")
-    try:
-        return getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as e:
-        raise InputError(f"builder: cannot import {ref!r}: {e}") from None
+    from .builders import load_builder
+
+    return scene_from_params if ref is None else load_builder(ref)
 
 
 def _scale_of(builder: str | None, params: Mapping) -> float:

@@ -52,7 +52,12 @@ def _run(name: str):
         if kw.get("first_step", 0.0) > span:
             raise InputError(f"first_step: {kw['first_step']!r} s exceeds the time window t_end - t_start = "
                              f"{span!r} s; give a smaller step or None (estimated)")
-        if name == "LSODA":
+        if name == "LSODA" and y0.size <= kernel.LBAND:
+            # LSODA rejects a band wider than the state ("illegal input", istate -3): one bead
+            # has two state entries, fewer than lband = 3, so its 2x2 Jacobian goes in dense
+            fun, jac = kernel.scipy_functions(P, counter, jac="dense")
+            kw.update(jac=jac)
+        elif name == "LSODA":
             fun, jac = kernel.scipy_functions(P, counter, jac="banded")
             kw.update(jac=jac, lband=kernel.LBAND, uband=kernel.UBAND)
         elif name == "Radau":
