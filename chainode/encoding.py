@@ -243,4 +243,8 @@ def read_scene_record(ds) -> dict[str, list]:
         raise DataError(f"{SCENE_RECORD_ATTR}: expected a JSON object with 'lam' and 'scenes' lists")
     if len(d["scenes"]) != len(d["lam"]):
         raise DataError(f"{SCENE_RECORD_ATTR}: {len(d['scenes'])} scenes for {len(d['lam'])} lam values")
+    bad = [i for i, scene in enumerate(d["scenes"]) if not isinstance(scene, dict)]
+    if bad:
+        raise DataError(f"{SCENE_RECORD_ATTR}: scene {bad[0]} is {d['scenes'][bad[0]]!r}, not a JSON object "
+                        "describing a scene (the attribute was edited or damaged)")
     return d

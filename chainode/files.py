@@ -9,8 +9,11 @@ group stays readable), and only then renamed into place. A reader therefore sees
 either the old file or the complete new one, never a part; an interrupted or failed
 write leaves the old file (or none) untouched and removes its temporary file.
 
-Temporary files are named ``.<name>.<random>.tmp`` beside their target
-(:data:`TEMP_SUFFIX`), so a folder's leftovers from a killed process are easy to find.
+Temporary files are named ``.<name>.<host>-<pid>.<random>.tmp`` beside their target
+(:data:`TEMP_SUFFIX`). A process killed during a write (SIGKILL, a power cut) leaves its
+temporary file behind; the next write to the same target removes the leftovers of
+processes of this host that are no longer running (:func:`remove_stale_temps`), and never
+the file of a writer that is still at work.
 
 Examples
 --------
@@ -30,8 +33,11 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
+import re
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -39,7 +45,8 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["TEMP_SUFFIX", "atomic_path", "write_text", "write_json", "file_path", "new_file_mode", "current_umask"]
+__all__ = ["TEMP_SUFFIX", "atomic_path", "write_text", "write_json", "file_path", "new_file_mode", "current_umask",
+           "remove_stale_temps"]
 
 #: Suffix of the temporary files :func:`atomic_path` writes beside their target.
 TEMP_SUFFIX = ".tmp"
@@ -111,7 +118,9 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
         raise InputError(f"{name}: the folder {str(folder)!r} does not exist")
     if not overwrite and target.exists():
         raise _exists_error(target)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=TEMP_SUFFIX, dir=folder)
+    remove_stale_temps(target)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.{_HOST}-{os.getpid()}.", suffix=TEMP_SUFFIX,
+                                    dir=folder)
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -125,6 +134,44 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+_HOST = socket.gethostname().replace(os.sep, "_") or "localhost"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files that killed writers of ``path`` left beside it; return those removed.
+
+    A temporary file is stale when the process named in it (``.<name>.<host>-<pid>.*.tmp``)
+    ran on this host and is no longer alive. Files of other hosts (a shared file system) and
+    of live processes are kept; so are names of another form.
+    """
+    target = Path(os.fspath(path))
+    pattern = re.compile(rf"^\.{re.escape(target.name)}\.(?P<host>.+)-(?P<pid>\d+)\.[^.]+{re.escape(TEMP_SUFFIX)}$")
+    removed = []
+    folder = target.parent if str(target.parent) else Path(".")
+    try:
+        candidates = list(folder.glob(f".{glob.escape(target.name)}.*{TEMP_SUFFIX}"))
+    except OSError:
+        return removed
+    for tmp in candidates:
+        m = pattern.match(tmp.name)
+        if m is None or m["host"] != _HOST or int(m["pid"]) == os.getpid() or _pid_alive(int(m["pid"])):
+            continue
+        with contextlib.suppress(FileNotFoundError, PermissionError):
+            tmp.unlink()
+            removed.append(tmp)
+    return removed
 
 
 def _rename_no_clobber(tmp: Path, path: Path) -> None:

@@ -240,13 +240,29 @@ def _check(ds: xr.Dataset, where: str) -> None:
             problems.append(f"coordinate 'lam' must hold distinct finite values > 0, got {lam.tolist()}")
         if isinstance(ds.attrs.get(SCENE_RECORD_ATTR), str):
             try:
-                known = np.asarray(read_scene_record(ds)["lam"], dtype=float)
+                record = read_scene_record(ds)
+                known = np.asarray(record["lam"], dtype=float)
                 missing = [v for v in lam.tolist() if not np.any(np.isclose(known, v, rtol=1e-12, atol=0))]
                 if missing:  # a subset of the runs (ds.isel(lam=...)) is fine; an unknown run is not
                     problems.append(f"attribute {SCENE_RECORD_ATTR!r} has no scene for lam = {missing}")
+                problems.extend(_scene_problems(record["scenes"]))
             except (DataError, ValueError, TypeError) as e:
                 problems.append(f"attribute {SCENE_RECORD_ATTR!r} is not the expected scene record ({e})")
     if "success" in ds.variables and not np.issubdtype(ds["success"].dtype, np.integer):
         problems.append(f"variable 'success' must be an integer flag (0/1), got dtype {ds['success'].dtype}")
     if problems:
         raise DataError(f"{where}: not a valid chainode dataset (schema {SCHEMA_VERSION}): " + "; ".join(problems))
+
+
+def _scene_problems(scenes: list) -> list[str]:
+    """One problem per recorded scene that does not rebuild into a Scene (an edited or damaged record)."""
+    from .scene import Scene
+
+    out = []
+    for i, d in enumerate(scenes):
+        try:
+            Scene.from_dict(d)
+        except Exception as e:  # noqa: BLE001 - whatever a damaged record raises, it is a problem of the file
+            out.append(f"attribute {SCENE_RECORD_ATTR!r}: scene {i} does not describe a scene "
+                       f"({type(e).__name__}: {e})")
+    return out

@@ -345,3 +345,153 @@ def test_load_dataset_junk_names_the_path(tmp_path):
     junk.write_text("junk")
     with pytest.raises(cn.DataError, match=r"^path\b"):
         cn.load_dataset(junk)
+
+
+# ----------------------------------------------------------------------------- hostile-user findings
+# Each case below printed a raw Python traceback, hung, or accepted a bad value before.
+def _cli(capsys, *argv):
+    """Run the command in this process; return (status, stdout, stderr); a traceback would raise here."""
+    from chainode.cli import main
+
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return status, out, err
+
+
+_RUN = """\
+[chain]
+builder = "uniform"
+n_beads = 3
+
+[scene]
+t_end = 2e-5
+n_out = 5
+
+[solver]
+method = "dp5"
+"""
+
+
+@pytest.mark.parametrize("wall", [None, "rigid"])
+def test_lsoda_on_one_bead(wall):
+    # LSODA was handed a band (lband = 3) wider than the 2-entry state: "Unexpected istate" at t = 0
+    scene = cn.Scene(cn.Chain.uniform(1, right_wall=wall), impact_velocity=0.1, t_end=1e-4, n_out=9)
+    traj = cn.solve(scene, method="LSODA", rtol=1e-10)
+    ref = cn.solve(scene, method="DOP853", rtol=1e-12)
+    assert traj.success and traj.stats.njac >= 0
+    assert np.max(np.abs(traj.displacement - ref.displacement)) <= 1e-6 * np.max(np.abs(ref.displacement))
+
+
+@pytest.mark.parametrize("kw", [{"n_out": 10**9}, {"n_out": 10**12, "beads": [1]}])
+def test_recording_larger_than_memory(kw):
+    # np.linspace(…, 10**9) ran into a MemoryError (or swapped the machine) before any check
+    _check(lambda: cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, **kw), "n_out")
+
+
+def test_run_config_not_utf8_or_a_folder(tmp_path, capsys):
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(_RUN.encode() + b"# caf\xe9\n")
+    _check(lambda: cn.load_run_config(bad), "config")
+    _check(lambda: cn.load_run_config(tmp_path), "config")
+    status, _, err = _cli(capsys, "run", bad, "--out", tmp_path / "x.nc")
+    assert status == 1 and err.startswith("chainode: error: config:") and "UTF-8" in err
+
+
+def test_run_output_below_a_file(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(_RUN)
+    (tmp_path / "afile").write_text("")
+    _check(lambda: cn.run_from_config(cfg, tmp_path / "afile" / "x.nc"), "output.path")
+    status, _, err = _cli(capsys, "run", cfg, "--out", tmp_path / "afile" / "x.nc")
+    assert status == 1 and "output.path" in err
+
+
+def test_sweep_out_naming_a_file(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('[base]\nchain = "uniform"\nn_beads = 3\nt_end = 2e-5\nn_out = 5\n[grid]\nlam = [1.0, 2.0]\n')
+    status, _, err = _cli(capsys, "sweep", cfg, "--out", tmp_path / "afile", "--workers", 1)
+    assert status == 1 and err.startswith("chainode: error: --out:") and "is a file" in err
+
+
+@pytest.fixture(scope="module")
+def _plot_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plot") / "run.nc"
+    scene = cn.Scene(cn.Chain.uniform(4, radius=2e-3), impact_velocity=0.1, t_end=4e-5, n_out=9)
+    return cn.save_dataset(cn.to_dataset(cn.solve(scene, method="dp5")), path)
+
+
+def test_plot_unknown_image_suffix(_plot_file, tmp_path, capsys):
+    ds = cn.load_dataset(_plot_file)
+    _check(lambda: cn.plot_dataset(ds, 2, tmp_path / "x.unknownext"), "path")
+    status, _, err = _cli(capsys, "plot", _plot_file, "--out", tmp_path / "x.unknownext")
+    assert status == 1 and err.startswith("chainode: error: --out:") and ".png" in err
+    assert not list(tmp_path.iterdir())                        # checked before anything is drawn or written
+
+
+def _suspect_config(tmp_path):
+    # rtol 1e-3 on a striking chain: energy drifts by ~1e-4, far above energy_bound = 1e-12
+    cfg = tmp_path / "suspect.toml"
+    cfg.write_text(_RUN.replace('method = "dp5"', 'method = "RK45"\nrtol = 1e-3\nenergy_bound = 1e-12'))
+    return cfg
+
+
+def test_run_exits_nonzero_on_a_suspect_result(tmp_path, capsys):
+    out = tmp_path / "s.nc"
+    with pytest.warns(cn.SuspectResultWarning):
+        status, _, err = _cli(capsys, "run", _suspect_config(tmp_path), "--out", out)
+    assert status == 1 and "suspect" in err and out.is_file()
+    assert int(cn.load_dataset(out)["suspect"][0]) == 1
+    cfg = tmp_path / "fine.toml"
+    cfg.write_text(_RUN)
+    assert _cli(capsys, "run", cfg, "--out", tmp_path / "f.nc")[0] == 0      # and a plausible one exits 0
+
+
+def test_validate_does_not_count_a_suspect_run_as_succeeded(tmp_path, capsys):
+    out = tmp_path / "s.nc"
+    with pytest.warns(cn.SuspectResultWarning):
+        _cli(capsys, "run", _suspect_config(tmp_path), "--out", out)
+    status, text, _ = _cli(capsys, "validate", out)
+    assert status == 0 and "0 succeeded, 1 suspect, 0 failed" in text
+    cfg = tmp_path / "fine.toml"
+    cfg.write_text(_RUN)
+    _cli(capsys, "run", cfg, "--out", tmp_path / "f.nc")
+    assert "1 succeeded, 0 suspect, 0 failed" in _cli(capsys, "validate", tmp_path / "f.nc")[1]
+
+
+@pytest.mark.parametrize("scenes", [["x"], [{"chain": {}}], [None], [{"chain": "x", "t_end": "y"}]])
+def test_tampered_scene_record_is_a_data_error(_plot_file, tmp_path, capsys, scenes):
+    # '"scenes": ["x"]' passed load_dataset and validate, then scene_from_dataset raised AttributeError
+    import json
+
+    import xarray as xr
+
+    ds = xr.load_dataset(_plot_file)
+    ds.attrs["params_json"] = json.dumps({"lam": [1.0], "scenes": scenes})
+    path = tmp_path / "tampered.nc"
+    ds.to_netcdf(path)
+    for call in (lambda: cn.load_dataset(path), lambda: cn.validate_dataset(ds)):
+        with pytest.raises(cn.DataError, match="params_json"):
+            call()
+    for command in ("validate", "info"):
+        status, _, err = _cli(capsys, command, path)
+        assert status == 1 and "params_json" in err
+
+
+def test_builder_in_the_working_directory_is_not_imported(tmp_path, monkeypatch):
+    # 'module:function' imported a module lying in the working directory (on sys.path under python -m)
+    (tmp_path / "stray_builder_mod.py").write_text("import pathlib\npathlib.Path('RAN').write_text('x')\n"
+                                                   "def build(params):\n    raise SystemExit\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from chainode.builders import load_builder
+
+    with pytest.raises(cn.InputError, match=r"^builder: .*not searched.*\./stray_builder_mod\.py:build"):
+        load_builder("stray_builder_mod:build")
+    assert not (tmp_path / "RAN").exists()
+    fn = load_builder("./stray_builder_mod.py:build")             # named explicitly as a file, it loads
+    assert callable(fn) and (tmp_path / "RAN").exists()
+    for ref, name in (("no_such_registered", "builder"), ("missing.py:f", "builder"), ("a:b:c", "builder"),
+                      ("chainode.sweeps:no_such_function", "builder"), (3, "builder")):
+        _check(lambda ref=ref: load_builder(ref), name)
