@@ -58,6 +58,11 @@ PROBLEMS: list[str] = []
 def problem(kind: str, name: str, detail: str) -> None:
     TOTALS[kind] += 1
     PROBLEMS.append(f"  {kind:<28} {name}: {detail}")
+    print(PROBLEMS[-1], file=sys.stderr, flush=True)
+
+
+def stage(text: str) -> None:
+    print(f"fault_injection: {text}", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- bad inputs
@@ -267,11 +272,13 @@ BUILDER = textwrap.dedent("""
 """)
 
 
-def children_of(pid: int) -> list[int]:
+def processes_of(out_dir: Path) -> list[int]:
+    """Processes whose command line names ``out_dir`` (a sweep and its forked workers)."""
     out = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
+    for d in Path("/proc").glob("[0-9]*"):
         with contextlib.suppress(OSError):
-            out += [int(c) for c in (task / "children").read_text().split()]
+            if str(out_dir) in d.joinpath("cmdline").read_bytes().decode(errors="replace") and alive(int(d.name)):
+                out.append(int(d.name))
     return out
 
 
@@ -282,7 +289,7 @@ def alive(pid: int) -> bool:
         return False
     stat = Path(f"/proc/{pid}/stat")
     with contextlib.suppress(OSError):
-        return stat.read_text().split(")")[-1].split()[0] != "Z"
+        return stat.read_text().rsplit(")", 1)[-1].split()[0] != "Z"
     return False
 
 
@@ -299,9 +306,45 @@ def on_disk_points(folder: Path) -> set[float]:
     return lams
 
 
-def launch(argv, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "chainode", *map(str, argv)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})}, **kw)
+class Child:
+    """A ``python -m chainode ...`` child whose output goes to files (a pipe would be held open by orphans)."""
+
+    _n = 0
+
+    def __init__(self, argv, env=None):
+        Child._n += 1
+        self.out_path = Path(tempfile.gettempdir()) / f"chainode-fault-{os.getpid()}-{Child._n}"
+        self._out = open(self.out_path.with_suffix(".out"), "w+")  # noqa: SIM115 - closed in communicate
+        self._err = open(self.out_path.with_suffix(".err"), "w+")  # noqa: SIM115
+        self.proc = subprocess.Popen([sys.executable, "-m", "chainode", *map(str, argv)], stdout=self._out,
+                                     stderr=self._err, env={**os.environ, **(env or {})})
+        self.pid = self.proc.pid
+
+    def send_signal(self, sig):
+        self.proc.send_signal(sig)
+
+    @property
+    def returncode(self):
+        return self.proc.returncode
+
+    def communicate(self, timeout=None):
+        self.proc.wait(timeout=timeout)
+        texts = []
+        for f in (self._out, self._err):
+            f.flush()
+            f.seek(0)
+            texts.append(f.read())
+            f.close()
+            with contextlib.suppress(OSError):
+                os.unlink(f.name)
+        return tuple(texts)
+
+    def kill(self):
+        self.proc.kill()
+
+
+def launch(argv, env=None):
+    return Child(argv, env)
 
 
 def wait_gone(proc, name: str, timeout: float = HANG) -> tuple[str, str]:
@@ -310,7 +353,7 @@ def wait_gone(proc, name: str, timeout: float = HANG) -> tuple[str, str]:
     except subprocess.TimeoutExpired:
         problem("hangs", name, f"still running {timeout:g} s after the signal")
         proc.kill()
-        return proc.communicate()
+        return proc.communicate(timeout=60)
 
 
 def traceback_in(name: str, err: str) -> None:
@@ -330,7 +373,7 @@ def reference_sweep(work: Path, cfg: Path, env: dict):
     ref = work / "reference"
     proc = launch(["sweep", cfg, "--out", ref, "--workers", 2], env={**env, "FAULT_LOG": str(work / "ref_log.txt"),
                                                                    "FAULT_DELAY": "0"})
-    out, err = proc.communicate(timeout=600)
+    out, err = wait_gone(proc, "the reference sweep", timeout=600)
     assert proc.returncode == 0, err
     return cn.open_sweep(ref)
 
@@ -354,8 +397,10 @@ def fault_sweep_kill(work: Path, cfg: Path, env: dict, ref, delay: float, sig: i
     log.unlink(missing_ok=True)
     e = {**env, "FAULT_LOG": str(log)}
     proc = launch(["sweep", cfg, "--out", out_dir, "--workers", 2], env=e)
+    deadline = time.perf_counter() + 300
+    while not (log.exists() and log.read_text().strip()) and time.perf_counter() < deadline:
+        time.sleep(0.02)                                  # the delay counts from the first point started
     time.sleep(delay)
-    workers = children_of(proc.pid)
     t0 = time.perf_counter()
     proc.send_signal(sig)
     _, err = wait_gone(proc, name)
@@ -363,9 +408,9 @@ def fault_sweep_kill(work: Path, cfg: Path, env: dict, ref, delay: float, sig: i
     if sig == signal.SIGINT and proc.returncode not in (130, 0, 1):
         problem("raw_tracebacks", name, f"exit status {proc.returncode} (expected 130)")
     deadline = time.perf_counter() + HANG
-    while any(alive(w) for w in workers) and time.perf_counter() < deadline:
+    while processes_of(out_dir) and time.perf_counter() < deadline:
         time.sleep(0.05)
-    left = [w for w in workers if alive(w)]
+    left = processes_of(out_dir)
     if left:
         problem("hangs", name, f"{len(left)} worker(s) still alive {time.perf_counter() - t0:.1f} s after the parent")
         for w in left:
@@ -395,7 +440,7 @@ def fault_concurrent(work: Path, cfg: Path, env: dict, ref) -> None:
     logs = [work / "conc_a.txt", work / "conc_b.txt"]
     procs = [launch(["sweep", cfg, "--out", out_dir, "--workers", 1], env={**env, "FAULT_LOG": str(log)})
              for log in logs]
-    results = [p.communicate(timeout=600) for p in procs]
+    results = [wait_gone(p, name, timeout=600) for p in procs]
     for _, err in results:
         traceback_in(name, err)
     codes = sorted(p.returncode for p in procs)
@@ -427,7 +472,7 @@ def fault_damaged_block(work: Path, cfg: Path, env: dict, ref, how: str) -> None
             ocfg.write_text(cfg.read_text().replace("stop = 4.0", "stop = 16.0"))
             p = launch(["sweep", ocfg, "--out", other, "--workers", 1], env={**env, "FAULT_DELAY": "0",
                                                                             "FAULT_LOG": str(work / "o.txt")})
-            p.communicate(timeout=600)
+            wait_gone(p, "the other sweep", timeout=600)
         block.unlink()
         block.symlink_to(other / "block_000001.nc")
     elif how == "misplaced":                                      # block 0 copied over block 1
@@ -546,18 +591,22 @@ def main() -> int:
     try:
         (work / "inputs").mkdir()
         bad_inputs(work / "inputs")
+        stage(f"{TOTALS['bad_inputs']} bad inputs done")
         n_kills = 3 if args.quick else 6
         cfg, env = builder_sweep(work, n=24 if args.quick else 48, block=4)
         ref = reference_sweep(work, cfg, env)
+        stage("reference sweep done")
         for k in range(n_kills):
-            fault_sweep_kill(work, cfg, env, ref, rng.uniform(2.0, 6.0), signal.SIGKILL, k)
-        fault_sweep_kill(work, cfg, env, ref, rng.uniform(2.0, 5.0), signal.SIGINT, n_kills)
-        fault_sweep_kill(work, cfg, env, ref, rng.uniform(2.0, 5.0), signal.SIGTERM, n_kills + 1)
+            fault_sweep_kill(work, cfg, env, ref, rng.uniform(0.2, 2.5), signal.SIGKILL, k)
+        fault_sweep_kill(work, cfg, env, ref, rng.uniform(0.2, 2.0), signal.SIGINT, n_kills)
+        fault_sweep_kill(work, cfg, env, ref, rng.uniform(0.2, 2.0), signal.SIGTERM, n_kills + 1)
+        stage("kills done")
         fault_concurrent(work, cfg, env, ref)
         for how in ("corrupt", "truncated", "foreign", "misplaced"):
             fault_damaged_block(work, cfg, env, ref, how)
         for how in ("of another chainode version", "without n_blocks"):
             fault_sweep_json(work, cfg, env, how)
+        stage("damaged folders done")
         scene = cn.Scene(cn.Chain.uniform(1000), impact_velocity=0.1, t_end=1e-6, n_out=1000,
                          quantities=("displacement", "velocity"))
         big = cn.to_dataset(cn.solve(scene, method="dp5"))

@@ -21,7 +21,7 @@ def test_info_and_validate_accept_a_sweep_folder(sweep_dir, capsys):
     assert "8 of 8 points (3 of 3 blocks)" in text and "8 succeeded, 0 failed" in text
     assert "lam: 4 values, 1 .. 4" in text and "rtol: 2 values, 1e-08 .. 1e-06" in text
     assert main(["validate", str(sweep_dir)]) == 0
-    assert "complete chainode sweep (3 blocks, 8 points, 8 succeeded)" in capsys.readouterr().out
+    assert "complete chainode sweep (3 blocks, 8 points: 8 succeeded, 0 suspect, 0 failed)" in capsys.readouterr().out
 
 
 def test_a_block_file_is_named_as_such(sweep_dir, capsys):
