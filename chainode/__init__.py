@@ -32,12 +32,14 @@ from .benchmark import (
     work_precision,
 )
 from .chain import Chain, Wall, hertz_constant, two_body_collision
+from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
 from .dataset import scene_from_dataset, to_dataset
 from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
 from .kernel import KernelParams
 from .materials import STEEL, Material
 from .netcdf import load_dataset, save_dataset, validate_dataset
-from .plotting import plot_bead, plot_dataset, plot_spacetime
+from .plotting import plot_bead, plot_chain, plot_dataset, plot_spacetime
+from .reduced import bca_validity, linear_validity
 from .restitution import (
     RESTITUTION_C1,
     RESTITUTION_C2,
@@ -82,6 +84,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "__version__",
     "Chain", "Wall", "hertz_constant", "two_body_collision",
+    "tapered_chain", "dimer_chain", "decorated_chain", "impurity_chain", "random_chain", "plot_chain",
     "Reference", "BenchmarkPoint", "make_reference", "benchmark_point", "work_precision", "time_to_error",
     "save_benchmark", "plot_work_precision", "benchmark_scene",
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
@@ -94,6 +97,7 @@ __all__ = [
     "rescale_dataset",
     "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
     "loading_ratio",
+    "bca_validity", "linear_validity",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
     "sweep", "open_sweep", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",

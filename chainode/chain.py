@@ -23,6 +23,7 @@ import numpy as np
 from ._validate import exponent, finite_array, finite_scalar
 from .errors import ChainodeError, InputError
 from .materials import STEEL, Material
+from .materials import check_material as _material
 
 if TYPE_CHECKING:
     from .kernel import KernelParams
@@ -533,8 +534,3 @@ def _count(name: str, value: Any, minimum: int = 0) -> int:
         raise InputError(f"{name}: expected a whole number >= {minimum}, got {value!r}")
     return int(value)
 
-
-def _material(name: str, value: Any) -> Material:
-    if not isinstance(value, Material):
-        raise InputError(f"{name}: expected a Material (for instance chainode.STEEL), got {value!r}")
-    return value

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from ._validate import finite_scalar
 from .errors import InputError
 
-__all__ = ["Material", "STEEL"]
+__all__ = ["Material", "STEEL", "check_material"]
 
 
 @dataclass(frozen=True)
@@ -70,3 +70,10 @@ class Material:
 
 #: Stainless steel as commonly quoted for Coste, Falcon & Fauve, PRE 56, 6104 (1997).
 STEEL = Material(youngs_modulus=203e9, poisson_ratio=0.30, density=7800.0, name="steel")
+
+
+def check_material(name: str, value: object) -> Material:
+    """``value`` if it is a :class:`Material`, else an :class:`InputError` naming ``name``."""
+    if not isinstance(value, Material):
+        raise InputError(f"{name}: expected a Material (for instance chainode.STEEL), got {value!r}")
+    return value

@@ -36,7 +36,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "save_figure", "check_figure_path"]
+__all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "plot_chain", "save_figure",
+           "check_figure_path"]
 
 
 def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
@@ -296,6 +297,101 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
     title = ds.attrs.get("title")
     if title:
         fig.suptitle(str(title), fontsize="medium")
+    if path is not None:
+        save_figure(fig, path, dpi=dpi, close=False)
+    return fig
+
+
+def plot_chain(chain: Any, path: str | os.PathLike | None = None, *, ax: Axes | None = None,
+               title: str | None = None, label_every: int | None = None, dpi: int = 150) -> Figure:
+    """Draw a chain to scale: each bead a circle of its radius, touching its neighbours.
+
+    Beads are coloured by material (one colour per distinct material) and shaded by
+    mass; walls are drawn as bars; bead labels (1-based) are written under some beads.
+    The picture is drawn from the chain's own radii, materials and walls.
+
+    Parameters
+    ----------
+    chain : Chain
+        The chain (lengths in m; drawn in mm).
+    path : str or path-like, optional
+        Save the figure there.
+    ax : matplotlib Axes, optional
+        Draw into it instead of a new figure.
+    title : str, optional
+        Axes title; default a summary (beads, radii, mass range).
+    label_every : int, optional
+        Label every ``label_every``-th bead (default: about ten labels).
+    dpi : int
+        Resolution of the saved file.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> fig = cn.plot_chain(cn.tapered_chain(12, taper=0.08))
+    >>> from matplotlib.patches import Circle
+    >>> sum(isinstance(p, Circle) for p in fig.axes[0].patches)
+    12
+    >>> import matplotlib.pyplot as plt; plt.close(fig)
+    """
+    from .chain import Chain
+
+    if not isinstance(chain, Chain):
+        raise InputError(f"chain: expected a chainode Chain, got {type(chain).__name__}")
+    if path is not None:
+        check_figure_path(path)
+    M = chain.n_beads
+    if label_every is None:
+        label_every = max(1, M // 10)
+    elif isinstance(label_every, bool) or not isinstance(label_every, (int, np.integer)) or label_every < 1:
+        raise InputError(f"label_every: expected a whole number >= 1, got {label_every!r}")
+    plt = _pyplot()
+    from matplotlib.patches import Circle, Rectangle
+
+    r = chain.radius * 1e3
+    centres = np.concatenate([[r[0]], r[0] + np.cumsum(r[:-1] + r[1:])])
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(min(14.0, max(7.0, 0.12 * M + 3.0)), 2.2), layout="constrained")
+    else:
+        fig = ax.figure
+    mats = chain.materials or (None,) * M
+    names: list[Any] = []
+    for m in mats:
+        if m not in names:
+            names.append(m)
+    cmap = plt.get_cmap("tab10")
+    mass = chain.mass
+    lo, hi = float(mass.min()), float(mass.max())
+    for i in range(M):
+        shade = 0.45 + 0.55 * ((mass[i] - lo) / (hi - lo) if hi > lo else 1.0)
+        colour = cmap(names.index(mats[i]) % 10)
+        ax.add_patch(Circle((centres[i], 0.0), r[i], facecolor=colour, alpha=shade, edgecolor="k", linewidth=0.5))
+        if i % label_every == 0 or i == M - 1:
+            ax.text(centres[i], -r.max() * 1.25, str(i + 1), ha="center", va="top", fontsize=7)
+    h = 1.2 * r.max()
+    w = 0.15 * r.max()
+    if chain.left_wall is not None:
+        ax.add_artist(Rectangle((-w, -h), w, 2 * h, color="0.3"))
+    if chain.right_wall is not None:
+        ax.add_artist(Rectangle((centres[-1] + r[-1], -h), w, 2 * h, color="0.3"))
+    ax.set_xlim(-2 * w, centres[-1] + r[-1] + 2 * w)
+    ax.set_ylim(-1.8 * r.max(), 1.3 * r.max())
+    ax.set_aspect("equal")
+    ax.set_yticks([])
+    ax.set_xlabel("position along the chain (mm)")
+    if len(names) > 1:
+        from matplotlib.patches import Patch
+
+        ax.legend(handles=[Patch(color=cmap(j % 10), label=getattr(m, "name", None) or f"material {j + 1}")
+                           for j, m in enumerate(names)], fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    if title is None:
+        title = (f"{M} beads, radius {r.min():.3g}-{r.max():.3g} mm, mass ratio max/min {hi / lo:.3g}"
+                 + (f", F0 = {chain.static_force:g} N" if chain.static_force else ""))
+    ax.set_title(title, fontsize="small")
     if path is not None:
         save_figure(fig, path, dpi=dpi, close=False)
     return fig

@@ -17,7 +17,9 @@ The functions here measure that law on computed trajectories:
 - :func:`scaling_exponents` and :func:`chain_exponent` give the exponents;
 - :func:`scaled_scene` builds the ``λ``-run of a scene, sampled at the times that map
   onto the scene's own output times, and :func:`lambda_sweep` solves a set of them;
-- :func:`rescale` maps a ``λ``-run back onto the reference (``λ = 1``) frame;
+- :func:`rescale` predicts the run at ``λ`` from a solved run (or dataset) by exact
+  rescaling; :meth:`Sweep.rescaled` and :func:`rescale_dataset` map runs back onto the
+  reference (``λ = 1``) frame;
 - :func:`collapse_residual` compares the rescaled runs sample by sample (no
   interpolation enters, so the residual measures the solver);
 - :func:`fit_exponents` finds both exponents from a sweep by minimising the collapse
@@ -281,7 +283,7 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
 
 @dataclass(frozen=True, eq=False)
 class ScaledRun:
-    """A ``λ``-run mapped onto the reference frame (see :func:`rescale`).
+    """A ``λ``-run mapped onto the reference frame (see :meth:`Sweep.rescaled`).
 
     Attributes
     ----------
@@ -308,30 +310,78 @@ class ScaledRun:
     energy: np.ndarray
 
 
-def rescale(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
-    """Map a ``λ``-run onto the reference frame: ``λ^(−2/(p+1)) X(t0 + (t' − t0)/λ^((p−1)/(p+1)))``.
+def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) -> Trajectory | xr.Dataset:
+    """Predict the run at ``λ`` times its impact velocity from a run: exact rescaling, no solve.
+
+    ``X(t; λ v0) = λ^(2/(p+1)) X(t0 + λ^((p−1)/(p+1)) (t − t0); v0)``: displacements and
+    overlaps are multiplied by ``λ^(2/(p+1))``, velocities by ``λ``, forces by
+    ``λ^(2p/(p+1))``, energies by ``λ²``, and the clock runs ``λ^((p−1)/(p+1))`` times
+    faster after the impact ``t0``. A precompressed chain is mapped onto the chain whose
+    static force is ``λ^(2p/(p+1))`` times larger (static overlaps ``λ^(2/(p+1))``): the only
+    loaded chain the law holds for. The prediction is as accurate as the run it comes from.
 
     Parameters
     ----------
-    traj : Trajectory
-        A run struck at ``λ v0``.
+    run : Trajectory or xarray.Dataset
+        A solved run (its scene gives ``v0``, the chain and the window), or a dataset of
+        runs from :func:`chainode.to_dataset` (every run is mapped; ``lam`` becomes
+        ``λ lam``).
     lam : float
-        Its velocity factor λ.
+        The velocity factor λ (> 0). ``rescale(rescale(run, lam), 1 / lam)`` is ``run``.
     p : float, optional
-        Contact exponent; default: the (single) exponent of ``traj.scene``.
+        Contact exponent; default: the (single) exponent of the run's chain.
+
+    Returns
+    -------
+    Trajectory or xarray.Dataset
+        Of the same kind as ``run``. A trajectory's scene is
+        :func:`scaled_scene` ``(scene, lam, scale_precompression=True)``; its statistics say
+        it was rescaled (``stats.extra['rescaled_by']``; no RHS calls, the wall time of the
+        rescaling).
 
     Examples
     --------
     >>> import chainode as cn
     >>> scene = cn.Scene(cn.Chain.uniform(6, radius=2e-3), impact_velocity=0.1, t_end=6e-5, n_out=61)
-    >>> sweep = cn.lambda_sweep(scene, (1, 8), method="DOP853", rtol=1e-11)
-    >>> y = cn.rescale(sweep.runs[1], 8.0)          # displacement / 8^(4/5), time * 8^(1/5)
-    >>> x = sweep.runs[0]
-    >>> bool(abs(y.displacement - x.displacement).max() < 1e-7 * abs(x.displacement).max())
+    >>> one = cn.solve(scene, method="DOP853", rtol=1e-11)
+    >>> eight = cn.rescale(one, 8.0)                         # the run at 0.8 m/s, without solving it
+    >>> eight.scene.impact_velocity, eight.stats.nrhs
+    (0.8, 0)
+    >>> direct = cn.solve(eight.scene, method="DOP853", rtol=1e-11)
+    >>> bool(abs(eight.displacement - direct.displacement).max() < 1e-7 * abs(direct.displacement).max())
     True
     """
-    if not isinstance(traj, Trajectory):
-        raise InputError(f"traj: expected a chainode Trajectory, got {type(traj).__name__}")
+    import time as _time
+
+    if _is_dataset(run):
+        return _rescale_dataset_by(run, lam, p)
+    if not isinstance(run, Trajectory):
+        raise InputError(f"run: expected a chainode Trajectory or a dataset from chainode.to_dataset, "
+                         f"got {type(run).__name__}")
+    t_wall = _time.perf_counter()
+    lam = _lam("lam", lam)
+    e = ScalingExponents(chain_exponent(run.scene) if p is None else p)
+    f = e.factors(lam)
+    scene = scaled_scene(run.scene, lam, scale_precompression=True)
+
+    def sc(a, factor):
+        return None if a is None else a * factor
+
+    s = run.stats
+    t0 = run.scene.t_start
+    extra = {**s.extra, "rescaled_by": lam, "source_nrhs": s.nrhs, "source_wall_time": s.wall_time}
+    stats = replace(s, nrhs=0, njac=0, nsteps=0, nreject=0, extra=extra,
+                    t_reached=t0 + (s.t_reached - t0) / f["time"],
+                    message=f"rescaled by lam = {lam:.12g} from a run whose solver said: {s.message}",
+                    wall_time=_time.perf_counter() - t_wall)
+    return Trajectory(scene=scene, time=np.asarray(scene.times), bead=run.bead, contact=run.contact,
+                      displacement=sc(run.displacement, f["amplitude"]), velocity=sc(run.velocity, f["velocity"]),
+                      force=sc(run.force, f["force"]), overlap=sc(run.overlap, f["amplitude"]),
+                      energy=run.energy * f["energy"], stats=stats)
+
+
+def _to_reference(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
+    """Map a ``λ``-run onto the reference frame (``λ = 1``), for comparing it sample by sample."""
     lam = _lam("lam", lam)
     e = ScalingExponents(chain_exponent(traj.scene) if p is None else p)
     f = e.factors(lam)
@@ -389,7 +439,7 @@ class Sweep:
 
     def rescaled(self) -> list[ScaledRun]:
         """Every run mapped onto the reference frame."""
-        return [rescale(tr, lm, self.p) for lm, tr in zip(self.lams, self.runs)]
+        return [_to_reference(tr, lm, self.p) for lm, tr in zip(self.lams, self.runs)]
 
     def pairs(self) -> list[tuple[float, Trajectory]]:
         return list(zip(self.lams, self.runs))
@@ -607,6 +657,41 @@ def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
     return out
 
 
+def _rescale_dataset_by(ds, lam: float, p: float | None = None):
+    """:func:`rescale` of a dataset: every run predicted at ``λ`` times its velocity (``lam`` becomes ``λ lam``)."""
+    import xarray as xr
+
+    from .encoding import scene_record
+
+    lam = _lam("lam", lam)
+    lams, scenes, p_ds = _dataset_exponent(ds)
+    e = ScalingExponents(p_ds if p is None else p)
+    f = e.factors(lam)
+    out = ds.copy()
+    law = {"displacement": e.amplitude, "overlap": e.amplitude, "velocity": e.velocity, "force": e.force,
+           "energy": e.energy, "impact_velocity": e.velocity}
+    for name, ex in law.items():
+        if name in ds.data_vars:
+            v = ds[name] * lam**ex
+            v.attrs = dict(ds[name].attrs)
+            out[name] = v
+    t0 = xr.DataArray([sc.t_start for sc in scenes], dims=("lam",), coords={"lam": ds["lam"].values})
+    if "time_phys" in ds.variables:
+        tp = t0 + (ds["time_phys"] - t0) / f["time"]
+        tp.attrs = dict(ds["time_phys"].attrs)
+        out = out.assign_coords(time_phys=tp.transpose(*ds["time_phys"].dims))
+    if ds.attrs.get("time_mapping") == "physical":
+        tt = float(scenes[0].t_start) + (ds["time"].values - float(scenes[0].t_start)) / f["time"]
+        out = out.assign_coords(time=("time", tt, dict(ds["time"].attrs)))
+    out = out.assign_coords(lam=("lam", lams * lam, dict(ds["lam"].attrs)))
+    new_scenes = [scaled_scene(sc, lam, scale_precompression=True) for sc in scenes]
+    out.attrs = dict(ds.attrs)
+    out.attrs.update(scene_record(new_scenes, lam=lams * lam)[1])
+    out.attrs["history"] = f"{ds.attrs.get('history', '')}; rescaled by lam = {lam:.12g} (chainode.rescale)"
+    out.attrs["rescaled_by"] = lam
+    return out
+
+
 def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
     """The runs of a dataset as :class:`ScaledRun` objects (mapped to the λ = 1 frame)."""
     lams, _, p = _dataset_exponent(ds)
@@ -709,7 +794,7 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
     else:
         lams, runs, p_sweep = _pairs(sweep)
         pe = _exponent_of(runs, p_sweep)
-        scaled = [rescale(tr, lm, pe) for lm, tr in zip(lams, runs)]
+        scaled = [_to_reference(tr, lm, pe) for lm, tr in zip(lams, runs)]
     iref = _reference_index(lams, reference)
     ref = scaled[iref]
     X0 = getattr(ref, quantity)

@@ -10,7 +10,7 @@ import numpy as np
 from . import kernel
 from .scene import Scene
 
-__all__ = ["SolverStats", "Trajectory", "Recorder"]
+__all__ = ["SolverStats", "Trajectory", "Recorder", "record_block"]
 
 
 @dataclass(frozen=True)
@@ -132,6 +132,24 @@ class Recorder:
             velocity=self.velocity, force=self.force, overlap=self.overlap,
             energy=self.energy, stats=stats,
         )
+
+
+def record_block(rec: Recorder, rows: np.ndarray, X: np.ndarray, V: np.ndarray) -> None:
+    """Store whole blocks of states at once: displacements ``X`` and velocities ``V`` (``(n, M)``) as outputs ``rows``.
+
+    For models that produce many output times in one array operation (the reduced
+    models). Overlaps and forces come from the kernel's vectorised functions; the energy
+    is left to the caller (a model records its own).
+    """
+    if rec.displacement is not None:
+        rec.displacement[rows] = X[:, rec.idx]
+    if rec.velocity is not None:
+        rec.velocity[rows] = V[:, rec.idx]
+    if rec.overlap is not None:
+        rec.overlap[rows] = kernel.overlaps(X, rec.params)[:, rec.cidx]
+    if rec.force is not None:
+        rec.force[rows] = kernel.forces(X, rec.params, rec.cidx)
+    rec.n_recorded = max(rec.n_recorded, int(rows[-1]) + 1 if len(rows) else 0)
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,6 +12,7 @@ from conftest import T2, rel_max_error
 from methods import METHODS, case_options, case_scene
 
 import chainode as cn
+from chainode.solvers import get_method
 
 SCENES = {
     "container": lambda: cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201),
@@ -47,7 +48,8 @@ def reference(name):
 def test_every_registered_method_is_validated():
     listed = [c.name.lower() for c in METHODS]
     assert len(listed) == len(set(listed)), "a method appears twice in tests/methods.py"
-    registered = {m.lower() for m in cn.available_methods()}
+    # reduced models solve other equations; tests/test_reduced.py checks them against the full model
+    registered = {m.lower() for m in cn.available_methods() if get_method(m).backend != "reduced"}
     assert registered - set(listed) == set(), "registered methods missing from tests/methods.py"
     assert set(listed) - registered == set(), "tests/methods.py lists methods that are not registered"
 

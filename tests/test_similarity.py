@@ -114,8 +114,10 @@ def test_unloaded_container_collapses(container_sweep):
 
 
 def test_rescaled_run_matches_reference_velocity_and_energy(container_sweep):
-    ref = container_sweep.runs[0]
-    y = cn.rescale(container_sweep.runs[2], 8.0)
+    ref, run8 = container_sweep.runs[0], container_sweep.runs[2]
+    up = cn.rescale(ref, 8.0)                       # the 1.6 m/s run predicted from the 0.2 m/s one
+    assert np.max(np.abs(up.displacement - run8.displacement)) < 1e-7 * np.max(np.abs(run8.displacement))
+    y = cn.rescale(run8, 1 / 8.0)                   # and the 1.6 m/s run mapped back
     np.testing.assert_allclose(y.time, ref.time, rtol=1e-13, atol=1e-20)
     vmax = np.max(np.abs(ref.velocity))
     assert np.max(np.abs(y.velocity - ref.velocity)) / vmax < 1e-6

@@ -68,3 +68,22 @@ def test_exponents_quick(tmp_path):
     np.testing.assert_allclose(ds.time, (p - 1) / (p + 1), atol=1e-6)
     assert (out / "exponents.txt").read_text().count("\n") == p.size + 1
     assert_png(out / "exponents.png")
+
+
+def test_reduced_models_quick(tmp_path):
+    out = tmp_path / "rm"
+    text = run_study("reduced_models.py", out)
+    assert "within 1%" in text
+    with xr.open_dataset(out / "validity_bca_backward.nc") as bca, xr.open_dataset(out / "validity_linear.nc") as lin:
+        e_b, e_l = bca.displacement.values, lin.displacement.values
+        assert np.all(np.diff(e_b) < 0) and e_b[0] > 0.2 and e_b[-1] < 0.01      # taper helps the BCA
+        assert np.all(np.diff(e_l) < 0) and e_l[0] > 0.3 and e_l[-1] < 0.01      # loading helps the linear chain
+        assert np.all(lin.speedup.values > 0) and lin.attrs["valid_to"] == lin.loading_ratio.values[-1]
+    assert_png(out / "validity.png")
+
+
+def test_chains_quick(tmp_path):
+    out = tmp_path / "ch"
+    run_study("chains.py", out)
+    for name in ("tapered_forward", "tapered_backward", "dimer", "decorated", "impurity", "random"):
+        assert_png(out / f"chain_{name}.png")
