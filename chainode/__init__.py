@@ -35,6 +35,7 @@ from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
 from .dataset import scene_from_dataset, to_dataset
 from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
+from .events import SolveSpec, arrival_times, locate_events, solve_spec, states_at
 from .kernel import KernelParams
 from .materials import STEEL, Material
 from .netcdf import load_dataset, save_dataset, validate_dataset
@@ -89,6 +90,7 @@ __all__ = [
     "save_benchmark", "plot_work_precision", "benchmark_scene",
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
     "ChainodeError", "DataError", "InputError", "SolverError", "WriteError",
+    "SolveSpec", "solve_spec", "states_at", "locate_events", "arrival_times",
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",
