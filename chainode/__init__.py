@@ -34,6 +34,7 @@ from .benchmark import (
 from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
 from .dataset import scene_from_dataset, to_dataset
+from .energy_transfer import interface_transfer, section_energy, trapped_energy
 from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
 from .events import SolveSpec, arrival_times, locate_events, solve_spec, states_at
 from .kernel import KernelParams
@@ -76,6 +77,7 @@ from .solvers.api import SuspectResultWarning
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
+from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics
 
 try:
     __version__ = version("chainode")
@@ -91,6 +93,8 @@ __all__ = [
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
     "ChainodeError", "DataError", "InputError", "SolverError", "WriteError",
     "SolveSpec", "solve_spec", "states_at", "locate_events", "arrival_times",
+    "NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law",
+    "section_energy", "interface_transfer", "trapped_energy",
     "KernelParams",
     "Material", "STEEL",
     "QUANTITIES", "Scene", "Striker",

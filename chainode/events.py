@@ -426,6 +426,8 @@ class _Locator:
     def _g(self, kind: str, Y: np.ndarray, ids: np.ndarray) -> np.ndarray:
         if kind == "arrival":
             return _quantity(kind, Y, self.P, ids, self.arrival_on)
+        if kind == "fall":   # the arrival quantity falling back through a threshold (give -thr)
+            return -_quantity("arrival", Y, self.P, ids, self.arrival_on)
         if kind == "closing":
             return _quantity(kind, Y, self.P, ids)
         if kind == "opening":
