@@ -217,7 +217,7 @@ def wave_diagnostics(source: Trajectory, beads: Sequence[int] | None = None, *,
     >>> bool(abs(d.speed_difference) < 0.02), bool(abs(d.peak_velocity / 0.2 - 0.68) < 0.02)
     (True, True)
     """
-    from .events import DEFAULT_RESOLUTION, _Locator, _locate, solve_spec
+    from .events import DEFAULT_RESOLUTION, _locate, _Locator, solve_spec
 
     if not isinstance(source, Trajectory):
         raise InputError(f"source: expected a Trajectory, got {type(source).__name__}")
@@ -346,7 +346,8 @@ def pulse_train(source: Trajectory, time: float | None = None, beads: Sequence[i
     v = np.abs(Y[1::2][a - off:b - off + 1])
     emax = e.max(initial=0.0)
     peaks = [i for i in range(e.size)
-             if e[i] >= frac * emax and e[i] > 0 and (i == 0 or e[i] > e[i - 1]) and (i == e.size - 1 or e[i] >= e[i + 1])]
+             if e[i] >= frac * emax and e[i] > 0 and (i == 0 or e[i] > e[i - 1])
+             and (i == e.size - 1 or e[i] >= e[i + 1])]
     # boundaries: the smallest bead energy between consecutive peaks
     bounds = [0]
     for p0, p1 in zip(peaks[:-1], peaks[1:]):
