@@ -77,7 +77,7 @@ from .solvers.api import SuspectResultWarning
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
-from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics
+from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
 
 try:
     __version__ = version("chainode")
@@ -93,7 +93,7 @@ __all__ = [
     "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
     "ChainodeError", "DataError", "InputError", "SolverError", "WriteError",
     "SolveSpec", "solve_spec", "states_at", "locate_events", "arrival_times",
-    "NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law",
+    "NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law", "wave_report",
     "section_energy", "interface_transfer", "trapped_energy",
     "KernelParams",
     "Material", "STEEL",

@@ -51,6 +51,64 @@ def _container(args: argparse.Namespace) -> int:
     return 0
 
 
+def _waves(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import PROGRAM_UNITS as PU
+    from .encoding import write_netcdf
+    from .errors import InputError
+    from .netcdf import load_dataset
+    from .waves import wave_report
+
+    ds = load_dataset(args.file)
+    if args.lam is not None:
+        lams = np.atleast_1d(ds["lam"].values)
+        hit = np.flatnonzero(np.isclose(lams, args.lam, rtol=1e-12, atol=0.0))
+        if hit.size == 0:
+            raise InputError(f"--lam: no run at lam = {args.lam!r}; the file has {lams.tolist()}")
+        ds = ds.isel(lam=[int(hit[0])])
+    rep = wave_report(ds)
+    ms = 1e3
+    print(f"chainode waves: {args.file} ({rep.sizes['lam']} run(s), method {ds.attrs.get('solver_method')}, "
+          f"rtol {ds.attrs.get('rtol')}); times event-located, independent of the output grid")
+    for j in range(rep.sizes["lam"]):
+        r = rep.isel(lam=j)
+        print(f"  lam = {float(r.lam):g}")
+        beads = r.bead.values
+        pick = sorted({int(beads[0]), *[int(c) for c in r.interface.values if np.isfinite(r.interface_passage_end
+                       .sel(interface=c))], int(beads[-1])})
+        for b in pick:
+            t = float(r.arrival_time.sel(bead=b))
+            tp = float(r.peak_velocity_time.sel(bead=b))
+            print(f"    bead {b:>5}: arrival {t * ms:10.5f} ms ({PU.from_si(t, 'time'):.5f} pu), peak velocity "
+                  f"{float(r.peak_velocity.sel(bead=b)):.5g} m/s at {tp * ms:.5f} ms")
+        if "wave_speed" in r:
+            print(f"    solitary wave on beads {rep.attrs.get('wave_stretch', '?')}: "
+                  f"speed {float(r.wave_speed):.5g} m/s, "
+                  f"v_m {float(r.wave_peak_velocity):.5g} m/s, F_m {float(r.wave_peak_force):.5g} N, "
+                  f"FWHM {float(r.wave_width_beads):.3f} beads")
+            print(f"    Nesterenko at that v_m: speed {float(r.wave_nesterenko_speed):.5g} m/s "
+                  f"({100 * float(r.wave_speed_difference):+.3f} %), F_m {float(r.wave_nesterenko_force):.5g} N "
+                  f"({100 * float(r.wave_force_difference):+.2f} %), FWHM "
+                  f"({100 * float(r.wave_width_difference):+.2f} %)")
+        fr = ", ".join(f"{s} {100 * float(v):.2f} %"
+                       for s, v in zip(r.section.values, r.section_energy_fraction.values))
+        print(f"    energy at t_end: {fr}")
+        for c in r.interface.values:
+            if not np.isfinite(float(r.interface_energy_transmitted.sel(interface=c))):
+                continue
+            print(f"    interface {int(c)}/{int(c) + 1}: energy transmitted "
+                  f"{100 * float(r.interface_energy_transmitted.sel(interface=c)):.2f} %, reflected "
+                  f"{100 * float(r.interface_energy_reflected.sel(interface=c)):.2f} %; momentum "
+                  f"{100 * float(r.interface_momentum_transmitted.sel(interface=c)):.2f} % / "
+                  f"{100 * float(r.interface_momentum_reflected.sel(interface=c)):.2f} %")
+    if args.out:
+        rep.attrs.update({"title": "chainode wave diagnostics", "source": str(args.file)})
+        write_netcdf(rep, args.out, overwrite=args.overwrite)
+        print(f"  written: {args.out}")
+    return 0
+
+
 def _info(args: argparse.Namespace) -> int:
     from .dataset import describe_dataset
     from .netcdf import load_dataset
@@ -322,6 +380,20 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", default=None, help="image file to write (default FILE with .png)")
     g.add_argument("--overwrite", action="store_true", help="replace an existing image file")
     g.set_defaults(func=_plot)
+    wv = sub.add_parser("waves", help="wave diagnostics of a saved run: arrival and peak times, speed, "
+                                      "Nesterenko, energy per section and interface",
+                        description="Solve each run of FILE again with its method and tolerances and report "
+                                    "event-located arrival and peak times, the solitary wave's speed, peak "
+                                    "velocity, force and width beside Nesterenko's continuum wave, the energy "
+                                    "per section at t_end and the energy and momentum carried across each "
+                                    "interface by the first passage (see the wave-diagnostics page).",
+                        epilog="examples:\n  chainode waves out/run_container.nc\n"
+                               "  chainode waves sweep.nc --lam 8 --out waves.nc", formatter_class=raw)
+    wv.add_argument("file", help="a .nc file written by chainode.save_dataset")
+    wv.add_argument("--lam", type=float, default=None, help="only the run at this lam (default every run)")
+    wv.add_argument("--out", default=None, help="also write the diagnostics to this netCDF file")
+    wv.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    wv.set_defaults(func=_waves)
     return p
 
 

@@ -75,6 +75,7 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
     "displacement": {"long_name": "bead displacement from the static configuration", "units": "m"},
     "velocity": {"long_name": "bead velocity", "units": "m s-1"},
     "force": {"long_name": "contact force (compressive, >= 0)", "units": "N"},
+    "sensor": {"long_name": "embedded-sensor force: mean of the bead's two contact forces", "units": "N"},
     "overlap": {"long_name": "contact overlap delta0 + x_c - x_(c+1) (> 0: in contact)", "units": "m"},
     "energy": {"long_name": "mechanical energy above the static state", "units": "J"},
     "radius": {"long_name": "bead radius", "units": "m"},
@@ -96,7 +97,7 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
 }
 
 #: Quantities recorded per bead, per contact, per time.
-BEAD_QUANTITIES = ("displacement", "velocity")
+BEAD_QUANTITIES = ("displacement", "velocity", "sensor")
 CONTACT_QUANTITIES = ("force", "overlap")
 
 
@@ -394,7 +395,7 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
         "solver_method": method, "solver_backend": backend, "rtol": rtol, "atol": atol,
         "atol_kind": "per-state, scaled to each scene" if math.isnan(atol) else "scalar",
         "time_mapping": mapping,
-        "quantities": " ".join(q for q in ("displacement", "velocity", "force", "overlap", "energy")
+        "quantities": " ".join(q for q in ("displacement", "velocity", "force", "overlap", "energy", "sensor")
                                if q in quantities),
         **record_attrs,
     }
@@ -499,7 +500,8 @@ def describe_dataset(ds: xr.Dataset, name: str = "dataset") -> str:
         f"  time        {mapping}; physical times {np.nanmin(t):.6g} .. {np.nanmax(t):.6g} s",
         f"  beads       {_label_ranges(ds['bead'].values)} ({ds.sizes['bead']} recorded of {n_chain_text})",
         "  variables   " + ", ".join(f"{v} [{ds[v].attrs.get('units', '-')}]" for v in
-                                     ("displacement", "velocity", "force", "overlap", "energy") if v in ds),
+                                     ("displacement", "velocity", "sensor", "force", "overlap", "energy")
+                                     if v in ds),
         "  runs",
         f"    {'lam':>10} {'success':>7} {'status':>6} {'nsteps':>8} {'nrhs':>9} {'wall_time/s':>11} "
         f"{'energy_err':>10}  message",

@@ -328,10 +328,11 @@ def interface_transfer(source: Trajectory, contact: int, *, time: float | None =
     >>> bool(abs(tr.momentum_transmitted + tr.momentum_reflected - 1) < 1e-8)
     True
     """
-    from .events import arrival_times, states_at
+    from .events import SolveSpec, arrival_times, solve_spec, states_at
 
-    if not isinstance(source, Trajectory):
-        raise InputError(f"source: expected a Trajectory, got {type(source).__name__}")
+    if not isinstance(source, (Trajectory, SolveSpec)):
+        raise InputError(f"source: expected a Trajectory or SolveSpec, got {type(source).__name__}")
+    source = solve_spec(source)
     scene = source.scene
     lo, hi = scene.label_offset, scene.label_offset + scene.model_chain.n_beads - 2
     if isinstance(contact, (bool, np.bool_)) or not isinstance(contact, (int, np.integer)) or not lo <= contact <= hi:
@@ -388,10 +389,11 @@ def trapped_energy(source: Trajectory, section: tuple[int, int] | str, time: flo
     :func:`default_sections`. The state at ``time`` comes from the method's own dense
     output (:func:`chainode.states_at`).
     """
-    from .events import states_at
+    from .events import SolveSpec, solve_spec, states_at
 
-    if not isinstance(source, Trajectory):
-        raise InputError(f"source: expected a Trajectory, got {type(source).__name__}")
+    if not isinstance(source, (Trajectory, SolveSpec)):
+        raise InputError(f"source: expected a Trajectory or SolveSpec, got {type(source).__name__}")
+    source = solve_spec(source)
     scene = source.scene
     if isinstance(section, str):
         secs = default_sections(scene)

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 __all__ = ["Striker", "Scene", "QUANTITIES"]
 
 #: Quantities a scene can record.
-QUANTITIES = ("displacement", "velocity", "force", "overlap", "energy")
+QUANTITIES = ("displacement", "velocity", "force", "overlap", "energy", "sensor")
 DEFAULT_QUANTITIES = ("displacement", "velocity", "energy")
 
 
@@ -123,7 +123,9 @@ class Scene:
         1-based labels of the beads to record (0 is the striker). Default: all.
     quantities : sequence of str
         Any of ``'displacement'``, ``'velocity'``, ``'force'``, ``'overlap'``,
-        ``'energy'``. Default: displacement, velocity and energy.
+        ``'energy'``, ``'sensor'`` (the embedded-sensor force of each recorded bead, the
+        mean of its two contact forces; see :mod:`chainode.sensor`). Default:
+        displacement, velocity and energy.
 
     Examples
     --------

@@ -9,6 +9,7 @@ import numpy as np
 
 from . import kernel
 from .scene import Scene
+from .sensor import sensor_force
 
 __all__ = ["SolverStats", "Trajectory", "Recorder", "record_block"]
 
@@ -95,6 +96,7 @@ class Recorder:
         self.velocity = np.full((n, nb), nan) if "velocity" in q else None
         self.force = np.full((n, self.cidx.size), nan) if "force" in q else None
         self.overlap = np.full((n, self.cidx.size), nan) if "overlap" in q else None
+        self.sensor = np.full((n, nb), nan) if "sensor" in q else None
         # energy is always kept: it is one number per time and it checks every solve
         self.energy = np.full(n, nan)
         self.n_recorded = 0
@@ -116,6 +118,8 @@ class Recorder:
             self.overlap[j] = kernel.overlaps(x, self.params)[self.cidx]
         if self.force is not None:
             self.force[j] = kernel.forces(x, self.params, self.cidx)
+        if self.sensor is not None:
+            self.sensor[j] = sensor_force(y, self.params)[self.idx]
         self.energy[j] = kernel.energy(y, self.params)
         self.n_recorded = max(self.n_recorded, j + 1)
 
@@ -130,7 +134,7 @@ class Recorder:
             scene=scene, time=np.asarray(self.times), bead=scene.bead_labels,
             contact=self.cidx + scene.label_offset, displacement=self.displacement,
             velocity=self.velocity, force=self.force, overlap=self.overlap,
-            energy=self.energy, stats=stats,
+            energy=self.energy, stats=stats, sensor=self.sensor,
         )
 
 
@@ -173,6 +177,9 @@ class Trajectory:
     energy : ndarray, shape (n_times,)
         Mechanical energy above the static state, in J.
     stats : SolverStats
+    sensor : ndarray, shape (n_times, n_beads), or None
+        Embedded-sensor force of each recorded bead (the mean of its two contact
+        forces, N; :mod:`chainode.sensor`), if the scene asked for ``'sensor'``.
 
     Examples
     --------
@@ -199,6 +206,7 @@ class Trajectory:
     overlap: np.ndarray | None
     energy: np.ndarray
     stats: SolverStats
+    sensor: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -235,9 +243,9 @@ class Trajectory:
         if isinstance(label, (bool, np.bool_)) or not isinstance(label, (int, np.integer)):
             raise InputError(f"label: expected a whole-number bead label (1-based; 0 is a striker), got {label!r}")
         arr = getattr(self, quantity, None) if isinstance(quantity, str) else None
-        if quantity not in ("displacement", "velocity") or arr is None:
+        if quantity not in ("displacement", "velocity", "sensor") or arr is None:
             raise InputError(f"quantity: {quantity!r} was not recorded; recorded: "
-                             f"{[q for q in ('displacement', 'velocity') if getattr(self, q) is not None]}")
+                             f"{[q for q in ('displacement', 'velocity', 'sensor') if getattr(self, q) is not None]}")
         hits = np.flatnonzero(self.bead == label)
         if hits.size == 0:
             raise InputError(f"label: bead {label} was not recorded; recorded beads "

@@ -35,7 +35,7 @@ from ._validate import exponent, finite_scalar
 from .errors import InputError
 from .trajectory import Trajectory
 
-__all__ = ["NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law",
+__all__ = ["NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law", "wave_report",
            "bead_centres"]
 
 
@@ -217,10 +217,10 @@ def wave_diagnostics(source: Trajectory, beads: Sequence[int] | None = None, *,
     >>> bool(abs(d.speed_difference) < 0.02), bool(abs(d.peak_velocity / 0.2 - 0.68) < 0.02)
     (True, True)
     """
-    from .events import DEFAULT_RESOLUTION, _locate, _Locator, solve_spec
+    from .events import DEFAULT_RESOLUTION, SolveSpec, _locate, _Locator, solve_spec
 
-    if not isinstance(source, Trajectory):
-        raise InputError(f"source: expected a Trajectory, got {type(source).__name__}")
+    if not isinstance(source, (Trajectory, SolveSpec)):
+        raise InputError(f"source: expected a Trajectory or SolveSpec, got {type(source).__name__}")
     spec = solve_spec(source)
     scene = spec.scene
     if scene.striker is not None:
@@ -397,3 +397,88 @@ def speed_force_law(diagnostics: Sequence[xr.Dataset]) -> dict:
     n = F.size
     se = math.sqrt(r @ r / (n - 2) / np.sum((np.log(F) - np.log(F).mean()) ** 2)) if n > 2 else float("nan")
     return {"exponent": float(coef[0]), "stderr": float(se), "prefactor": float(math.exp(coef[1]))}
+
+
+def _interfaces(scene) -> list[int]:
+    """Contact labels between consecutive runs of equal beads."""
+    from .energy_transfer import default_sections
+
+    secs = [v for k, v in default_sections(scene).items() if k != "striker"]
+    return [last for (_, last), _ in zip(secs[:-1], secs[1:])]
+
+
+def wave_report(source, *, resolution: int | None = None) -> xr.Dataset:
+    """Every diagnostic of this package for one run, or each run of a dataset (along ``lam``).
+
+    Combines :func:`chainode.locate_events` (on every bead and contact),
+    :func:`wave_diagnostics` (variables prefixed ``wave_``, on the chain's longest
+    stretch of equal beads; absent if the wave does not cross it in the window), the
+    energy fraction of each section (:func:`chainode.energy_transfer.default_sections`)
+    at ``t_end``, and :func:`chainode.interface_transfer` at each interface between
+    sections (on ``interface``, where the passage ends inside the window). What
+    ``chainode waves FILE`` prints and writes. Costs some 50–150 solves of the run.
+
+    Parameters
+    ----------
+    source : Trajectory, SolveSpec or xarray.Dataset
+    resolution : int, optional
+        Detection samples per fastest contact time.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    from .energy_transfer import bead_energies, default_sections, interface_transfer
+    from .events import DEFAULT_RESOLUTION, _sources, locate_events, states_at
+
+    res = DEFAULT_RESOLUTION if resolution is None else resolution
+    parts = []
+    for lam, spec in _sources(source):
+        scene = spec.scene
+        ds = locate_events(spec, resolution=res)
+        try:
+            diag = wave_diagnostics(spec, resolution=res)
+        except InputError:
+            diag = None
+        if diag is not None:
+            for name, v in diag.data_vars.items():
+                if v.dims == ():
+                    ds[f"wave_{name}"] = v
+            ds.attrs["wave_stretch"] = diag.attrs["stretch"]
+        secs = {k: v for k, v in default_sections(scene).items()}
+        Y = states_at(spec, [scene.t_start, scene.t_end])
+        K, U = bead_energies(Y, scene.kernel_params())
+        E = K + U
+        e0 = E[0].sum() if E[0].sum() != 0 else 1.0
+        off = scene.label_offset
+        ds["section_energy_fraction"] = ("section", np.array([E[1, a - off:b - off + 1].sum() / e0
+                                                              for a, b in secs.values()]),
+                                         {"units": "1", "long_name": "energy fraction of the section at t_end"})
+        ds = ds.assign_coords(section=("section", np.array(list(secs), dtype=object), {"long_name": "section"}),
+                              section_first=("section", np.array([a for a, _ in secs.values()])),
+                              section_last=("section", np.array([b for _, b in secs.values()])))
+        rows, labels = [], []
+        for c in _interfaces(scene):
+            try:
+                tr = interface_transfer(spec, c)
+            except InputError:
+                continue
+            labels.append(c)
+            rows.append([float(tr[k]) for k in ("energy_transmitted", "energy_reflected", "momentum_transmitted",
+                                                "momentum_reflected", "passage_end")])
+        arr = np.array(rows, dtype=float).reshape(-1, 5)
+        for k, name in enumerate(("energy_transmitted", "energy_reflected", "momentum_transmitted",
+                                  "momentum_reflected")):
+            ds[f"interface_{name}"] = ("interface", arr[:, k], {"units": "1", "long_name": name.replace("_", " ")
+                                                                + " (fraction of what the impact launched)"})
+        ds["interface_passage_end"] = ("interface", arr[:, 4], {"units": "s",
+                                                                "long_name": "end of the first passage"})
+        ds = ds.assign_coords(interface=("interface", np.array(labels, dtype=int),
+                                         {"long_name": "contact label of the interface"}))
+        ds.attrs["impact_velocity"] = float(scene.impact_velocity)
+        parts.append((lam, ds))
+    if parts[0][0] is None:
+        return parts[0][1]
+    out = xr.concat([d.expand_dims(lam=[lam]) for lam, d in parts], dim="lam", combine_attrs="drop_conflicts",
+                    coords="different", compat="equals", join="outer")
+    return out

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import chainode as cn
 from chainode import kernel
@@ -163,3 +164,44 @@ def test_trapped_energy_and_a_pulse_train():
     assert default_sections(traj.scene) == {"left": (1, 5), "middle": (6, 15), "right": (16, 20)}
     with pytest.raises(InputError, match="^section: unknown section"):
         cn.trapped_energy(traj, "centre")
+
+
+def test_the_embedded_sensor_force_is_the_mean_of_the_two_contact_forces(tmp_path):
+    chain = cn.Chain.uniform(6, radius=4e-3, left_wall="rigid", right_wall="same", static_force=1.0)
+    scene = cn.Scene(chain, impact_velocity=0.1, t_end=4e-5, n_out=9,
+                     quantities=("displacement", "velocity", "force", "sensor"))
+    traj = cn.solve(scene, method="dp5", rtol=1e-10)
+    f = traj.force                                             # contacts 1..5
+    assert np.allclose(traj.sensor[:, 1:5], 0.5 * (f[:, :-1] + f[:, 1:]), rtol=1e-12)
+    P = scene.kernel_params()
+    x1 = traj.displacement[:, 0]
+    f_wall = P.wall_k[0] * np.maximum(P.wall_delta0[0] - x1, 0) ** 1.5
+    assert np.allclose(traj.sensor[:, 0], 0.5 * (f_wall + f[:, 0]), rtol=1e-9)
+    assert traj.sensor[0, 3] == pytest.approx(1.0, rel=1e-9)         # at rest: the static force
+    free = cn.solve(cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=2e-5, n_out=5,
+                             quantities=("velocity", "force", "sensor")), method="dp5")
+    assert np.allclose(free.sensor[:, 0], 0.5 * free.force[:, 0], rtol=1e-9, atol=1e-12)
+    path = tmp_path / "sensor.nc"
+    cn.save_dataset(cn.to_dataset(traj), path)
+    back = cn.load_dataset(path)
+    assert back.sensor.attrs["units"] == "N"
+    assert np.array_equal(back.sensor.isel(lam=0).values, traj.sensor)
+    assert np.array_equal(traj.bead_series(2, "sensor"), traj.sensor[:, 1])
+
+
+def test_chainode_waves_prints_and_writes_the_report(tmp_path, capsys):
+    from chainode.cli import main
+
+    scene = cn.Scene(cn.Chain.container(4, 8, 4), impact_velocity=0.2, t_end=2.5e-4, n_out=11)
+    path = tmp_path / "run.nc"
+    cn.save_dataset(cn.to_dataset(cn.solve(scene, method="dp5", rtol=1e-9)), path)
+    out = tmp_path / "waves.nc"
+    assert main(["waves", str(path), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "interface 4/5: energy transmitted" in text and "energy at t_end: left" in text
+    rep = xr.open_dataset(out)
+    assert float(rep.interface_energy_transmitted.sel(interface=4).item()) + \
+        float(rep.interface_energy_reflected.sel(interface=4).item()) == pytest.approx(1.0, abs=1e-7)
+    assert rep.arrival_time.attrs["units"] == "s"
+    assert main(["waves", str(path), "--lam", "3"]) == 1
+    assert "--lam: no run at lam = 3" in capsys.readouterr().err
