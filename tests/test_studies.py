@@ -87,3 +87,21 @@ def test_chains_quick(tmp_path):
     run_study("chains.py", out)
     for name in ("tapered_forward", "tapered_backward", "dimer", "decorated", "impurity", "random"):
         assert_png(out / f"chain_{name}.png")
+
+
+def test_container_energy_quick(tmp_path):
+    out = tmp_path / "ce"
+    text = run_study("container_energy.py", out)
+    assert "self-similar to the solver's accuracy" in text
+    with xr.open_dataset(out / "container_energy.nc") as ds:
+        ds = ds.load()
+    # unloaded, the fractions do not depend on v0; loading changes them
+    assert ds.attrs["velocity_spread_transmitted"] < 1e-6 and ds.attrs["velocity_spread_trapped"] < 1e-6
+    t = ds.transmitted_by_loading.values
+    assert abs(t[-1] - t[0]) > 1e-2
+    for name in ("transmitted", "trapped"):
+        v = ds[f"{name}_by_ratio"].values
+        assert np.all((v > 0) & (v < 1))
+    # more small beads trap more of the energy
+    assert ds.trapped_by_n_small.values[-1] > ds.trapped_by_n_small.values[0]
+    assert_png(out / "container_energy.png")
