@@ -16,8 +16,9 @@ whatever the output grid:
    methods, CVODE) take the same steps whatever the output times, so the trial
    states are points of one fixed solution and the located time does not depend on
    ``n_out`` at all. Velocity Verlet places its steps on the output times (it has no
-   dense output): its located times move with the output grid by the order of its
-   own error, ``O(dt²)``.
+   dense output): each trial solve is a slightly different solution, by the order of
+   its own error ``O(dt²)``, and its events are located to that accuracy; the trial
+   times are this module's own, so they do not depend on ``n_out`` either.
 
 Event functions (``g``, a root where it changes sign) are computed from full states
 through :mod:`chainode.kernel`: a velocity threshold ``v_i − v*``; a peak of the

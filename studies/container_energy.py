@@ -157,11 +157,10 @@ def run(out: Path, *, method: str, rtol: float, ratios, n_small, n_small_ratio, 
 
 def make_figures(nc_path: Path, out: Path) -> list[Path]:
     """Draw ``container_energy.png`` from the saved ``container_energy.nc``."""
-    import xarray as xr
+    from chainode.encoding import read_netcdf
 
     plt = _plt()
-    with xr.open_dataset(nc_path) as ds:
-        ds = ds.load()
+    ds = read_netcdf(nc_path)
     fig, ax = plt.subplots(1, 4, figsize=(17, 4))
     n_fixed = int(ds.attrs["n_small_fixed"])
     panels = (("ratio", f"b/a (L = {n_fixed})", False),

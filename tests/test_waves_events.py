@@ -52,6 +52,9 @@ def test_verlet_events_are_right_to_its_own_order():
         ev = locate_events(cn.solve(scene, method="verlet", dt=dt))
         errs.append(abs(ev.opening_time.item() / c["contact_time"] - 1))
     assert errs[0] < 1e-3 and 3.0 < errs[0] / errs[1] < 5.0      # second order
+    # the trial times are the locator's own: the scene's output grid does not enter
+    again = locate_events(cn.solve(scene.with_(n_out=101), method="verlet", dt=c["contact_time"] / 200))
+    assert again.opening_time.item() == ev.opening_time.item()
 
 
 def _chain_scene(n_out):
