@@ -105,3 +105,15 @@ def test_container_energy_quick(tmp_path):
     # more small beads trap more of the energy
     assert ds.trapped_by_n_small.values[-1] > ds.trapped_by_n_small.values[0]
     assert_png(out / "container_energy.png")
+
+
+def test_solitary_wave_quick(tmp_path):
+    out = tmp_path / "sw"
+    run_study("solitary_wave.py", out)
+    with xr.open_dataset(out / "solitary_wave.nc") as ds:
+        ds = ds.load()
+    # measured, not assumed: the discrete wave is slower than the continuum one, by under 1.5 %
+    assert np.all((ds.speed_difference < -0.002) & (ds.speed_difference > -0.015))
+    assert abs(ds.attrs["speed_force_exponent"] - 1 / 6) < 1e-6
+    assert np.all(np.abs(ds.peak_velocity / ds.v0 - 0.68) < 0.01)
+    assert_png(out / "solitary_wave.png")
