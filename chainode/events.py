@@ -753,8 +753,9 @@ def locate_events(source: Trajectory | SolveSpec | xr.Dataset, beads: Sequence[i
     Examples
     --------
     >>> import chainode as cn
-    >>> c = cn.two_body_collision(2.091e-3, 2.091e-3, 6.651e9, 1.5, 0.2)
-    >>> scene = cn.Scene(cn.Chain.uniform(2, radius=4e-3), impact_velocity=0.2, t_end=1.5 * c["contact_time"])
+    >>> chain = cn.Chain.uniform(2, radius=4e-3)
+    >>> c = cn.two_body_collision(chain.mass[0], chain.mass[1], chain.k[0], 1.5, 0.2)
+    >>> scene = cn.Scene(chain, impact_velocity=0.2, t_end=1.5 * c["contact_time"])
     >>> ev = cn.locate_events(cn.solve(scene, method="dp5", rtol=1e-12))
     >>> bool(abs(ev.opening_time.sel(contact=1) / c["contact_time"] - 1) < 1e-9)
     True
