@@ -4,7 +4,7 @@ Nesterenko's continuum limit of a chain of beads of diameter ``d`` and mass ``m`
 under ``F = k δ^p`` has the solitary wave (strain ``ξ = δ/d``, ``s`` the distance from
 its centre)
 
-    ξ(s) = ξ_m cos^{2/(p−1)}(π s / L),   |s| ≤ L/2,
+    ξ(s) = ξ_m cos^{2/(p−1)}(π s / L)   for −L/2 ≤ s ≤ L/2,
     V = c (2/(p+1))^{1/2} ξ_m^{(p−1)/2},   c² = k d^{p+1} / m,
     L = π d / (p−1) · (p (p+1) / 6)^{1/2}
 
