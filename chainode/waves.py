@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -101,7 +102,7 @@ class NesterenkoWave:
         q = 2.0 / (self.p - 1.0)
         return 2.0 * self.width / math.pi * math.acos(0.5 ** (1.0 / q))
 
-    def velocity(self, s) -> np.ndarray:
+    def velocity(self, s: float | np.ndarray) -> np.ndarray:
         """The bead velocity (m s-1) at distance ``s`` (m) from the wave's centre."""
         s = np.asarray(s, dtype=float)
         arg = np.pi * s / self.width
@@ -109,7 +110,7 @@ class NesterenkoWave:
         return np.where(np.abs(arg) <= np.pi / 2, out, 0.0)
 
 
-def nesterenko_wave(chain, peak_velocity: float, bead: int = 1) -> NesterenkoWave:
+def nesterenko_wave(chain: Any, peak_velocity: float, bead: int = 1) -> NesterenkoWave:
     """Nesterenko's solitary wave of peak bead velocity ``peak_velocity`` (m s-1).
 
     Parameters
@@ -407,7 +408,7 @@ def _interfaces(scene) -> list[int]:
     return [last for (_, last), _ in zip(secs[:-1], secs[1:])]
 
 
-def wave_report(source, *, resolution: int | None = None) -> xr.Dataset:
+def wave_report(source: Any, *, resolution: int | None = None) -> xr.Dataset:
     """Every diagnostic of this package for one run, or each run of a dataset (along ``lam``).
 
     Combines :func:`chainode.locate_events` (on every bead and contact),
