@@ -74,7 +74,7 @@ from .similarity import (
 )
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
-from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
+from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
 from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
@@ -105,7 +105,7 @@ __all__ = [
     "loading_ratio",
     "bca_validity", "linear_validity",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
-    "sweep", "open_sweep", "SweepSpec", "SweepResult", "load_sweep_config",
+    "sweep", "open_sweep", "unstack_grid", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",
     "RESTITUTION_C1", "RESTITUTION_C2", "viscoelastic_epsilon", "restitution_series", "dimensionless_damping",

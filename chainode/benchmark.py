@@ -561,10 +561,11 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         "reference_methods": " ".join(reference.methods), "reference_rtol": reference.rtol,
         "reference_uncertainty": reference.uncertainty, "reference_wall_time": reference.wall_time,
         "repeats": int(repeats), "warmup": int(warmup), "wrong_factor": float(wrong_factor),
-        "grey_factor": GREY_FACTOR, "collapse_lam": float("nan") if collapse_lam is None else float(collapse_lam),
-        **scene_record([scene], lam=[1.0])[1],
+        "grey_factor": GREY_FACTOR, **({} if collapse_lam is None else {"collapse_lam": float(collapse_lam)}),
     }
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    record_vars, record_attrs = scene_record([scene], lam=[1.0])
+    attrs.update(record_attrs)
+    return xr.Dataset({**data, **record_vars}, coords=coords, attrs=attrs)
 
 
 # ------------------------------------------------------------------------- analysis

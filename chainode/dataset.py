@@ -56,7 +56,11 @@ __all__ = [
 
 #: Version of the dataset layout written by :func:`to_dataset` (global attribute
 #: ``chainode_schema_version``). Bump it when a reader must change.
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
+
+#: Schema versions :func:`chainode.load_dataset` reads: 1 kept every scene as one JSON
+#: attribute (``params_json``); 2 stores per-bead and per-contact data as variables.
+READABLE_SCHEMA_VERSIONS = ("1", "2")
 
 #: The values of the ``time_mapping`` global attribute.
 TIME_MAPPINGS = ("physical", "scaled", "index")
@@ -301,7 +305,7 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
     >>> scene = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.1, t_end=2e-5, n_out=11, beads=[1, 5])
     >>> ds = cn.to_dataset([cn.solve(scene), cn.solve(scene.with_(impact_velocity=0.2))])
     >>> dict(ds.sizes), ds.lam.values.tolist(), ds.attrs["time_mapping"]
-    ({'lam': 2, 'time': 11, 'bead': 2}, [1.0, 2.0], 'physical')
+    ({'lam': 2, 'time': 11, 'bead': 2, 'chain_bead': 5, 'chain_contact': 4, 'material': 1}, [1.0, 2.0], 'physical')
     """
     trajs = _as_list(trajectories)
     lams = _lam_values(trajs, lam)
@@ -392,7 +396,8 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
                      f"simulation time, not calendar time. time_mapping = {mapping}: see time_phys for the "
                      "physical output times of each run. Failed runs are NaN past t_reached, success = 0.")),
         "chainode_schema_version": SCHEMA_VERSION,
-        "solver_method": method, "solver_backend": backend, "rtol": rtol, "atol": atol,
+        "solver_method": method, "solver_backend": backend, "rtol": rtol,
+        **({} if math.isnan(atol) else {"atol": atol}),
         "atol_kind": "per-state, scaled to each scene" if math.isnan(atol) else "scalar",
         "time_mapping": mapping,
         "quantities": " ".join(q for q in ("displacement", "velocity", "force", "overlap", "energy", "sensor")
@@ -495,7 +500,7 @@ def describe_dataset(ds: xr.Dataset, name: str = "dataset") -> str:
         f"  made with   chainode {a.get('chainode_version')}, numpy {a.get('numpy_version')}, "
         f"scipy {a.get('scipy_version')}, SUNDIALS {a.get('sundials_version')}, xarray {a.get('xarray_version')}",
         f"  method      {a.get('solver_method')} ({a.get('solver_backend')}), rtol {a.get('rtol'):.3g}, "
-        f"atol {a.get('atol'):.3g} ({a.get('atol_kind', '')})",
+        + (f"atol {a['atol']:.3g}" if "atol" in a else "atol") + f" ({a.get('atol_kind', 'per-state')})",
         "  dims        " + ", ".join(f"{d} {n}" for d, n in ds.sizes.items()),
         f"  time        {mapping}; physical times {np.nanmin(t):.6g} .. {np.nanmax(t):.6g} s",
         f"  beads       {_label_ranges(ds['bead'].values)} ({ds.sizes['bead']} recorded of {n_chain_text})",

@@ -16,7 +16,7 @@ One encoder, so that every netCDF file of the package has the same properties:
 
 What a file says about its scenes goes through one pair, :func:`scene_record` and
 :func:`read_scene_record`: writers and readers never build or parse that record
-themselves, so its layout (today one ``params_json`` attribute) can change in one place.
+themselves: per-bead and per-contact data are variables, what is left a small attribute.
 """
 
 from __future__ import annotations
@@ -195,12 +195,60 @@ def read_netcdf(path: str | os.PathLike, *, remedy: str = ""):
 
 
 # ------------------------------------------------------------------------- the scene record
-#: The global attribute that holds the scene record.
-SCENE_RECORD_ATTR = "params_json"
+#: The global attribute that holds what is left of the scenes once their per-bead and
+#: per-contact arrays are variables (a few hundred bytes a run).
+SCENE_RECORD_ATTR = "scenes_json"
+
+#: The attribute of files written before the scene record had variables: every scene in full,
+#: as JSON (1.8 MB for 3000 beads). Still read.
+LEGACY_SCENE_RECORD_ATTR = "params_json"
+
+#: Variables of the scene record: name -> (chain dict key, dim, attributes).
+SCENE_VARIABLES: dict[str, tuple[str, str, dict[str, str]]] = {
+    "chain_radius": ("radius", "chain_bead", {"long_name": "bead radius (every bead of the chain)", "units": "m"}),
+    "chain_mass": ("mass", "chain_bead", {"long_name": "bead mass (every bead of the chain)", "units": "kg"}),
+    "contact_k": ("k", "chain_contact", {"long_name": "contact constant k of F = k delta^p", "units": "N m-p",
+                                         "comment": "units N m^-p with p the contact's exponent"}),
+    "contact_p": ("p", "chain_contact", {"long_name": "contact exponent p of F = k delta^p", "units": "1"}),
+}
+_MATERIAL_FIELDS = {
+    "youngs_modulus": {"long_name": "Young's modulus", "units": "Pa"},
+    "poisson_ratio": {"long_name": "Poisson's ratio", "units": "1"},
+    "density": {"long_name": "density", "units": "kg m-3"},
+}
+
+
+def _chain_arrays(chain: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a chain dict into ``(arrays by variable name, the rest)``; any further per-bead or
+    per-contact list (a contact law's names and constants) becomes a ``chain_*``/``contact_*`` variable."""
+    m = len(chain["radius"])
+    arrays: dict[str, Any] = {}
+    rest: dict[str, Any] = {}
+    known = {key: name for name, (key, _, _) in SCENE_VARIABLES.items()}
+    for key, value in chain.items():
+        if key in known:
+            arrays[known[key]] = value
+        elif key == "materials" and isinstance(value, list) and all(isinstance(v, Mapping) for v in value):
+            arrays["materials"] = value
+        elif (isinstance(value, list) and len(value) in (m, m - 1) and m > 2
+              and all(isinstance(v, (str, int, float)) and not isinstance(v, bool) for v in value)):
+            arrays[("chain_" if len(value) == m else "contact_") + str(key)] = value
+        else:
+            rest[key] = value
+    return arrays, rest
 
 
 def scene_record(scenes: Sequence[Any], lam: Sequence[float] | None = None) -> tuple[dict, dict[str, Any]]:
     """What a file stores about the scenes of its runs: ``(variables, global attributes)``.
+
+    Per-bead data (radius, mass, material) lie on a ``chain_bead`` dim (every bead of the
+    chain, labels 1..M; the recorded beads are the ``bead`` dim), per-contact data (k, p,
+    static overlap ``delta0``, and any further per-contact parameter such as a contact
+    law's name and constants) on ``chain_contact``, materials in a small ``material``
+    table. Runs with one chain share 1-D variables; runs with different chains of one
+    length get a leading ``lam``. What is left (walls, static force, impact, window,
+    striker) is the small JSON attribute ``scenes_json``. (Runs with chains of different
+    lengths keep their chains in that attribute.)
 
     Parameters
     ----------
@@ -212,19 +260,112 @@ def scene_record(scenes: Sequence[Any], lam: Sequence[float] | None = None) -> t
     Returns
     -------
     variables : dict
-        Variables to add to the dataset (``{name: (dims, values, attrs)}``); empty today.
+        Variables to add to the dataset, ``{name: (dims, values, attrs)}``, coordinates
+        ``chain_bead``, ``chain_contact`` and ``material`` among them.
     attrs : dict
-        Global attributes to add (today ``params_json``: ``{"lam": [...], "scenes": [...]}``).
+        Global attributes to add: ``scenes_json``.
     """
-    dicts = [s if isinstance(s, Mapping) else s.to_dict() for s in scenes]
-    record: dict[str, Any] = {"scenes": dicts}
+    from .chain import Chain
+
+    objs = list(scenes)
+    dicts = [s if isinstance(s, Mapping) else s.to_dict() for s in objs]
+    record: dict[str, Any] = {"format": 2}
     if lam is not None:
         record["lam"] = [float(v) for v in lam]
-    return {}, {SCENE_RECORD_ATTR: json_text(record)}
+    chains = [d["chain"] for d in dicts]
+    texts = [json_text(c) for c in chains]
+    lengths = {len(c["radius"]) for c in chains}
+    shared = len(set(texts)) == 1
+    if not shared and (len(lengths) != 1 or lam is None):
+        record["scenes"] = dicts                 # chains of different lengths: kept whole
+        return {}, {SCENE_RECORD_ATTR: json_text(record)}
+    m = lengths.pop()
+    split = [_chain_arrays(c) for c in (chains[:1] if shared else chains)]
+    materials: list[str] = []
+    for arrays, _ in split:
+        for mat in arrays.get("materials") or []:
+            t = json_text(mat)
+            if t not in materials:
+                materials.append(t)
+    lead = () if shared else ("lam",)
+
+    def stack(values: list) -> np.ndarray:
+        arr = np.asarray(values if not shared else values[0])
+        return arr.astype(object) if arr.dtype.kind in "US" else arr
+
+    variables: dict[str, tuple] = {
+        "chain_bead": ("chain_bead", np.arange(1, m + 1, dtype=np.int64),
+                       {"long_name": "bead label, every bead of the chain (1-based)", "units": "1"}),
+        "chain_contact": ("chain_contact", np.arange(1, m, dtype=np.int64),
+                          {"long_name": "contact label, every contact of the chain (c joins beads c and c+1)",
+                           "units": "1"}),
+    }
+    names = [n for n in split[0][0] if n != "materials"]
+    for name in names:
+        dim = "chain_bead" if name.startswith("chain_") else "chain_contact"
+        attrs = dict(SCENE_VARIABLES[name][2]) if name in SCENE_VARIABLES else {
+            "long_name": f"{name.split('_', 1)[1].replace('_', ' ')} of each {dim.split('_')[1]}"}
+        values = stack([a[name] for a, _ in split])
+        if values.dtype.kind in "if" and "units" not in attrs:
+            attrs["units"] = "1"
+        if name == "contact_k":
+            ps = {float(v) for a, _ in split for v in a["contact_p"]}
+            if len(ps) == 1:                       # one exponent: a unit UDUNITS can parse
+                attrs["units"] = f"N m-{ps.pop():g}"
+        variables[name] = ((*lead, dim), values, attrs)
+    if materials:
+        table = [json.loads(t) for t in materials]
+        variables["material"] = ("material", np.arange(len(table), dtype=np.int64),
+                                 {"long_name": "index of a bead material", "units": "1"})
+        variables["material_name"] = ("material", np.array([str(t.get("name", "")) for t in table], dtype=object),
+                                      {"long_name": "name of the bead material"})
+        for field, attrs in _MATERIAL_FIELDS.items():
+            variables[field] = ("material", np.array([float(t[field]) for t in table]), dict(attrs))
+        index = [[materials.index(json_text(mat)) for mat in a["materials"]] for a, _ in split]
+        variables["chain_material"] = ((*lead, "chain_bead"), np.asarray(index if not shared else index[0],
+                                                                         dtype=np.int32),
+                                       {"long_name": "material of each bead (index on the material dim)",
+                                        "units": "1"})
+    delta0 = [Chain.from_dict(c).delta0 for c in (chains[:1] if shared else chains)]
+    variables["contact_delta0"] = ((*lead, "chain_contact"), np.asarray(delta0[0] if shared else delta0),
+                                   {"long_name": "static overlap of each contact (precompression)", "units": "m"})
+    scenes_left = []
+    for i, d in enumerate(dicts):
+        left = {k: v for k, v in d.items() if k != "chain"}
+        left["chain"] = split[0 if shared else i][1]
+        if left.get("t_out") is not None:
+            left["t_out"] = [float(v) for v in left["t_out"]]
+            if len(left["t_out"]) > 16:
+                left["t_out"] = "time_phys"          # the run's output times: that coordinate
+        if isinstance(left.get("beads"), list) and len(left["beads"]) > 16:
+            left["beads"] = "bead"                   # the recorded beads: that coordinate
+        scenes_left.append(left)
+    record["scenes"] = scenes_left
+    record["materials"] = bool(materials)
+    record["variables"] = names
+    return variables, {SCENE_RECORD_ATTR: json_text(record)}
+
+
+class _NotHere(Exception):
+    """The run of a record is not in this (sub)set of the dataset's runs."""
+
+
+def _row(ds, name: str, lam: float | None):
+    var = ds[name]
+    if "lam" in var.dims:
+        lams = np.asarray(ds["lam"].values, dtype=float)
+        hits = np.flatnonzero(np.isclose(lams, float(lam), rtol=1e-12, atol=0.0))
+        if hits.size == 0:
+            raise _NotHere(lam)
+        var = var.isel(lam=int(hits[0]))
+    return np.asarray(var.values)
 
 
 def read_scene_record(ds) -> dict[str, list]:
-    """The scene record of a file written with :func:`scene_record`: ``{"lam": [...], "scenes": [dicts]}``.
+    """The scene record of a file: ``{"lam": [...], "scenes": [Scene.to_dict() of each run]}``.
+
+    Reads the variables and ``scenes_json`` attribute :func:`scene_record` writes, and the
+    ``params_json`` attribute of older files.
 
     Raises
     ------
@@ -232,19 +373,56 @@ def read_scene_record(ds) -> dict[str, list]:
         If the dataset has no scene record or it is malformed; the message says which.
     """
     text = ds.attrs.get(SCENE_RECORD_ATTR)
+    legacy = text is None
+    name = LEGACY_SCENE_RECORD_ATTR if legacy else SCENE_RECORD_ATTR
+    if legacy:
+        text = ds.attrs.get(LEGACY_SCENE_RECORD_ATTR)
     if not isinstance(text, str):
-        raise DataError(f"{SCENE_RECORD_ATTR}: the dataset has no {SCENE_RECORD_ATTR} attribute; it was not written "
-                        "by chainode.to_dataset")
+        raise DataError(f"{SCENE_RECORD_ATTR}: the dataset has no {SCENE_RECORD_ATTR} (or older "
+                        f"{LEGACY_SCENE_RECORD_ATTR}) attribute; it was not written by chainode.to_dataset")
     try:
         d = json.loads(text)
     except json.JSONDecodeError as e:
-        raise DataError(f"{SCENE_RECORD_ATTR}: not valid JSON ({e})") from None
+        raise DataError(f"{name}: not valid JSON ({e})") from None
     if not isinstance(d, dict) or not isinstance(d.get("scenes"), list) or not isinstance(d.get("lam"), list):
-        raise DataError(f"{SCENE_RECORD_ATTR}: expected a JSON object with 'lam' and 'scenes' lists")
+        raise DataError(f"{name}: expected a JSON object with 'lam' and 'scenes' lists")
     if len(d["scenes"]) != len(d["lam"]):
-        raise DataError(f"{SCENE_RECORD_ATTR}: {len(d['scenes'])} scenes for {len(d['lam'])} lam values")
-    bad = [i for i, scene in enumerate(d["scenes"]) if not isinstance(scene, dict)]
+        raise DataError(f"{name}: {len(d['scenes'])} scenes for {len(d['lam'])} lam values")
+    bad = [i for i, scene in enumerate(d["scenes"]) if not isinstance(scene, dict)
+           or (not legacy and "variables" in d and not isinstance(scene.get("chain"), dict))]
     if bad:
-        raise DataError(f"{SCENE_RECORD_ATTR}: scene {bad[0]} is {d['scenes'][bad[0]]!r}, not a JSON object "
+        raise DataError(f"{name}: scene {bad[0]} is {d['scenes'][bad[0]]!r}, not a JSON object "
                         "describing a scene (the attribute was edited or damaged)")
-    return d
+    if legacy or "variables" not in d:
+        return {"lam": d["lam"], "scenes": d["scenes"]}
+    try:
+        scenes, lams = [], []
+        for lam, left in zip(d["lam"], d["scenes"]):
+            scene = dict(left)
+            chain = dict(scene.pop("chain"))
+            try:
+                for var in d["variables"]:
+                    key = SCENE_VARIABLES[var][0] if var in SCENE_VARIABLES else var.split("_", 1)[1]
+                    chain[key] = _row(ds, var, lam).tolist()
+            except _NotHere:           # a subset of the runs (ds.isel(lam=...)) lacks this one
+                continue
+            if d.get("materials"):
+                index = _row(ds, "chain_material", lam)
+                table = [{"youngs_modulus": float(ds["youngs_modulus"].values[j]),
+                          "poisson_ratio": float(ds["poisson_ratio"].values[j]),
+                          "density": float(ds["density"].values[j]), "name": str(ds["material_name"].values[j])}
+                         for j in range(ds.sizes["material"])]
+                chain["materials"] = [table[int(j)] for j in index]
+            else:
+                chain.setdefault("materials", None)
+            scene["chain"] = chain
+            if scene.get("t_out") == "time_phys":
+                scene["t_out"] = _row(ds, "time_phys", lam).tolist()
+            if scene.get("beads") == "bead":
+                scene["beads"] = np.asarray(ds["bead"].values).tolist()
+            scenes.append(scene)
+            lams.append(lam)
+    except (KeyError, ValueError, TypeError, IndexError) as e:
+        raise DataError(f"{SCENE_RECORD_ATTR}: the scene variables are missing or malformed "
+                        f"({type(e).__name__}: {e})") from None
+    return {"lam": lams, "scenes": scenes}

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .dataset import BEAD_QUANTITIES, CONTACT_QUANTITIES, SCHEMA_VERSION, TIME_MAPPINGS
-from .encoding import SCENE_RECORD_ATTR, read_netcdf, read_scene_record, write_netcdf
+from .dataset import BEAD_QUANTITIES, CONTACT_QUANTITIES, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, TIME_MAPPINGS
+from .encoding import LEGACY_SCENE_RECORD_ATTR, SCENE_RECORD_ATTR, read_netcdf, read_scene_record, write_netcdf
 from .errors import DataError, InputError
 from .files import file_path
 
@@ -37,9 +37,10 @@ __all__ = ["save_dataset", "load_dataset", "validate_dataset", "REQUIRED_ATTRS",
 REQUIRED_ATTRS = (
     "Conventions", "title", "institution", "source", "history", "references", "comment",
     "chainode_schema_version", "chainode_version", "sundials_version", "scipy_version", "numpy_version",
-    "xarray_version", "solver_method", "solver_backend", "rtol", "atol", "time_mapping", "quantities",
-    "params_json",
+    "xarray_version", "solver_method", "solver_backend", "rtol", "atol_kind", "time_mapping", "quantities",
 )
+# plus the scene record (``scenes_json``, or ``params_json`` in files of schema 1) and, when one
+# scalar absolute tolerance was used, ``atol`` (never NaN: a per-state atol has no attribute)
 
 #: Variables (and coordinates) every chainode dataset has, with their dims.
 REQUIRED_VARIABLES: dict[str, tuple[str, ...]] = {
@@ -191,13 +192,21 @@ def _check(ds: xr.Dataset, where: str) -> None:
                         "folder instead (chainode.open_sweep(DIR), chainode info DIR, chainode validate DIR)")
     if version is None:
         raise DataError(f"{where}: not a chainode dataset (no 'chainode_schema_version' attribute)")
-    if str(version) != SCHEMA_VERSION:
-        raise DataError(f"{where}: chainode schema version {version!r}; this chainode reads version "
-                        f"{SCHEMA_VERSION!r}")
+    if str(version) not in READABLE_SCHEMA_VERSIONS:
+        raise DataError(f"{where}: chainode schema version {version!r}; this chainode reads versions "
+                        f"{', '.join(READABLE_SCHEMA_VERSIONS)}")
     problems: list[str] = []
+    legacy = str(version) == "1"
     for a in REQUIRED_ATTRS:
-        if a not in ds.attrs:
+        if a not in ds.attrs and not (legacy and a == "atol_kind"):
             problems.append(f"missing global attribute {a!r}")
+    record_attr = LEGACY_SCENE_RECORD_ATTR if legacy else SCENE_RECORD_ATTR
+    if record_attr not in ds.attrs:
+        problems.append(f"missing global attribute {record_attr!r}")
+    if ds.attrs.get("atol_kind") == "scalar" and "atol" not in ds.attrs:
+        problems.append("missing global attribute 'atol' (atol_kind is 'scalar')")
+    if isinstance(ds.attrs.get("atol"), float) and not np.isfinite(ds.attrs["atol"]) and not legacy:
+        problems.append("global attribute 'atol' is not finite; a per-state atol has no attribute")
     for a, v in ds.attrs.items():
         if isinstance(v, (bool, np.bool_)) or v is None or isinstance(v, dict):
             problems.append(f"global attribute {a!r} has type {type(v).__name__} (netCDF allows str and numbers)")
@@ -238,16 +247,16 @@ def _check(ds: xr.Dataset, where: str) -> None:
         lam = np.asarray(ds["lam"].values, dtype=float)
         if not (np.all(np.isfinite(lam)) and np.all(lam > 0) and np.unique(lam).size == lam.size):
             problems.append(f"coordinate 'lam' must hold distinct finite values > 0, got {lam.tolist()}")
-        if isinstance(ds.attrs.get(SCENE_RECORD_ATTR), str):
+        if isinstance(ds.attrs.get(record_attr), str):
             try:
                 record = read_scene_record(ds)
                 known = np.asarray(record["lam"], dtype=float)
                 missing = [v for v in lam.tolist() if not np.any(np.isclose(known, v, rtol=1e-12, atol=0))]
                 if missing:  # a subset of the runs (ds.isel(lam=...)) is fine; an unknown run is not
-                    problems.append(f"attribute {SCENE_RECORD_ATTR!r} has no scene for lam = {missing}")
+                    problems.append(f"attribute {record_attr!r} has no scene for lam = {missing}")
                 problems.extend(_scene_problems(record["scenes"]))
             except (DataError, ValueError, TypeError) as e:
-                problems.append(f"attribute {SCENE_RECORD_ATTR!r} is not the expected scene record ({e})")
+                problems.append(f"attribute {record_attr!r} is not the expected scene record ({e})")
     if "success" in ds.variables and not np.issubdtype(ds["success"].dtype, np.integer):
         problems.append(f"variable 'success' must be an integer flag (0/1), got dtype {ds['success'].dtype}")
     if problems:

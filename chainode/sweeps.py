@@ -64,7 +64,7 @@ if TYPE_CHECKING:
 __all__ = [
     "PARAMETERS", "SOLVER_KEYS", "Parameter", "SweepSpec", "SweepResult",
     "scene_from_params", "solver_settings", "resolve_params", "sweep", "open_sweep", "load_sweep_config",
-    "run_sweep_command", "describe_sweep", "lam_dataset",
+    "run_sweep_command", "describe_sweep", "lam_dataset", "unstack_grid",
 ]
 
 #: Version of the on-disk layout of a sweep directory.
@@ -612,6 +612,15 @@ class _Layout:
     contact: np.ndarray
     quantities: tuple[str, ...]
     mapping: str
+    #: Radii and masses of the recorded beads when every point has the same beads (then they
+    #: are coordinates on ``bead`` alone, which ``open_mfdataset`` does not repeat along ``point``).
+    radius: np.ndarray | None = None
+    mass: np.ndarray | None = None
+
+
+#: Sweep parameters that change the beads (their number, radii or masses).
+_BEAD_KEYS = frozenset({"chain", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
+                        "radius", "material"})
 
 
 def _load_builder(ref: str | None) -> Callable:
@@ -777,7 +786,10 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
         if results[0][name] is not None:
             data[name] = (("point",) + dims, np.stack([r[name] for r in results]), _attrs(name))
     for name in ("radius", "mass"):
-        data[name] = (("point", "bead"), np.stack([r[name] for r in results]), _attrs(name))
+        if getattr(layout, name) is not None:       # the same beads at every point: one row, on bead
+            coords[name] = ("bead", getattr(layout, name), _attrs(name))
+        else:
+            data[name] = (("point", "bead"), np.stack([r[name] for r in results]), _attrs(name))
     data["impact_velocity"] = ("point", np.array([r["impact_velocity"] for r in results]),
                                _attrs("impact_velocity"))
     data["solver_method"] = ("point", np.array([r["stats"]["method"] for r in results], dtype=object),
@@ -792,7 +804,7 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
         **global_attrs(
             title=spec.title,
             source=f"chainode {provenance()['chainode_version']} parameter sweep",
-            history=f"block {block} of {spec.n_blocks} written by chainode.sweep",
+            history=f"written by chainode.sweep ({spec.n_points} points in {spec.n_blocks} blocks)",
             references="Coste, Falcon & Fauve, Phys. Rev. E 56, 6104 (1997)",
             comment=("one block of a chainode parameter sweep; open the directory with chainode.open_sweep. "
                      "SI units; time is simulation time. A point that failed is NaN past t_reached, "
@@ -800,7 +812,6 @@ def _block_dataset(spec: SweepSpec, block: int, layout: _Layout, results: list[d
         "sweep_format": SWEEP_FORMAT,
         "time_mapping": layout.mapping,
         "quantities": " ".join(q for q in _BULK if q in data),
-        "block": block,
         "n_blocks": spec.n_blocks,
         "n_points": spec.n_points,
         "swept": " ".join(spec.swept),
@@ -1001,9 +1012,13 @@ def _template_layout(spec: SweepSpec) -> _Layout:
         scaled = spec.builder is None and any(resolve_params(spec.point_params(j))["scale_time"]
                                                for j in range(spec.n_points))
         contact = scene.bead_index[scene.bead_index < scene.model_chain.n_contacts] + scene.label_offset
+        shared = spec.builder is None and not (set(spec.swept) & _BEAD_KEYS)
+        ch, idx = scene.model_chain, scene.bead_index
         return _Layout(times=_reference_times(scene, scale), t_start=float(scene.t_start),
                        bead=np.asarray(scene.bead_labels), contact=np.asarray(contact),
-                       quantities=tuple(scene.quantities), mapping="scaled" if scaled else "physical")
+                       quantities=tuple(scene.quantities), mapping="scaled" if scaled else "physical",
+                       radius=np.asarray(ch.radius[idx]) if shared else None,
+                       mass=np.asarray(ch.mass[idx]) if shared else None)
     raise InputError(f"config: no point of the sweep builds a scene; the first error was: {first_error}")
 
 
@@ -1121,7 +1136,8 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
                        elapsed=time.perf_counter() - t0)
 
 
-def open_sweep(path: str | os.PathLike, *, partial: bool = False) -> xr.Dataset:
+def open_sweep(path: str | os.PathLike, *, partial: bool = False,
+               chunks: int | str | Mapping[str, int] | None = None) -> xr.Dataset:
     """Open a sweep directory as one :class:`xarray.Dataset` along ``point``.
 
     Parameters
@@ -1131,13 +1147,27 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False) -> xr.Dataset:
     partial : bool
         Open whatever blocks are finished; by default a missing block is a
         :class:`~chainode.DataError`.
+    chunks : int, str or dict, optional
+        Open lazily with Dask (``pip install "chainode[dask]"``): each block file is read
+        only when a value is needed, in these chunks (``{}``: the files' own chunks, one
+        point each; ``"auto"``, ``{"point": 64}`` as in :func:`xarray.open_mfdataset`).
+        Default: everything is loaded into memory.
 
     Returns
     -------
     xarray.Dataset
         Dims ``point``, ``time``, ``bead`` (and ``contact``); the swept parameters are
         coordinates along ``point``; per-point statistics (``success``, ``message``,
-        ``nrhs``, ...) are variables along it. Loaded into memory.
+        ``nrhs``, ...) are variables along it. ``radius`` and ``mass`` are on ``bead``
+        alone when every point has the same beads, on ``(point, bead)`` otherwise.
+        :func:`unstack_grid` turns a grid sweep's ``point`` into its parameter dims.
+
+    Notes
+    -----
+    ``xarray.open_mfdataset(DIR + "/block_*.nc", combine="nested", concat_dim="point")``
+    also reads a sweep folder: the blocks have one schema and identical global
+    attributes (which block a file is, its name and its ``point`` values say), and the
+    per-bead data are coordinates that it does not repeat along ``point``.
 
     Examples
     --------
@@ -1165,12 +1195,80 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False) -> xr.Dataset:
                         f"(blocks {shown}); run the sweep again to finish it, or pass partial=True")
     if not present:
         raise DataError(f"path: no block of the sweep in {str(p)!r} is finished yet")
-    ds = xr.concat([_read_block(f) for f in present], dim="point", data_vars="minimal", coords="minimal",
-                   compat="equals", join="exact", combine_attrs="drop_conflicts")
+    if chunks is not None:
+        def _chunk_ok(v: Any) -> bool:
+            return v == "auto" or (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and (v > 0 or v == -1))
+
+        if not (_chunk_ok(chunks) or (isinstance(chunks, Mapping) and all(
+                isinstance(k, str) and _chunk_ok(v) for k, v in chunks.items()))):
+            raise InputError(f"chunks: expected {{}}, 'auto', a chunk length, or {{dim: length}} (a whole number "
+                             f"> 0, -1 for the whole dim, or 'auto'), got {chunks!r}")
+        try:
+            ds = xr.open_mfdataset(present, combine="nested", concat_dim="point", data_vars="minimal",
+                                   coords="minimal", compat="override", join="exact", combine_attrs="drop_conflicts",
+                                   chunks=chunks, engine="netcdf4", decode_times=False, decode_timedelta=False)
+        except ImportError:
+            raise InputError('chunks: opening lazily needs dask; pip install "chainode[dask]"') from None
+        except (ValueError, TypeError) as e:
+            raise InputError(f"chunks: {chunks!r} cannot chunk the sweep ({e})") from None
+    else:
+        ds = xr.concat([_read_block(f) for f in present], dim="point", data_vars="minimal", coords="minimal",
+                       compat="equals", join="exact", combine_attrs="drop_conflicts")
     for key in ("block", "history"):
         ds.attrs.pop(key, None)
     ds.attrs["n_blocks_present"] = len(present)
     return ds
+
+
+def unstack_grid(ds: xr.Dataset) -> xr.Dataset:
+    """A grid sweep with its swept parameters as dims: ``point`` becomes ``(lam, rtol, ...)``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sweep opened with :func:`open_sweep` (lazily or not).
+
+    Returns
+    -------
+    xarray.Dataset
+        Every variable along ``point`` along the swept parameters instead, in the order of
+        the sweep's ``swept`` attribute, ahead of the other dims: ``displacement`` on
+        ``(lam, rtol, time, bead)`` for a grid over ``lam`` and ``rtol``. Points a partial
+        sweep lacks are NaN.
+
+    Raises
+    ------
+    InputError
+        If ``ds`` is not a sweep, nothing was swept, or two points share the values of
+        every swept parameter (an explicit list of points that is not a grid).
+
+    Examples
+    --------
+    >>> import tempfile, chainode as cn
+    >>> from chainode.sweeps import unstack_grid
+    >>> spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 4, "t_end": 3e-5, "n_out": 5},
+    ...                     grid={"lam": [1.0, 2.0, 4.0], "rtol": [1e-6, 1e-8]})
+    >>> out = tempfile.mkdtemp()
+    >>> _ = cn.sweep(spec, out, workers=1, progress=False)
+    >>> grid = unstack_grid(cn.open_sweep(out))
+    >>> grid["displacement"].dims, dict(grid.sizes)["lam"], dict(grid.sizes)["rtol"]
+    (('lam', 'rtol', 'time', 'bead'), 3, 2)
+    """
+    import xarray as xr
+
+    if not isinstance(ds, xr.Dataset) or "sweep_format" not in ds.attrs or "point" not in ds.dims:
+        raise InputError("ds: expected a sweep opened with chainode.open_sweep")
+    keys = str(ds.attrs.get("swept", "")).split()
+    if not keys:
+        raise InputError("ds: the sweep varies no parameter; there is nothing to unstack")
+    combos = {tuple(np.asarray(ds[k].values)[i].item() for k in keys) for i in range(ds.sizes["point"])}
+    if len(combos) != ds.sizes["point"]:
+        raise InputError(f"ds: {ds.sizes['point'] - len(combos)} point(s) repeat the values of every swept "
+                         f"parameter ({', '.join(keys)}); only a grid unstacks")
+    out = ds.set_index(point=keys).unstack("point")
+    for k in keys:
+        out[k].attrs = dict(ds[k].attrs)
+    return out.transpose(*keys, ...)
 
 
 def lam_dataset(ds):
@@ -1201,7 +1299,7 @@ def lam_dataset(ds):
     >>> _ = cn.sweep(spec, out, workers=1, progress=False)
     >>> runs = lam_dataset(out)
     >>> dict(runs.sizes), float(cn.collapse_residual(runs).max) < 1e-6
-    ({'lam': 2, 'time': 11, 'bead': 4}, True)
+    ({'lam': 2, 'time': 11, 'bead': 4, 'chain_bead': 4, 'chain_contact': 3, 'material': 1}, True)
     """
     import xarray as xr
 
@@ -1222,13 +1320,14 @@ def lam_dataset(ds):
     if np.unique(lams).size != lams.size:
         raise InputError("ds: the sweep repeats a value of lam")
     for name in ("radius", "mass"):
-        if not (ds[name] == ds[name].isel(point=0)).all():
+        if "point" in ds[name].dims and not (ds[name] == ds[name].isel(point=0)).all():
             raise InputError(f"ds: the bead {name} differs between points; no single chain")
     out = ds.drop_vars(["radius", "mass", "solver_method"]).swap_dims(point="lam").drop_vars("point")
     out = out.sortby("lam")
     out["lam"].attrs = dict(VARIABLE_ATTRS["lam"])
-    out["radius"] = ds["radius"].isel(point=0, drop=True)
-    out["mass"] = ds["mass"].isel(point=0, drop=True)
+    for name in ("radius", "mass"):
+        row = ds[name].isel(point=0, drop=True) if "point" in ds[name].dims else ds[name]
+        out[name] = row.variable.copy()
     method = str(ds["solver_method"].values[0])
     settings = solver_settings(spec.point_params(0))
     atol = settings.get("atol")
@@ -1242,9 +1341,18 @@ def lam_dataset(ds):
                                                     "with chainode.open_sweep. ", ""),
         "chainode_schema_version": SCHEMA_VERSION, "solver_method": method,
         "solver_backend": get_method(method).backend, "rtol": float(settings.get("rtol", float("nan"))),
-        "atol": float(atol) if np.ndim(atol) == 0 and atol is not None else float("nan"),
+        "atol_kind": "scalar" if np.ndim(atol) == 0 and atol is not None else "per-state, scaled to each scene",
     })
-    attrs.update(scene_record(scenes, lam=np.sort(lams))[1])
+    if np.ndim(atol) == 0 and atol is not None:
+        attrs["atol"] = float(atol)
+    else:
+        attrs.pop("atol", None)
+    attrs.pop("params_json", None)
+    record_vars, record_attrs = scene_record(scenes, lam=np.sort(lams))
+    attrs.update(record_attrs)
+    out = out.assign(record_vars)
+    for var in out.variables.values():       # the blocks' "coordinates: lam" belonged to the point dim
+        var.encoding.pop("coordinates", None)
     out.attrs = attrs
     return validate_dataset(out)
 

@@ -41,7 +41,8 @@ def sweep_ds(sweep):
 # --------------------------------------------------------------------------- contents
 def test_dataset_layout_units_and_statistics(sweep, sweep_ds):
     ds = sweep_ds
-    assert dict(ds.sizes) == {"lam": 3, "time": 21, "bead": 5, "contact": 4}
+    assert dict(ds.sizes) == {"lam": 3, "time": 21, "bead": 5, "contact": 4, "chain_bead": 5, "chain_contact": 4,
+                              "material": 1}
     assert ds["displacement"].dims == ("lam", "time", "bead")
     assert ds["force"].dims == ("lam", "time", "contact")
     assert ds["energy"].dims == ("lam", "time")
@@ -101,8 +102,9 @@ def test_attributes_have_netcdf_types_and_the_provenance(sweep_ds):
     assert ds.attrs["sundials_version"] == str(sksundae.SUNDIALS_VERSION)
     assert ds.attrs["chainode_version"] == cn.__version__
     assert set(provenance()) <= set(ds.attrs)
-    params = json.loads(ds.attrs["params_json"])
+    params = json.loads(ds.attrs["scenes_json"])
     assert params["lam"] == list(LAMS) and len(params["scenes"]) == 3
+    assert "params_json" not in ds.attrs and "\"radius\"" not in ds.attrs["scenes_json"]
 
 
 # --------------------------------------------------------------------------- netCDF
