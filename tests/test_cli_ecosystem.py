@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from test_cli import SMALL
 
 import chainode as cn
 from chainode.cli import main
@@ -27,21 +28,7 @@ method = "RK45"
 [grid]
 lam = [1.0, 2.0, 4.0]
 """
-RUN_TOML = """
-[chain]
-builder = "uniform"
-n_beads = 6
-radius = 2e-3
-[scene]
-impact_velocity = 0.1
-t_end = 6e-5
-n_out = 31
-[solver]
-method = "DOP853"
-rtol = 1e-8
-[output]
-path = "run.nc"
-"""
+RUN_TOML = SMALL.format(path="run.nc")     # the run configuration of test_cli
 
 
 def test_container_t_end_is_in_seconds(capsys):
