@@ -285,7 +285,7 @@ def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str
     >>> r.path.name, bool(r.trajectory.stats.success)
     ('run.nc', True)
     >>> dict(cn.load_dataset(r.path).sizes)
-    {'lam': 1, 'time': 9, 'bead': 4}
+    {'lam': 1, 'time': 9, 'bead': 4, 'chain_bead': 4, 'chain_contact': 3, 'material': 1}
     >>> import shutil; shutil.rmtree(folder)
     """
     from .dataset import to_dataset

@@ -66,7 +66,7 @@ def test_run_writes_the_dataset_of_the_configured_scene(tmp_path, capsys):
     assert "6 beads" in out and "DOP853" in out and f"wrote      {tmp_path / 'run.nc'}" in out
     ds = cn.load_dataset(tmp_path / "run.nc")
     assert ds.attrs["title"] == "six beads" and ds.attrs["solver_method"] == "DOP853"
-    assert ds.attrs["rtol"] == 1e-9 and dict(ds.sizes) == {"lam": 1, "time": 31, "bead": 6}
+    assert ds.attrs["rtol"] == 1e-9 and ds.sizes["lam"] == 1 and ds.sizes["time"] == 31 and ds.sizes["bead"] == 6
     # the same scene solved directly gives the same numbers
     scene = cn.Scene(cn.Chain.uniform(6, radius=2e-3), impact_velocity=0.1, t_end=6e-5, n_out=31)
     direct = cn.solve(scene, method="DOP853", rtol=1e-9)
