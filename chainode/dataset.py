@@ -4,7 +4,8 @@
 the impact-velocity factor λ (``lam``), into an :class:`xarray.Dataset` that follows
 the project's data conventions (see ``docs/data.rst``): SI units and long names on
 every variable, per-run solver statistics along ``lam``, CF-1.11 global attributes,
-flat provenance and the full scenes as one ``params_json`` attribute, from which
+flat provenance and the scenes (per-bead and per-contact data as variables on
+``chain_bead``/``chain_contact``, the rest in the small ``scenes_json`` attribute), from which
 :func:`scene_from_dataset` rebuilds any run's :class:`~chainode.Scene`.
 
 Time
@@ -38,6 +39,7 @@ import xarray as xr
 
 from .encoding import (
     REFERENCES,
+    SCENE_RECORD_ATTR,
     check_attribute_value,
     global_attrs,
     json_text,
@@ -459,7 +461,7 @@ def scene_from_dataset(ds: xr.Dataset, lam: float | None = None) -> Scene:
     try:
         return Scene.from_dict(d["scenes"][i])
     except (KeyError, TypeError) as e:
-        raise DataError(f"params_json: scene {i} cannot be rebuilt ({type(e).__name__}: {e})") from None
+        raise DataError(f"{SCENE_RECORD_ATTR}: scene {i} cannot be rebuilt ({type(e).__name__}: {e})") from None
 
 
 def _label_ranges(labels: np.ndarray) -> str:

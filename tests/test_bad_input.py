@@ -467,16 +467,18 @@ def test_tampered_scene_record_is_a_data_error(_plot_file, tmp_path, capsys, sce
 
     import xarray as xr
 
+    from chainode.encoding import SCENE_RECORD_ATTR as record  # the attribute holding the scenes
+
     ds = xr.load_dataset(_plot_file)
-    ds.attrs["params_json"] = json.dumps({"lam": [1.0], "scenes": scenes})
+    ds.attrs[record] = json.dumps({"lam": [1.0], "scenes": scenes})
     path = tmp_path / "tampered.nc"
     ds.to_netcdf(path)
     for call in (lambda: cn.load_dataset(path), lambda: cn.validate_dataset(ds)):
-        with pytest.raises(cn.DataError, match="params_json"):
+        with pytest.raises(cn.DataError, match=record):
             call()
     for command in ("validate", "info"):
         status, _, err = _cli(capsys, command, path)
-        assert status == 1 and "params_json" in err
+        assert status == 1 and record in err
 
 
 def test_builder_in_the_working_directory_is_not_imported(tmp_path, monkeypatch):
