@@ -51,6 +51,7 @@ Examples
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
@@ -58,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._arrival import ARRIVAL_FRACTION, crossing_times
 from ._validate import exponent, finite_array, finite_scalar
 from .chain import Chain
 from .errors import InputError
@@ -71,6 +73,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
     "rescale", "rescale_dataset", "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
+    "COLLAPSE_QUANTITIES", "COLLAPSE_NORMS", "COLLAPSE_WINDOWS",
     "ExponentFit", "fit_exponents", "loading_ratio",
 ]
 
@@ -297,6 +300,8 @@ class ScaledRun:
         Divided by ``λ^(2/(p+1))``, ``λ``, ``λ^(2p/(p+1))``, ``λ^(2/(p+1))``; SI units.
     energy : ndarray
         Divided by ``λ²``, in J.
+    t0 : float
+        The impact time ``t0`` (s), the fixed point of the time mapping.
     """
 
     lam: float
@@ -308,6 +313,7 @@ class ScaledRun:
     force: np.ndarray | None
     overlap: np.ndarray | None
     energy: np.ndarray
+    t0: float = 0.0
 
 
 def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) -> Trajectory | xr.Dataset:
@@ -393,7 +399,7 @@ def _to_reference(traj: Trajectory, lam: float, p: float | None = None) -> Scale
     return ScaledRun(lam=lam, time=t0 + (traj.time - t0) * f["time"], bead=traj.bead, contact=traj.contact,
                      displacement=sc(traj.displacement, f["amplitude"]),
                      velocity=sc(traj.velocity, f["velocity"]), force=sc(traj.force, f["force"]),
-                     overlap=sc(traj.overlap, f["amplitude"]), energy=traj.energy / f["energy"])
+                     overlap=sc(traj.overlap, f["amplitude"]), energy=traj.energy / f["energy"], t0=float(t0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -694,7 +700,7 @@ def _rescale_dataset_by(ds, lam: float, p: float | None = None):
 
 def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
     """The runs of a dataset as :class:`ScaledRun` objects (mapped to the λ = 1 frame)."""
-    lams, _, p = _dataset_exponent(ds)
+    lams, scenes, p = _dataset_exponent(ds)
     r = rescale_dataset(ds, p)
     runs = []
     for i, lm in enumerate(lams):
@@ -708,35 +714,69 @@ def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
         runs.append(ScaledRun(lam=float(lm), time=t, bead=np.asarray(r["bead"].values),
                               contact=np.asarray(r["contact"].values) if "contact" in r.coords else np.zeros(0, int),
                               displacement=get("displacement"), velocity=get("velocity"), force=get("force"),
-                              overlap=get("overlap"), energy=get("energy")))
+                              overlap=get("overlap"), energy=get("energy"), t0=float(scenes[i].t_start)))
     return [float(x) for x in lams], runs, p
 
 
 # --------------------------------------------------------------------------- collapse
-@dataclass(frozen=True)
-class CollapseResidual:
-    """How far rescaled runs are from the reference run, relative to its largest displacement.
+#: Quantities the collapse compares, with the dimension their samples run along.
+COLLAPSE_QUANTITIES = {"displacement": "bead", "velocity": "bead", "force": "contact"}
+#: Normalisations of a residual: by the reference run's largest value over every bead
+#: (``global``) or by each bead's (contact's) own largest value (``bead``).
+COLLAPSE_NORMS = ("global", "bead")
+#: Time windows of a residual: the whole run, the first traverse (up to the reference
+#: wave's arrival at the last recorded bead) and what follows it.
+COLLAPSE_WINDOWS = ("all", "first_traverse", "later")
 
-    All residuals are ``|Y_λ − X_ref| / max |X_ref|`` with ``Y_λ`` the rescaled
-    ``λ``-run, compared sample by sample.
+
+@dataclass(frozen=True, eq=False)
+class CollapseResidual:
+    """How far rescaled runs are from the reference run: the wave, not only the drift.
+
+    The headline fields (``max`` … ``per_lam_rms``) are those of ``quantity`` over the
+    whole run, normalised globally: ``|Y_λ − X_ref| / max |X_ref|`` with ``Y_λ`` the
+    rescaled ``λ``-run, compared sample by sample. A displacement residual normalised
+    this way is divided by the largest |x| of the run, which late drift can reach: it
+    under-reports a change of the wave itself. :attr:`data` therefore holds every
+    measure, labelled:
+
+    - the residuals of displacement, velocity and contact force (those recorded),
+    - normalised globally and by each bead's (contact's) own amplitude
+      ``max_t |X_ref,i(t)|``,
+    - over the whole run, the first traverse and later (:attr:`split_time`),
+    - and the arrival-time shift of every bead (:attr:`arrival_shift`).
 
     Attributes
     ----------
     max, rms : float
-        Over every time, bead and ``λ`` other than the reference.
+        Of ``quantity``, over every time, bead and ``λ`` other than the reference.
     per_bead_max, per_bead_rms : ndarray, shape (n_beads,)
-        Over time and ``λ``, for each bead (``bead`` labels).
+        Over time and ``λ``, for each bead (``bead`` labels; contacts for ``force``).
     per_lam_max, per_lam_rms : ndarray, shape (n_lams,)
         Over time and beads, for each ``λ`` (0 for the reference).
     lams : tuple of float
     reference : float
         The reference ``λ``.
     bead : ndarray of int
+        Labels along which the headline ``per_bead_*`` run (contact labels for ``force``).
     scale : float
-        ``max |X_ref|``, in m.
+        ``max |X_ref|`` of ``quantity``, in its SI unit.
     quantity : str
     p : float
         The exponent used to rescale.
+    split_time : float
+        End of the first traverse on the reference clock, in s: the reference wave's
+        arrival at the last recorded bead (NaN if it never arrives: then every sample
+        is in the first traverse).
+    arrival_time : ndarray, shape (n_beads,)
+        The reference run's arrival time at every recorded bead, s (the first time its
+        |displacement| reaches :data:`ARRIVAL_FRACTION` of its largest value, from the
+        samples; its resolution is a fraction of the output spacing).
+    arrival_shift : ndarray, shape (n_lams, n_beads)
+        Rescaled ``λ``-run's arrival time minus the reference's, s (reference clock),
+        at the same absolute level.
+    data : xarray.Dataset
+        Every measure, labelled (see :func:`collapse_residual`).
     """
 
     max: float
@@ -751,17 +791,99 @@ class CollapseResidual:
     scale: float
     quantity: str
     p: float
+    split_time: float = float("nan")
+    arrival_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    arrival_shift: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    data: Any = None
+
+    @property
+    def quantities(self) -> tuple[str, ...]:
+        """The compared quantities."""
+        return tuple(q for q in COLLAPSE_QUANTITIES if f"{q}_residual" in self.data)
+
+    def measure(self, quantity: str = "velocity", norm: str = "bead", window: str = "all",
+                stat: str = "max") -> float:
+        """One number: the residual of ``quantity`` over the non-reference runs.
+
+        Parameters
+        ----------
+        quantity : {'displacement', 'velocity', 'force'}
+        norm : {'global', 'bead'}
+            Divide by the reference's largest value over every bead, or by each
+            bead's own largest value.
+        window : {'all', 'first_traverse', 'later'}
+        stat : {'max', 'rms'}
+
+        Returns
+        -------
+        float
+            ``nan`` if the window holds no sample.
+        """
+        if quantity not in self.quantities:
+            raise InputError(f"quantity: {quantity!r} was not compared; compared: {list(self.quantities)}")
+        if norm not in COLLAPSE_NORMS:
+            raise InputError(f"norm: expected one of {COLLAPSE_NORMS}, got {norm!r}")
+        if window not in COLLAPSE_WINDOWS:
+            raise InputError(f"window: expected one of {COLLAPSE_WINDOWS}, got {window!r}")
+        if stat not in ("max", "rms"):
+            raise InputError(f"stat: expected 'max' or 'rms', got {stat!r}")
+        da = self.data[f"{quantity}_{'residual' if stat == 'max' else 'rms'}"].sel(norm=norm, window=window)
+        da = da.where(da["lam"] != self.reference, drop=True)
+        v = np.asarray(da.values, dtype=float)
+        if not np.isfinite(v).any():
+            return float("nan")
+        return float(np.nanmax(v)) if stat == "max" else float(np.sqrt(np.nanmean(v**2)))
+
+    @property
+    def arrival_shift_max(self) -> float:
+        """Largest ``|arrival shift| / (t_arrival − t0)`` over beads and non-reference runs.
+
+        The relative change of the time the wave takes to reach a bead: a change of the
+        wave speed. ``nan`` if no bead's arrival is measured.
+        """
+        r = np.asarray(self.data["relative_arrival_shift"].values, dtype=float)
+        keep = np.asarray(self.data["lam"].values) != self.reference
+        r = np.abs(r[keep])
+        return float(np.nanmax(r)) if np.isfinite(r).any() else float("nan")
+
+    def summary(self) -> dict[str, float]:
+        """The headline numbers, flat: ``'<quantity>_<norm>_<window>'`` (max) and ``arrival_shift_max``."""
+        out = {}
+        for q in self.quantities:
+            for n in COLLAPSE_NORMS:
+                for w in COLLAPSE_WINDOWS:
+                    out[f"{q}_{n}_{w}"] = self.measure(q, n, w)
+        out["arrival_shift_max"] = self.arrival_shift_max
+        return out
 
     def __str__(self) -> str:
         others = ", ".join(f"λ={lm:g}: {m:.3e}" for lm, m in zip(self.lams, self.per_lam_max)
                            if lm != self.reference)
-        return (f"collapse residual of {self.quantity} (max, relative to max |x| = {self.scale:.4g} m): "
-                f"{self.max:.3e} (RMS {self.rms:.3e}); {others}")
+        lines = [f"collapse residual of {self.quantity} (max, relative to max |{self.quantity}| = "
+                 f"{self.scale:.4g}): {self.max:.3e} (RMS {self.rms:.3e}); {others}"]
+        for q in self.quantities:
+            lines.append(f"  {q:<12} global {self.measure(q, 'global'):.3e}, per-bead amplitude "
+                         f"{self.measure(q, 'bead'):.3e}; first traverse {self.measure(q, 'bead', 'first_traverse'):.3e}"
+                         f", later {self.measure(q, 'bead', 'later'):.3e}")
+        lines.append(f"  arrival-time shift (relative) {self.arrival_shift_max:.3e}")
+        return "\n".join(lines)
+
+
+def _window_stats(A: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Max and RMS over time (axis 1) of ``A`` (lam, time, n) on the samples ``mask``; NaN if empty."""
+    n_l, _, n = A.shape
+    if not mask.any():
+        nan = np.full((n_l, n), np.nan)
+        return nan, nan.copy()
+    S = A[:, mask, :]
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(S, axis=1), np.sqrt(np.nanmean(S**2, axis=1))
 
 
 def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
-                      quantity: str = "displacement") -> CollapseResidual:
-    """The collapse residual of a ``λ``-sweep, sample by sample (no interpolation).
+                      quantity: str = "displacement", split_time: float | None = None) -> CollapseResidual:
+    """The collapse residuals of a ``λ``-sweep, sample by sample (no interpolation).
 
     Parameters
     ----------
@@ -772,12 +894,22 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
         reference's times.
     reference : float, optional
         The ``λ`` the others are compared with; default the first.
-    quantity : {'displacement', 'velocity'}
-        What is compared.
+    quantity : {'displacement', 'velocity', 'force'}
+        The quantity of the headline fields (``max``, ``per_bead_max`` …). Every
+        recorded one of the three is compared in :attr:`CollapseResidual.data`.
+    split_time : float, optional
+        End of the first traverse on the reference clock, in s; default the reference
+        wave's arrival at the last recorded bead.
 
     Returns
     -------
     CollapseResidual
+        Its ``data`` is an :class:`xarray.Dataset` with coordinates ``norm``
+        (``global``, ``bead``), ``window`` (``all``, ``first_traverse``, ``later``),
+        ``lam``, ``bead`` (and ``contact``) and variables ``<q>_residual`` and
+        ``<q>_rms`` (max and RMS over time of ``|Y_λ − X_ref|`` divided by the norm),
+        ``<q>_amplitude`` (each bead's largest ``|X_ref|``), ``arrival_time``,
+        ``arrival_shift`` (s) and ``relative_arrival_shift``.
 
     Examples
     --------
@@ -786,9 +918,15 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
     >>> res = cn.collapse_residual(cn.lambda_sweep(scene, (1, 8), method="DOP853", rtol=1e-11))
     >>> bool(res.max < 1e-7), res.per_bead_max.shape, res.reference
     (True, (10,), 1.0)
+    >>> bool(res.measure("velocity", norm="bead", window="first_traverse") < 1e-6)
+    True
+    >>> res.data["velocity_residual"].dims
+    ('norm', 'window', 'lam', 'bead')
     """
-    if quantity not in ("displacement", "velocity"):
-        raise InputError(f"quantity: expected 'displacement' or 'velocity', got {quantity!r}")
+    import xarray as xr
+
+    if quantity not in COLLAPSE_QUANTITIES:
+        raise InputError(f"quantity: expected one of {list(COLLAPSE_QUANTITIES)}, got {quantity!r}")
     if _is_dataset(sweep):
         lams, scaled, pe = _dataset_runs(sweep)
     else:
@@ -797,35 +935,102 @@ def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, refe
         scaled = [_to_reference(tr, lm, pe) for lm, tr in zip(lams, runs)]
     iref = _reference_index(lams, reference)
     ref = scaled[iref]
-    X0 = getattr(ref, quantity)
-    if X0 is None:
+    if getattr(ref, quantity) is None:
         raise InputError(f"quantity: {quantity!r} was not recorded in the reference run")
     tscale = max(abs(ref.time[-1]), abs(ref.time[0]), np.finfo(float).tiny)
-    diffs = []
     for s, lm in zip(scaled, lams):
-        X = getattr(s, quantity)
-        if X is None:
-            raise InputError(f"quantity: {quantity!r} was not recorded in the run at λ = {lm:g}")
         if s.time.shape != ref.time.shape or np.max(np.abs(s.time - ref.time)) > TIME_MATCH_RTOL * tscale:
             raise InputError(f"sweep: the run at λ = {lm:g} is not sampled at the reference times mapped by "
                              f"λ^((p−1)/(p+1)); build the runs with lambda_sweep or scaled_scene")
         if not np.array_equal(s.bead, ref.bead):
             raise InputError(f"sweep: the run at λ = {lm:g} records other beads than the reference")
-        diffs.append(X - X0)
-    D = np.stack(diffs)                                   # (lam, time, bead)
-    scale = float(np.nanmax(np.abs(X0)))
-    if not scale > 0:
-        raise InputError(f"sweep: the reference run's {quantity} is zero everywhere; nothing to collapse")
-    A = np.abs(D) / scale
-    others = [i for i in range(len(lams)) if i != iref]
-    Ao = A[others]
-    return CollapseResidual(
-        max=float(np.nanmax(Ao)), rms=float(np.sqrt(np.nanmean(Ao**2))),
-        per_bead_max=np.nanmax(Ao, axis=(0, 1)), per_bead_rms=np.sqrt(np.nanmean(Ao**2, axis=(0, 1))),
-        per_lam_max=np.nanmax(A, axis=(1, 2)), per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
-        lams=tuple(lams), reference=lams[iref], bead=np.asarray(ref.bead), scale=scale,
-        quantity=quantity, p=pe,
-    )
+    compared = [q for q in COLLAPSE_QUANTITIES if getattr(ref, q) is not None
+                and all(getattr(s, q) is not None for s in scaled)]
+    if quantity not in compared:
+        bad = next(lm for s, lm in zip(scaled, lams) if getattr(s, quantity) is None)
+        raise InputError(f"quantity: {quantity!r} was not recorded in the run at λ = {bad:g}")
+    if "force" in compared and not all(np.array_equal(s.contact, ref.contact) for s in scaled):
+        compared.remove("force")
+
+    # arrival times on the reference clock, at one absolute level per bead
+    t = ref.time
+    t0 = ref.t0
+    arrival = np.full(ref.bead.size, np.nan)
+    shift = np.full((len(lams), ref.bead.size), np.nan)
+    if ref.displacement is not None:
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            amp_x = np.nanmax(np.abs(ref.displacement), axis=0)
+        level = ARRIVAL_FRACTION * amp_x
+        arrival = crossing_times(t, ref.displacement, level)
+        for i, s in enumerate(scaled):
+            shift[i] = crossing_times(s.time, s.displacement, level) - arrival
+    if split_time is None:
+        split = float(arrival[-1]) if arrival.size else float("nan")
+    else:
+        split = finite_scalar("split_time", split_time, unit="s")
+    masks = {"all": np.ones(t.size, bool)}
+    masks["first_traverse"] = t <= split if np.isfinite(split) else np.ones(t.size, bool)
+    masks["later"] = t > split if np.isfinite(split) else np.zeros(t.size, bool)
+    rel_shift = shift / (arrival - t0)[None, :] if arrival.size else shift
+
+    lam_coord = np.asarray(lams, dtype=float)
+    data_vars, headline = {}, None
+    units = {"displacement": "m", "velocity": "m s-1", "force": "N"}
+    for q in compared:
+        X0 = getattr(ref, q)
+        D = np.stack([getattr(s, q) - X0 for s in scaled])           # (lam, time, n)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            amp = np.nanmax(np.abs(X0), axis=0)
+        scale = float(np.nanmax(amp)) if np.isfinite(amp).any() else float("nan")
+        if q == quantity and not scale > 0:
+            raise InputError(f"sweep: the reference run's {q} is zero everywhere; nothing to collapse")
+        norms = {"global": np.full(amp.shape, scale), "bead": np.where(amp > 0, amp, np.nan)}
+        rmax = np.full((len(COLLAPSE_NORMS), len(COLLAPSE_WINDOWS), len(lams), amp.size), np.nan)
+        rrms = rmax.copy()
+        for a, n in enumerate(COLLAPSE_NORMS):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                A = np.abs(D) / norms[n][None, None, :]
+            for b, w in enumerate(COLLAPSE_WINDOWS):
+                rmax[a, b], rrms[a, b] = _window_stats(A, masks[w])
+        dim = COLLAPSE_QUANTITIES[q]
+        dims = ("norm", "window", "lam", dim)
+        data_vars[f"{q}_residual"] = (dims, rmax, {
+            "long_name": f"max over the window of |rescaled {q} - reference {q}| / norm", "units": "1"})
+        data_vars[f"{q}_rms"] = (dims, rrms, {
+            "long_name": f"RMS over the window of |rescaled {q} - reference {q}| / norm", "units": "1"})
+        data_vars[f"{q}_amplitude"] = ((dim,), amp, {"long_name": f"largest |{q}| of the reference run",
+                                                      "units": units[q]})
+        if q == quantity:
+            A = np.abs(D) / scale
+            others = [i for i in range(len(lams)) if i != iref]
+            Ao = A[others]
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                headline = dict(
+                    max=float(np.nanmax(Ao)), rms=float(np.sqrt(np.nanmean(Ao**2))),
+                    per_bead_max=np.nanmax(Ao, axis=(0, 1)), per_bead_rms=np.sqrt(np.nanmean(Ao**2, axis=(0, 1))),
+                    per_lam_max=np.nanmax(A, axis=(1, 2)), per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
+                    bead=np.asarray(ref.contact if dim == "contact" else ref.bead), scale=scale)
+    data_vars["arrival_time"] = (("bead",), arrival, {
+        "long_name": f"reference arrival time (|displacement| reaches {ARRIVAL_FRACTION:g} of its largest value)",
+        "units": "s"})
+    data_vars["arrival_shift"] = (("lam", "bead"), shift, {
+        "long_name": "rescaled arrival time minus the reference's, on the reference clock", "units": "s"})
+    data_vars["relative_arrival_shift"] = (("lam", "bead"), rel_shift, {
+        "long_name": "arrival shift / (reference arrival time - t0)", "units": "1"})
+    coords = {"norm": ("norm", list(COLLAPSE_NORMS)), "window": ("window", list(COLLAPSE_WINDOWS)),
+              "lam": ("lam", lam_coord, {"long_name": "impact-velocity factor", "units": "1"}),
+              "bead": ("bead", np.asarray(ref.bead), {"long_name": "bead label (1-based)"})}
+    if "force" in compared:
+        coords["contact"] = ("contact", np.asarray(ref.contact), {"long_name": "contact label"})
+    ds = xr.Dataset(data_vars, coords=coords, attrs={
+        "title": "chainode collapse residuals", "reference_lam": float(lams[iref]), "p": float(pe),
+        "split_time": split, "headline_quantity": quantity})
+    ds["lam"].encoding["_FillValue"] = None
+    return CollapseResidual(lams=tuple(lams), reference=lams[iref], quantity=quantity, p=pe, split_time=split,
+                            arrival_time=arrival, arrival_shift=shift, data=ds, **headline)
 
 
 # --------------------------------------------------------------------------- exponent fit
@@ -893,19 +1098,6 @@ class ExponentFit:
                 f"{self.time_stderr:.1e} (LOO {self.time_loo:.1e}) vs (p-1)/(p+1) = {self.time_theory:.8f}")
 
 
-def _crossing_time(t: np.ndarray, x: np.ndarray, level: float) -> float:
-    """First time |x| reaches ``level``, linearly interpolated between samples."""
-    ax = np.abs(x)
-    hit = np.flatnonzero(ax >= level)
-    if hit.size == 0:
-        return float("nan")
-    j = int(hit[0])
-    if j == 0:
-        return float(t[0])
-    x0, x1 = ax[j - 1], ax[j]
-    return float(t[j - 1] + (level - x0) / (x1 - x0) * (t[j] - t[j - 1]))
-
-
 def _feature_start(lams, runs, iref, probe):
     """Log–log fit of the largest displacement and of the arrival time at bead ``probe``."""
     amps, tarr = [], []
@@ -913,7 +1105,8 @@ def _feature_start(lams, runs, iref, probe):
         x = tr.displacement
         amps.append(float(np.nanmax(np.abs(x))))
         xp = x[:, probe]
-        tarr.append(_crossing_time(tr.time - tr.scene.t_start, xp, 0.5 * float(np.nanmax(np.abs(xp)))))
+        level = 0.5 * float(np.nanmax(np.abs(xp)))
+        tarr.append(float(crossing_times(tr.time - tr.scene.t_start, xp[:, None], level)[0]))
     ll = np.log(np.asarray(lams))
     a = np.polyfit(ll, np.log(amps), 1)[0]
     tt = np.asarray(tarr)

@@ -207,3 +207,72 @@ def test_collapse_from_a_saved_dataset_matches_the_sweep(tmp_path):
     # rescaled clocks agree: every run's time_phys maps onto the reference's
     np.testing.assert_allclose(rs.time_phys.sel(lam=8.0), rs.time_phys.sel(lam=1.0), rtol=1e-13)
     assert rs.attrs["rescaled"] == 1 and rs.attrs["scaling_p"] == 1.5
+
+
+# ----------------------------------------------------------------------------- collapse metrics of the wave
+@pytest.fixture(scope="module")
+def container_collapses():
+    """The container with a right wall, unloaded and at the paper's l0 = 1 nm, λ = 1 and 8 (dp5, rtol 1e-10)."""
+    chain = cn.Chain.container(right_wall="same")
+    out = {}
+    for name, c in (("unloaded", chain),
+                    ("1nm", chain.with_static_force(chain.static_force_for_overlap(1e-9, contact=1)))):
+        scene = cn.Scene(c, impact_velocity=0.2, t_end=T2, n_out=201)
+        out[name] = cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 8.0), method="dp5", rtol=1e-10))
+    return out
+
+
+def test_wave_metrics_stay_quiet_when_the_law_holds(container_collapses):
+    res = container_collapses["unloaded"]
+    assert set(res.quantities) == {"displacement", "velocity"}
+    # the first traverse (before the container amplifies errors) collapses to the solver's accuracy
+    for q in res.quantities:
+        for norm in ("global", "bead"):
+            assert res.measure(q, norm, "first_traverse") < 1e-5, str(res)
+    assert res.arrival_shift_max < 1e-6, str(res)
+    # the first traverse ends when the reference wave reaches bead 140, at ~1.36 program units
+    t_split = cn.PROGRAM_UNITS.from_si(res.split_time - 0.0, "time")
+    assert 1.2 < t_split < 1.5
+    assert res.data["velocity_residual"].dims == ("norm", "window", "lam", "bead")
+    assert float(res.data["velocity_residual"].sel(norm="global", window="all", lam=1.0).max()) == 0.0
+
+
+def test_wave_metrics_fire_where_the_drift_norm_hides_the_break(container_collapses):
+    """l0 = 1 nm: displacement over max |x| reads a few per cent; the wave itself is ~10 % off."""
+    res = container_collapses["1nm"]
+    disp = res.measure("displacement", "global", "all")
+    assert disp == pytest.approx(res.max) and disp < 0.05, str(res)
+    wave = res.measure("velocity", "bead", "first_traverse")
+    assert wave > 0.05 and wave > 3 * res.measure("displacement", "global", "first_traverse"), str(res)
+    v = res.data["velocity_residual"].sel(norm="bead", window="first_traverse", lam=8.0)
+    assert float(v.sel(bead=110)) > 10 * float(v.sel(bead=10))     # the break grows along the chain
+    # the wave's speed changes: arrival times move by far more than in the unloaded case
+    shift = res.data["relative_arrival_shift"].sel(lam=8.0)
+    assert res.arrival_shift_max > 1e-5 > 100 * container_collapses["unloaded"].arrival_shift_max
+    assert float(abs(shift.sel(bead=110))) > 1e-5
+    s = res.summary()
+    assert s["velocity_bead_first_traverse"] == wave and s["arrival_shift_max"] == res.arrival_shift_max
+
+
+def test_collapse_metric_arguments_are_checked(container_collapses):
+    res = container_collapses["unloaded"]
+    with pytest.raises(cn.InputError, match=r"^quantity: 'force' was not compared"):
+        res.measure("force")
+    with pytest.raises(cn.InputError, match=r"^norm:"):
+        res.measure("velocity", norm="peak")
+    with pytest.raises(cn.InputError, match=r"^window:"):
+        res.measure("velocity", window="late")
+    with pytest.raises(cn.InputError, match=r"^quantity:"):
+        cn.collapse_residual([(1.0, None)], quantity="energy")
+
+
+def test_force_residual_and_an_explicit_split():
+    chain = cn.Chain.uniform(12)
+    scene = cn.Scene(chain, impact_velocity=0.2, t_end=1.5e-4, n_out=101,
+                     quantities=("displacement", "velocity", "force"))
+    sweep = cn.lambda_sweep(scene, (1.0, 4.0), method="dp5", rtol=1e-10)
+    res = cn.collapse_residual(sweep, quantity="force", split_time=1e-3)   # beyond the window
+    assert res.quantity == "force" and res.bead.tolist() == list(range(1, 12))
+    assert res.max < 1e-6 and res.data["force_residual"].dims[-1] == "contact"
+    assert math.isnan(res.measure("force", window="later"))             # an empty window is NaN, not 0
+    assert res.measure("force", window="first_traverse") == res.measure("force", window="all")
