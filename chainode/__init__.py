@@ -78,6 +78,8 @@ from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
 from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
+from .sensitivity import PerturbationGrowth, perturbation_growth
+from .verify import ErrorEstimate, verify
 
 try:
     __version__ = version("chainode")
@@ -110,4 +112,5 @@ __all__ = [
     "PROGRAM_UNITS", "SI", "UnitSystem",
     "RESTITUTION_C1", "RESTITUTION_C2", "viscoelastic_epsilon", "restitution_series", "dimensionless_damping",
     "damping_ratio", "dashpot_restitution", "dimensionless_restitution", "clipping_gain", "damping_for_restitution",
+    "ErrorEstimate", "verify", "PerturbationGrowth", "perturbation_growth",
 ]

@@ -51,7 +51,8 @@ class SolverStats:
         The run's largest relative energy change (see :attr:`Trajectory.energy_error`).
     suspect : bool
         True when ``energy_error`` exceeds the bound given to :func:`~chainode.solve`
-        (``energy_bound``): the solver may report success and still return garbage.
+        (``energy_bound``), or when a requested global error estimate (``verify``)
+        exceeds its bound: the solver may report success and still return garbage.
     """
 
     method: str
@@ -180,6 +181,9 @@ class Trajectory:
     sensor : ndarray, shape (n_times, n_beads), or None
         Embedded-sensor force of each recorded bead (the mean of its two contact
         forces, N; :mod:`chainode.sensor`), if the scene asked for ``'sensor'``.
+    error_estimate : ErrorEstimate or None
+        The estimated global error, if the solve was asked to verify itself
+        (``solve(..., verify=True)``; see :func:`chainode.verify`).
 
     Examples
     --------
@@ -207,6 +211,7 @@ class Trajectory:
     energy: np.ndarray
     stats: SolverStats
     sensor: np.ndarray | None = None
+    error_estimate: Any = None
 
     @property
     def success(self) -> bool:

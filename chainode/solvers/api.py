@@ -52,7 +52,7 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
 
 def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,
           raise_on_failure: bool = True, energy_bound: float | None = ENERGY_BOUND,
-          **options: Any) -> Trajectory:
+          verify: Any = None, **options: Any) -> Trajectory:
     """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
 
     Parameters
@@ -76,6 +76,12 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: flo
         :class:`SuspectResultWarning` is issued, whatever the solver said. Solvers
         report success at loose tolerances while returning garbage; this check needs no
         reference solution. ``None`` switches it off.
+    verify : bool, float or dict, optional
+        Also estimate the run's global error by solving it again more accurately
+        (:func:`chainode.verify`): ``True`` with the defaults (``rtol / 100``, bound
+        1e-3), a number as the bound, a dict of :func:`chainode.verify` options. The
+        estimate is ``traj.error_estimate``; a run beyond the bound is marked suspect
+        and warns (:class:`SuspectResultWarning`). Default: no check.
     **options
         Method-specific options (for instance ``first_step``, ``max_step`` in s).
         An unknown option raises :class:`~chainode.InputError` naming it.
@@ -116,6 +122,9 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: flo
         raise InputError(f"raise_on_failure: expected True or False, got {raise_on_failure!r}")
     if energy_bound is not None:
         energy_bound = finite_scalar("energy_bound", energy_bound, positive=True)
+    from ..verify import VERIFY_FACTOR, verify_options
+
+    check = verify_options(verify)
     scene.chain.check_static_equilibrium()
     traj = info.run(scene, rtol, atol_arr, dict(options))
     e_err = traj.energy_error
@@ -125,6 +134,17 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: flo
         warnings.warn(f"{info.name}: the solver reported success but the energy changed by {e_err:.3g} "
                       f"(relative) > energy_bound = {energy_bound:g}: the result is suspect; tighten rtol "
                       "(or use a smaller step)", SuspectResultWarning, stacklevel=2)
+    if check is not None:
+        from ..verify import verify as _verify
+
+        if "atol" not in check and "method" not in check and "rtol" not in check and info.adaptive:
+            check["atol"] = atol_arr / check.get("factor", VERIFY_FACTOR)
+        est = _verify(traj, **check)
+        traj = dataclasses.replace(traj, error_estimate=est, stats=dataclasses.replace(
+            traj.stats, suspect=bool(traj.stats.suspect or (traj.stats.success and est.exceeds))))
+        if traj.stats.success and est.exceeds:
+            warnings.warn(f"{info.name}: the solver reported success but its {est}; tighten rtol (or use a "
+                          "smaller step), or shorten the window", SuspectResultWarning, stacklevel=2)
     if raise_on_failure and not traj.stats.success:
         s = traj.stats
         raise SolverError(f"{info.name}: {s.message} (status {s.status}, reached t = {s.t_reached:.6g} s "
