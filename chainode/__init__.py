@@ -56,6 +56,7 @@ from .restitution import (
 )
 from .run_config import RunConfig, load_run_config, run_from_config
 from .scene import QUANTITIES, Scene, Striker
+from .sensitivity import PerturbationGrowth, perturbation_growth
 from .similarity import (
     CollapseResidual,
     ExponentFit,

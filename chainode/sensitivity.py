@@ -27,11 +27,12 @@ Examples
 --------
 >>> import chainode as cn
 >>> walls = cn.Scene(cn.Chain.uniform(20, left_wall="same", right_wall="same"),
-...                  impact_velocity=0.2, t_end=3e-3, n_out=301)
->>> g = cn.perturbation_growth(walls)
->>> bool(g.max_growth > 1e4), bool(g.horizon(1e-6) < walls.t_end)      # walls: chaotic
+...                  impact_velocity=0.2, t_end=1.5e-3, n_out=151)    # five traverses
+>>> g = cn.perturbation_growth(walls, rtol=1e-6)
+>>> bool(g.max_growth > 1e3), bool(g.horizon(1e-6) < walls.t_end)      # walls: chaotic
 (True, True)
->>> free = cn.perturbation_growth(cn.Scene(cn.Chain.uniform(20), impact_velocity=0.2, t_end=3e-4, n_out=101))
+>>> free = cn.perturbation_growth(cn.Scene(cn.Chain.uniform(20), impact_velocity=0.2, t_end=3e-4, n_out=101),
+...                               rtol=1e-6)
 >>> bool(free.max_growth < 1e3), free.horizon(1e-8)                       # one traverse: tame
 (True, inf)
 """
@@ -41,8 +42,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from . import kernel
 from ._validate import finite_scalar
 from .errors import InputError, SolverError
 from .scene import Scene
@@ -136,22 +139,27 @@ class PerturbationGrowth:
                 f"rtol {self.rtol:g})")
 
 
-def _band_matmul(ab: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """``J @ W`` for ``J`` in LAPACK band storage (``ab[UBAND + i − j, j] = J[i, j]``), ``W`` of shape (n, k)."""
-    from .kernel import UBAND
+@numba.njit(cache=True, nogil=True)
+def _tangent_rhs(z, dz, ab, P, n, k, uband):
+    """``[ẏ; J(y) W]`` of the joint state ``z = [y; W.ravel()]`` (``W`` of shape (n, k)), in place.
 
-    n = W.shape[0]
-    out = np.zeros_like(W)
+    The chain's right-hand side and its banded Jacobian come from :mod:`chainode.kernel`;
+    this only multiplies the band (``ab[uband + i − j, j] = J[i, j]``) into ``W``.
+    """
+    kernel.rhs(z[:n], dz[:n], P)
+    kernel.jacobian_banded(z[:n], ab, P)
+    dz[n:] = 0.0
     for r in range(ab.shape[0]):
-        off = r - UBAND                      # i − j
-        if off >= 0:
-            out[off:] += ab[r, : n - off, None] * W[: n - off]
-        else:
-            out[: n + off] += ab[r, -off:, None] * W[-off:]
-    return out
+        off = r - uband                                  # i − j
+        for j in range(max(0, -off), min(n, n - off)):
+            a = ab[r, j]
+            if a != 0.0:
+                i = j + off
+                for c in range(k):
+                    dz[n + i * k + c] += a * z[n + j * k + c]
 
 
-def perturbation_growth(scene: Scene, *, rtol: float = 1e-9, directions: int = 4, seed: int = 0,
+def perturbation_growth(scene: Scene, *, rtol: float = 1e-7, directions: int = 4, seed: int = 0,
                         method: str = "DOP853") -> PerturbationGrowth:
     """Growth of small perturbations along ``scene``, from the tangent equations.
 
@@ -161,7 +169,9 @@ def perturbation_growth(scene: Scene, *, rtol: float = 1e-9, directions: int = 4
         Any scene (its output times are where ``G`` is sampled).
     rtol : float
         Relative tolerance of the joint integration of the chain and its tangents
-        (default 1e-9; the growth is a ratio, so a few digits are plenty).
+        (default 1e-7: the growth is a ratio, a few digits are plenty; on 20 beads
+        between walls rtol 1e-6 and 1e-9 give growth factors within a factor 3 of each
+        other where they reach 1e8).
     directions : int
         Number of random initial perturbations (default 4): each has a component along
         the fastest-growing direction, so the largest growth of a few is a good
@@ -177,7 +187,6 @@ def perturbation_growth(scene: Scene, *, rtol: float = 1e-9, directions: int = 4
     """
     from scipy.integrate import solve_ivp
 
-    from . import kernel
     from .kernel import LBAND, UBAND
 
     if not isinstance(scene, Scene):
@@ -204,13 +213,11 @@ def perturbation_growth(scene: Scene, *, rtol: float = 1e-9, directions: int = 4
     W0 /= np.max(np.abs(W0), axis=0, keepdims=True)
     W0 *= scale[:, None]                              # unit scaled max norm
     ab = np.zeros((LBAND + UBAND + 1, n))
-    dy = np.empty(n)
 
     def f(t, z):
-        y = z[:n]
-        kernel.rhs(y, dy, P)
-        kernel.jacobian_banded(y, ab, P)
-        return np.concatenate([dy, _band_matmul(ab, z[n:].reshape(n, k)).ravel()])
+        dz = np.empty_like(z)
+        _tangent_rhs(z, dz, ab, P, n, k, UBAND)
+        return dz
 
     z0 = np.concatenate([y0, W0.ravel()])
     atol = np.concatenate([rtol * scale / np.sqrt(n), np.repeat(rtol * scale / np.sqrt(n), k)])

@@ -862,9 +862,9 @@ class CollapseResidual:
         lines = [f"collapse residual of {self.quantity} (max, relative to max |{self.quantity}| = "
                  f"{self.scale:.4g}): {self.max:.3e} (RMS {self.rms:.3e}); {others}"]
         for q in self.quantities:
+            first, later = self.measure(q, "bead", "first_traverse"), self.measure(q, "bead", "later")
             lines.append(f"  {q:<12} global {self.measure(q, 'global'):.3e}, per-bead amplitude "
-                         f"{self.measure(q, 'bead'):.3e}; first traverse {self.measure(q, 'bead', 'first_traverse'):.3e}"
-                         f", later {self.measure(q, 'bead', 'later'):.3e}")
+                         f"{self.measure(q, 'bead'):.3e}; first traverse {first:.3e}, later {later:.3e}")
         lines.append(f"  arrival-time shift (relative) {self.arrival_shift_max:.3e}")
         return "\n".join(lines)
 

@@ -44,7 +44,7 @@ Examples
 >>> est = cn.verify(cn.solve(scene, method="dp5", rtol=1e-8))
 >>> bool(est.displacement < 1e-6), bool(est.exceeds), est.check_rtol
 (True, False, 1e-10)
->>> loose = cn.solve(scene, method="dp5", rtol=1e-2)
+>>> loose = cn.solve(scene, method="dp5", rtol=1e-2, energy_bound=None)
 >>> cn.verify(loose, bound=1e-4).exceeds
 True
 """
