@@ -31,12 +31,27 @@ Error measures
     with the default λ-scaled ``atol`` (:func:`chainode.solvers.api.resolve_atol`),
     whose error control is then itself self-similar: the two runs make the same error.
 
+``velocity_error``
+    ``max_(t, i) |v_i(t) − v_ref,i(t)| / max_(t, i) |v_ref,i(t)|``: phase errors show here
+    first (a wave that arrives late is far off in velocity while its displacements still
+    overlap).
+
 Classes
 -------
 Every run is ``ok``, ``failed`` (the solver said so: status and message kept) or
-``silently wrong``: the solver reported success but the result is suspect (energy check)
-or its error exceeds ``wrong_factor`` times the requested tolerance (and lies well above
-the reference's own uncertainty).
+``silently wrong``: the solver reported success but the result is suspect (energy check),
+or its displacement or velocity error against the reference exceeds ``error_bound``
+(default :data:`ERROR_BOUND` = 1e-2, for every method, fixed-step ones included), or, for
+an adaptive method, its displacement error exceeds ``wrong_factor`` (default
+:data:`WRONG_FACTOR` = 1e5) times the requested tolerance — each only where the error lies
+well above the reference's own uncertainty.
+
+Time to error without luck
+--------------------------
+On a chaotic stretch of dynamics a run's error is not monotone in the tolerance: a one-ulp
+change of ``atol`` can move it by 4x. The loosest grid point that happens to meet a target
+is then partly luck. :func:`time_to_error_summary` reports, beside it, the *safe*
+tolerance: the loosest grid value at which that run and every tighter one meet the target.
 """
 
 from __future__ import annotations
@@ -68,7 +83,8 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = [
-    "OK", "FAILED", "SILENTLY_WRONG", "CLASS_NAMES", "DEFAULT_RTOLS", "WRONG_FACTOR",
+    "OK", "FAILED", "SILENTLY_WRONG", "CLASS_NAMES", "DEFAULT_RTOLS", "WRONG_FACTOR", "ERROR_BOUND",
+    "velocity_error", "safe_index", "time_to_error_summary",
     "Reference", "BenchmarkPoint", "make_reference", "displacement_error", "collapse_residual",
     "classify", "verlet_step_scale", "default_settings", "benchmark_point", "work_precision",
     "time_to_error", "time_to_error_table", "markdown_table", "save_benchmark",
@@ -84,10 +100,14 @@ CLASS_NAMES = ("ok", "failed", "silently wrong")
 DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
 #: Default step sizes of fixed-step methods, as fractions of :func:`verlet_step_scale`.
 DEFAULT_DT_FRACTIONS = (0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)
-#: A successful adaptive run whose error exceeds this many times its ``rtol`` is silently wrong.
-#: Error control is local: on the container the global error is honestly 1e3–1e5 × rtol
-#: (the dynamics amplify early errors after t ≈ 1.5 program units), so the bar is high.
-WRONG_FACTOR = 1e6
+#: A successful adaptive run whose displacement error exceeds this many times its ``rtol`` is
+#: silently wrong. Error control is local: on the container (T = 2) dp5's global error is
+#: honestly 85–6.1e4 × rtol over rtol 1e-3 … 1e-11 (the dynamics amplify early errors after
+#: t ≈ 1.5 program units; see :func:`chainode.perturbation_growth`), so the bar sits just above.
+WRONG_FACTOR = 1e5
+#: A successful run (any method) whose displacement or velocity error against the reference
+#: exceeds this is silently wrong: it is not the scene's trajectory to 1 %.
+ERROR_BOUND = 1e-2
 #: Points with an error below this many times the reference's uncertainty are greyed out.
 GREY_FACTOR = 10.0
 
@@ -112,6 +132,10 @@ class Reference:
         Their disagreement, in the :func:`chainode.benchmark.displacement_error` measure.
     wall_time : float
         What making it cost, in s.
+    velocity : ndarray or None
+        Reference velocities (m s-1), if the scene records them.
+    velocity_uncertainty : float
+        The two methods' disagreement in the :func:`velocity_error` measure.
     """
 
     scene: Scene
@@ -121,6 +145,8 @@ class Reference:
     rtol: float
     uncertainty: float
     wall_time: float
+    velocity: np.ndarray | None = None
+    velocity_uncertainty: float = float("nan")
 
     @property
     def scale(self) -> float:
@@ -170,9 +196,13 @@ def make_reference(scene: Scene, methods: Sequence[str] | None = None, rtol: flo
     a, b = (solve(scene, m, rtol=rtol, energy_bound=None) for m in methods)
     wall = time.perf_counter() - t0
     unc = float(np.max(np.abs(a.displacement - b.displacement)) / np.max(np.abs(a.displacement)))
+    vel, vunc = None, float("nan")
+    if a.velocity is not None:
+        vel = np.array(a.velocity)
+        vunc = float(np.max(np.abs(a.velocity - b.velocity)) / np.max(np.abs(a.velocity)))
     return Reference(scene=scene, displacement=np.array(a.displacement), energy=np.array(a.energy),
                      methods=tuple(get_method(m).name for m in methods), rtol=float(rtol),
-                     uncertainty=unc, wall_time=wall)
+                     uncertainty=unc, wall_time=wall, velocity=vel, velocity_uncertainty=vunc)
 
 
 def displacement_error(traj: Trajectory, reference: Reference) -> float:
@@ -187,6 +217,19 @@ def displacement_error(traj: Trajectory, reference: Reference) -> float:
     if not np.all(np.isfinite(d)):
         return float("inf")
     return float(np.max(d) / reference.scale)
+
+
+def velocity_error(traj: Trajectory, reference: Reference) -> float:
+    """``max |v − v_ref| / max |v_ref|`` over times and beads (``nan`` if not recorded or the run failed)."""
+    if reference.velocity is None or traj.velocity is None or not traj.stats.success:
+        return float("nan")
+    if traj.velocity.shape != reference.velocity.shape:
+        raise InputError(f"traj: its recorded velocities do not match the reference's ({traj.velocity.shape} vs "
+                         f"{reference.velocity.shape})")
+    d = np.abs(traj.velocity - reference.velocity)
+    if not np.all(np.isfinite(d)):
+        return float("inf")
+    return float(np.max(d) / np.max(np.abs(reference.velocity)))
 
 
 # --------------------------------------------------------------------- self-similarity
@@ -275,6 +318,7 @@ class BenchmarkPoint:
     collapse_residual: float
     below_reference: bool
     energy_deviation: np.ndarray
+    velocity_error: float = float("nan")
 
     @property
     def class_name(self) -> str:
@@ -282,18 +326,25 @@ class BenchmarkPoint:
 
 
 def classify(success: bool, suspect: bool, error: float, rtol: float, uncertainty: float = 0.0,
-             wrong_factor: float = WRONG_FACTOR) -> int:
+             wrong_factor: float = WRONG_FACTOR, *, velocity_error: float = float("nan"),
+             error_bound: float = ERROR_BOUND, velocity_uncertainty: float = 0.0) -> int:
     """Class of a run: :data:`OK`, :data:`FAILED` or :data:`SILENTLY_WRONG`.
 
     A run that reported success is silently wrong if it is ``suspect`` (it failed its
-    own energy check), if its error is infinite (it blew up), or, for an adaptive run
-    (finite ``rtol``), if its error against the reference exceeds both
-    ``wrong_factor · rtol`` and ``GREY_FACTOR · uncertainty``. An error of ``nan``
-    means none was measured.
+    own energy check), if an error is infinite (it blew up), if its displacement
+    ``error`` or ``velocity_error`` against the reference exceeds ``error_bound`` (any
+    method, fixed-step ones included), or, for an adaptive run (finite ``rtol``), if its
+    displacement error exceeds ``wrong_factor · rtol`` — each only where the error also
+    exceeds ``GREY_FACTOR`` times the reference's uncertainty. An error of ``nan`` means
+    none was measured.
     """
     if not success:
         return FAILED
-    if suspect or error == math.inf:   # nan: no error measured, the energy check decides
+    if suspect or error == math.inf or velocity_error == math.inf:   # nan: not measured
+        return SILENTLY_WRONG
+    if error > error_bound and error > GREY_FACTOR * uncertainty:
+        return SILENTLY_WRONG
+    if velocity_error > error_bound and velocity_error > GREY_FACTOR * velocity_uncertainty:
         return SILENTLY_WRONG
     if math.isfinite(rtol) and error > wrong_factor * rtol and error > GREY_FACTOR * uncertainty:
         return SILENTLY_WRONG
@@ -348,7 +399,8 @@ def _collapse_lam(name: str, lam: Any) -> float:
 
 def benchmark_point(scene: Scene, method: str, reference: Reference, setting: float, *,
                     repeats: int = 3, warmup: int = 1, collapse_lam: float | None = 8.0,
-                    wrong_factor: float = WRONG_FACTOR, options: Mapping[str, Any] | None = None) -> BenchmarkPoint:
+                    wrong_factor: float = WRONG_FACTOR, options: Mapping[str, Any] | None = None,
+                    error_bound: float = ERROR_BOUND) -> BenchmarkPoint:
     """Measure ``method`` at one ``setting`` (``rtol``, or ``dt`` in s for a fixed-step method).
 
     See the module docstring for the protocol. ``options`` are passed on to
@@ -385,7 +437,9 @@ def benchmark_point(scene: Scene, method: str, reference: Reference, setting: fl
     e0 = abs(e[0]) if e[0] != 0 else 1.0
     deviation = (e - e[0]) / e0
     err = displacement_error(traj, reference)
-    run_class = classify(s.success, s.suspect, err, rtol, reference.uncertainty, wrong_factor)
+    verr = velocity_error(traj, reference)
+    run_class = classify(s.success, s.suspect, err, rtol, reference.uncertainty, wrong_factor, velocity_error=verr,
+                         error_bound=error_bound, velocity_uncertainty=reference.velocity_uncertainty)
     nsteps = nan if s.nsteps is None else float(s.nsteps)
     nreject = nan if s.nreject is None else float(s.nreject)
     if not s.success:
@@ -405,7 +459,7 @@ def benchmark_point(scene: Scene, method: str, reference: Reference, setting: fl
     below = bool(err < GREY_FACTOR * reference.uncertainty)
     return BenchmarkPoint(info.name, rtol, dt, True, int(s.status), s.message, bool(s.suspect), run_class,
                           min(times), statistics.median(times), max(times), first, int(s.nrhs), nsteps,
-                          nreject, err, float(s.energy_error), cres, below, deviation)
+                          nreject, err, float(s.energy_error), cres, below, deviation, velocity_error=verr)
 
 
 # --------------------------------------------------------------------------- sweeps
@@ -413,7 +467,8 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
                    settings: Mapping[str, Sequence[float]] | None = None, *, repeats: int = 3,
                    warmup: int = 1, reference: Reference | None = None, collapse_lam: float | None = 8.0,
                    wrong_factor: float = WRONG_FACTOR, options: Mapping[str, Mapping[str, Any]] | None = None,
-                   name: str = "", progress: Callable[[str], None] | None = None) -> xr.Dataset:
+                   name: str = "", progress: Callable[[str], None] | None = None,
+                   error_bound: float = ERROR_BOUND) -> xr.Dataset:
     """Run every method over its grid on ``scene`` and collect a dataset.
 
     Parameters
@@ -430,7 +485,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         Default: :func:`make_reference` at rtol 1e-13.
     collapse_lam : float or None
         λ of the collapse residual; ``None`` skips it (halves the untimed work).
-    wrong_factor : float
+    wrong_factor, error_bound : float
         See :func:`classify`.
     options : mapping of method name to dict, optional
         Extra :func:`~chainode.solve` options per method (``max_num_steps`` ...).
@@ -481,6 +536,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         raise InputError(f"reference: expected a chainode Reference (see make_reference) or None, "
                          f"got {type(reference).__name__}")
     wrong_factor = finite_scalar("wrong_factor", wrong_factor, positive=True)
+    error_bound = finite_scalar("error_bound", error_bound, positive=True)
     if collapse_lam is not None:
         collapse_lam = _collapse_lam("collapse_lam", collapse_lam)
     if reference is None:
@@ -490,7 +546,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
     f = np.full((n_m, n_tol), np.nan)
     arrays = {k: f.copy() for k in ("rtol", "dt", "wall_time_min", "wall_time_median", "wall_time_max",
                                     "first_call_time", "nrhs", "nsteps", "nreject", "displacement_error",
-                                    "energy_error", "collapse_residual")}
+                                    "energy_error", "collapse_residual", "velocity_error")}
     run_class = np.full((n_m, n_tol), -1, dtype=np.int8)
     status = np.zeros((n_m, n_tol), dtype=np.int32)
     suspect = np.zeros((n_m, n_tol), dtype=np.int8)
@@ -503,7 +559,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         for b, setting in enumerate(grid):
             pt = benchmark_point(scene, info.name, reference, setting, repeats=repeats, warmup=warmup,
                                  collapse_lam=collapse_lam, wrong_factor=wrong_factor,
-                                 options=options.get(info.name.lower()))
+                                 options=options.get(info.name.lower()), error_bound=error_bound)
             for k in arrays:
                 arrays[k][a, b] = getattr(pt, k)
             run_class[a, b], status[a, b], message[a, b] = pt.run_class, pt.status, pt.message
@@ -529,6 +585,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         "nsteps": ("accepted steps", "1"),
         "nreject": ("rejected step attempts", "1"),
         "displacement_error": ("max over times and beads of |x - x_ref| / max |x_ref|", "1"),
+        "velocity_error": ("max over times and beads of |v - v_ref| / max |v_ref|", "1"),
         "energy_error": ("largest relative energy change over the run", "1"),
         "collapse_residual": ("self-similarity residual between v0 and lam*v0 runs", "1"),
     }
@@ -561,6 +618,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         "reference_methods": " ".join(reference.methods), "reference_rtol": reference.rtol,
         "reference_uncertainty": reference.uncertainty, "reference_wall_time": reference.wall_time,
         "repeats": int(repeats), "warmup": int(warmup), "wrong_factor": float(wrong_factor),
+        "error_bound": float(error_bound),
         "grey_factor": GREY_FACTOR, **({} if collapse_lam is None else {"collapse_lam": float(collapse_lam)}),
     }
     record_vars, record_attrs = scene_record([scene], lam=[1.0])
@@ -621,11 +679,65 @@ def time_to_error_table(ds, target: float = 1e-4, *, include_wrong: bool = True)
     return out
 
 
+def safe_index(errors: Sequence[float], target: float = 1e-4) -> int | None:
+    """Index of the *safe* setting: the loosest at which that run and every tighter one meet ``target``.
+
+    ``errors`` are in the order of the setting grid, loosest first; a failed run (NaN)
+    counts as missing the target. ``None`` if even the tightest misses it.
+
+    Examples
+    --------
+    >>> from chainode.benchmark import safe_index
+    >>> safe_index([1e-3, 5e-5, 2e-4, 3e-5, 1e-5], target=1e-4)    # index 1 passes by luck
+    3
+    """
+    e = _numbers("errors", errors)
+    target = finite_scalar("target", target, positive=True)
+    ok = np.isfinite(e) & (e <= target)
+    if e.size == 0 or not ok[-1]:
+        return None
+    i = e.size - 1
+    while i > 0 and ok[i - 1]:
+        i -= 1
+    return int(i)
+
+
+def time_to_error_summary(ds, target: float = 1e-4, *, include_wrong: bool = True) -> dict[str, dict[str, float]]:
+    """Time to ``target`` error of every method at the best and at the *safe* setting.
+
+    For each method of a :func:`work_precision` dataset: ``best_time`` (s,
+    :func:`time_to_error`: the cheapest point or log–log interpolation between grid
+    neighbours), ``best_setting`` (the cheapest grid point meeting the target), and
+    ``safe_setting``/``safe_time``: the loosest grid setting at which that run and every
+    tighter one meet it (:func:`safe_index`), and its median wall time. The two differ
+    where the achieved error is not monotone in the tolerance; NaN where the target is
+    never met safely. Failed runs never count; ``include_wrong=False`` also drops
+    silently wrong ones.
+    """
+    _check_benchmark_dataset(ds)
+    out = {}
+    for a, m in enumerate(ds["method"].values):
+        rc = ds["run_class"].values[a]
+        valid = rc >= 0
+        keep = rc == OK if not include_wrong else (rc != FAILED) & valid
+        err = np.where(keep, ds["displacement_error"].values[a], np.nan)[valid]
+        times = ds["wall_time_median"].values[a][valid]
+        setting = np.where(np.isfinite(ds["rtol"].values[a]), ds["rtol"].values[a], ds["dt"].values[a])[valid]
+        best_t = time_to_error(err, times, target)
+        meets = np.flatnonzero(np.isfinite(err) & (err <= target) & np.isfinite(times))
+        best_s = float(setting[meets[np.argmin(times[meets])]]) if meets.size else float("nan")
+        i = safe_index(err, target) if err.size else None
+        out[str(m)] = {"best_time": best_t, "best_setting": best_s,
+                       "safe_setting": float("nan") if i is None else float(setting[i]),
+                       "safe_time": float("nan") if i is None else float(times[i])}
+    return out
+
+
 def markdown_table(ds) -> str:
     """A markdown table of every point of a :func:`work_precision` dataset."""
     lines = ["| method | setting | class | median time (s) | spread (s) | RHS calls | steps | "
-             "max displacement error | energy error | collapse residual |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "max displacement error | max velocity error | energy error | collapse residual |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def g(x, fmt=".3g"):
         return "—" if not np.isfinite(x) else format(float(x), fmt)
@@ -645,8 +757,10 @@ def markdown_table(ds) -> str:
                 cls += f": {ds['message'].values[a, b][:60]}"
             v = {k: ds[k].values[a, b] for k in ("wall_time_median", "nrhs", "nsteps", "displacement_error",
                                                  "energy_error", "collapse_residual")}
+            v["velocity_error"] = ds["velocity_error"].values[a, b] if "velocity_error" in ds else np.nan
             lines.append(f"| {m} | {setting} | {cls} | {g(v['wall_time_median'])} | {g(lo)}–{g(hi)} | "
                          f"{g(v['nrhs'], '.0f')} | {g(v['nsteps'], '.0f')} | {g(v['displacement_error'], '.2e')} | "
+                         f"{g(v['velocity_error'], '.2e')} | "
                          f"{g(v['energy_error'], '.2e')} | {g(v['collapse_residual'], '.2e')} |")
     return "\n".join(lines) + "\n"
 

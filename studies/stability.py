@@ -12,7 +12,12 @@ classified by :func:`chainode.benchmark.classify` (ok / failed / silently wrong)
    the last bead), energy drift, and the energy check that flags the run;
 4. long runs of a closed, precompressed chain: BDF's numerical damping (energy falling
    linearly in time) against velocity Verlet's bounded energy error;
-5. CVODE running out of steps (``max_num_steps``).
+5. CVODE running out of steps (``max_num_steps``);
+6. twenty beads between two walls over many traverses (contacts open and close thousands
+   of times): energy and trajectory errors of Verlet, dp5 and Adams against two references
+   and the horizon of :func:`chainode.perturbation_growth` — does Verlet suit long runs?
+7. the stiff chain with masses that follow from steel's density, struck (fast modes
+   excited) and loaded slowly by a heavy soft striker (fast modes unexcited).
 
 Outputs in ``--out`` (default ``results/stability``): ``stability_*.png``, a markdown failure
 map ``stability.md`` and ``stability.json``. ``--quick`` runs smaller versions.
@@ -146,6 +151,86 @@ def case_out_of_steps(quick: bool) -> dict:
     return {"rows": rows}
 
 
+#: Time a wave takes to cross 20 steel beads of radius 4 mm struck at 0.2 m/s, s.
+WALLS_TRAVERSE = 2.96e-4
+
+
+def case_long_walls(quick: bool) -> dict:
+    """Twenty beads between two walls for many traverses: does Verlet suit long runs?
+
+    Contacts open and close thousands of times. Each method's energy error and its
+    trajectory error against a dp5 rtol-1e-12 reference are measured up to 1, 3, 5, 10 and
+    ``n`` traverses, with the two references' own disagreement and the horizon of
+    :func:`chainode.perturbation_growth` beside them.
+    """
+    n_tr = 12 if quick else 50
+    chain = cn.Chain.uniform(20, left_wall="same", right_wall="same")
+    scene = cn.Scene(chain, impact_velocity=0.2, t_end=n_tr * WALLS_TRAVERSE, n_out=n_tr * 20 + 1)
+    marks = [k for k in (1, 3, 5, 10, n_tr) if k <= n_tr]
+    ref = cn.solve(scene, "dp5", rtol=1e-12, energy_bound=None)
+    ref2 = cn.solve(scene, "DOP853", rtol=1e-12, energy_bound=None)
+    X = float(np.max(np.abs(ref.displacement)))
+
+    def upto(tr, k, what="error"):
+        m = scene.times <= k * WALLS_TRAVERSE + 1e-15
+        if what == "energy":
+            e = tr.energy
+            return float(np.max(np.abs(e[m] - e[0])) / abs(e[0]))
+        return float(np.max(np.abs(tr.displacement[m] - ref.displacement[m])) / X)
+
+    growth = cn.perturbation_growth(scene.with_(t_end=min(10, n_tr) * WALLS_TRAVERSE, n_out=201), rtol=1e-6)
+    out = {"traverses": marks, "reference_disagreement": [upto(ref2, k) for k in marks],
+           "horizon_1e-6": growth.horizon(1e-6) / WALLS_TRAVERSE,
+           "horizon_1e-9": growth.horizon(1e-9) / WALLS_TRAVERSE,
+           "growth_10": growth.max_growth, "runs": {}}
+    dt0 = cn.solvers.compiled.default_verlet_step(scene)
+    for label, method, kw in (("verlet default dt", "verlet", {}), ("verlet dt/5", "verlet", {"dt": dt0 / 5}),
+                              ("dp5 rtol 1e-6", "dp5", {"rtol": 1e-6}), ("dp5 rtol 1e-9", "dp5", {"rtol": 1e-9}),
+                              ("cvode-adams rtol 1e-6", "cvode-adams", {"rtol": 1e-6})):
+        t = time.perf_counter()
+        tr = cn.solve(scene, method, energy_bound=None, raise_on_failure=False, **kw)
+        wall = time.perf_counter() - t
+        out["runs"][label] = {"wall_time": wall, "nrhs": tr.stats.nrhs,
+                              "energy": [upto(tr, k, "energy") for k in marks],
+                              "error": [upto(tr, k) for k in marks]}
+    return out
+
+
+def case_stiff_density(quick: bool) -> dict:
+    """Stiff chains whose masses follow from steel's density, excited and not.
+
+    ``excited``: the benchmark's stiff chain with the light beads' masses those of steel
+    spheres of radius 0.4 mm (1000 times lighter than the 4 mm ones), struck at 0.2 m/s:
+    the impact excites the light beads' fast modes. ``unexcited``: the same beads without
+    precompression, pushed by a heavy, soft striker (100 heavy masses, a contact 1e-3 times
+    as stiff, 0.02 m/s) so that the load rises over many fast periods and the fast modes
+    follow it adiabatically. Steps and time of explicit and implicit methods at rtol 1e-6.
+    """
+    base = B.benchmark_scene("stiff", quick=quick)
+    ch = base.chain
+    steel = cn.Chain.from_beads(ch.radius, cn.STEEL, static_force=ch.static_force)
+    excited = base.with_(chain=steel)
+    free = cn.Chain.from_beads(ch.radius, cn.STEEL)
+    striker = cn.Striker(radius=4e-3 * 100 ** (1 / 3), velocity=0.02, k=1e-3 * float(steel.k.max()))
+    unexcited = cn.Scene(free, striker=striker, t_end=base.t_end, n_out=base.times.size)
+    out = {"mass_ratio": float(steel.mass.max() / steel.mass.min())}
+    for name, scene in (("excited", excited), ("unexcited", unexcited)):
+        ref = cn.solve(scene, "dp5", rtol=1e-11, energy_bound=None)
+        rows = {}
+        for method in ("dp5", "DOP853", "cvode-adams", "cvode-bdf", "Radau", "LSODA"):
+            if method not in cn.available_methods():
+                continue
+            t = time.perf_counter()
+            tr = cn.solve(scene, method, rtol=1e-6, energy_bound=None, raise_on_failure=False)
+            wall = time.perf_counter() - t
+            err = (float(np.max(np.abs(tr.displacement - ref.displacement)) / np.max(np.abs(ref.displacement)))
+                   if tr.stats.success else math.nan)
+            rows[method] = {"nsteps": tr.stats.nsteps, "nrhs": tr.stats.nrhs, "wall_time": wall, "error": err,
+                            "success": bool(tr.stats.success)}
+        out[name] = rows
+    return out
+
+
 # --------------------------------------------------------------------------- charts
 def charts(res: dict, out: str) -> list[str]:
     import matplotlib
@@ -255,7 +340,9 @@ def main(argv=None) -> dict:
     for name, fn in (("verlet", lambda: case_verlet(args.quick)),
                      ("stiff", lambda: case_stiff(args.quick, args.budget)),
                      ("loose", lambda: case_loose(args.quick)), ("damping", lambda: case_damping(args.quick)),
-                     ("out_of_steps", lambda: case_out_of_steps(args.quick))):
+                     ("out_of_steps", lambda: case_out_of_steps(args.quick)),
+                     ("long_walls", lambda: case_long_walls(args.quick)),
+                     ("stiff_density", lambda: case_stiff_density(args.quick))):
         t = time.perf_counter()
         res[name] = fn()
         print(f"{name}: {time.perf_counter() - t:.1f} s")
@@ -272,6 +359,17 @@ def main(argv=None) -> dict:
     print(f"Verlet: largest stable step {res['verlet']['largest_stable_factor']:.3g} × the 2/ω estimate")
     for label, r in res["damping"]["runs"].items():
         print(f"damping {label}: end {r['end_drift']:+.2e}, half {r['half_drift']:+.2e}")
+    lw = res["long_walls"]
+    print(f"long walls run: traverses {lw['traverses']}; references disagree {lw['reference_disagreement']}; "
+          f"horizon (1 %) of rtol 1e-6: {lw['horizon_1e-6']:.3g} traverses, of 1e-9: {lw['horizon_1e-9']:.3g}")
+    for label, r in lw["runs"].items():
+        print(f"  {label:<24} {r['wall_time']:.3g} s  energy {' '.join(f'{x:.1e}' for x in r['energy'])}  "
+              f"error {' '.join(f'{x:.1e}' for x in r['error'])}")
+    sd = res["stiff_density"]
+    print(f"stiff chain, steel density (mass ratio {sd['mass_ratio']:.0f}), rtol 1e-6:")
+    for case in ("excited", "unexcited"):
+        print(f"  {case}: " + ", ".join(f"{m} {r['nsteps']} steps {r['wall_time']:.3g} s err {r['error']:.1e}"
+                                        for m, r in sd[case].items()))
     print(f"total {time.perf_counter() - t0:.1f} s; outputs in {args.out}")
     return res
 

@@ -177,10 +177,20 @@ def main(argv=None) -> dict:
         tables.append(f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
                       f"uncertainty {ref.uncertainty:.2e}\n\n{table}")
         tte = B.time_to_error_table(ds, TARGET)
+        safe = B.time_to_error_summary(ds, TARGET)
         comp = {str(m): float(c) for m, c in zip(ds["method"].values, ds["compile_time"].values)}
+        horizon = cn.perturbation_growth(scene, rtol=1e-6)
         summary["scenes"][name] = {"reference_uncertainty": ref.uncertainty, "time_to_target": tte,
-                                   "compile_time": comp, "wall_time": time.perf_counter() - t0}
+                                   "time_to_target_best_and_safe": safe, "compile_time": comp,
+                                   "max_growth": horizon.max_growth, "horizon_rtol_1e-8": horizon.horizon(1e-8),
+                                   "wall_time": time.perf_counter() - t0}
         print(f"  time to error {TARGET:g} (s): " + ", ".join(f"{m} {t:.3g}" for m, t in tte.items()))
+        print(f"  time to error {TARGET:g}, best and safe tolerance:")
+        for m, r in safe.items():
+            print(f"    {m:>12}: best {r['best_time']:.3g} s (setting {r['best_setting']:.3g}), "
+                  f"safe {r['safe_time']:.3g} s (setting {r['safe_setting']:.3g})")
+        print(f"  perturbation growth over the window: max {horizon.max_growth:.3g}; an error of 1e-8 at the "
+              f"impact reaches 1 % at t = {horizon.horizon(1e-8):.4g} s (window end {scene.t_end:.4g} s)")
         print("  compile/first-call overhead (s): " + ", ".join(f"{m} {t:.2g}" for m, t in comp.items()))
         if args.docs and name == "container" and not args.quick:
             os.makedirs("docs/_static", exist_ok=True)

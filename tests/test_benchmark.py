@@ -50,7 +50,7 @@ def test_classify():
     assert B.classify(True, False, 1e-1, 1e-8, uncertainty=1e-1) == B.OK  # within the reference's reach
     assert B.classify(True, False, 1e-4, 1e-8) == B.OK                     # 1e4 x: global error, honest
     assert B.classify(True, False, 1e-5, 1e-6) == B.OK
-    assert B.classify(True, False, 1.0, math.nan) == B.OK                  # fixed step: no rtol to miss
+    assert B.classify(True, False, 1.0, math.nan) == B.SILENTLY_WRONG      # fixed step: judged by its error too
     assert B.classify(True, False, math.nan, 1e-6) == B.OK                 # no error measured
 
 
@@ -157,3 +157,47 @@ def test_benchmark_scenes_are_what_they_say():
     assert B.benchmark_scene("long").chain.n_beads == 1000
     with pytest.raises(cn.InputError, match=r"^name: unknown benchmark scene"):
         B.benchmark_scene("nope")
+
+
+# ----------------------------------------------------------------------------- classes and safe tolerances
+def test_classify_by_measured_error_for_every_method():
+    # fixed step: no rtol, judged by its error against the reference (it fires at 2 %, not at 0.1 %)
+    assert B.classify(True, False, 2e-2, math.nan) == B.SILENTLY_WRONG
+    assert B.classify(True, False, 1e-3, math.nan) == B.OK
+    # a phase error: displacements close, velocities far off
+    assert B.classify(True, False, 1e-3, math.nan, velocity_error=0.65) == B.SILENTLY_WRONG
+    assert B.classify(True, False, 1e-3, math.nan, velocity_error=0.65, velocity_uncertainty=0.1) == B.OK
+    # adaptive: the bar is WRONG_FACTOR x rtol, far tighter than 1e6 x rtol
+    assert B.WRONG_FACTOR <= 1e5
+    assert B.classify(True, False, 5e-3, 1e-8) == B.SILENTLY_WRONG      # 5e5 x rtol
+    assert B.classify(True, False, 6e-4, 1e-8) == B.OK                  # 6e4 x: the container's honest worst
+    assert B.classify(True, False, 0.93, 1e-2) == B.SILENTLY_WRONG      # RK45 at rtol 1e-2: no longer by energy alone
+    assert B.classify(True, False, 5e-3, 1e-2, error_bound=1e-1) == B.OK
+
+
+def test_safe_tolerance_is_not_the_lucky_one():
+    errors = [1e-3, 5e-5, 2e-4, 3e-5, 1e-5]          # rtol grid loosest first; index 1 passes by luck
+    times = [0.01, 0.02, 0.03, 0.04, 0.05]
+    assert B.safe_index(errors, 1e-4) == 3
+    assert B.time_to_error(errors, times, 1e-4) < 0.02 + 1e-12            # the best point is the lucky one
+    assert B.safe_index([1e-3, 1e-4, 1e-5, 1e-6], 2e-4) == 1                # monotone: safe = best grid point
+    assert B.safe_index([1e-5, 1e-5, math.nan], 1e-4) is None               # the tightest failed: nothing is safe
+    assert B.safe_index([1e-3, 1e-3], 1e-4) is None
+
+
+def test_time_to_error_summary_on_a_small_benchmark():
+    scene = B.benchmark_scene("container", quick=True)
+    ds = B.work_precision(scene, ["dp5", "verlet"], {"dp5": [1e-3, 1e-5, 1e-7, 1e-9]}, repeats=1, warmup=0,
+                          collapse_lam=None)
+    assert "velocity_error" in ds and np.isfinite(ds["velocity_error"].values[0, :4]).all()
+    summary = B.time_to_error_summary(ds, 1e-4)
+    dp5 = summary["dp5"]
+    err = ds["displacement_error"].values[0, :4]
+    i = B.safe_index(err, 1e-4)
+    assert i is not None and dp5["safe_setting"] == ds["rtol"].values[0, i] and np.all(err[i:] <= 1e-4)
+    assert dp5["safe_time"] == ds["wall_time_median"].values[0, i] and np.isfinite(dp5["best_time"])
+    # the loose verlet steps are classed by their error, not by their energy alone
+    v = list(ds["method"].values).index("verlet")
+    bad = ds["displacement_error"].values[v] > B.ERROR_BOUND
+    assert np.all(ds["run_class"].values[v][bad] != B.OK)
+    assert "max velocity error" in B.markdown_table(ds)
