@@ -135,7 +135,7 @@ class Reference:
     velocity : ndarray or None
         Reference velocities (m s-1), if the scene records them.
     velocity_uncertainty : float
-        The two methods' disagreement in the :func:`velocity_error` measure.
+        The two methods' disagreement in the :func:`chainode.benchmark.velocity_error` measure.
     """
 
     scene: Scene

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -49,6 +50,9 @@ from . import kernel
 from ._validate import finite_scalar
 from .errors import InputError, SolverError
 from .scene import Scene
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["PerturbationGrowth", "perturbation_growth"]
 
@@ -117,7 +121,7 @@ class PerturbationGrowth:
             raise InputError(f"t: {t!r} s is outside the window [{self.time[0]:.6g}, {self.time[-1]:.6g}] s")
         return float(np.interp(t, self.time, self.growth))
 
-    def to_dataset(self):
+    def to_dataset(self) -> "xr.Dataset":
         """An :class:`xarray.Dataset` on ``time`` (``growth``, ``growth_displacement``, ``ftle``)."""
         import xarray as xr
 

@@ -736,7 +736,7 @@ class CollapseResidual:
     The headline fields (``max`` … ``per_lam_rms``) are those of ``quantity`` over the
     whole run, normalised globally: ``|Y_λ − X_ref| / max |X_ref|`` with ``Y_λ`` the
     rescaled ``λ``-run, compared sample by sample. A displacement residual normalised
-    this way is divided by the largest |x| of the run, which late drift can reach: it
+    this way is divided by the largest ``|x|`` of the run, which late drift can reach: it
     under-reports a change of the wave itself. :attr:`data` therefore holds every
     measure, labelled:
 
@@ -770,7 +770,7 @@ class CollapseResidual:
         is in the first traverse).
     arrival_time : ndarray, shape (n_beads,)
         The reference run's arrival time at every recorded bead, s (the first time its
-        |displacement| reaches :data:`ARRIVAL_FRACTION` of its largest value, from the
+        ``|x|`` reaches 1 % of its largest value, from the
         samples; its resolution is a fraction of the output spacing).
     arrival_shift : ndarray, shape (n_lams, n_beads)
         Rescaled ``λ``-run's arrival time minus the reference's, s (reference clock),

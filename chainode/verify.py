@@ -23,12 +23,12 @@ The estimate has three parts, each a number the run's user can hold against a bo
     by the bead's own amplitude (``*_per_bead``; beads that barely move read large there,
     so the flag uses the global measure).
 ``arrival``
-    event times: every bead's arrival (the first time its |displacement| reaches 1 % of
+    event times: every bead's arrival (the first time its ``|x|`` reaches 1 % of
     its largest value, interpolated between output samples) compared between the runs,
     relative to the time the wave took to get there (``arrival_relative``), and in s.
 
 A run is flagged (``exceeds``) when any of the three exceeds ``bound`` (default
-:data:`VERIFY_BOUND`), or when the check itself fails. ``solve(..., verify=True)`` runs
+``VERIFY_BOUND`` = 1e-3), or when the check itself fails. ``solve(..., verify=True)`` runs
 it and attaches the estimate to the trajectory (``traj.error_estimate``); a flagged run is
 marked suspect and warns.
 
@@ -193,7 +193,7 @@ def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VER
     traj : Trajectory
         A finished run (from :func:`chainode.solve`).
     bound : float
-        Relative error beyond which the run is flagged (default :data:`VERIFY_BOUND`).
+        Relative error beyond which the run is flagged (default 1e-3, ``VERIFY_BOUND``).
     factor : float
         How much more accurate the check run is (> 1; default 100): ``rtol / factor``
         for an adaptive method, ``dt / sqrt(factor)`` for a fixed-step (second-order) one.
