@@ -78,9 +78,8 @@ from .solvers.api import SuspectResultWarning
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
-from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
-from .sensitivity import PerturbationGrowth, perturbation_growth
 from .verify import ErrorEstimate, verify
+from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
 
 try:
     __version__ = version("chainode")
