@@ -33,6 +33,7 @@ from .benchmark import (
 )
 from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
+from .contacts import ContactLaw, PowerLaw
 from .dataset import scene_from_dataset, to_dataset
 from .energy_transfer import interface_transfer, section_energy, trapped_energy
 from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
@@ -88,7 +89,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "__version__",
-    "Chain", "Wall", "hertz_constant", "two_body_collision",
+    "Chain", "Wall", "hertz_constant", "two_body_collision", "ContactLaw", "PowerLaw",
     "tapered_chain", "dimer_chain", "decorated_chain", "impurity_chain", "random_chain", "plot_chain",
     "Reference", "BenchmarkPoint", "make_reference", "benchmark_point", "work_precision", "time_to_error",
     "save_benchmark", "plot_work_precision", "benchmark_scene",

@@ -2,12 +2,14 @@
 
 Beads ``i = 1..M`` sit in a line; ``x_i`` is the displacement of bead ``i`` (in m)
 from its static configuration. Contact ``c`` joins beads ``c`` and ``c+1`` with
-overlap ``δ_c = δ0_c + x_c − x_{c+1}`` and compressive force ``f_c = k_c max(δ_c, 0)^p_c``.
+overlap ``δ_c = δ0_c + x_c − x_{c+1}`` and the compressive force of its contact law
+(:mod:`chainode.contacts`; by default the power law ``f_c = k_c max(δ_c, 0)^p_c``).
 A left wall touches bead 1 with overlap ``δ0 − x_1``; a right wall touches bead M with
 overlap ``δ0 + x_M``.
 
 Precompression is a static force ``F0`` (in N) carried by every contact: contact ``c``
-sits at its own equilibrium overlap ``δ0_c = (F0/k_c)^(1/p_c)``. Where there is no
+sits at its own equilibrium overlap, the law's static inversion (``δ0_c = (F0/k_c)^(1/p_c)``
+for a power law). Where there is no
 wall at an end, a constant external force ``F0`` pushes that end bead inwards.
 """
 
@@ -21,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._validate import exponent, finite_array, finite_scalar
+from .contacts import NPAR, ContactLaw, PowerLaw, law_from_spec
 from .errors import ChainodeError, InputError
 from .materials import STEEL, Material
 from .materials import check_material as _material
@@ -135,30 +138,35 @@ class Wall:
         Contact exponent of the wall contact (> 1).
     kind : str
         How ``k`` was obtained (``"same"``, ``"rigid"``, ``"material"``, ``"given"``).
+    law : ContactLaw, str or dict
+        Contact law of the wall contact (default :class:`~chainode.contacts.PowerLaw`).
     """
 
     k: float
     p: float = HERTZ_EXPONENT
     kind: str = "given"
+    law: ContactLaw = PowerLaw()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "k", finite_scalar("wall k", self.k, positive=True))
         object.__setattr__(self, "p", exponent("wall p", self.p))
         if self.kind not in WALL_KINDS:
             raise InputError(f"wall kind: expected one of {WALL_KINDS}, got {self.kind!r}")
+        object.__setattr__(self, "law", law_from_spec(self.law, "wall law"))
 
     def to_dict(self) -> dict:
-        return {"k": self.k, "p": self.p, "kind": self.kind}
+        return {"k": self.k, "p": self.p, "kind": self.kind, "law": self.law.to_dict()}
 
 
 def _make_wall(spec: Any, side: str, radius: float, material: Material | None,
-               p: float) -> Wall | None:
+               p: float, law: ContactLaw | None = None) -> Wall | None:
     """Turn a user wall specification into a :class:`Wall` (or None)."""
     name = f"{side}_wall"
     if spec is None or spec is False or (isinstance(spec, str) and spec == "none"):
         return None
     if isinstance(spec, Wall):
         return spec
+    law = PowerLaw() if law is None else law
     if isinstance(spec, Material) or (isinstance(spec, str) and spec in ("same", "rigid")):
         if material is None:
             raise InputError(f"{name}: {spec!r} needs the end bead's material; give the wall "
@@ -167,12 +175,12 @@ def _make_wall(spec: Any, side: str, radius: float, material: Material | None,
             raise InputError(f"{name}: Hertz theory gives a wall constant only for p = 1.5 "
                              f"(this contact has p = {p}); give the constant as a number")
         if isinstance(spec, Material):
-            return Wall(hertz_constant(radius, None, material, spec), p, "material")
+            return Wall(hertz_constant(radius, None, material, spec), p, "material", law)
         if spec == "same":
-            return Wall(hertz_constant(radius, None, material), p, "same")
-        return Wall(hertz_constant(radius, None, material, rigid=True), p, "rigid")
+            return Wall(hertz_constant(radius, None, material), p, "same", law)
+        return Wall(hertz_constant(radius, None, material, rigid=True), p, "rigid", law)
     if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        return Wall(finite_scalar(name, spec, positive=True, unit="N m-p"), p, "given")
+        return Wall(finite_scalar(name, spec, positive=True, unit="N m-p"), p, "given", law)
     raise InputError(f"{name}: expected None, 'none', 'same', 'rigid', a Material, a Wall or a "
                      f"contact constant in N m-p; got {spec!r}")
 
@@ -199,6 +207,9 @@ class Chain:
         Precompression F0, in N (>= 0): every contact carries F0 at rest.
     materials : tuple of Material, optional
         Bead materials (metadata; used by builders and strikers).
+    law : ContactLaw, str, dict or sequence of them, optional
+        Contact law of the bead–bead contacts (:mod:`chainode.contacts`): one for all, or
+        one per contact (M−1). Default the power law ``k δ^p``.
 
     Examples
     --------
@@ -216,6 +227,7 @@ class Chain:
     right_wall: Wall | None = None
     static_force: float = 0.0
     materials: tuple[Material, ...] | None = field(default=None, compare=False)
+    law: ContactLaw | tuple[ContactLaw, ...] = PowerLaw()
 
     def __post_init__(self) -> None:
         radius = finite_array("radius", self.radius, positive=True, unit="m")
@@ -250,6 +262,7 @@ class Chain:
             if len(mats) != M or not all(isinstance(m, Material) for m in mats):
                 raise InputError(f"materials: expected {M} Material objects, one per bead")
             object.__setattr__(self, "materials", mats)
+        object.__setattr__(self, "law", _normalise_law(self.law, M - 1))
         object.__setattr__(self, "radius", radius)
         object.__setattr__(self, "mass", mass)
         object.__setattr__(self, "k", k)
@@ -261,7 +274,7 @@ class Chain:
     def from_beads(cls, radii: Sequence[float], materials: Material | Sequence[Material] = STEEL,
                    *, p: float | Sequence[float] = HERTZ_EXPONENT,
                    k: float | Sequence[float] | None = None, left_wall: Any = None,
-                   right_wall: Any = None, static_force: float = 0.0) -> "Chain":
+                   right_wall: Any = None, static_force: float = 0.0, law: Any = None) -> "Chain":
         """A chain from per-bead radii and materials.
 
         Parameters
@@ -280,6 +293,8 @@ class Chain:
             ``'rigid'`` an undeformable wall, a number is the contact constant in N m-p.
         static_force : float
             Precompression F0, in N.
+        law : ContactLaw, str, dict or sequence of them, optional
+            Contact law(s) (:mod:`chainode.contacts`); the walls take that of their end contact.
 
         Examples
         --------
@@ -326,15 +341,18 @@ class Chain:
             k_arr = finite_array("k", k, positive=True, size=M - 1, unit="N m-p")
         p_first = float(p_arr[0]) if M > 1 else (float(p) if np.ndim(p) == 0 else HERTZ_EXPONENT)
         p_last = float(p_arr[-1]) if M > 1 else p_first
-        lw = _make_wall(left_wall, "left", radius[0], mats[0], p_first)
-        rw = _make_wall(right_wall, "right", radius[-1], mats[-1], p_last)
+        laws = _normalise_law(law, M - 1)
+        first_law = laws if isinstance(laws, ContactLaw) else laws[0]
+        last_law = laws if isinstance(laws, ContactLaw) else laws[-1]
+        lw = _make_wall(left_wall, "left", radius[0], mats[0], p_first, first_law)
+        rw = _make_wall(right_wall, "right", radius[-1], mats[-1], p_last, last_law)
         return cls(radius=radius, mass=mass, k=k_arr, p=p_arr, left_wall=lw, right_wall=rw,
-                   static_force=static_force, materials=mats)
+                   static_force=static_force, materials=mats, law=laws)
 
     @classmethod
     def uniform(cls, n_beads: int, radius: float = 4e-3, material: Material = STEEL, *,
                 p: float = HERTZ_EXPONENT, k: float | None = None, left_wall: Any = None,
-                right_wall: Any = None, static_force: float = 0.0) -> "Chain":
+                right_wall: Any = None, static_force: float = 0.0, law: Any = None) -> "Chain":
         """A chain of ``n_beads`` identical beads of ``radius`` (m).
 
         Examples
@@ -347,13 +365,13 @@ class Chain:
         r = finite_scalar("radius", radius, positive=True, unit="m")
         _material("material", material)
         return cls.from_beads([r] * n, material, p=p, k=k, left_wall=left_wall,
-                              right_wall=right_wall, static_force=static_force)
+                              right_wall=right_wall, static_force=static_force, law=law)
 
     @classmethod
     def container(cls, n_left: int = 20, n_middle: int = 100, n_right: int = 20, *,
                   r_large: float = 4e-3, r_small: float = 2e-3, material: Material = STEEL,
                   left_wall: Any = None, right_wall: Any = None,
-                  static_force: float = 0.0) -> "Chain":
+                  static_force: float = 0.0, law: Any = None) -> "Chain":
         """The "granular container": large beads, then small ones, then large ones.
 
         The defaults are the paper's scene: 20 steel beads of radius 4 mm, 100 of 2 mm,
@@ -371,6 +389,8 @@ class Chain:
             Wall at each end, as in :meth:`from_beads`.
         static_force : float
             Precompression F0, in N.
+        law : ContactLaw, str, dict or sequence of them, optional
+            Contact law(s), as in :meth:`from_beads`.
 
         Examples
         --------
@@ -394,7 +414,7 @@ class Chain:
         _material("material", material)
         radii = [a] * nl + [b] * nm + [a] * nr
         return cls.from_beads(radii, material, left_wall=left_wall, right_wall=right_wall,
-                              static_force=static_force)
+                              static_force=static_force, law=law)
 
     # ------------------------------------------------------------- derived data
     @property
@@ -407,15 +427,38 @@ class Chain:
         """Number of bead–bead contacts, M − 1."""
         return self.n_beads - 1
 
+    def law_groups(self) -> list[tuple[ContactLaw, np.ndarray]]:
+        """The contact laws of the bead–bead contacts and the 0-based contacts of each."""
+        if isinstance(self.law, ContactLaw):
+            return [(self.law, np.arange(self.n_contacts))]
+        out: dict[ContactLaw, list[int]] = {}
+        for c, law in enumerate(self.law):
+            out.setdefault(law, []).append(c)
+        return [(law, np.array(idx)) for law, idx in out.items()]
+
+    def contact_law(self, contact: int) -> ContactLaw:
+        """The law of the 0-based bead–bead contact ``contact``."""
+        return self.law if isinstance(self.law, ContactLaw) else self.law[contact]
+
+    @property
+    def law_names(self) -> list[str]:
+        """Names of the contact laws in the chain (walls included), each once."""
+        names = [law.name for law, _ in self.law_groups()]
+        names += [w.law.name for w in (self.left_wall, self.right_wall) if w is not None]
+        return list(dict.fromkeys(names))
+
     @property
     def delta0(self) -> np.ndarray:
-        """Static overlap of each bead–bead contact, in m: ``(F0/k_c)^(1/p_c)``."""
-        return (self.static_force / self.k) ** (1.0 / self.p)
+        """Static overlap of each bead–bead contact, in m (power law: ``(F0/k_c)^(1/p_c)``)."""
+        out = np.zeros(self.n_contacts)
+        for law, idx in self.law_groups():
+            out[idx] = law.static_overlap(self.static_force, self.k[idx], self.p[idx])
+        return out
 
     def wall_delta0(self, side: str) -> float:
         """Static overlap of the ``side`` (``'left'``/``'right'``) wall contact, in m."""
         w = {"left": self.left_wall, "right": self.right_wall}[side]
-        return 0.0 if w is None else (self.static_force / w.k) ** (1.0 / w.p)
+        return 0.0 if w is None else float(w.law.static_overlap(self.static_force, np.array([w.k]), np.array([w.p]))[0])
 
     @property
     def external_force(self) -> tuple[float, float]:
@@ -450,28 +493,48 @@ class Chain:
             w = self.left_wall if contact == "left_wall" else self.right_wall
             if w is None:
                 raise InputError(f"contact: the chain has no {contact}")
-            return w.k * l0**w.p
+            return w.law.static_force(l0, w.k, w.p)
         c = _count("contact", contact, minimum=1)
         if c > self.n_contacts:
             raise InputError(f"contact: must be a contact label in 1..{self.n_contacts} "
                              f"or 'left_wall'/'right_wall', got {contact!r}")
-        return float(self.k[c - 1] * l0 ** self.p[c - 1])
+        return self.contact_law(c - 1).static_force(l0, float(self.k[c - 1]), float(self.p[c - 1]))
 
     def kernel_params(self) -> KernelParams:
         """The arrays the compiled kernel works on (see :mod:`chainode.kernel`)."""
+        from .contacts import HertzCompiled
         from .kernel import KernelParams
 
+        compiled: list = []
+
+        def code(cl) -> int:
+            if cl not in compiled:
+                compiled.append(cl)
+            return compiled.index(cl)
+
+        n_c = self.n_contacts
+        law = np.zeros(n_c, dtype=np.int64)
+        par = np.zeros((n_c, NPAR))
+        for contact_law, idx in self.law_groups():
+            if idx.size == 0:
+                continue
+            law[idx] = code(contact_law.compiled(self.p[idx]))
+            par[idx] = contact_law.table(self.k[idx], self.p[idx])
         walls = (self.left_wall, self.right_wall)
-        wall_k = np.array([0.0 if w is None else w.k for w in walls])
-        wall_p = np.array([HERTZ_EXPONENT if w is None else w.p for w in walls])
+        wall = np.array([0 if w is None else 1 for w in walls])
+        wall_law = np.zeros(2, dtype=np.int64)
+        wall_par = np.zeros((2, NPAR))
+        for s, w in enumerate(walls):
+            if w is not None:
+                wall_law[s] = code(w.law.compiled(np.array([w.p])))
+                wall_par[s] = w.law.table(np.array([w.k]), np.array([w.p]))[0]
+        if not compiled:
+            compiled.append(HertzCompiled)          # no contact at all: any law types the kernel
         wall_d0 = np.array([self.wall_delta0("left"), self.wall_delta0("right")])
-        wall_f0 = np.array([0.0 if w is None else self.static_force for w in walls])
-        d0 = self.delta0
         return KernelParams.make(
-            inv_mass=1.0 / self.mass, k=np.ascontiguousarray(self.k, dtype=float),
-            p=np.ascontiguousarray(self.p, dtype=float), delta0=np.ascontiguousarray(d0),
-            f0=np.full(self.n_contacts, self.static_force), wall_k=wall_k, wall_p=wall_p,
-            wall_delta0=wall_d0, wall_f0=wall_f0, external=np.array(self.external_force),
+            inv_mass=1.0 / self.mass, delta0=self.delta0, law=law, par=par, wall=wall, wall_law=wall_law,
+            wall_par=wall_par, wall_delta0=wall_d0, external=np.array(self.external_force),
+            kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
         )
 
     def static_residual(self) -> float:
@@ -506,6 +569,8 @@ class Chain:
             "right_wall": None if self.right_wall is None else self.right_wall.to_dict(),
             "static_force": self.static_force,
             "materials": None if self.materials is None else [m.to_dict() for m in self.materials],
+            "law": (self.law.to_dict() if isinstance(self.law, ContactLaw)
+                    else [law.to_dict() for law in self.law]),
         }
 
     @classmethod
@@ -517,14 +582,33 @@ class Chain:
                    left_wall=None if d.get("left_wall") is None else Wall(**d["left_wall"]),
                    right_wall=None if d.get("right_wall") is None else Wall(**d["right_wall"]),
                    static_force=d.get("static_force", 0.0),
-                   materials=None if mats is None else tuple(Material(**m) for m in mats))
+                   materials=None if mats is None else tuple(Material(**m) for m in mats),
+                   law=d.get("law"))
 
     def __repr__(self) -> str:
         lw = self.left_wall and self.left_wall.kind
         rw = self.right_wall and self.right_wall.kind
         walls = f"left_wall={lw}, right_wall={rw}"
+        laws = "" if self.law_names == ["power"] else f", law={'+'.join(self.law_names)}"
         return (f"Chain(n_beads={self.n_beads}, radius {self.radius.min():.3g}–{self.radius.max():.3g} m, "
-                f"p={np.unique(self.p).tolist()}, {walls}, static_force={self.static_force:g} N)")
+                f"p={np.unique(self.p).tolist()}{laws}, {walls}, static_force={self.static_force:g} N)")
+
+
+def _normalise_law(spec: Any, n_contacts: int) -> ContactLaw | tuple[ContactLaw, ...]:
+    """One law for all contacts, or a tuple of ``n_contacts`` laws (collapsed to one if all equal)."""
+    if spec is None or isinstance(spec, (ContactLaw, str, dict)):
+        return law_from_spec(spec)
+    try:
+        items = list(spec)
+    except TypeError:
+        return law_from_spec(spec)
+    if len(items) != n_contacts:
+        raise InputError(f"law: expected one contact law or {n_contacts} of them (one per contact), "
+                         f"got {len(items)}")
+    laws = tuple(law_from_spec(x, f"law[{i}]") for i, x in enumerate(items))
+    if laws and all(x == laws[0] for x in laws):
+        return laws[0]
+    return laws if laws else PowerLaw()
 
 
 def _count(name: str, value: Any, minimum: int = 0) -> int:

@@ -162,8 +162,8 @@ def _impact_speed(scene: Scene) -> float:
 
 def _uniform_exponent(scene: Scene) -> float | None:
     """The contact exponent p if every contact of the scene (walls included) has the same one."""
-    P = scene.kernel_params()
-    ps = list(np.asarray(P.p).tolist()) + [float(pw) for kw, pw in zip(P.wall_k, P.wall_p) if kw > 0]
+    ch = scene.model_chain
+    ps = ch.p.tolist() + [float(w.p) for w in (ch.left_wall, ch.right_wall) if w is not None]
     if not ps or any(x != ps[0] for x in ps):
         return None
     return float(ps[0])
@@ -394,14 +394,16 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
             source=f"chainode {provenance()['chainode_version']}, method {method} ({backend})",
             history=f"created by chainode.to_dataset from {n_lam} trajectories ({n_ok} succeeded)",
             references=REFERENCES,
-            comment=("Simulated 1-D granular chain, power-law contacts F = k delta^p; SI units; time is "
-                     f"simulation time, not calendar time. time_mapping = {mapping}: see time_phys for the "
-                     "physical output times of each run. Failed runs are NaN past t_reached, success = 0.")),
+            comment=("Simulated 1-D granular chain, contact laws of chainode.contacts (power: F = k delta^p); "
+                     f"SI units; time is simulation time, not calendar time. time_mapping = {mapping}: see "
+                     "time_phys for the physical output times of each run. Failed runs are NaN past t_reached, "
+                     "success = 0.")),
         "chainode_schema_version": SCHEMA_VERSION,
         "solver_method": method, "solver_backend": backend, "rtol": rtol,
         **({} if math.isnan(atol) else {"atol": atol}),
         "atol_kind": "per-state, scaled to each scene" if math.isnan(atol) else "scalar",
         "time_mapping": mapping,
+        "contact_law": " ".join(dict.fromkeys(n for t in trajs for n in t.scene.model_chain.law_names)),
         "quantities": " ".join(q for q in ("displacement", "velocity", "force", "overlap", "energy", "sensor")
                                if q in quantities),
         **record_attrs,

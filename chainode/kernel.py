@@ -1,7 +1,8 @@
 """The one physics kernel: right-hand side, banded Jacobian, forces and energy.
 
 Every solver in chainode evaluates the chain through the functions in this module;
-none of them has its own copy of the equations.
+none of them has its own copy of the equations, and the contact law itself lives in
+:mod:`chainode.contacts`.
 
 State layout (interleaved)::
 
@@ -13,11 +14,13 @@ with displacements ``x_i`` (m) from the static configuration and velocities ``v_
     dx_i/dt = v_i
     m_i dv_i/dt = f_{i-1} − f_i + [i = 1] (f_L + F_1) − [i = M] (f_R − F_M)
 
-with bead–bead forces ``f_c = k_c max(δ_c, 0)^p_c``, ``δ_c = δ0_c + x_c − x_{c+1}``,
-left-wall force ``f_L = k_L max(δ0_L − x_1, 0)^p_L``, right-wall force
-``f_R = k_R max(δ0_R + x_M, 0)^p_R`` and constant external forces ``F_1``, ``F_M``.
-In this layout the Jacobian is banded with ``LBAND = 3`` sub-diagonals and
-``UBAND = 1`` super-diagonal.
+with bead–bead forces ``f_c = F_c(δ_c, δ̇_c)``, ``δ_c = δ0_c + x_c − x_{c+1}``,
+``δ̇_c = v_c − v_{c+1}``, left-wall force ``f_L = F_L(δ0_L − x_1, −v_1)``, right-wall
+force ``f_R = F_R(δ0_R + x_M, v_M)`` and constant external forces ``F_1``, ``F_M``; each
+``F`` is the contact law of that contact (elastic: ``k max(δ, 0)^p``). In this layout the
+Jacobian is banded with ``LBAND = 3`` sub-diagonals and ``UBAND = 1`` super-diagonal for
+elastic laws; a velocity-dependent law adds ``dv_c/dv_(c+1)`` on a second super-diagonal
+(:func:`bands`).
 
 The compiled functions take a :class:`KernelParams` tuple, so compiled integrators
 can call them from their own compiled loops.
@@ -28,15 +31,17 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
+from . import contacts
+from ._jit import njit as _jit
+
 __all__ = [
-    "KernelParams", "LBAND", "UBAND", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
+    "KernelParams", "LBAND", "UBAND", "bands", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
-    "contact_force", "overlaps", "forces", "net_forces", "energy", "energy_series",
-    "Counter", "scipy_functions",
+    "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "overlaps", "forces", "net_forces",
+    "energy", "energy_series", "dissipated_power", "Counter", "scipy_functions",
 ]
 
 LBAND = 3
@@ -44,59 +49,90 @@ UBAND = 1
 
 
 class KernelParams(NamedTuple):
-    """Arrays describing a chain for the kernel (all float64, 1-D, contiguous).
+    """Arrays describing a chain for the kernel (float64 unless said, contiguous).
 
-    ``inv_mass`` (M,) in kg-1; ``k``, ``p``, ``delta0`` (m), ``f0`` (N) per bead–bead
-    contact (M−1,); ``wall_k``, ``wall_p``, ``wall_delta0``, ``wall_f0`` for the
-    (left, right) walls, ``wall_k = 0`` meaning no wall; ``external`` (2,) the constant
-    forces on bead 1 and bead M, in N.
+    ``inv_mass`` (M,) in kg-1; per bead–bead contact (M−1,): ``delta0`` the static overlap
+    (m), ``law`` (int64) the index of its compiled law in ``kinds``, and the row of
+    ``par`` (M−1, :data:`chainode.contacts.NPAR`) its law's parameters (``k`` in N m-p,
+    ``p``, then the law's own); ``wall`` (2,) int64, 1 where the (left, right) wall
+    exists; ``wall_law``, ``wall_par``, ``wall_delta0`` the same for the wall contacts;
+    ``external`` (2,) the constant forces on bead 1 and bead M, in N; ``kinds`` a tuple of
+    :class:`chainode.contacts.CompiledLaw` markers, one per compiled law present (its
+    *type* selects the compiled code).
     """
 
     inv_mass: np.ndarray
-    k: np.ndarray
-    p: np.ndarray
     delta0: np.ndarray
-    f0: np.ndarray
-    wall_k: np.ndarray
-    wall_p: np.ndarray
+    law: np.ndarray
+    par: np.ndarray
+    wall: np.ndarray
+    wall_law: np.ndarray
+    wall_par: np.ndarray
     wall_delta0: np.ndarray
-    wall_f0: np.ndarray
     external: np.ndarray
+    kinds: tuple
 
     @classmethod
-    def make(cls, **arrays: npt.ArrayLike) -> "KernelParams":
-        return cls(**{n: np.ascontiguousarray(a, dtype=np.float64).copy() for n, a in arrays.items()})
+    def make(cls, *, kinds: tuple, **arrays: npt.ArrayLike) -> "KernelParams":
+        out = {}
+        for n, a in arrays.items():
+            dtype = np.int64 if n in ("law", "wall", "wall_law") else np.float64
+            out[n] = np.ascontiguousarray(a, dtype=dtype).copy()
+        return cls(kinds=tuple(kinds), **out)
+
+    @property
+    def k(self) -> np.ndarray:
+        """Contact constants (table column 0), N m-p."""
+        return self.par[:, 0]
+
+    @property
+    def p(self) -> np.ndarray:
+        """Contact exponents (table column 1)."""
+        return self.par[:, 1]
+
+    @property
+    def dissipative(self) -> bool:
+        """Whether some compiled law of the chain depends on the overlap rate."""
+        return any(getattr(kd.law, "dissipative", False) for kd in self.kinds)
 
 
-_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+def bands(P: KernelParams) -> tuple[int, int]:
+    """``(lband, uband)`` of the Jacobian of :func:`rhs`: ``(3, 1)``, or ``(3, 2)`` with a dissipative law."""
+    return (LBAND, 2) if P.dissipative else (LBAND, UBAND)
 
 
 @_jit
-def contact_force(k, p, d):
-    """``k max(d, 0)^p`` (N), with a fast path for Hertz (p = 1.5)."""
-    if d <= 0.0:
-        return 0.0
-    if p == 1.5:
-        return k * d * math.sqrt(d)
-    return k * d**p
+def contact_force(P, c, d, dd):
+    """Force (N) of bead–bead contact ``c`` at overlap ``d`` (m) and overlap rate ``dd`` (m s-1)."""
+    return contacts.force(P.kinds, P.law[c], P.par, c, d, dd)
 
 
 @_jit
-def contact_stiffness(k, p, d):
-    """``d f / d δ = k p max(d, 0)^(p-1)`` (N m-1)."""
-    if d <= 0.0:
-        return 0.0
-    if p == 1.5:
-        return 1.5 * k * math.sqrt(d)
-    return k * p * d ** (p - 1.0)
+def wall_force(P, s, d, dd):
+    """Force (N) of wall contact ``s`` (0 left, 1 right) at overlap ``d`` (m) and rate ``dd`` (m s-1)."""
+    return contacts.force(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
 
 
 @_jit
-def contact_potential(k, p, d):
-    """``k max(d, 0)^(p+1) / (p+1)`` (J)."""
-    if d <= 0.0:
-        return 0.0
-    return k * d ** (p + 1.0) / (p + 1.0)
+def contact_stiffness(P, c, d, dd):
+    """``∂f/∂δ`` (N m-1) of bead–bead contact ``c``."""
+    return contacts.stiffness(P.kinds, P.law[c], P.par, c, d, dd)
+
+
+@_jit
+def wall_stiffness(P, s, d, dd):
+    """``∂f/∂δ`` (N m-1) of wall contact ``s``."""
+    return contacts.stiffness(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
+
+
+@_jit
+def _contact_damping(P, c, d, dd):
+    return contacts.damping(P.kinds, P.law[c], P.par, c, d, dd)
+
+
+@_jit
+def _wall_damping(P, s, d, dd):
+    return contacts.damping(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
 
 
 @_jit
@@ -105,7 +141,7 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
 
     Only ``dydt[2 lo : 2 hi]`` is written; ``y`` is the full state, and a contact
     reaching outside the window (``c_lo = lo − 1`` or ``c_hi = hi``) reads the
-    neighbour's displacement from ``y`` and acts on the bead inside only. A contact
+    neighbour's state from ``y`` and acts on the bead inside only. A contact
     left out (``c_lo = lo``: the window's left end free) exerts no force. The walls and
     external forces act when bead 1 or bead M is in the window. :func:`rhs` is this
     function over the whole chain (``0, M, 0, M − 1``): the equations are written once.
@@ -118,25 +154,25 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
     c0, c1 = c_lo, c_hi
     if c0 < c1 and c0 < lo:                  # contact lo−1: acts on bead lo only
         d = P.delta0[c0] + y[2 * c0] - y[2 * c0 + 2]
-        dydt[2 * c0 + 3] += contact_force(P.k[c0], P.p[c0], d)
+        dydt[2 * c0 + 3] += contact_force(P, c0, d, y[2 * c0 + 1] - y[2 * c0 + 3])
         c0 += 1
     right_edge = c0 < c1 and c1 >= hi       # contact hi−1: acts on bead hi−1 only
     if right_edge:
         c1 -= 1
     for c in range(c0, c1):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        f = contact_force(P.k[c], P.p[c], d)
+        f = contact_force(P, c, d, y[2 * c + 1] - y[2 * c + 3])
         dydt[2 * c + 1] -= f
         dydt[2 * c + 3] += f
     if right_edge:
         d = P.delta0[c1] + y[2 * c1] - y[2 * c1 + 2]
-        dydt[2 * c1 + 1] -= contact_force(P.k[c1], P.p[c1], d)
+        dydt[2 * c1 + 1] -= contact_force(P, c1, d, y[2 * c1 + 1] - y[2 * c1 + 3])
     if lo == 0 and hi > 0:
-        if P.wall_k[0] > 0.0:
-            dydt[1] += contact_force(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
+        if P.wall[0] != 0:
+            dydt[1] += wall_force(P, 0, P.wall_delta0[0] - y[0], -y[1])
     if hi == M and lo < M:
-        if P.wall_k[1] > 0.0:
-            dydt[2 * M - 1] -= contact_force(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
+        if P.wall[1] != 0:
+            dydt[2 * M - 1] -= wall_force(P, 1, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
     if lo == 0 and hi > 0:
         dydt[1] += P.external[0]
     if hi == M and lo < M:
@@ -153,35 +189,56 @@ def rhs(y, dydt, P):
 
 
 @_jit
+def _band_add(ab, ub, i, j, value):
+    """``J[i, j] += value`` in band storage with ``ub`` super-diagonals (entries outside the band dropped)."""
+    r = ub + i - j
+    if 0 <= r < ab.shape[0]:
+        ab[r, j] += value
+
+
+@_jit
 def jacobian_banded(y, ab, P):
     """Write the Jacobian of :func:`rhs` into ``ab`` in LAPACK band storage.
 
-    ``ab`` has shape ``(LBAND + UBAND + 1, 2M)`` and ``ab[UBAND + i − j, j] = J[i, j]``
-    (the layout of ``scipy.linalg.solve_banded`` and LSODA).
+    ``ab`` has shape ``(LBAND + ub + 1, 2M)`` and ``ab[ub + i − j, j] = J[i, j]`` (the layout
+    of ``scipy.linalg.solve_banded`` and LSODA), ``ub = UBAND`` for elastic laws; for a
+    dissipative law pass ``ub = 2`` (:func:`bands`), else its ``dv_c/dv_(c+1)`` entries,
+    which lie outside ``UBAND``, are left out.
     """
     M = P.inv_mass.shape[0]
+    ub = ab.shape[0] - LBAND - 1
     ab[:, :] = 0.0
     for i in range(M):
-        ab[UBAND + (2 * i) - (2 * i + 1), 2 * i + 1] = 1.0  # dx_i/dt = v_i
+        ab[ub - 1, 2 * i + 1] = 1.0  # dx_i/dt = v_i: J[2i, 2i+1]
     for c in range(M - 1):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        s = contact_stiffness(P.k[c], P.p[c], d)
-        if s == 0.0:
+        dd = y[2 * c + 1] - y[2 * c + 3]
+        s = contact_stiffness(P, c, d, dd)
+        g = _contact_damping(P, c, d, dd)
+        if s == 0.0 and g == 0.0:
             continue
         a, b = 2 * c + 1, 2 * c + 3          # rows: dv_c, dv_{c+1}
         xa, xb = 2 * c, 2 * c + 2            # columns: x_c, x_{c+1}
         ma, mb = P.inv_mass[c], P.inv_mass[c + 1]
-        # dv_c/dt  = −f/m_c ;  df/dx_c = s, df/dx_{c+1} = −s
-        ab[UBAND + a - xa, xa] -= s * ma
-        ab[UBAND + a - xb, xb] += s * ma
-        ab[UBAND + b - xa, xa] += s * mb
-        ab[UBAND + b - xb, xb] -= s * mb
-    if P.wall_k[0] > 0.0:
-        s = contact_stiffness(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
-        ab[UBAND + 1 - 0, 0] -= s * P.inv_mass[0]
-    if P.wall_k[1] > 0.0:
-        s = contact_stiffness(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
-        ab[UBAND + 1, 2 * M - 2] -= s * P.inv_mass[M - 1]
+        # dv_c/dt  = −f/m_c ;  df/dx_c = s, df/dx_{c+1} = −s ; df/dv_c = g, df/dv_{c+1} = −g
+        if s != 0.0:
+            ab[ub + a - xa, xa] -= s * ma
+            ab[ub + a - xb, xb] += s * ma
+            ab[ub + b - xa, xa] += s * mb
+            ab[ub + b - xb, xb] -= s * mb
+        if g != 0.0:
+            _band_add(ab, ub, a, a, -g * ma)
+            _band_add(ab, ub, a, b, g * ma)
+            _band_add(ab, ub, b, a, g * mb)
+            _band_add(ab, ub, b, b, -g * mb)
+    if P.wall[0] != 0:
+        d, dd = P.wall_delta0[0] - y[0], -y[1]
+        ab[ub + 1, 0] -= wall_stiffness(P, 0, d, dd) * P.inv_mass[0]
+        ab[ub, 1] -= _wall_damping(P, 0, d, dd) * P.inv_mass[0]
+    if P.wall[1] != 0:
+        d, dd = P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1]
+        ab[ub + 1, 2 * M - 2] -= wall_stiffness(P, 1, d, dd) * P.inv_mass[M - 1]
+        ab[ub, 2 * M - 1] -= _wall_damping(P, 1, d, dd) * P.inv_mass[M - 1]
 
 
 @_jit
@@ -191,7 +248,7 @@ def frequency_bound_sq_at(d, d_left, d_right, P):
     The chain linearised about overlaps ``d`` (m, one per bead–bead contact) and wall
     overlaps ``d_left``, ``d_right`` (m; ignored where there is no wall) oscillates with
     the eigenvalues ω² of ``M^(-1/2) K M^(-1/2)``, ``K`` the tridiagonal stiffness matrix
-    of the contact stiffnesses ``s_c = df/dδ``. Gershgorin's theorem on that symmetric
+    of the contact stiffnesses ``s_c = ∂f/∂δ`` (at zero overlap rate). Gershgorin's theorem on that symmetric
     matrix bounds them by ``max_i [(s_(i-1) + s_i)/m_i + s_(i-1)/√(m_(i-1) m_i) + s_i/√(m_i m_(i+1))]``:
     exact for two equal beads, tight for long uniform chains, high where masses differ
     (by 20 % in ω² for one contact between masses in ratio 8).
@@ -209,18 +266,18 @@ def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
     s_left = 0.0          # stiffness of the contact on the left of bead i
     off_left = 0.0        # its off-diagonal entry s / sqrt(m_(i-1) m_i)
     if i0 == 0:
-        if P.wall_k[0] > 0.0:
-            s_left = contact_stiffness(P.wall_k[0], P.wall_p[0], d_left)
+        if P.wall[0] != 0:
+            s_left = wall_stiffness(P, 0, d_left, 0.0)
     elif i0 < i1:
-        s_left = contact_stiffness(P.k[i0 - 1], P.p[i0 - 1], d[i0 - 1])
+        s_left = contact_stiffness(P, i0 - 1, d[i0 - 1], 0.0)
         off_left = s_left * math.sqrt(P.inv_mass[i0 - 1] * P.inv_mass[i0])
     best = 0.0
     for i in range(i0, i1):
         if i < M - 1:
-            s_right = contact_stiffness(P.k[i], P.p[i], d[i])
+            s_right = contact_stiffness(P, i, d[i], 0.0)
             off_right = s_right * math.sqrt(P.inv_mass[i] * P.inv_mass[i + 1])
         else:
-            s_right = contact_stiffness(P.wall_k[1], P.wall_p[1], d_right) if P.wall_k[1] > 0.0 else 0.0
+            s_right = wall_stiffness(P, 1, d_right, 0.0) if P.wall[1] != 0 else 0.0
             off_right = 0.0
         row = (s_left + s_right) * P.inv_mass[i] + off_left + off_right
         if row > best:
@@ -261,13 +318,6 @@ def banded_to_dense(ab: np.ndarray, lband: int = LBAND, uband: int = UBAND) -> n
     return J
 
 
-@_jit
-def _overlaps(x, P, out):
-    M = P.inv_mass.shape[0]
-    for c in range(M - 1):
-        out[c] = P.delta0[c] + x[c] - x[c + 1]
-
-
 def overlaps(x: np.ndarray, P: KernelParams) -> np.ndarray:
     """Overlaps δ_c of the bead–bead contacts (m) for displacements ``x`` (m).
 
@@ -277,17 +327,32 @@ def overlaps(x: np.ndarray, P: KernelParams) -> np.ndarray:
     return P.delta0 + x[..., :-1] - x[..., 1:]
 
 
-def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None) -> np.ndarray:
+@_jit
+def _forces_rows(D, DD, P, idx, out):
+    for j in range(D.shape[0]):
+        for q in range(idx.shape[0]):
+            c = idx[q]
+            out[j, q] = contact_force(P, c, D[j, q], DD[j, q])
+
+
+def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None,
+           v: np.ndarray | None = None) -> np.ndarray:
     """Compressive forces f_c of the bead–bead contacts (N) for displacements ``x`` (m).
 
-    ``contacts`` (0-based indices) selects some contacts; default all. The vectorised form
-    of :func:`contact_force`.
+    ``contacts`` (0-based indices) selects some contacts; default all. ``v`` (m s-1, the
+    shape of ``x``) gives the overlap rates of velocity-dependent laws; default at rest.
+    The same compiled contact law as :func:`rhs`, over arrays.
     """
+    x = np.asarray(x, dtype=float)
     d = overlaps(x, P)
-    k, p = P.k, P.p
-    if contacts is not None:
-        d, k, p = d[..., contacts], k[contacts], p[contacts]
-    return k * np.maximum(d, 0.0) ** p
+    dd = np.zeros_like(d) if v is None else np.asarray(v, dtype=float)[..., :-1] - np.asarray(v, dtype=float)[..., 1:]
+    idx = np.arange(d.shape[-1]) if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1)
+    D = np.ascontiguousarray(d.reshape(-1, d.shape[-1])[:, idx])
+    DD = np.ascontiguousarray(dd.reshape(-1, dd.shape[-1])[:, idx])
+    out = np.empty_like(D)
+    _forces_rows(D, DD, P, np.ascontiguousarray(idx, dtype=np.int64), out)
+    shape = d.shape[:-1] + ((idx.shape[0],) if contacts is None or np.ndim(contacts) else ())
+    return out.reshape(shape)
 
 
 def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
@@ -301,11 +366,21 @@ def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
 
 
 @_jit
+def _potential(P, c, d):
+    return contacts.potential(P.kinds, P.law[c], P.par, c, d)
+
+
+@_jit
+def _wall_potential(P, s, d):
+    return contacts.potential(P.kinds, P.wall_law[s], P.wall_par, s, d)
+
+
+@_jit
 def energy(y, P):
     """Mechanical energy (J) above the static state.
 
     ``Σ ½ m v² + Σ_c [U(δ_c) − U(δ0_c)] + walls − Σ F_ext x``: zero for the chain at
-    rest in its static configuration, conserved by the dynamics.
+    rest in its static configuration, conserved by elastic dynamics.
     """
     M = P.inv_mass.shape[0]
     e = 0.0
@@ -314,15 +389,31 @@ def energy(y, P):
         e += 0.5 * v * v / P.inv_mass[i]
     for c in range(M - 1):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        e += contact_potential(P.k[c], P.p[c], d) - contact_potential(P.k[c], P.p[c], P.delta0[c])
-    if P.wall_k[0] > 0.0:
-        e += (contact_potential(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0])
-              - contact_potential(P.wall_k[0], P.wall_p[0], P.wall_delta0[0]))
-    if P.wall_k[1] > 0.0:
-        e += (contact_potential(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[2 * M - 2])
-              - contact_potential(P.wall_k[1], P.wall_p[1], P.wall_delta0[1]))
+        e += _potential(P, c, d) - _potential(P, c, P.delta0[c])
+    if P.wall[0] != 0:
+        e += _wall_potential(P, 0, P.wall_delta0[0] - y[0]) - _wall_potential(P, 0, P.wall_delta0[0])
+    if P.wall[1] != 0:
+        e += _wall_potential(P, 1, P.wall_delta0[1] + y[2 * M - 2]) - _wall_potential(P, 1, P.wall_delta0[1])
     e -= P.external[0] * y[0] + P.external[1] * y[2 * M - 2]
     return e
+
+
+@_jit
+def dissipated_power(y, P):
+    """Power (W) the contact laws dissipate at the state ``y``: zero for elastic laws.
+
+    ``dE/dt = −dissipated_power``: integrated along a run it closes the energy balance.
+    """
+    M = P.inv_mass.shape[0]
+    w = 0.0
+    for c in range(M - 1):
+        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
+        w += contacts.power(P.kinds, P.law[c], P.par, c, d, y[2 * c + 1] - y[2 * c + 3])
+    if P.wall[0] != 0:
+        w += contacts.power(P.kinds, P.wall_law[0], P.wall_par, 0, P.wall_delta0[0] - y[0], -y[1])
+    if P.wall[1] != 0:
+        w += contacts.power(P.kinds, P.wall_law[1], P.wall_par, 1, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
+    return w
 
 
 @_jit
@@ -353,9 +444,10 @@ def scipy_functions(P: KernelParams, counter: Counter, *, jac: str = "banded"):
     counter : Counter
         Incremented on every call.
     jac : {'banded', 'dense', 'sparse'}
-        Storage of the returned Jacobian.
+        Storage of the returned Jacobian (band storage with :func:`bands` ``(P)``).
     """
     n = 2 * P.inv_mass.shape[0]
+    lband, uband = bands(P)
 
     def f(t, y):
         counter.nrhs += 1
@@ -365,18 +457,18 @@ def scipy_functions(P: KernelParams, counter: Counter, *, jac: str = "banded"):
 
     def jac_banded(t, y):
         counter.njac += 1
-        out = np.zeros((LBAND + UBAND + 1, n))
+        out = np.zeros((lband + uband + 1, n))
         jacobian_banded(y, out, P)
         return out
 
     if jac == "banded":
         return f, jac_banded
     if jac == "dense":
-        return f, lambda t, y: banded_to_dense(jac_banded(t, y))
+        return f, lambda t, y: banded_to_dense(jac_banded(t, y), lband, uband)
     if jac == "sparse":
         from scipy.sparse import dia_matrix
 
-        offsets = np.arange(UBAND, -LBAND - 1, -1)
+        offsets = np.arange(uband, -lband - 1, -1)
 
         def jac_sparse(t, y):
             b = jac_banded(t, y)

@@ -11,7 +11,8 @@ point with the same values build the same scene.
     container ``n_left``, ``n_middle``, ``n_right``, ``r_large`` (m), ``r_small`` (m)
     or ``radius_ratio``; for a uniform chain ``n_beads``, ``radius`` (m); for both
     ``material`` (``"steel"`` or a table ``{youngs_modulus, poisson_ratio, density}``
-    in Pa, 1, kg m-3), ``p``, ``k`` (N m-p), ``left_wall``, ``right_wall``
+    in Pa, 1, kg m-3), ``p``, ``k`` (N m-p), ``law`` (a contact law of :mod:`chainode.contacts`:
+    its name or a table ``{name = ..., <constant> = ...}``), ``left_wall``, ``right_wall``
     (``"none"``, ``"same"``, ``"rigid"`` or a constant in N m-p), ``static_force`` (N)
     or ``l0`` (m, the static overlap of contact 1).
 ``[scene]``
@@ -64,7 +65,7 @@ __all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_co
 #: (the sweep's ``v0`` at ``lam = 1``).
 SECTIONS: dict[str, tuple[str, ...]] = {
     "chain": ("builder", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
-              "radius", "material", "p", "k", "left_wall", "right_wall", "static_force", "l0"),
+              "radius", "material", "p", "k", "law", "left_wall", "right_wall", "static_force", "l0"),
     "scene": ("impact_velocity", "t_start", "t_end", "n_out", "beads", "quantities"),
     "solver": ("method", "rtol", "atol", "energy_bound", "options"),
     "output": ("path", "overwrite", "title", "dtype"),

@@ -247,7 +247,8 @@ class Scene:
         return Chain(radius=np.concatenate([[s.radius], ch.radius]),
                      mass=np.concatenate([[s.mass], ch.mass]),
                      k=np.concatenate([[k], ch.k]), p=np.concatenate([[p], ch.p]),
-                     left_wall=None, right_wall=ch.right_wall, static_force=0.0, materials=mats)
+                     left_wall=None, right_wall=ch.right_wall, static_force=0.0, materials=mats,
+                     law=ch.law if not isinstance(ch.law, tuple) else (ch.law[0],) + ch.law)
 
     @property
     def label_offset(self) -> int:

@@ -129,6 +129,8 @@ PARAMETERS: dict[str, Parameter] = dict([
     _p("material", "steel", "material", "", "'steel' or a table {youngs_modulus, poisson_ratio, density}"),
     _p("p", 1.5, "float", "", "contact exponent of every contact (> 1)"),
     _p("k", None, "float", "N m-p", "contact constant of every contact (default: Hertz theory, p = 1.5 only)"),
+    _p("law", "power", "law", "", "contact law of every contact (chainode.contacts): a name or a table "
+       "{name = ..., <constant> = ...}"),
     _p("left_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("right_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("static_force", 0.0, "float", "N", "precompression F0 carried by every contact"),
@@ -214,6 +216,11 @@ def _check_value(where: str, par: Parameter, value: Any) -> Any:
         if not isinstance(value, (list, tuple)) or not all(isinstance(q, str) for q in value):
             raise InputError(f"{where}: expected a list of names, got {value!r}")
         return list(value)
+    if k == "law":
+        from .contacts import law_from_spec
+
+        law_from_spec(dict(value) if isinstance(value, Mapping) else value, where)   # checked here, built later
+        return dict(value) if isinstance(value, Mapping) else value
     if k == "table":
         if not isinstance(value, Mapping):
             raise InputError(f"{where}: expected a table (a dict), got {value!r}")
@@ -315,7 +322,7 @@ def scene_from_params(params: Mapping):
         radii = layout.radius
     else:
         radii = Chain.uniform(q["n_beads"], radius=q["radius"], material=mat).radius
-    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], **walls)
+    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], law=q["law"], **walls)
     if q["l0"] is not None:
         if chain.n_contacts == 0:
             raise InputError("l0: the chain has one bead and no contact to precompress")

@@ -184,11 +184,11 @@ def test_repeated_error_test_failures_are_reported(short_chain_scene, path):
 def test_a_nan_from_the_rhs_stops_the_solve_with_a_clear_message(short_chain_scene, path):
     scene = short_chain_scene
     P = scene.kernel_params()
-    k = P.k.copy()
-    k[12] = np.nan                 # contact 13 gives NaN once the wave compresses it
+    par = P.par.copy()
+    par[12, 0] = np.nan            # contact 13 (its k) gives NaN once the wave compresses it
     opts = cvode.parse_options("cvode-adams", {"implementation": path})
     recorded = []
-    out = cvode.integrate(P._replace(k=k), scene.initial_state(), scene.t_start, scene.times, scene.t_end,
+    out = cvode.integrate(P._replace(par=par), scene.initial_state(), scene.t_start, scene.times, scene.t_end,
                           1e-8, cn.solvers.resolve_atol(scene, 1e-8, None), opts,
                           lambda j, y: recorded.append(j))
     assert not out.success and out.flag < 0

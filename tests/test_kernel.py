@@ -79,8 +79,9 @@ def test_energy_is_zero_at_the_static_state_and_matches_its_definition():
     d = kernel.overlaps(y[0::2], P)
     u = lambda k, p, d: k * np.maximum(d, 0) ** (p + 1) / (p + 1)  # noqa: E731
     e = 0.5 * (chain.mass * 0.01**2).sum() + (u(P.k, P.p, d) - u(P.k, P.p, P.delta0)).sum()
-    e += u(P.wall_k[0], P.wall_p[0], P.wall_delta0[0] - y[0]) - u(P.wall_k[0], P.wall_p[0], P.wall_delta0[0])
-    e += u(P.wall_k[1], P.wall_p[1], P.wall_delta0[1] + y[-2]) - u(P.wall_k[1], P.wall_p[1], P.wall_delta0[1])
+    lw, rw = chain.left_wall, chain.right_wall
+    e += u(lw.k, lw.p, P.wall_delta0[0] - y[0]) - u(lw.k, lw.p, P.wall_delta0[0])
+    e += u(rw.k, rw.p, P.wall_delta0[1] + y[-2]) - u(rw.k, rw.p, P.wall_delta0[1])
     assert kernel.energy(y, P) == pytest.approx(e, rel=1e-12)
 
 
@@ -96,7 +97,7 @@ def test_vectorised_forces_match_the_compiled_contact_law():
     P = chain.kernel_params()
     x = np.array([3e-7, 1e-7, 2e-7, -1e-7, 0.0])
     d = kernel.overlaps(x, P)
-    scalar = [kernel.contact_force(P.k[c], P.p[c], d[c]) for c in range(4)]
+    scalar = [kernel.contact_force(P, c, d[c], 0.0) for c in range(4)]
     np.testing.assert_allclose(kernel.forces(x, P), scalar, rtol=1e-14)
     np.testing.assert_array_equal(kernel.forces(x, P, np.array([1, 3])), kernel.forces(x, P)[[1, 3]])
     # a recorded force is the kernel's force of the recorded displacements

@@ -38,16 +38,16 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import kernel
+from .._jit import njit
 from . import _dopri, _verlet
 
 __all__ = ["ActiveWork", "new_active_work", "initial_window", "dp5_initial_step", "advance_dp5",
            "advance_verlet", "REST_BUFFER", "GROW", "ETA", "FREEZE_FRACTION", "APPROACH_FRACTION", "active_stats"]
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = njit
 
 #: Beads exactly at rest kept at the front of the window.
 REST_BUFFER = 4
@@ -198,7 +198,7 @@ def _can_freeze(aw, y, P, t, h, t_end):
     if i == 0:
         if P.external[0] != 0.0:
             return False
-        if P.wall_k[0] > 0.0 and not (P.wall_delta0[0] - x < 0.0 and v >= 0.0):
+        if P.wall[0] != 0 and not (P.wall_delta0[0] - x < 0.0 and v >= 0.0):
             return False
     else:
         # the contact behind it joins two frozen beads: negligible now, and they approach each
@@ -207,15 +207,15 @@ def _can_freeze(aw, y, P, t, h, t_end):
         xg = _ballistic_x(aw, g, t)
         f_neg = FREEZE_FRACTION * _negligible(aw, g, h)
         d = P.delta0[g] + xg - x
-        if kernel.contact_force(P.k[g], P.p[g], d) > f_neg:
+        if kernel.contact_force(P, g, d, 0.0) > f_neg:
             return False
         u = max(aw.vf[g] - v, 0.0)
         if (u > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i])
-                and kernel.contact_force(P.k[g], P.p[g], d + u * (t_end - t)) > f_neg):
+                and kernel.contact_force(P, g, d + u * (t_end - t), 0.0) > f_neg):
             return False
     # the contact in front of it becomes the window's back: negligible for a while
     d = P.delta0[i] + x - y[2 * i + 2] + max(v - y[2 * i + 3], 0.0) * FREEZE_LOOKAHEAD * h
-    return kernel.contact_force(P.k[i], P.p[i], d) <= FREEZE_FRACTION * _negligible(aw, i, h)
+    return kernel.contact_force(P, i, d, 0.0) <= FREEZE_FRACTION * _negligible(aw, i, h)
 
 
 @_jit
@@ -240,7 +240,7 @@ def _adjust(aw, y, deriv, P, t, h, t_end):
         g = lo - 1
         xg = _ballistic_x(aw, g, t)
         d = P.delta0[g] + xg - y[2 * lo] + max(aw.vf[g] - y[2 * lo + 1], 0.0) * THAW_LOOKAHEAD * h
-        if kernel.contact_force(P.k[g], P.p[g], d) <= _negligible(aw, g, h):
+        if kernel.contact_force(P, g, d, 0.0) <= _negligible(aw, g, h):
             break
         _thaw(aw, y, deriv, P, t)
     # back: freeze what no longer moves
@@ -257,15 +257,15 @@ def _back_ok(aw, P, x_lo, t_stage, h):
     """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m)."""
     g = aw.iw[LO] - 1
     d = P.delta0[g] + _ballistic_x(aw, g, t_stage) - x_lo
-    return kernel.contact_force(P.k[g], P.p[g], d) <= _negligible(aw, g, h)
+    return kernel.contact_force(P, g, d, 0.0) <= _negligible(aw, g, h)
 
 
 @_jit
 def _front_ok(aw, y, P, x_last):
     """The front contact carries exactly its static force with bead ``hi − 1`` at ``x_last`` (m)."""
     b = aw.iw[HI] - 1
-    f = kernel.contact_force(P.k[b], P.p[b], P.delta0[b] + x_last - y[2 * b + 2])
-    return f == kernel.contact_force(P.k[b], P.p[b], P.delta0[b] - y[2 * b + 2])
+    f = kernel.contact_force(P, b, P.delta0[b] + x_last - y[2 * b + 2], 0.0)
+    return f == kernel.contact_force(P, b, P.delta0[b] - y[2 * b + 2], 0.0)
 
 
 @_jit
@@ -330,20 +330,19 @@ def _dp5_ends_ok(w, aw, P, h):
     lo, hi = aw.iw[LO], aw.iw[HI]
     if lo > 0:                      # the contact with the frozen bead g stays negligible
         g = lo - 1
-        k, p, f_neg = P.k[g], P.p[g], _negligible(aw, g, h)
+        f_neg = _negligible(aw, g, h)
         base = P.delta0[g] + _ballistic_x(aw, g, t)
         vg = aw.vf[g]
         for st in range(7):
-            if kernel.contact_force(k, p, base + vg * (aw.c[st] * h) - edge[st, 0]) > f_neg:
+            if kernel.contact_force(P, g, base + vg * (aw.c[st] * h) - edge[st, 0], 0.0) > f_neg:
                 return 1
     if hi < M:                      # the front contact carries exactly its static force
         b = hi - 1
-        k, p = P.k[b], P.p[b]
         d_static = P.delta0[b] - w.y[2 * b + 2]
-        f_static = kernel.contact_force(k, p, d_static)
+        f_static = kernel.contact_force(P, b, d_static, 0.0)
         for st in range(7):
             x = edge[st, 1]
-            if x != 0.0 and kernel.contact_force(k, p, d_static + x) != f_static:
+            if x != 0.0 and kernel.contact_force(P, b, d_static + x, 0.0) != f_static:
                 return 2
     return 0
 

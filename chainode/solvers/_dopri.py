@@ -31,16 +31,16 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import kernel
+from .._jit import njit
 
 __all__ = ["DP5Work", "new_work", "initial_step", "advance",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = njit
 
 # ---------------------------------------------------------------- status codes
 SUCCESS = 0            #: reached t_end with every output written

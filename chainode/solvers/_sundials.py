@@ -19,8 +19,13 @@ Parameter block ("user data") handed to the callbacks, float64::
     [0] M (beads)   [1] ldim of the band matrix   [2] stored upper bandwidth
     [3] RHS calls   [4] Jacobian calls   [5] non-finite RHS results
     [6] time of the first non-finite RHS result   [7] total length of the block
-    [HEADER:] inv_mass (M), k, p, delta0, f0 (M-1 each),
-              wall_k, wall_p, wall_delta0, wall_f0, external (2 each)
+    [8] upper bandwidth the Jacobian is written with (:func:`chainode.kernel.bands`)
+    [HEADER:] inv_mass (M), delta0 (M-1), law (M-1, int64 bits), par ((M-1) x NPAR),
+              wall (2, int64 bits), wall_law (2, int64 bits), wall_par (2 x NPAR),
+              wall_delta0 (2), external (2)
+
+The contact laws' compiled code is chosen by the *type* of ``KernelParams.kinds``;
+:func:`callbacks` builds one pair of callbacks per law set (cached).
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ CV_BDF = 2
 CV_NORMAL = 1
 
 #: Length of the header of the parameter block.
-HEADER = 8
+HEADER = 9
 
 #: CVODE return flags: name and meaning.
 FLAG_NAMES = {
@@ -291,26 +296,67 @@ def load() -> Library:
 def pack_params(P: kernel.KernelParams) -> np.ndarray:
     """The float64 parameter block the compiled callbacks read (see the module docstring)."""
     M = P.inv_mass.shape[0]
-    parts = [P.inv_mass, P.k, P.p, P.delta0, P.f0, P.wall_k, P.wall_p, P.wall_delta0, P.wall_f0, P.external]
+
+    def bits(a):
+        return np.ascontiguousarray(a, dtype=np.int64).view(np.float64)
+
+    parts = [P.inv_mass, P.delta0, bits(P.law), P.par, bits(P.wall), bits(P.wall_law), P.wall_par,
+             P.wall_delta0, P.external]
     body = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])
     pack = np.zeros(HEADER + body.size)
     pack[0] = M
     pack[7] = pack.size
+    pack[8] = kernel.bands(P)[1]
     pack[HEADER:] = body
     return pack
 
 
 # ----------------------------------------------------------------------------- compiled callbacks
-@functools.lru_cache(maxsize=1)
-def callbacks():
+def _kinds_maker(kinds: tuple):
+    """A compiled function returning the tuple ``kinds`` of law markers (1 to 4 laws)."""
+    import numba
+
+    classes = [type(kd) for kd in kinds]
+    if len(classes) == 1:
+        (K0,) = classes
+        return numba.njit(lambda: (K0(0),))
+    if len(classes) == 2:
+        K0, K1 = classes
+        return numba.njit(lambda: (K0(0), K1(1)))
+    if len(classes) == 3:
+        K0, K1, K2 = classes
+        return numba.njit(lambda: (K0(0), K1(1), K2(2)))
+    if len(classes) == 4:
+        K0, K1, K2, K3 = classes
+        return numba.njit(lambda: (K0(0), K1(1), K2(2), K3(3)))
+    raise SundialsUnavailable(f"the direct CVODE path supports chains of up to 4 compiled contact laws, "
+                              f"this one has {len(classes)}")
+
+
+def callbacks(kinds: tuple | None = None):
     """``(rhs, jac)``: numba ``cfunc`` objects with CVODE's CVRhsFn and CVLsJacFn signatures.
 
-    Compiled on first use (and cached on disk by numba).
+    ``kinds`` is :attr:`chainode.kernel.KernelParams.kinds` of the chain (default: the Hertz
+    law); compiled on first use for each law set (and cached on disk by numba).
     """
+    from .. import contacts
+
+    if kinds is None:
+        kinds = (contacts.HertzCompiled.Kind(0),)
+    # keyed by the marker *classes*: the markers themselves compare equal as tuples
+    return _callbacks(tuple(type(kd) for kd in kinds))
+
+
+@functools.lru_cache(maxsize=16)
+def _callbacks(kind_classes: tuple):
     import numba
     from llvmlite import ir
     from numba import types
     from numba.extending import intrinsic
+
+    from .. import contacts
+
+    make_kinds = _kinds_maker(tuple(cl(i) for i, cl in enumerate(kind_classes)))
 
     @intrinsic
     def load_pointer(typingctx, base, offset):
@@ -326,7 +372,9 @@ def callbacks():
         return sig, codegen
 
     f8 = numba.float64
-    lband, uband = kernel.LBAND, kernel.UBAND
+    i8 = numba.int64
+    lband = kernel.LBAND
+    npar = contacts.NPAR
     KP = kernel.KernelParams
     rhs, jacobian_banded = kernel.rhs, kernel.jacobian_banded
 
@@ -337,10 +385,17 @@ def callbacks():
         inv_mass = pack[o:o + M]
         o += M
         c = M - 1
-        k, p, delta0, f0 = pack[o:o + c], pack[o + c:o + 2 * c], pack[o + 2 * c:o + 3 * c], pack[o + 3 * c:o + 4 * c]
-        o += 4 * c
-        w = pack[o:o + 10]
-        return KP(inv_mass, k, p, delta0, f0, w[0:2], w[2:4], w[4:6], w[6:8], w[8:10])
+        delta0 = pack[o:o + c]
+        law = pack[o + c:o + 2 * c].view(i8)
+        o += 2 * c
+        par = pack[o:o + c * npar].reshape((c, npar))
+        o += c * npar
+        wall, wall_law = pack[o:o + 2].view(i8), pack[o + 2:o + 4].view(i8)
+        o += 4
+        wall_par = pack[o:o + 2 * npar].reshape((2, npar))
+        o += 2 * npar
+        return KP(inv_mass, delta0, law, par, wall, wall_law, wall_par, pack[o:o + 2], pack[o + 2:o + 4],
+                  make_kinds())
 
     @numba.njit(cache=True)
     def vector(v, n):
@@ -374,7 +429,7 @@ def callbacks():
     def jac_cb(t, y, fy, J, ud, tmp1, tmp2, tmp3):
         pack = block(ud)
         n = 2 * int(pack[0])
-        ldim, smu = int(pack[1]), int(pack[2])
+        ldim, smu, uband = int(pack[1]), int(pack[2]), int(pack[8])
         ya = vector(y, n)
         data = numba.carray(load_pointer(load_pointer(J, 0), _BAND_DATA), (n, ldim), f8)
         # column j of the band matrix holds J[i, j] at data[j, smu + i - j]; the kernel

@@ -25,15 +25,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import kernel
+from .._jit import njit
 
 __all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT",
            "SUCCESS", "BUFFER_FULL", "TOO_MANY_STEPS", "UNSTABLE", "NOT_FINITE"]
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = njit
 
 SUCCESS = 0          #: reached t_end with every output written
 BUFFER_FULL = 1      #: the output buffer is full; call advance again

@@ -140,14 +140,11 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
 
 
 # --------------------------------------------------------------------- verlet
-def overlap_bound(P: kernel.KernelParams, energy: float) -> tuple[np.ndarray, float, float]:
-    """Largest overlaps (m) the contacts can reach with mechanical energy ``energy`` (J).
+def overlap_bound(chain, energy: float) -> tuple[np.ndarray, float, float]:
+    """Largest overlaps (m) the contacts of ``chain`` can reach with mechanical energy ``energy`` (J).
 
-    The energy above the static state is a sum of non-negative terms, one per contact:
-    ``U(δ) − U(δ0) − U'(δ0)(δ − δ0)`` (zero without precompression beyond ``U(δ)``) and
-    the kinetic energy. For ``U = k δ^(p+1)/(p+1)`` with ``p ≥ 1`` each contact term is
-    at least ``U(δ − δ0)`` (the second derivative of U grows with δ), so no contact can
-    exceed ``δ0 + ((p+1) E / k)^(1/(p+1))``.
+    Each contact law gives its own bound (:meth:`chainode.contacts.ContactLaw.overlap_bound`;
+    for ``k δ^p`` it is ``δ0 + ((p+1) E / k)^(1/(p+1))``).
 
     Returns
     -------
@@ -156,13 +153,14 @@ def overlap_bound(P: kernel.KernelParams, energy: float) -> tuple[np.ndarray, fl
     d_left, d_right : float
         Bounds for the wall contacts, in m (0 where there is no wall).
     """
-    e = max(float(energy), 0.0)
-
-    def bound(k, p, d0):
-        return d0 + ((p + 1.0) * e / k) ** (1.0 / (p + 1.0))
-
-    d = bound(P.k, P.p, P.delta0) if P.k.size else np.zeros(0)
-    walls = [bound(P.wall_k[s], P.wall_p[s], P.wall_delta0[s]) if P.wall_k[s] > 0 else 0.0 for s in (0, 1)]
+    d = np.zeros(chain.n_contacts)
+    d0 = chain.delta0
+    for law, idx in chain.law_groups():
+        d[idx] = law.overlap_bound(chain.k[idx], chain.p[idx], d0[idx], energy)
+    walls = []
+    for side, w in (("left", chain.left_wall), ("right", chain.right_wall)):
+        walls.append(0.0 if w is None else float(w.law.overlap_bound(np.array([w.k]), np.array([w.p]),
+                                                                     np.array([chain.wall_delta0(side)]), energy)[0]))
     return np.ascontiguousarray(d), walls[0], walls[1]
 
 
@@ -179,7 +177,7 @@ def default_verlet_step(scene: Scene) -> float:
     """
     P = scene.kernel_params()
     y0 = scene.initial_state()
-    d, d_left, d_right = overlap_bound(P, kernel.energy(y0, P))
+    d, d_left, d_right = overlap_bound(scene.model_chain, kernel.energy(y0, P))
     omega2 = kernel.frequency_bound_sq_at(d, d_left, d_right, P)
     if not omega2 > 0.0:
         return float(np.min(np.diff(scene.times))) if scene.times.size > 1 else scene.t_end - scene.t_start

@@ -223,7 +223,7 @@ def integrate(P: kernel.KernelParams, y0: np.ndarray, t_start: float, times: np.
 # --------------------------------------------------------------------------------- ctypes path
 def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) -> CvodeOutcome:
     lib = _sundials.load()
-    rhs_cb, jac_cb = _sundials.callbacks()
+    rhs_cb, jac_cb = _sundials.callbacks(P.kinds)
     n = int(y0.size)
     pack = _sundials.pack_params(P)
     y = np.array(y0, dtype=np.float64)            # CVODE returns each output in this buffer
@@ -261,7 +261,8 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
         check(lib.CVodeSetUserData(mem, pack.ctypes.data), "CVodeSetUserData")
         check(lib.CVodeSVtolerances(mem, rtol, av), "CVodeSVtolerances")
         if newton:
-            A = lib.SUNBandMatrix(n, kernel.UBAND, kernel.LBAND, ctx)
+            lband, uband = kernel.bands(P)
+            A = lib.SUNBandMatrix(n, uband, lband, ctx)
             LS = lib.SUNLinSol_Band(yv, A, ctx) if A else None
             if not LS:
                 raise SolverError("SUNLinSol_Band: could not create the band linear solver", t_reached=t_start)
@@ -374,7 +375,7 @@ def _integrate_sksundae(P, y0, t_start, times, t_end, rtol, atol, opts, record) 
 
     n = int(y0.size)
     counter = kernel.Counter()
-    lb, ub = kernel.LBAND, kernel.UBAND
+    lb, ub = kernel.bands(P)
     cols = np.concatenate([np.arange(max(0, i - lb), min(n, i + ub + 1)) for i in range(n)])
     rows = np.concatenate([np.full(min(n, i + ub + 1) - max(0, i - lb), i) for i in range(n)])
     ab = np.zeros((lb + ub + 1, n))

@@ -59,7 +59,8 @@ def _run(name: str):
             kw.update(jac=jac)
         elif name == "LSODA":
             fun, jac = kernel.scipy_functions(P, counter, jac="banded")
-            kw.update(jac=jac, lband=kernel.LBAND, uband=kernel.UBAND)
+            lband, uband = kernel.bands(P)
+            kw.update(jac=jac, lband=lband, uband=uband)
         elif name == "Radau":
             fun, jac = kernel.scipy_functions(P, counter, jac="sparse")
             kw.update(jac=jac)
