@@ -25,8 +25,8 @@ Two layers:
     every exponent is 1.5: ``d*sqrt(d)`` instead of ``d**p``); the variants call one
     function with a constant argument, so the equations are written once.
 
-The kernel reaches the compiled functions through :func:`force`, :func:`stiffness`,
-:func:`damping`, :func:`potential` and :func:`power`, which dispatch on the *type* of
+The kernel reaches the compiled functions through ``force``, ``stiffness``,
+``damping``, ``potential`` and ``power`` of this module, which dispatch on the *type* of
 the kernel's ``kinds`` tuple (one marker per compiled law present in the chain) and on
 the per-contact law code: a chain of one law compiles to straight code, a chain mixing
 laws to a branch per contact.
