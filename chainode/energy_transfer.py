@@ -20,11 +20,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numba
 import numpy as np
 import xarray as xr
 
 from . import kernel
+from ._jit import njit
 from ._validate import finite_scalar
 from .errors import InputError
 from .scene import Scene
@@ -33,7 +33,7 @@ from .trajectory import Trajectory
 __all__ = ["bead_energies", "default_sections", "section_energy", "interface_transfer", "trapped_energy"]
 
 
-@numba.njit(cache=True)
+@njit
 def _contact_energy(X, P, out_c, out_w):
     """Elastic energy above the static state of every contact (rows of ``X``)."""
     M = X.shape[1]
@@ -41,18 +41,14 @@ def _contact_energy(X, P, out_c, out_w):
         for c in range(M - 1):
             d0 = P.delta0[c]
             d = d0 + X[r, c] - X[r, c + 1]
-            out_c[r, c] = (kernel.contact_potential(P.k[c], P.p[c], d)
-                           - kernel.contact_potential(P.k[c], P.p[c], d0) - P.f0[c] * (d - d0))
-        if P.wall_k[0] > 0.0:
-            d0 = P.wall_delta0[0]
-            d = d0 - X[r, 0]
-            out_w[r, 0] = (kernel.contact_potential(P.wall_k[0], P.wall_p[0], d)
-                           - kernel.contact_potential(P.wall_k[0], P.wall_p[0], d0) - P.wall_f0[0] * (d - d0))
-        if P.wall_k[1] > 0.0:
-            d0 = P.wall_delta0[1]
-            d = d0 + X[r, M - 1]
-            out_w[r, 1] = (kernel.contact_potential(P.wall_k[1], P.wall_p[1], d)
-                           - kernel.contact_potential(P.wall_k[1], P.wall_p[1], d0) - P.wall_f0[1] * (d - d0))
+            f0 = kernel.contact_force(P, c, d0, 0.0)
+            out_c[r, c] = kernel.contact_potential(P, c, d) - kernel.contact_potential(P, c, d0) - f0 * (d - d0)
+        for s in range(2):
+            if P.wall[s] != 0:
+                d0 = P.wall_delta0[s]
+                d = d0 - X[r, 0] if s == 0 else d0 + X[r, M - 1]
+                f0 = kernel.wall_force(P, s, d0, 0.0)
+                out_w[r, s] = kernel.wall_potential(P, s, d) - kernel.wall_potential(P, s, d0) - f0 * (d - d0)
 
 
 def bead_energies(Y: np.ndarray, P: kernel.KernelParams) -> tuple[np.ndarray, np.ndarray]:

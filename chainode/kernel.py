@@ -40,7 +40,8 @@ from ._jit import njit as _jit
 __all__ = [
     "KernelParams", "LBAND", "UBAND", "bands", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
-    "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "overlaps", "forces", "net_forces",
+    "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "contact_potential", "wall_potential",
+    "overlaps", "forces", "net_forces",
     "energy", "energy_series", "dissipated_power", "Counter", "scipy_functions",
 ]
 
@@ -366,12 +367,14 @@ def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
 
 
 @_jit
-def _potential(P, c, d):
+def contact_potential(P, c, d):
+    """Elastic energy (J) stored in bead–bead contact ``c`` at overlap ``d`` (m)."""
     return contacts.potential(P.kinds, P.law[c], P.par, c, d)
 
 
 @_jit
-def _wall_potential(P, s, d):
+def wall_potential(P, s, d):
+    """Elastic energy (J) stored in wall contact ``s`` at overlap ``d`` (m)."""
     return contacts.potential(P.kinds, P.wall_law[s], P.wall_par, s, d)
 
 
@@ -389,11 +392,11 @@ def energy(y, P):
         e += 0.5 * v * v / P.inv_mass[i]
     for c in range(M - 1):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        e += _potential(P, c, d) - _potential(P, c, P.delta0[c])
+        e += contact_potential(P, c, d) - contact_potential(P, c, P.delta0[c])
     if P.wall[0] != 0:
-        e += _wall_potential(P, 0, P.wall_delta0[0] - y[0]) - _wall_potential(P, 0, P.wall_delta0[0])
+        e += wall_potential(P, 0, P.wall_delta0[0] - y[0]) - wall_potential(P, 0, P.wall_delta0[0])
     if P.wall[1] != 0:
-        e += _wall_potential(P, 1, P.wall_delta0[1] + y[2 * M - 2]) - _wall_potential(P, 1, P.wall_delta0[1])
+        e += wall_potential(P, 1, P.wall_delta0[1] + y[2 * M - 2]) - wall_potential(P, 1, P.wall_delta0[1])
     e -= P.external[0] * y[0] + P.external[1] * y[2 * M - 2]
     return e
 
