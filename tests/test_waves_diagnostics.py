@@ -175,7 +175,7 @@ def test_the_embedded_sensor_force_is_the_mean_of_the_two_contact_forces(tmp_pat
     assert np.allclose(traj.sensor[:, 1:5], 0.5 * (f[:, :-1] + f[:, 1:]), rtol=1e-12)
     P = scene.kernel_params()
     x1 = traj.displacement[:, 0]
-    f_wall = P.wall_k[0] * np.maximum(P.wall_delta0[0] - x1, 0) ** 1.5
+    f_wall = chain.left_wall.k * np.maximum(P.wall_delta0[0] - x1, 0) ** 1.5
     assert np.allclose(traj.sensor[:, 0], 0.5 * (f_wall + f[:, 0]), rtol=1e-9)
     assert traj.sensor[0, 3] == pytest.approx(1.0, rel=1e-9)         # at rest: the static force
     free = cn.solve(cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=2e-5, n_out=5,
