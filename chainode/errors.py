@@ -16,8 +16,27 @@ class ChainodeError(Exception):
 class InputError(ChainodeError, ValueError):
     """An argument has a value chainode cannot use.
 
-    Subclasses :class:`ValueError`, so ``except ValueError`` catches it too.
+    Subclasses :class:`ValueError`, so ``except ValueError`` catches it too. The
+    message is ``"<argument>: <what is wrong, and the fix>"``.
+
+    Examples
+    --------
+    >>> e = InputError("t_end: must be > t_start")
+    >>> e.argument, str(e.about("scene.t_end"))
+    ('t_end', 'scene.t_end: must be > t_start')
     """
+
+    @property
+    def argument(self) -> str:
+        """The name of the argument the error is about (the message up to its first colon)."""
+        head, sep, _ = str(self).partition(": ")
+        return head if sep else ""
+
+    def about(self, name: str) -> InputError:
+        """The same error, about the argument as its caller calls it (``name``)."""
+        text = str(self)
+        reason = text[len(self.argument) + 2:] if self.argument else text
+        return type(self)(f"{name}: {reason}")
 
 
 class SolverError(ChainodeError, RuntimeError):

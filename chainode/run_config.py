@@ -3,7 +3,7 @@
 A run configuration has four tables. Every key is optional except where said; a key
 not listed below is an :class:`~chainode.InputError` naming it. Units are SI (m, s,
 m s-1, N); the defaults are those of the sweep parameters
-(:data:`chainode.sweeps.PARAMETERS`, listed in the sweep guide), so a run and a sweep
+(:data:`chainode.params.PARAMETERS`, listed in the sweep guide), so a run and a sweep
 point with the same values build the same scene.
 
 ``[chain]``
@@ -53,14 +53,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
+from .params import resolve_params, scene_from_params, solver_settings
 
 if TYPE_CHECKING:
     from .scene import Scene
 
-__all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_config", "summary"]
+__all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_config", "summary", "config_name"]
 
 #: The tables of a run configuration and the keys each allows. The keys of ``chain``,
-#: ``scene`` and ``solver`` are sweep parameters (:data:`chainode.sweeps.PARAMETERS`),
+#: ``scene`` and ``solver`` are sweep parameters (:data:`chainode.params.PARAMETERS`),
 #: except ``chain.builder`` (the sweep's ``chain``) and ``scene.impact_velocity``
 #: (the sweep's ``v0`` at ``lam = 1``).
 SECTIONS: dict[str, tuple[str, ...]] = {
@@ -81,7 +82,7 @@ class RunConfig:
     Parameters
     ----------
     params : mapping
-        Sweep parameters (:data:`chainode.sweeps.PARAMETERS`) describing the chain, the
+        Sweep parameters (:data:`chainode.params.PARAMETERS`) describing the chain, the
         scene and the solver, SI units.
     output : str or path-like, optional
         The netCDF file to write.
@@ -104,9 +105,9 @@ class RunConfig:
     source: str | None = None
 
     def __post_init__(self) -> None:
-        from .sweeps import resolve_params
-
-        resolve_params(self.params)              # names and types, with the key in the message
+        if not isinstance(self.params, Mapping):
+            raise InputError(f"params: expected a table of parameters, got {self.params!r}")
+        resolve_params(self.params, name=config_name)   # names, types and bounds, named as in the file
         if not isinstance(self.overwrite, bool):
             raise InputError(f"output.overwrite: expected true or false, got {self.overwrite!r}")
         if self.title is not None and not isinstance(self.title, str):
@@ -143,40 +144,27 @@ class RunConfig:
                     out[key] = value
                 else:
                     params[_RENAMED.get(key, key)] = value
-        try:
-            from .sweeps import resolve_params
-
-            resolve_params(params)
-        except InputError as e:
-            raise InputError(_section_name(str(e))) from None
         return cls(params=params, output=out.get("path"), overwrite=out.get("overwrite", False),
                    title=out.get("title"), dtype=out.get("dtype", "float64"), source=source)
 
     def scene(self) -> Scene:
         """The :class:`~chainode.Scene` this configuration describes."""
-        from .sweeps import scene_from_params
-
-        try:
-            return scene_from_params(self.params)
-        except InputError as e:
-            raise InputError(_section_name(str(e))) from None
+        return scene_from_params(self.params, name=config_name)
 
     def solver_settings(self) -> dict:
         """Keyword arguments of :func:`chainode.solve` (method, tolerances, options)."""
-        from .sweeps import solver_settings
-
         return solver_settings(self.params)
 
 
-def _section_name(message: str) -> str:
-    """Prefix a sweep parameter's name in ``message`` with its table (``t_end:`` -> ``scene.t_end:``)."""
-    name, sep, rest = message.partition(":")
-    inverse = {v: k for k, v in _RENAMED.items()}
-    key = inverse.get(name, name)
-    for section, keys in SECTIONS.items():
-        if key in keys:
-            return f"{section}.{key}{sep}{rest}"
-    return message
+#: The table and the key of each parameter in a run configuration.
+_WHERE = {_RENAMED.get(key, key): f"{section}.{key}" for section, keys in SECTIONS.items() if section != "output"
+          for key in keys}
+
+
+def config_name(key: str) -> str:
+    """A parameter's name in a run configuration: ``'t_end'`` -> ``'scene.t_end'``, ``'v0'`` ->
+    ``'scene.impact_velocity'``."""
+    return _WHERE.get(key, key)
 
 
 def load_run_config(path: str | os.PathLike) -> RunConfig:

@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 import chainode as cn
-from chainode.sweeps import SweepSpec, _warm_up, open_sweep, sweep
+from chainode.sweeps import SweepSpec, open_sweep, sweep
+from chainode.sweeps.worker import warm_up
 
 
 def container_lambda_sweep(n_points: int, method: str, rtol: float, block_size: int) -> SweepSpec:
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     spec = container_lambda_sweep(args.points, args.method, args.rtol, args.block_size)
-    _warm_up(args.method)  # the compiled code is loaded before any timing, here and (by fork) in workers
+    warm_up(args.method)  # the compiled code is loaded before any timing, here and (by fork) in workers
     serial, pooled, serial_cpu, pooled_cpu = [], [], [], []
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="chainode-bench-sweep-") as tmp:

@@ -31,7 +31,7 @@ def drop_timing(ds):
 def counting_builder(params):
     """A builder that appends one line per scene it builds to params['log'] (any process)."""
     params = dict(params)
-    warmed = params.get("method", "RK45").lower() in sys.modules["chainode.sweeps"]._WARM
+    warmed = params.get("method", "RK45").lower() in sys.modules["chainode.sweeps.worker"]._WARM
     with open(params.pop("log"), "a") as f:
         f.write(f"{os.getpid()} {int(warmed)}\n")
     return scene_from_params(params)

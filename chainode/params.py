@@ -1,0 +1,388 @@
+"""The parameter language of run configurations and sweeps.
+
+A scene and its solve are described by a flat table of named parameters
+(:data:`PARAMETERS`: the chain, what happens to it, what to record, how to solve it),
+SI units throughout. ``chainode run`` reads one such table from the ``[chain]``,
+``[scene]`` and ``[solver]`` tables of a configuration; a sweep point is one too
+(the sweep's ``base`` updated by the point's own values). Both go through the same
+three functions:
+
+- :func:`resolve_params` checks names and types, on the shared input checks of the
+  package, and fills in the defaults;
+- :func:`scene_from_params` builds the :class:`~chainode.Scene`;
+- :func:`solver_settings` gives the keyword arguments of :func:`chainode.solve`.
+
+Every error names the parameter it is about. Callers that show parameters under other
+names (``scene.t_end`` in a run configuration, ``base.rtol`` in a sweep) pass a
+``name`` function that maps a parameter's key to the name they show; the prefix is
+built from it, never by editing a message afterwards.
+
+Examples
+--------
+>>> from chainode.params import resolve_params, scene_from_params
+>>> resolve_params({"chain": "uniform", "n_beads": 5})["radius"]
+0.004
+>>> resolve_params({"n_out": 1}, name=lambda key: f"scene.{key}")
+Traceback (most recent call last):
+...
+chainode.errors.InputError: scene.n_out: expected a whole number >= 2, got 1
+>>> scene_from_params({"chain": "uniform", "n_beads": 5, "lam": 2.0}).impact_velocity
+0.4
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._validate import finite_scalar, positive_count
+from .errors import InputError
+
+__all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "DEFAULT_METHOD", "check_value", "check_params",
+           "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed"]
+
+#: The integration method used when none is given (see :func:`chainode.solve`).
+DEFAULT_METHOD = "RK45"
+
+#: A function from a parameter's key to the name an error message shows.
+Namer = Callable[[str], str]
+
+
+def _same(key: str) -> str:
+    return key
+
+
+def prefixed(where: str) -> Namer:
+    """The name function of parameters inside a table: ``prefixed("base")("rtol") == "base.rtol"``."""
+    return (lambda key: f"{where}.{key}") if where else _same
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A parameter of the language understood by :func:`scene_from_params`.
+
+    Attributes
+    ----------
+    name : str
+    default : object
+        Value when none is given (``None``: unset).
+    kind : str
+        ``'float'``, ``'int'``, ``'str'``, ``'bool'``, ``'labels'`` (list of ints or
+        ``'all'``), ``'names'`` (list of str), ``'wall'``, ``'material'``, ``'table'``.
+    unit : str
+        SI unit (``''`` for dimensionless).
+    description : str
+    chains : tuple of str
+        The ``chain`` builders it applies to (empty: all).
+    bound : str
+        For numbers: ``''`` (any finite value), ``'positive'`` (> 0), ``'nonnegative'``
+        (>= 0); for whole numbers the least value as text (``'1'``, ``'2'``).
+    """
+
+    name: str
+    default: Any
+    kind: str
+    unit: str
+    description: str
+    chains: tuple[str, ...] = ()
+    bound: str = ""
+
+    @property
+    def sweepable(self) -> bool:
+        """Whether the parameter may vary from point to point (scalars only)."""
+        return self.kind in ("float", "int", "str", "bool", "wall")
+
+
+def _p(name, default, kind, unit, description, chains=(), bound=""):
+    return name, Parameter(name, default, kind, unit, description, chains, bound)
+
+
+#: Every parameter :func:`scene_from_params` understands, with its default.
+PARAMETERS: dict[str, Parameter] = dict([
+    _p("chain", "container", "str", "", "chain builder: 'container' or 'uniform'"),
+    _p("n_left", 20, "int", "", "large beads before the small ones", ("container",), "0"),
+    _p("n_middle", 100, "int", "", "small beads in the middle", ("container",), "0"),
+    _p("n_right", 20, "int", "", "large beads after the small ones", ("container",), "0"),
+    _p("r_large", 4e-3, "float", "m", "radius of the large beads", ("container",), "positive"),
+    _p("r_small", None, "float", "m", "radius of the small beads (default 2e-3 m, or radius_ratio * r_large)",
+       ("container",), "positive"),
+    _p("radius_ratio", None, "float", "", "r_small / r_large (instead of r_small)", ("container",), "positive"),
+    _p("n_beads", 10, "int", "", "number of beads", ("uniform",), "1"),
+    _p("radius", 4e-3, "float", "m", "bead radius", ("uniform",), "positive"),
+    _p("material", "steel", "material", "", "'steel' or a table {youngs_modulus, poisson_ratio, density}"),
+    _p("p", 1.5, "float", "", "contact exponent of every contact (> 1)"),
+    _p("k", None, "float", "N m-p", "contact constant of every contact (default: Hertz theory, p = 1.5 only)",
+       bound="positive"),
+    _p("law", "power", "law", "", "contact law of every contact (chainode.contacts): a name or a table "
+       "{name = ..., <constant> = ...}"),
+    _p("left_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
+    _p("right_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
+    _p("static_force", 0.0, "float", "N", "precompression F0 carried by every contact", bound="nonnegative"),
+    _p("l0", None, "float", "m", "static overlap of contact 1 (instead of static_force)", bound="positive"),
+    _p("lam", 1.0, "float", "", "impact-velocity factor: bead 1 starts at lam * v0"),
+    _p("v0", 0.2, "float", "m s-1", "reference impact velocity of bead 1"),
+    _p("t_start", 0.0, "float", "s", "start of the time window (the impact)"),
+    _p("t_end", 2.0204e-3, "float", "s", "end of the time window (of the lam = 1 clock if scale_time)"),
+    _p("n_out", 201, "int", "", "number of equally spaced output times", bound="2"),
+    _p("scale_time", False, "bool", "", "shrink the window after t_start by lam^(-(p-1)/(p+1)) (self-similar time)"),
+    _p("beads", "all", "labels", "", "1-based labels of the beads to record, or 'all'"),
+    _p("quantities", ["displacement", "velocity", "energy"], "names", "", "quantities to record"),
+    _p("method", DEFAULT_METHOD, "str", "", "integration method (see chainode.available_methods())"),
+    _p("rtol", 1e-8, "float", "", "relative tolerance", bound="positive"),
+    _p("atol", None, "float", "", "absolute tolerance (default: scaled to the scene)", bound="positive"),
+    _p("energy_bound", 1e-3, "float", "", "relative energy change beyond which a result is flagged suspect",
+       bound="positive"),
+    _p("options", {}, "table", "", "method-specific options passed to chainode.solve"),
+])
+
+#: Parameters that go to :func:`chainode.solve`, whatever the builder.
+SOLVER_KEYS = ("method", "rtol", "atol", "energy_bound", "options")
+
+#: The chain builders of the ``chain`` parameter.
+CHAINS = ("container", "uniform")
+
+_WALLS = ("none", "same", "rigid")
+_MATERIAL_KEYS = ("youngs_modulus", "poisson_ratio", "density", "name")
+
+
+def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -> Any:
+    """Check one value of parameter ``par``, shown as ``name`` in errors; return it normalised.
+
+    Types, and with ``bounds`` the parameter's bound (:attr:`Parameter.bound`), are
+    checked here; what depends on other parameters (a bead label beyond the chain,
+    ``t_end`` before ``t_start``) is checked when the scene is built.
+    """
+    if not bounds:
+        par = Parameter(par.name, par.default, par.kind, par.unit, par.description, par.chains)
+    k = par.kind
+    if value is None:
+        if par.default is None:
+            return None
+        raise InputError(f"{name}: a value is needed (default {par.default!r})")
+    if k == "float":
+        return finite_scalar(name, value, positive=par.bound == "positive",
+                             nonnegative=par.bound == "nonnegative", unit=par.unit)
+    if k == "int":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise InputError(f"{name}: expected a whole number, got {value!r}")
+        least = int(par.bound or "0")
+        if least >= 1:
+            positive_count(name, value)
+        if value < least:
+            raise InputError(f"{name}: expected a whole number >= {least}, got {value!r}")
+        return int(value)
+    if k == "bool":
+        if not isinstance(value, (bool, np.bool_)):
+            raise InputError(f"{name}: expected true or false, got {value!r}")
+        return bool(value)
+    if k == "str":
+        if not isinstance(value, str):
+            raise InputError(f"{name}: expected a string, got {value!r}")
+        return value
+    if k == "wall":
+        wanted = f"expected {', '.join(map(repr, _WALLS))} or a contact constant in N m-p"
+        if isinstance(value, str):
+            if value not in _WALLS:
+                raise InputError(f"{name}: {wanted}, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InputError(f"{name}: {wanted}, got {value!r}")
+        return finite_scalar(name, value, positive=bounds, unit="N m-p")
+    if k == "material":
+        if isinstance(value, str):
+            if value != "steel":
+                raise InputError(f"{name}: the only named material is 'steel'; give others as a table "
+                                 "{youngs_modulus, poisson_ratio, density}")
+            return value
+        if not isinstance(value, Mapping):
+            raise InputError(f"{name}: expected 'steel' or a table {{youngs_modulus, poisson_ratio, density}}, "
+                             f"got {value!r}")
+        for key in value:
+            if key not in _MATERIAL_KEYS:
+                raise InputError(f"{name}.{key}: unknown material key; allowed: {list(_MATERIAL_KEYS)}")
+        return dict(value)
+    if k == "labels":
+        if isinstance(value, str):
+            if value != "all":
+                raise InputError(f"{name}: expected 'all' or a list of bead labels, got {value!r}")
+            return value
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(b, (int, np.integer)) and not isinstance(b, bool) for b in value):
+            raise InputError(f"{name}: expected 'all' or a list of whole-number bead labels, got {value!r}")
+        return [int(b) for b in value]
+    if k == "names":
+        if not isinstance(value, (list, tuple)) or not all(isinstance(q, str) for q in value):
+            raise InputError(f"{name}: expected a list of names, got {value!r}")
+        return list(value)
+    if k == "law":
+        from .contacts import law_from_spec
+
+        law_from_spec(dict(value) if isinstance(value, Mapping) else value, name)   # checked here, built later
+        return dict(value) if isinstance(value, Mapping) else value
+    if k == "table":
+        if not isinstance(value, Mapping):
+            raise InputError(f"{name}: expected a table (a dict), got {value!r}")
+        return dict(value)
+    raise AssertionError(k)  # pragma: no cover
+
+
+def check_params(values: Mapping, *, name: Namer = _same, known: bool = True, bounds: bool = True) -> dict:
+    """Check the names and the types of the parameters in ``values``; return them normalised.
+
+    ``known=False`` (a sweep with its own builder) lets unknown keys through
+    unchecked; the solver keys (:data:`SOLVER_KEYS`) are checked either way.
+    ``bounds=False`` checks types only (a sweep point's values are checked in full
+    when its scene is built, so that one bad point fails alone).
+    """
+    out = {}
+    for key, value in values.items():
+        if not isinstance(key, str):
+            raise InputError(f"{name('').rstrip('.') or 'params'}: parameter names must be strings, got {key!r}")
+        if key in PARAMETERS and (known or key in SOLVER_KEYS):
+            out[key] = check_value(name(key), PARAMETERS[key], value, bounds=bounds)
+        elif known:
+            raise InputError(f"{name(key)}: unknown parameter; known parameters: {', '.join(PARAMETERS)}")
+        else:
+            out[key] = value
+    return out
+
+
+def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
+    """``params`` checked and completed with the defaults of :data:`PARAMETERS`.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters named in :data:`PARAMETERS`; SI units.
+    name : callable, optional
+        Maps a parameter's key to the name errors show (default: the key itself).
+
+    Raises
+    ------
+    InputError
+        For an unknown key (named in the message), a value of the wrong type, a
+        parameter that does not apply to the chosen ``chain``, or two parameters
+        that say the same thing (``r_small`` and ``radius_ratio``; ``static_force``
+        and ``l0``).
+    """
+    given = check_params(params, name=name)
+    chain = given.get("chain", PARAMETERS["chain"].default)
+    if chain not in CHAINS:
+        raise InputError(f"{name('chain')}: expected one of {list(CHAINS)}, got {chain!r}")
+    for key in given:
+        ch = PARAMETERS[key].chains
+        if ch and chain not in ch:
+            raise InputError(f"{name(key)}: applies only to chain = {' or '.join(map(repr, ch))}, not {chain!r}")
+    if given.get("r_small") is not None and given.get("radius_ratio") is not None:
+        raise InputError(f"{name('radius_ratio')}: give r_small or radius_ratio, not both")
+    if given.get("l0") is not None and given.get("static_force", 0.0) != 0.0:
+        raise InputError(f"{name('l0')}: give static_force or l0, not both")
+    out = {k: (p.default if not isinstance(p.default, (list, dict)) else type(p.default)(p.default))
+           for k, p in PARAMETERS.items() if not p.chains or chain in p.chains}
+    out.update(given)
+    return out
+
+
+#: Arguments of the builders (Chain, Scene) that carry another parameter's value.
+_BUILT_FROM = {"impact_velocity": "v0", "overlap": "l0", "contact": "l0"}
+
+
+def _parameter_name(argument: str, name: Namer) -> str | None:
+    """The name of the parameter behind a builder's ``argument``, or None if none is."""
+    if argument in _MATERIAL_KEYS:
+        return f"{name('material')}.{argument}"
+    key = _BUILT_FROM.get(argument, argument)
+    return name(key) if key in PARAMETERS else None
+
+
+def scene_from_params(params: Mapping, *, name: Namer = _same):
+    """Build the :class:`~chainode.Scene` that a table of parameters describes.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters named in :data:`PARAMETERS` (others are an :class:`InputError`).
+        Lengths in m, velocities in m s-1, times in s, forces in N. The solver
+        settings (``method``, ``rtol``, ``atol``, ``options``) are checked here too but
+        used by :func:`solver_settings`.
+    name : callable, optional
+        Maps a parameter's key to the name errors show (default: the key itself).
+
+    Returns
+    -------
+    Scene
+
+    Examples
+    --------
+    >>> from chainode.params import scene_from_params
+    >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 60]})
+    Traceback (most recent call last):
+    ...
+    chainode.errors.InputError: beads: label 60 is out of range; beads are numbered 1..50
+    >>> s = scene_from_params({"lam": 2.0, "n_middle": 10, "beads": [1, 21]})
+    >>> s.impact_velocity, s.chain.n_beads
+    (0.4, 50)
+    """
+    q = resolve_params(params, name=name)
+    try:
+        return _build(q)
+    except InputError as e:  # found by a builder: name the parameter it is about, as the caller calls it
+        shown = _parameter_name(e.argument, name)
+        if shown is None or shown == e.argument:
+            raise
+        raise e.about(shown) from None
+
+
+def _build(q: Mapping):
+    from .chain import Chain
+    from .materials import STEEL, Material
+    from .scene import Scene
+
+    mat = STEEL if q["material"] == "steel" else Material(**q["material"])
+    walls = {side: (None if q[side] == "none" else q[side]) for side in ("left_wall", "right_wall")}
+    if q["chain"] == "container":
+        r_small = q["r_small"]
+        if r_small is None:
+            r_small = 2e-3 if q["radius_ratio"] is None else q["radius_ratio"] * q["r_large"]
+        radii = Chain.container(q["n_left"], q["n_middle"], q["n_right"], r_large=q["r_large"],
+                                r_small=r_small, material=mat).radius
+    else:
+        radii = Chain.uniform(q["n_beads"], radius=q["radius"], material=mat).radius
+    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], law=q["law"],
+                              **walls)
+    if q["l0"] is not None:
+        if chain.n_contacts == 0:
+            raise InputError("l0: the chain has one bead and no contact to precompress")
+        chain = chain.with_static_force(chain.static_force_for_overlap(q["l0"], contact=1))
+    scale = time_scale(q)
+    beads = None if q["beads"] == "all" else q["beads"]
+    t0 = q["t_start"]
+    return Scene(chain, impact_velocity=q["lam"] * q["v0"], t_start=t0, t_end=t0 + (q["t_end"] - t0) * scale,
+                 n_out=q["n_out"], beads=beads, quantities=tuple(q["quantities"]))
+
+
+def time_scale(q: Mapping) -> float:
+    """``lam^(-(p-1)/(p+1))`` if the resolved parameters ``q`` ask for ``scale_time``, else 1."""
+    if not q.get("scale_time", False):
+        return 1.0
+    lam, p = q["lam"], q["p"]
+    if not lam > 0:
+        raise InputError(f"lam: must be > 0 when scale_time is true, got {lam!r}")
+    return lam ** (-(p - 1.0) / (p + 1.0))
+
+
+def solver_settings(params: Mapping) -> dict:
+    """The keyword arguments of :func:`chainode.solve` that a table of parameters gives.
+
+    Examples
+    --------
+    >>> from chainode.params import solver_settings
+    >>> solver_settings({"lam": 2.0, "rtol": 1e-6})
+    {'method': 'RK45', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001}
+    """
+    out = {k: params.get(k, PARAMETERS[k].default) for k in SOLVER_KEYS}
+    out.update(dict(out.pop("options") or {}))
+    return out

@@ -1,0 +1,122 @@
+"""Where the blocks of a sweep run: any :class:`concurrent.futures.Executor`.
+
+A local process pool (one worker per core) by default; this process alone for one
+worker; a ``dask.distributed`` cluster (``Client(address).get_executor()``) when a
+scheduler address is given; a local Dask cluster on request; or any Executor passed in.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from contextlib import ExitStack, contextmanager
+from typing import Any
+
+from ..errors import InputError
+
+__all__ = ["cpu_count", "executor_for"]
+
+
+def cpu_count() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+class _InlineExecutor(Executor):
+    """Runs each task in the calling process when it is submitted (one worker)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
+            f.set_exception(e)
+        return f
+
+
+@contextmanager
+def _dask_executor(scheduler: str | None, local: bool, workers: int | None):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("scheduler: dask.distributed is not installed; "
+                         "pip install 'chainode[dask]'") from None
+    with ExitStack() as stack:
+        if local:
+            n = workers or cpu_count()
+            # Every listening socket on the loopback interface: the scheduler, the workers and the
+            # scheduler's small HTTP server (no dashboard; any free port).
+            cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                       host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                                       scheduler_kwargs={"dashboard": False}))
+            client = stack.enter_context(Client(cluster))
+        else:
+            client = stack.enter_context(Client(scheduler))
+            n = workers or _dask_threads(client)
+        yield client.get_executor(), n
+
+
+def _is_dask_client(obj: Any) -> bool:
+    """True for a ``distributed.Client`` (checked without importing dask)."""
+    if "distributed" not in sys.modules:
+        return False
+    from distributed import Client
+
+    return isinstance(obj, Client)
+
+
+def _active_dask_client() -> Any:
+    """The ``distributed.Client`` made current in this process, if any (dask itself is not imported)."""
+    if "distributed" not in sys.modules:
+        return None
+    from distributed import default_client
+
+    try:
+        client = default_client()
+    except ValueError:                       # no client
+        return None
+    return None if getattr(client, "status", "running") in ("closed", "closing") else client
+
+
+def _dask_threads(client: Any) -> int:
+    workers = client.scheduler_info().get("workers", {}).values()
+    return max(1, sum(w.get("nthreads", 1) for w in workers))
+
+
+@contextmanager
+def executor_for(executor: Executor | None, workers: int | None, scheduler: str | None, local_dask: bool):
+    """Yield ``(executor, n_workers)``; shut down what this function started."""
+    given = sum([executor is not None, scheduler is not None, bool(local_dask)])
+    if given > 1:
+        raise InputError("executor: give at most one of executor, scheduler and local_dask")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"workers: expected a whole number >= 1, got {workers!r}")
+    if executor is not None:
+        if _is_dask_client(executor):
+            yield executor.get_executor(), workers or _dask_threads(executor)
+            return
+        if not isinstance(executor, Executor):
+            raise InputError(f"executor: expected a concurrent.futures.Executor or a dask.distributed Client, "
+                             f"got {executor!r}")
+        yield executor, workers or getattr(executor, "_max_workers", None) or cpu_count()
+        return
+    if not given and workers is None and (client := _active_dask_client()) is not None:
+        yield client.get_executor(), _dask_threads(client)
+        return
+    if scheduler is not None or local_dask:
+        with _dask_executor(scheduler, bool(local_dask), workers) as out:
+            yield out
+        return
+    n = workers or cpu_count()
+    if n == 1:
+        yield _InlineExecutor(), 1
+        return
+    pool = ProcessPoolExecutor(max_workers=n)
+    try:
+        yield pool, n
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,207 @@
+"""Running a sweep: :func:`sweep` hands blocks to an executor and writes what comes back.
+
+Running the same sweep into the same directory again skips every finished block,
+which is how an interrupted sweep resumes.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ChainodeError, InputError
+from ..params import solver_settings
+from ..progress import progress_bar
+from .executors import executor_for
+from .spec import SweepSpec, load_sweep_config
+from .store import BLOCK_PATTERN, block_dataset, prepare_dir, sweep_coordinates, write_block
+from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, scale_of, warm_up_all
+
+__all__ = ["SweepResult", "sweep"]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What one call of :func:`sweep` did.
+
+    Attributes
+    ----------
+    path : Path
+        The sweep directory.
+    n_points, n_blocks : int
+        Size of the whole sweep.
+    computed : int
+        Points computed by this call.
+    resumed : int
+        Points found already written (skipped).
+    failed : int
+        Points of this call that failed (recorded with ``success = 0``).
+    complete : bool
+        Every block is written.
+    elapsed : float
+        Wall time of this call, in s.
+    """
+
+    path: Path
+    n_points: int
+    n_blocks: int
+    computed: int
+    resumed: int
+    failed: int
+    complete: bool
+    elapsed: float
+
+
+def _coerce_spec(config) -> SweepSpec:
+    if isinstance(config, SweepSpec):
+        return config
+    if isinstance(config, (str, os.PathLike)):
+        return load_sweep_config(config)
+    if isinstance(config, Mapping):
+        return SweepSpec.from_dict(config)
+    raise InputError(f"config: expected a SweepSpec, a mapping or a TOML file path, got {config!r}")
+
+
+def _template_layout(spec: SweepSpec) -> Layout:
+    """The recorded layout, from the first point whose scene builds."""
+    build = load_builder(spec.builder)
+    first_error = None
+    for i in range(spec.n_points):
+        params = spec.point_params(i)
+        try:
+            scene = build(params)
+            scale = scale_of(spec.builder, params)
+        except ChainodeError as e:
+            first_error = first_error or e
+            continue
+        scaled = spec.builder is None and any(spec.coordinate_values("scale_time", range(spec.n_points)))
+        contact = scene.bead_index[scene.bead_index < scene.model_chain.n_contacts] + scene.label_offset
+        shared = spec.builder is None and not (set(spec.swept) & BEAD_KEYS)
+        ch, idx = scene.model_chain, scene.bead_index
+        return Layout(times=reference_times(scene, scale), t_start=float(scene.t_start),
+                      bead=np.asarray(scene.bead_labels), contact=np.asarray(contact),
+                      quantities=tuple(scene.quantities), mapping="scaled" if scaled else "physical",
+                      radius=np.asarray(ch.radius[idx]) if shared else None,
+                      mass=np.asarray(ch.mass[idx]) if shared else None)
+    raise InputError(f"config: no point of the sweep builds a scene; the first error was: {first_error}")
+
+
+def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLike, *,
+          workers: int | None = None, executor: Executor | None = None, scheduler: str | None = None,
+          local_dask: bool = False, progress: bool | None = None, max_blocks: int | None = None,
+          on_block: Callable[[int], None] | None = None) -> SweepResult:
+    """Run (or resume) a parameter sweep into the directory ``out``.
+
+    Parameters
+    ----------
+    config : SweepSpec, mapping or path
+        The sweep: a :class:`SweepSpec`, its dictionary form, or a TOML file.
+    out : path
+        Output directory: ``sweep.json`` (the resolved configuration) and one netCDF
+        file per block. Finished blocks already there are kept and not recomputed; a
+        directory holding another sweep is an :class:`InputError`.
+    workers : int, optional
+        Worker processes (default: one per core). ``1`` without an executor or
+        scheduler runs in this process.
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Run the blocks on it (it is not shut down here); a ``dask.distributed``
+        ``Client`` runs them on its cluster. Default: the active ``Client`` if one was
+        created in this process (and ``scheduler``, ``local_dask`` and ``workers`` are
+        not given), otherwise a process pool.
+    scheduler : str, optional
+        Address of a ``dask.distributed`` scheduler (``'tcp://host:8786'``).
+    local_dask : bool
+        Start a local Dask cluster (``workers`` processes on 127.0.0.1) for this sweep.
+    progress : bool, optional
+        ``None`` (default): a bar when standard error is a terminal, else progress lines
+        through :mod:`logging` (logger ``chainode.progress``, shown when logging is
+        configured); ``True``: a bar on a terminal, else progress lines (on standard
+        error if logging is not configured); ``False``: none.
+    max_blocks : int, optional
+        Compute at most this many blocks, then return; the rest waits for a later call.
+    on_block : callable, optional
+        Called with each block index after that block is written.
+
+    Returns
+    -------
+    SweepResult
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, shutil
+    >>> import chainode as cn
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 4, "t_end": 4e-5, "n_out": 5,
+    ...                           "method": "DOP853", "rtol": 1e-8},
+    ...                     grid={"lam": [1.0, 2.0, 4.0]}, block_size=2)
+    >>> r = cn.sweep(spec, folder / "lam", workers=1, progress=False)     # in this process
+    >>> r.n_points, r.n_blocks, r.computed, r.failed, r.complete
+    (3, 2, 3, 0, True)
+    >>> cn.sweep(spec, folder / "lam", workers=1, progress=False).resumed   # nothing left to do
+    3
+    >>> ds = cn.open_sweep(folder / "lam")
+    >>> dict(ds.sizes), ds.lam.values.tolist()
+    ({'point': 3, 'time': 5, 'bead': 4}, [1.0, 2.0, 4.0])
+    >>> shutil.rmtree(folder)
+    """
+    t0 = time.perf_counter()
+    spec = _coerce_spec(config)
+    if max_blocks is not None and (isinstance(max_blocks, bool) or not isinstance(max_blocks, int)
+                                   or max_blocks < 0):
+        raise InputError(f"max_blocks: expected a whole number >= 0 or None, got {max_blocks!r}")
+    out = Path(out)
+    prepare_dir(spec, out)
+    for stale in out.glob("block_*.nc.*.tmp"):  # left by an interrupted write
+        stale.unlink(missing_ok=True)
+    done = {b for b in range(spec.n_blocks) if (out / BLOCK_PATTERN.format(b)).exists()}
+    todo = [b for b in range(spec.n_blocks) if b not in done]
+    if max_blocks is not None:
+        todo = todo[:max_blocks]
+    resumed = sum(len(spec.block_points(b)) for b in done)
+    computed = failed = 0
+    if todo:
+        layout = _template_layout(spec)
+        swept = sweep_coordinates(spec)
+        methods = sorted({str(solver_settings(spec.point_params(i))["method"])
+                          for b in todo for i in spec.block_points(b)})
+        with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
+            # Start the workers and load the compiled code in them before anything else runs here
+            # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
+            for fut in [ex.submit(warm_up_all, methods) for _ in range(n_workers)]:
+                fut.result()
+            bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
+                                                   progress=progress))
+            window = max(2 * n_workers, 2)
+            queue = list(reversed(todo))
+            running: dict[Future, int] = {}
+            try:
+                while queue or running:
+                    while queue and len(running) < window:
+                        b = queue.pop()
+                        items = [(i, spec.point_params(i)) for i in spec.block_points(b)]
+                        running[ex.submit(run_block, spec.builder, items, layout)] = b
+                    finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                    for fut in sorted(finished, key=running.__getitem__):
+                        b = running.pop(fut)
+                        results = fut.result()
+                        ds = block_dataset(spec, b, layout, results, swept)
+                        write_block(ds, out / BLOCK_PATTERN.format(b))
+                        computed += len(results)
+                        failed += sum(not r["stats"]["success"] for r in results)
+                        bar.update(len(results))
+                        if on_block is not None:
+                            on_block(b)
+            finally:
+                for fut in running:
+                    fut.cancel()
+        done.update(todo)
+    return SweepResult(path=out, n_points=spec.n_points, n_blocks=spec.n_blocks, computed=computed,
+                       resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
+                       elapsed=time.perf_counter() - t0)

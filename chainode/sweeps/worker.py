@@ -1,0 +1,161 @@
+"""What a worker process runs: build and solve the points of one block.
+
+A block is one task. The worker builds each point's :class:`~chainode.Scene` with the
+sweep's builder (:func:`chainode.params.scene_from_params` by default), solves it with
+``chainode.solve(..., raise_on_failure=False)`` and sends back what the parent needs to
+write (:func:`run_block`). A point whose scene cannot be built, or whose solve raises,
+is recorded as failed (status :data:`STATUS_EXCEPTION`, its message, NaN data); the
+block goes on. Workers never write files.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..encoding import json_text
+from ..errors import ChainodeError, InputError
+from ..params import resolve_params, scene_from_params, solver_settings, time_scale
+
+__all__ = ["STATUS_EXCEPTION", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of", "reference_times",
+           "run_block"]
+
+#: Status code of a point whose scene could not be built or whose solve raised.
+STATUS_EXCEPTION = -100
+
+_WARM: set[str] = set()
+
+
+def warm_up(method: str) -> None:
+    """Solve a two-bead scene once per process and method (loads the compiled code)."""
+    if method.lower() in _WARM:
+        return
+    from ..chain import Chain
+    from ..scene import Scene
+    from ..solvers import solve
+
+    scene = Scene(Chain.uniform(2, radius=1e-3), impact_velocity=0.1, t_end=2e-6, n_out=3)
+    try:
+        solve(scene, method=method, rtol=1e-6, raise_on_failure=False, energy_bound=None)
+    except ChainodeError:
+        pass  # an unknown method fails again, and is recorded, at the point itself
+    _WARM.add(method.lower())
+
+
+def warm_up_all(methods: Sequence[str]) -> None:
+    for method in methods:
+        warm_up(method)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What every point of a sweep records.
+
+    ``times`` are the output times of the λ = 1 clock (``time_mapping = 'scaled'``)
+    or the common physical output times (``'physical'``), in s.
+    """
+
+    times: np.ndarray
+    t_start: float
+    bead: np.ndarray
+    contact: np.ndarray
+    quantities: tuple[str, ...]
+    mapping: str
+    #: Radii and masses of the recorded beads when every point has the same beads (then they
+    #: are coordinates on ``bead`` alone, which ``open_mfdataset`` does not repeat along ``point``).
+    radius: np.ndarray | None = None
+    mass: np.ndarray | None = None
+
+
+#: Sweep parameters that change the beads (their number, radii or masses).
+BEAD_KEYS = frozenset({"chain", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
+                       "radius", "material"})
+
+
+def load_builder(ref: str | None) -> Callable:
+    """The builder function a sweep names (:func:`chainode.params.scene_from_params` for None)."""
+    from ..builders import load_builder as load_named
+
+    return scene_from_params if ref is None else load_named(ref)
+
+
+def scale_of(builder: str | None, params: Mapping) -> float:
+    return time_scale(resolve_params(params)) if builder is None else 1.0
+
+
+def reference_times(scene, scale: float) -> np.ndarray:
+    """The scene's output times on the λ = 1 clock: ``t0 + (t − t0) / scale``."""
+    t0 = scene.t_start
+    return t0 + (np.asarray(scene.times) - t0) / scale
+
+
+def _check_layout(scene, layout: Layout, scale: float) -> None:
+    tau = reference_times(scene, scale)
+    span = float(np.max(np.abs(layout.times))) or 1.0
+    if tau.size != layout.times.size or not np.allclose(tau, layout.times, rtol=1e-12, atol=1e-12 * span):
+        raise InputError("t_end: this point's output times differ from the sweep's; every point records the "
+                         "same window (shrunk by lam^(-(p-1)/(p+1)) with scale_time)")
+    if not np.array_equal(scene.bead_labels, layout.bead):
+        raise InputError("beads: this point records other beads than the sweep's first point")
+    if tuple(scene.quantities) != layout.quantities:
+        raise InputError("quantities: this point records other quantities than the sweep's first point")
+
+
+def _record(traj, scene) -> dict:
+    """What the parent needs of one solved point (the recorded arrays and the statistics)."""
+    s = traj.stats
+    idx = scene.bead_index
+    ch = scene.model_chain
+    return {
+        "displacement": traj.displacement, "velocity": traj.velocity, "force": traj.force,
+        "overlap": traj.overlap, "energy": traj.energy, "time_phys": np.asarray(traj.time, dtype=float),
+        "radius": ch.radius[idx], "mass": ch.mass[idx], "impact_velocity": float(scene.impact_velocity),
+        "stats": {"method": s.method, "backend": s.backend, "nrhs": s.nrhs, "njac": s.njac, "nsteps": s.nsteps,
+                  "nreject": s.nreject, "wall_time": s.wall_time, "success": bool(s.success),
+                  "suspect": bool(getattr(s, "suspect", False)), "status": int(s.status),
+                  "t_reached": float(s.t_reached), "message": str(s.message),
+                  "energy_error": float(traj.energy_error),
+                  "solver_extra": json_text(s.extra)},
+    }
+
+
+def _failed_point(layout: Layout, method: str, error: BaseException) -> dict:
+    """The record of a point whose scene could not be built or whose solve raised."""
+    nt, nb, nc = layout.times.size, layout.bead.size, layout.contact.size
+    q = set(layout.quantities)
+    shape = {"displacement": (nt, nb), "velocity": (nt, nb), "force": (nt, nc), "overlap": (nt, nc)}
+    out = {name: (np.full(sh, np.nan) if name in q else None) for name, sh in shape.items()}
+    out.update(energy=np.full(nt, np.nan), time_phys=np.full(nt, np.nan), radius=np.full(nb, np.nan),
+               mass=np.full(nb, np.nan), impact_velocity=float("nan"))
+    out["stats"] = {"method": method, "backend": "none", "nrhs": 0, "njac": 0, "nsteps": None, "nreject": None,
+                    "wall_time": 0.0, "success": False, "suspect": False, "status": STATUS_EXCEPTION,
+                    "t_reached": float("nan"), "message": f"{type(error).__name__}: {error}",
+                    "energy_error": float("nan"), "solver_extra": "{}"}
+    return out
+
+
+def _solve_point(builder: str | None, params: Mapping, layout: Layout) -> dict:
+    """Build and solve one point; never raises for a bad point (it is recorded)."""
+    from ..solvers import solve
+    from ..solvers.api import SuspectResultWarning
+
+    settings = solver_settings(params)
+    try:
+        scene = load_builder(builder)(params)
+        _check_layout(scene, layout, scale_of(builder, params))
+        with warnings.catch_warnings():  # recorded as the point's 'suspect' flag instead
+            warnings.simplefilter("ignore", SuspectResultWarning)
+            traj = solve(scene, raise_on_failure=False, **settings)
+    except Exception as e:  # noqa: BLE001 - any failure of one point is recorded, not raised
+        return _failed_point(layout, str(settings["method"]), e)
+    return _record(traj, scene)
+
+
+def run_block(builder: str | None, items: list[tuple[int, dict]], layout: Layout) -> list[dict]:
+    """The task a worker runs: solve the points of one block, in order."""
+    for method in dict.fromkeys(str(solver_settings(p)["method"]) for _, p in items):
+        warm_up(method)
+    return [_solve_point(builder, params, layout) for _, params in items]
