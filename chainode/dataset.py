@@ -49,6 +49,7 @@ from .encoding import (
 )
 from .errors import DataError, InputError
 from .scene import Scene
+from .solvers.base import Result
 from .trajectory import Trajectory
 
 __all__ = [
@@ -95,7 +96,9 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
     "wall_time": {"long_name": "wall time of the integration", "units": "s"},
     "success": {"long_name": "the solver reached the end of the time window"},
     "suspect": {"long_name": "the energy error exceeded the bound given to solve (energy_bound)"},
-    "status": {"long_name": "solver status code (0: success, negative: failure)", "units": "1"},
+    "status": {"long_name": "solver result code (0: success, negative: failure; the same for every method, "
+                            "named in result)", "units": "1"},
+    "result": {"long_name": "name of the solver result code (chainode.solvers.Result), the same for every method"},
     "message": {"long_name": "the solver's message"},
     "t_reached": {"long_name": "last time the solver reached", "units": "s"},
     "energy_error": {"long_name": "largest relative energy change max|E(t) - E(t0)| / |E(t0)|", "units": "1"},
@@ -375,6 +378,8 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
                         "flag_meanings": "plausible suspect"})
     data["status"] = ("lam", np.array([int(t.stats.status) for t in trajs], dtype=np.int32),
                       VARIABLE_ATTRS["status"])
+    data["result"] = ("lam", np.array([Result.from_status(t.stats.status).name for t in trajs], dtype=object),
+                      VARIABLE_ATTRS["result"])
     data["message"] = ("lam", np.array([str(t.stats.message) for t in trajs], dtype=object),
                        VARIABLE_ATTRS["message"])
     data["t_reached"] = ("lam", np.array([float(t.stats.t_reached) for t in trajs]), VARIABLE_ATTRS["t_reached"])

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import chainode as cn
+from chainode.solvers import Result
 
 NAN, INF = math.nan, math.inf
 
@@ -75,7 +76,8 @@ def test_dp5_absolute_tolerance_near_underflow_is_a_flagged_failure():
 def test_radau_linear_algebra_failure_is_a_failed_run(kw):
     # scipy's sparse LU raised "Factor is exactly singular" straight through solve()
     traj = cn.solve(_small_scene(), method="Radau", raise_on_failure=False, **kw)
-    assert not traj.success and traj.stats.status == -1 and "Radau step failed" in traj.stats.message
+    assert not traj.success and traj.stats.status == Result.LINEAR_SOLVER_FAILED
+    assert "Radau step failed" in traj.stats.message
     with pytest.raises(cn.SolverError, match="^Radau: Radau step failed"):
         cn.solve(_small_scene(), method="Radau", **kw)
 

@@ -7,7 +7,7 @@ import pytest
 from conftest import T2, rel_max_error
 
 import chainode as cn
-from chainode.solvers import _sundials, cvode
+from chainode.solvers import Result, _sundials, cvode
 
 FAST, WHY_NOT = cvode.fast_path_status()
 needs_fast = pytest.mark.skipif(not FAST, reason=f"direct SUNDIALS path unavailable: {WHY_NOT}")
@@ -144,7 +144,7 @@ def test_too_many_steps_raises_and_returns_a_padded_partial_trajectory(container
     with pytest.raises(cn.SolverError, match="CV_TOO_MUCH_WORK") as info:
         cn.solve(container_scene, method="cvode-adams", rtol=1e-8, max_num_steps=limit, implementation=path)
     err = info.value
-    assert 0 < err.t_reached < container_scene.t_end and err.status == -1
+    assert 0 < err.t_reached < container_scene.t_end and err.status == Result.MAX_STEPS_REACHED
     traj = cn.solve(container_scene, method="cvode-adams", rtol=1e-8, max_num_steps=limit, implementation=path,
                     raise_on_failure=False)
     s = traj.stats
@@ -176,7 +176,7 @@ def test_repeated_error_test_failures_are_reported(short_chain_scene, path):
     traj = cn.solve(short_chain_scene, method="cvode-bdf", rtol=1e-12, min_step=h, first_step=h,
                     implementation=path, raise_on_failure=False)
     s = traj.stats
-    assert not s.success and s.status == -3 and "CV_ERR_FAILURE" in s.message
+    assert not s.success and s.status == Result.ERROR_TEST_FAILURES and "CV_ERR_FAILURE" in s.message
     assert np.all(np.isnan(traj.displacement[1:])) and np.all(traj.displacement[0] == 0)
 
 

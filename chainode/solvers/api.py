@@ -12,6 +12,7 @@ from .._validate import finite_array, finite_scalar
 from ..errors import InputError, SolverError
 from ..scene import Scene
 from ..trajectory import Trajectory
+from .base import Result
 from .registry import get_method
 
 __all__ = ["solve", "resolve_atol", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWarning"]
@@ -147,7 +148,8 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: flo
                           "smaller step), or shorten the window", SuspectResultWarning, stacklevel=2)
     if raise_on_failure and not traj.stats.success:
         s = traj.stats
-        raise SolverError(f"{info.name}: {s.message} (status {s.status}, reached t = {s.t_reached:.6g} s "
+        raise SolverError(f"{info.name}: {s.message} (status {s.status} {Result.from_status(s.status).name}, "
+                          f"reached t = {s.t_reached:.6g} s "
                           f"of {scene.t_end:.6g} s); pass raise_on_failure=False to get the partial "
                           "trajectory back", status=s.status, t_reached=s.t_reached, trajectory=traj)
     return traj

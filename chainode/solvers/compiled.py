@@ -23,8 +23,9 @@ pass ``active=True`` there.
 ``active_norm='active'`` (default) measures DP5's error on the window, ``'chain'`` over the
 whole chain as a full integration does.
 
-Status codes: 0 success; −1 step-size underflow (dp5); −3 ``max_num_steps`` reached;
-−4 Verlet stability limit exceeded; −5 the state became inf/NaN (verlet).
+Results (:class:`chainode.solvers.base.Result`): ``SUCCESSFUL``; ``STEP_UNDERFLOW`` (dp5);
+``MAX_STEPS_REACHED``; ``UNSTABLE_STEP`` (Verlet's stability limit exceeded); ``NOT_FINITE``
+(the state became inf/NaN, verlet).
 """
 
 from __future__ import annotations
@@ -35,12 +36,13 @@ import time
 import numpy as np
 
 from .. import kernel
-from .._validate import finite_scalar, positive_count
+from .._validate import finite_scalar
 from ..errors import InputError
 from ..scene import Scene
-from ..trajectory import Recorder, SolverStats, Trajectory
+from ..trajectory import Recorder, Trajectory
 from . import _active, _dopri, _verlet
-from .registry import MethodInfo, register, scalar_atol
+from .base import MAX_NUM_STEPS, Result, make_stats, parse_options
+from .registry import MethodInfo, register
 
 __all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
            "overlap_bound", "run_dp5", "run_verlet"]
@@ -51,9 +53,6 @@ VERLET_OPTIONS = ("dt", "max_num_steps", "active")
 #: Chains this long (beads, striker included) integrate only the active window by default;
 #: shorter ones have too few beads at rest to gain from it.
 ACTIVE_MIN_BEADS = 500
-
-#: Default limit of accepted steps of one solve: far above any ordinary run.
-MAX_NUM_STEPS = 10_000_000
 
 #: Default Verlet step as a fraction of the stability limit ``2 / ω_max``.
 VERLET_SAFETY = 0.05
@@ -84,17 +83,10 @@ def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bo
 # ------------------------------------------------------------------------ dp5
 def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
     """Integrate ``scene`` with the compiled DOPRI5 loop (the solver contract of :mod:`.registry`)."""
-    max_num_steps = positive_count("max_num_steps", options.get("max_num_steps", MAX_NUM_STEPS))
     span = scene.t_end - scene.t_start
-    h_max = span
-    if options.get("max_step") is not None:
-        h_max = min(span, finite_scalar("max_step", options["max_step"], positive=True, unit="s"))
-        if span / h_max > max_num_steps:
-            raise InputError(f"max_step: {h_max!r} s needs at least {span / h_max:.3g} steps over the window of "
-                             f"{span!r} s, more than max_num_steps = {max_num_steps}; raise max_num_steps or the step")
-    first_step = None
-    if options.get("first_step") is not None:
-        first_step = finite_scalar("first_step", options["first_step"], positive=True, unit="s")
+    opts = parse_options(options, span)
+    max_num_steps, first_step = opts.max_num_steps, opts.first_step
+    h_max = span if opts.max_step is None else min(span, opts.max_step)
     active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
     P = scene.kernel_params()
     rec = Recorder(scene, P)
@@ -120,19 +112,17 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     wall = time.perf_counter() - t0
 
     t_reached = float(w.s[_dopri.T])
-    if status == _dopri.SUCCESS:
-        message = "The solver successfully reached the end of the integration interval."
-    elif status == _dopri.STEP_UNDERFLOW:
+    result = _DP5_RESULTS[int(status)]
+    message = ""
+    if result is Result.STEP_UNDERFLOW:
         message = (f"step size underflow: the step {w.s[_dopri.H]:.3g} s is below the roundoff of "
-                   f"t = {t_reached:.6g} s; the problem may be singular there, or rtol/atol too tight")
-    else:
-        message = (f"too many steps: max_num_steps = {max_num_steps} reached; raise max_num_steps "
-                   "or loosen rtol")
-    stats = SolverStats(
-        method="dp5", backend="compiled", rtol=rtol, atol=scalar_atol(atol),
+                   f"t = {t_reached:.6g} s")
+    elif result is Result.MAX_STEPS_REACHED:
+        message = f"too many steps: max_num_steps = {max_num_steps} reached"
+    stats = make_stats(
+        method="dp5", backend="compiled", result=result, rtol=rtol, atol=atol,
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
-        nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, success=status == _dopri.SUCCESS,
-        status=int(status), message=message, t_reached=t_reached,
+        nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, t_reached=t_reached, detail=message,
         extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD]),
                **(_active.active_stats(aw) if active else {"active": False})},
     )
@@ -186,7 +176,7 @@ def default_verlet_step(scene: Scene) -> float:
 
 def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
     """Integrate ``scene`` with compiled velocity Verlet (the solver contract of :mod:`.registry`)."""
-    max_num_steps = positive_count("max_num_steps", options.get("max_num_steps", MAX_NUM_STEPS))
+    max_num_steps = parse_options(options, scene.t_end - scene.t_start).max_num_steps
     if options.get("dt") is not None:
         dt, dt_default = finite_scalar("dt", options["dt"], positive=True, unit="s"), False
     else:
@@ -213,29 +203,33 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
 
     t_reached = float(w.s[_verlet.T])
     omega_h = float(w.s[_verlet.OMEGA_H_MAX])
-    if status == _verlet.SUCCESS:
-        message = "The solver successfully reached the end of the integration interval."
-    elif status == _verlet.UNSTABLE:
+    result = _VERLET_RESULTS[int(status)]
+    message = ""
+    if result is Result.UNSTABLE_STEP:
         h = float(w.s[_verlet.H_WORST])
         limit = _verlet.STABILITY_LIMIT * h / omega_h
         message = (f"dt: the step {h:.4g} s is beyond velocity Verlet's stability limit 2/omega_max = "
                    f"{limit:.4g} s at t = {float(w.s[_verlet.T_WORST]):.6g} s (omega_max dt = {omega_h:.3g} >= 2, "
-                   f"omega_max from the contact stiffness there); use a dt well below the limit "
-                   "(the default dt is safe) or an adaptive method")
-    elif status == _verlet.NOT_FINITE:
-        message = f"the state became inf or NaN by t = {t_reached:.6g} s; reduce dt (now {dt:.4g} s)"
-    else:
-        message = f"too many steps: max_num_steps = {max_num_steps} reached; raise max_num_steps or increase dt"
-    stats = SolverStats(
-        method="verlet", backend="compiled", rtol=float("nan"), atol=None,
+                   f"omega_max from the contact stiffness there)")
+    elif result is Result.NOT_FINITE:
+        message = f"the state became inf or NaN by t = {t_reached:.6g} s (dt = {dt:.4g} s)"
+    elif result is Result.MAX_STEPS_REACHED:
+        message = f"too many steps: max_num_steps = {max_num_steps} reached"
+    stats = make_stats(
+        method="verlet", backend="compiled", result=result, rtol=float("nan"), atol=None,
         nrhs=int(w.n[_verlet.NRHS]), njac=0, nsteps=int(w.n[_verlet.NSTEPS]), nreject=0,
-        wall_time=wall, success=status == _verlet.SUCCESS, status=int(status), message=message,
-        t_reached=t_reached,
+        wall_time=wall, t_reached=t_reached, detail=message,
         extra={"dt": dt, "dt_default": dt_default, "omega_dt_max": omega_h,
                **(_active.active_stats(aw) if active else {"active": False})},
     )
     return rec.trajectory(stats)
 
+
+#: The result of each code of the compiled loops.
+_DP5_RESULTS = {_dopri.SUCCESS: Result.SUCCESSFUL, _dopri.STEP_UNDERFLOW: Result.STEP_UNDERFLOW,
+                _dopri.TOO_MANY_STEPS: Result.MAX_STEPS_REACHED}
+_VERLET_RESULTS = {_verlet.SUCCESS: Result.SUCCESSFUL, _verlet.TOO_MANY_STEPS: Result.MAX_STEPS_REACHED,
+                   _verlet.UNSTABLE: Result.UNSTABLE_STEP, _verlet.NOT_FINITE: Result.NOT_FINITE}
 
 register(MethodInfo(name="dp5", backend="compiled", run=run_dp5, options=DP5_OPTIONS,
                     description="compiled Dormand–Prince 5(4) with Hairer's PI step control and dense output"))

@@ -30,22 +30,29 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import kernel
-from .._validate import finite_scalar, positive_count
-from ..errors import InputError, SolverError
-from ..trajectory import Recorder, SolverStats
+from ..errors import InputError
+from ..trajectory import Recorder
 from . import _sundials
-from .registry import MethodInfo, register, scalar_atol
+from .base import MAX_NUM_STEPS, SHARED_OPTIONS, Result, make_stats
+from .base import parse_options as parse_step_options
+from .registry import MethodInfo, register
 
 __all__ = ["CVODE_METHODS", "CvodeOptions", "CvodeOutcome", "parse_options", "integrate", "fast_path_status",
            "MAX_NUM_STEPS", "IMPLEMENTATIONS", "NONLINEAR_SOLVERS"]
 
-#: Default limit of internal steps of one whole solve (not per output interval).
-MAX_NUM_STEPS = 10_000_000
 IMPLEMENTATIONS = ("auto", "ctypes", "sksundae")
 NONLINEAR_SOLVERS = ("fixedpoint", "newton")
 _LMM = {"cvode-adams": ("Adams", _sundials.CV_ADAMS, 12), "cvode-bdf": ("BDF", _sundials.CV_BDF, 5)}
-_OPTIONS = ("first_step", "max_step", "min_step", "max_order", "max_num_steps", "nonlinear_solver",
-            "implementation")
+_OPTIONS = (*SHARED_OPTIONS, "max_order", "nonlinear_solver", "implementation")
+
+#: The :class:`~chainode.solvers.base.Result` of each CVODE return flag (any other failure: SOLVER_FAILED).
+FLAG_RESULTS = {
+    0: Result.SUCCESSFUL, 1: Result.SUCCESSFUL, -1: Result.MAX_STEPS_REACHED, -2: Result.TOO_MUCH_ACCURACY,
+    -3: Result.ERROR_TEST_FAILURES, -4: Result.CONVERGENCE_FAILURES, -5: Result.LINEAR_SOLVER_FAILED,
+    -6: Result.LINEAR_SOLVER_FAILED, -7: Result.LINEAR_SOLVER_FAILED, -8: Result.NOT_FINITE,
+    -9: Result.NOT_FINITE, -10: Result.NOT_FINITE, -11: Result.NOT_FINITE, -13: Result.CONVERGENCE_FAILURES,
+    -14: Result.CONVERGENCE_FAILURES, -16: Result.CONVERGENCE_FAILURES,
+}
 
 
 @dataclass(frozen=True)
@@ -102,23 +109,19 @@ def fast_path_status() -> tuple[bool, str]:
     return True, ""
 
 
-def parse_options(method: str, options: dict) -> CvodeOptions:
-    """Check the CVODE ``options`` of ``method`` and choose the implementation.
+def parse_options(method: str, options: dict, span: float = math.inf) -> CvodeOptions:
+    """Check the CVODE ``options`` of ``method`` over a window of ``span`` s and choose the implementation.
 
+    The shared step options go through :func:`chainode.solvers.base.parse_options`.
     Raises :class:`~chainode.InputError` naming the offending option.
     """
     method = method.lower()
     family, _, order_max = _LMM[method]
-    kw: dict = {"method": method}
-    if options.get("first_step") is not None:
-        kw["first_step"] = finite_scalar("first_step", options["first_step"], positive=True, unit="s")
-    if options.get("max_step") is not None:
-        v = options["max_step"]
-        kw["max_step"] = math.inf if v == math.inf else finite_scalar("max_step", v, positive=True, unit="s")
-    if options.get("min_step") is not None:
-        kw["min_step"] = finite_scalar("min_step", options["min_step"], nonnegative=True, unit="s")
-    if kw.get("min_step", 0.0) > kw.get("max_step", math.inf):
-        raise InputError(f"min_step: {kw['min_step']!r} s exceeds max_step = {kw['max_step']!r} s")
+    steps = parse_step_options(options, span)
+    kw: dict = {"method": method, "max_num_steps": steps.max_num_steps}
+    for name in ("first_step", "max_step", "min_step"):
+        if getattr(steps, name) is not None:
+            kw[name] = getattr(steps, name)
     q = options.get("max_order")
     if q is None:
         kw["max_order"] = order_max
@@ -126,8 +129,6 @@ def parse_options(method: str, options: dict) -> CvodeOptions:
         if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or not 1 <= q <= order_max:
             raise InputError(f"max_order: {family} allows a whole number from 1 to {order_max}, got {q!r}")
         kw["max_order"] = int(q)
-    if options.get("max_num_steps") is not None:
-        kw["max_num_steps"] = positive_count("max_num_steps", options["max_num_steps"])
     impl = options.get("implementation", "auto")
     if impl not in IMPLEMENTATIONS:
         raise InputError(f"implementation: expected one of {IMPLEMENTATIONS}, got {impl!r}")
@@ -244,7 +245,7 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
     def check(flag: int, what: str) -> None:
         if flag < 0:
             detail = f" ({errors[-1]})" if errors else ""
-            raise SolverError(f"{what}: {_flag_text(flag)}{detail}", status=int(flag), t_reached=t_start)
+            raise _SetupFailed(f"{what}: {_flag_text(flag)}{detail}", int(flag))
 
     try:
         check(lib.SUNContext_Create(0, ctypes.byref(ctx)), "SUNContext_Create")
@@ -253,10 +254,10 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
         yv = lib.N_VMake_Serial(n, y.ctypes.data, ctx)
         av = lib.N_VMake_Serial(n, atol_buf.ctypes.data, ctx)
         if not yv or not av:
-            raise SolverError("N_VMake_Serial: could not create a SUNDIALS vector", t_reached=t_start)
+            raise _SetupFailed("N_VMake_Serial: could not create a SUNDIALS vector", -20)
         mem.value = lib.CVodeCreate(opts.lmm, ctx)
         if not mem.value:
-            raise SolverError("CVodeCreate: could not create the CVODE memory", t_reached=t_start)
+            raise _SetupFailed("CVodeCreate: could not create the CVODE memory", -20)
         check(lib.CVodeInit(mem, rhs_cb.address, t_start, yv), "CVodeInit")
         check(lib.CVodeSetUserData(mem, pack.ctypes.data), "CVodeSetUserData")
         check(lib.CVodeSVtolerances(mem, rtol, av), "CVodeSVtolerances")
@@ -265,14 +266,14 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
             A = lib.SUNBandMatrix(n, uband, lband, ctx)
             LS = lib.SUNLinSol_Band(yv, A, ctx) if A else None
             if not LS:
-                raise SolverError("SUNLinSol_Band: could not create the band linear solver", t_reached=t_start)
+                raise _SetupFailed("SUNLinSol_Band: could not create the band linear solver", -5)
             pack[1], pack[2] = lib.SUNBandMatrix_LDim(A), lib.SUNBandMatrix_StoredUpperBandwidth(A)
             check(lib.CVodeSetLinearSolver(mem, LS, A), "CVodeSetLinearSolver")
             check(lib.CVodeSetJacFn(mem, jac_cb.address), "CVodeSetJacFn")
         else:
             NLS = lib.SUNNonlinSol_FixedPoint(yv, 0, ctx)
             if not NLS:
-                raise SolverError("SUNNonlinSol_FixedPoint: could not create the solver", t_reached=t_start)
+                raise _SetupFailed("SUNNonlinSol_FixedPoint: could not create the solver", -13)
             check(lib.CVodeSetNonlinearSolver(mem, NLS), "CVodeSetNonlinearSolver")
         check(lib.CVodeSetMaxOrd(mem, opts.max_order), "CVodeSetMaxOrd")
         check(lib.CVodeSetMaxStep(mem, 0.0 if math.isinf(opts.max_step) else opts.max_step), "CVodeSetMaxStep")
@@ -312,6 +313,8 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
             if pack[5] > 0:   # (CVODE retries with smaller steps: a run that recovers is fine)
                 out.message += (f"; the right-hand side returned non-finite values {int(pack[5])} time(s), "
                                 f"first at t = {pack[6]:.6g} s")
+    except _SetupFailed as exc:   # reported like any failure, not raised: the backend contract
+        out.flag, out.message, out.t_reached, out.n_recorded = exc.flag, f"CVODE setup failed: {exc}", t_start, 0
     finally:
         if mem.value:
             lib.CVodeFree(ctypes.byref(mem))
@@ -330,6 +333,14 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
     out.extra.update(path="ctypes", nonlinear_solver=opts.nonlinear_solver, linear_solver="band" if newton else None,
                      sundials_version=lib.version, nonfinite_rhs=int(pack[5]))
     return out
+
+
+class _SetupFailed(Exception):
+    """A SUNDIALS call that prepares the integration failed (carries the CVODE flag)."""
+
+    def __init__(self, message: str, flag: int) -> None:
+        super().__init__(message)
+        self.flag = flag
 
 
 def _ctypes_stats(lib, mem, newton: bool) -> dict:
@@ -359,7 +370,7 @@ def _failure_message(flag: int, t_reached: float, opts: CvodeOptions, errors: li
     msg = f"CVODE failed with {_flag_text(flag)} at t = {t_reached:.6g} s"
     if flag == -1:
         where = "in all" if opts.implementation == "ctypes" else "within one output interval"
-        msg += f" (max_num_steps = {opts.max_num_steps} internal steps {where}; raise max_num_steps or loosen rtol)"
+        msg += f" (max_num_steps = {opts.max_num_steps} internal steps {where})"
     if errors:
         msg += f" [SUNDIALS: {errors[-1]}]"
     return msg
@@ -440,26 +451,21 @@ def _integrate_sksundae(P, y0, t_start, times, t_end, rtol, atol, opts, record) 
 # ------------------------------------------------------------------------------------ backend
 def _make_run(name: str):
     def run(scene, rtol, atol, options):
-        opts = parse_options(name, options)
-        span = scene.t_end - scene.t_start
-        if opts.min_step > span:
-            raise InputError(f"min_step: {opts.min_step!r} s exceeds the time window t_end - t_start = {span!r} s; "
-                             "give a smaller step (default 0)")
+        opts = parse_options(name, options, scene.t_end - scene.t_start)
         P = scene.kernel_params()
         rec = Recorder(scene, P)
         out = integrate(P, scene.initial_state(), scene.t_start, scene.times, scene.t_end, rtol, atol, opts,
                         rec.record)
-        success = out.success and out.n_recorded == scene.times.size
-        status = 0 if success else (out.flag if out.flag < 0 else -1)
-        message = ("The solver successfully reached the end of the integration interval." if success
-                   else out.message or "CVODE stopped before the last output time")
+        if out.success:
+            result = Result.SUCCESSFUL if out.n_recorded == scene.times.size else Result.ENDED_EARLY
+        else:
+            result = FLAG_RESULTS.get(out.flag, Result.SOLVER_FAILED)
         extra = dict(out.extra)
         extra["flag"] = _sundials.FLAG_NAMES.get(out.flag, (str(out.flag),))[0]
-        stats = SolverStats(
-            method=name, backend="sundials-ctypes" if out.path == "ctypes" else "scikit-sundae", rtol=rtol,
-            atol=scalar_atol(atol), nrhs=out.nrhs, njac=out.njac,
-            nsteps=out.nsteps, nreject=out.nreject, wall_time=out.wall_time, success=success, status=status,
-            message=message, t_reached=out.t_reached, extra=extra,
+        stats = make_stats(
+            method=name, backend="sundials-ctypes" if out.path == "ctypes" else "scikit-sundae", result=result,
+            rtol=rtol, atol=atol, nrhs=out.nrhs, njac=out.njac, nsteps=out.nsteps, nreject=out.nreject,
+            wall_time=out.wall_time, t_reached=out.t_reached, detail=out.message, extra=extra,
         )
         return rec.trajectory(stats)
 

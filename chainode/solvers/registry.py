@@ -2,16 +2,21 @@
 
 Contract
 --------
-A backend registers a :class:`MethodInfo` whose ``run`` callable takes
-``(scene, rtol, atol, options)`` — a validated :class:`~chainode.Scene`, a relative
-tolerance, a per-state absolute tolerance array (interleaved ``[x1, v1, ...]``, SI) and
-a dict of backend options that :func:`~chainode.solve` has checked against
+A backend is one module that registers a :class:`MethodInfo` whose ``run`` callable
+takes ``(scene, rtol, atol, options)`` — a validated :class:`~chainode.Scene`, a
+relative tolerance, a per-state absolute tolerance array (interleaved ``[x1, v1, ...]``,
+SI) and a dict of backend options that :func:`~chainode.solve` has checked against
 ``MethodInfo.options`` — and returns a :class:`~chainode.Trajectory` whose values at
 the scene's output times come from the method itself (its dense output or steps that
-land on the output times), never from a later interpolation of stored steps. It fills
-:class:`~chainode.SolverStats` honestly: RHS calls counted by chainode, ``None`` for
-what it cannot know. On failure it returns the partial trajectory (NaN past the last
-time reached) with ``success=False``; it does not raise for solver failures.
+land on the output times), never from a later interpolation of stored steps.
+
+What every backend shares lives in :mod:`chainode.solvers.base`: the shared step
+options are checked by its ``parse_options`` (one set of checks, one step limit
+``MAX_NUM_STEPS``), the outcome is one of its ``Result`` codes, and the
+:class:`~chainode.SolverStats` come from its ``make_stats`` (RHS calls counted by
+chainode, ``None`` for what the method cannot know). On failure a backend *reports*:
+it returns the partial trajectory (NaN past the last time reached) with its result
+code; it does not raise. :func:`~chainode.solve` raises (when asked to).
 Every backend evaluates the chain only through :mod:`chainode.kernel`.
 """
 
@@ -20,9 +25,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..errors import InputError
+from .base import scalar_atol  # noqa: F401  (re-exported: the backends' helper, kept in the base)
 
 __all__ = ["MethodInfo", "register", "get_method", "available_methods", "scalar_atol"]
 
@@ -80,8 +84,3 @@ def available_methods() -> list[str]:
     True
     """
     return [m.name for m in _METHODS.values()]
-
-
-def scalar_atol(atol: np.ndarray) -> float | None:
-    """The ``SolverStats.atol`` of a per-state tolerance: its value if all states share it, else None."""
-    return float(atol[0]) if np.all(atol == atol[0]) else None

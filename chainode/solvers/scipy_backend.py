@@ -13,21 +13,17 @@ import numpy as np
 from scipy.integrate import DOP853, LSODA, RK45, Radau
 
 from .. import kernel
-from .._validate import finite_scalar, positive_count
-from ..errors import InputError
-from ..trajectory import Recorder, SolverStats
-from .registry import MethodInfo, register, scalar_atol
+from ..trajectory import Recorder
+from .base import SHARED_OPTIONS, Result, make_stats, parse_options
+from .registry import MethodInfo, register
 
 __all__ = ["SCIPY_METHODS"]
 
 _CLASSES = {"DOP853": DOP853, "RK45": RK45, "LSODA": LSODA, "Radau": Radau}
-_OPTIONS = ("first_step", "max_step", "max_num_steps")
+_OPTIONS = tuple(o for o in SHARED_OPTIONS if o != "min_step")
 
 #: Output times evaluated at once from one step's dense output.
 _BATCH = 8
-
-#: Default limit of accepted steps of one solve: far above any ordinary run.
-MAX_NUM_STEPS = 10_000_000
 
 
 def _run(name: str):
@@ -39,19 +35,9 @@ def _run(name: str):
         y0 = scene.initial_state()
         rec = Recorder(scene, P)
         times = scene.times
-        kw = {}
-        max_num_steps = positive_count("max_num_steps", options.get("max_num_steps", MAX_NUM_STEPS))
-        for opt in ("first_step", "max_step"):
-            if options.get(opt) is not None:
-                kw[opt] = finite_scalar(opt, options[opt], positive=True, unit="s")
-        span = scene.t_end - scene.t_start
-        if "max_step" in kw and span / kw["max_step"] > max_num_steps:
-            raise InputError(f"max_step: {kw['max_step']!r} s needs at least {span / kw['max_step']:.3g} steps over "
-                             f"the window of {span!r} s, more than max_num_steps = {max_num_steps}; raise "
-                             "max_num_steps or the step")
-        if kw.get("first_step", 0.0) > span:
-            raise InputError(f"first_step: {kw['first_step']!r} s exceeds the time window t_end - t_start = "
-                             f"{span!r} s; give a smaller step or None (estimated)")
+        opts = parse_options(options, scene.t_end - scene.t_start)
+        max_num_steps = opts.max_num_steps
+        kw = {k: v for k, v in (("first_step", opts.first_step), ("max_step", opts.max_step)) if v is not None}
         if name == "LSODA" and y0.size <= kernel.LBAND:
             # LSODA rejects a band wider than the state ("illegal input", istate -3): one bead
             # has two state entries, fewer than lband = 3, so its 2x2 Jacobian goes in dense
@@ -74,22 +60,23 @@ def _run(name: str):
         solver = cls(fun, scene.t_start, y0, scene.t_end, rtol=rtol, atol=atol, **kw)
         # Stage evaluations per step attempt of the explicit RK pairs (K[1:] and f_new)
         stages = getattr(cls, "n_stages", None) if name in ("RK45", "DOP853") else None
-        nsteps, nreject, message, status = 0, 0, "", 0
+        nsteps, nreject, message, result = 0, 0, "", Result.SUCCESSFUL
         while solver.status == "running":
             before = counter.nrhs
             try:
                 msg = solver.step()
             except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 # scipy's own linear algebra gave up (Radau's LU on a subnormal step, ...): a failed run
-                message, status = f"{name} step failed at t = {solver.t:.6g} s: {type(exc).__name__}: {exc}", -1
+                message = f"{name} step failed at t = {solver.t:.6g} s: {type(exc).__name__}: {exc}"
+                result = _exception_result(name, exc)
                 break
             if solver.status == "failed":
-                message, status = str(msg), -1
+                message, result = str(msg), _scipy_result(str(msg))
                 break
             nsteps += 1
             if nsteps >= max_num_steps and solver.status == "running":
-                message, status = (f"too many steps: max_num_steps = {max_num_steps} reached; raise "
-                                   "max_num_steps or loosen rtol"), -3
+                message = f"too many steps: max_num_steps = {max_num_steps} reached"
+                result = Result.MAX_STEPS_REACHED
             if stages:
                 nreject += max(0, (counter.nrhs - before) // stages - 1)
             t_now = solver.t
@@ -104,26 +91,37 @@ def _run(name: str):
                         Y[-1] = solver.y
                     rec.record_many(a, Y)
                 j = k
-            if status == -3:
+            if result is Result.MAX_STEPS_REACHED:
                 break
         wall = time.perf_counter() - t0
-        success = solver.status == "finished" and j == times.size
-        if solver.status == "finished" and not success:
-            status, message = -2, "the solver finished before the last output time"
-        if success:
-            message = "The solver successfully reached the end of the integration interval."
-        stats = SolverStats(
-            method=name, backend="scipy", rtol=rtol,
-            atol=scalar_atol(atol),
+        if solver.status == "finished" and j < times.size:
+            result, message = Result.ENDED_EARLY, ""
+        stats = make_stats(
+            method=name, backend="scipy", result=result, rtol=rtol, atol=atol,
             nrhs=counter.nrhs, njac=counter.njac, nsteps=nsteps,
-            nreject=nreject if stages else None, wall_time=wall, success=success,
-            status=status, message=message, t_reached=float(solver.t),
+            nreject=nreject if stages else None, wall_time=wall, t_reached=float(solver.t), detail=message,
             extra={"scipy_nfev": int(solver.nfev), "scipy_njev": int(getattr(solver, "njev", 0)),
                    "scipy_nlu": int(getattr(solver, "nlu", 0))},
         )
         return rec.trajectory(stats)
 
     return run
+
+
+def _exception_result(name: str, exc: BaseException) -> Result:
+    """The :class:`Result` of an exception from a step: the LU of an implicit method, or an overflow."""
+    if isinstance(exc, np.linalg.LinAlgError) or (isinstance(exc, RuntimeError) and name in ("Radau", "LSODA")):
+        return Result.LINEAR_SOLVER_FAILED
+    if isinstance(exc, ArithmeticError):
+        return Result.NOT_FINITE
+    return Result.SOLVER_FAILED
+
+
+def _scipy_result(message: str) -> Result:
+    """The :class:`Result` of a scipy solver's failure message."""
+    if "step size is less than spacing" in message or "step size" in message.lower():
+        return Result.STEP_UNDERFLOW
+    return Result.SOLVER_FAILED
 
 
 SCIPY_METHODS = {

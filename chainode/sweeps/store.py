@@ -23,6 +23,7 @@ from ..encoding import global_attrs, json_text, provenance, read_netcdf, scene_r
 from ..errors import DataError, InputError
 from ..files import write_json
 from ..params import PARAMETERS, SOLVER_KEYS, scene_from_params, solver_settings
+from ..solvers.base import Result
 from .spec import SweepSpec
 from .worker import STATUS_EXCEPTION, Layout
 
@@ -123,6 +124,8 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
                                _attrs("impact_velocity"))
     data["solver_method"] = ("point", np.array([r["stats"]["method"] for r in results], dtype=object),
                              {"long_name": "integration method"})
+    data["result"] = ("point", np.array([Result.from_status(r["stats"]["status"]).name for r in results],
+                                        dtype=object), _attrs("result"))
     for name, (dtype, missing) in _STATS.items():
         vals = [r["stats"][name] for r in results]
         if missing is not None:
