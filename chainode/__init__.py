@@ -61,9 +61,9 @@ from .sensitivity import PerturbationGrowth, perturbation_growth
 from .similarity import (
     CollapseResidual,
     ExponentFit,
+    LambdaSweep,
     ScaledRun,
     ScalingExponents,
-    Sweep,
     chain_exponent,
     collapse_residual,
     fit_exponents,
@@ -74,6 +74,7 @@ from .similarity import (
     scaled_scene,
     scaling_exponents,
 )
+from .similarity import Sweep as Sweep  # the former name of LambdaSweep, kept for old code
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
@@ -104,7 +105,7 @@ __all__ = [
     "RunConfig", "load_run_config", "run_from_config", "plot_dataset", "plot_bead", "plot_spacetime",
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun", "rescale",
     "rescale_dataset",
-    "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
+    "LambdaSweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
     "loading_ratio",
     "bca_validity", "linear_validity",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",

@@ -26,7 +26,7 @@ Error measures
     as suspect).
 ``collapse_residual``
     the self-similarity residual between the scene at ``v0`` and at ``λ v0``
-    (:func:`collapse_residual`). It measures nothing for velocity Verlet (whose step,
+    (:func:`method_collapse_residual`). It measures nothing for velocity Verlet (whose step,
     scaled with time, makes it exactly self-similar) and little for adaptive methods
     with the default λ-scaled ``atol`` (:func:`chainode.solvers.api.resolve_atol`),
     whose error control is then itself self-similar: the two runs make the same error.
@@ -85,7 +85,7 @@ if TYPE_CHECKING:
 __all__ = [
     "OK", "FAILED", "SILENTLY_WRONG", "CLASS_NAMES", "DEFAULT_RTOLS", "WRONG_FACTOR", "ERROR_BOUND",
     "velocity_error", "safe_index", "time_to_error_summary",
-    "Reference", "BenchmarkPoint", "make_reference", "displacement_error", "collapse_residual",
+    "Reference", "BenchmarkPoint", "make_reference", "displacement_error", "method_collapse_residual",
     "classify", "verlet_step_scale", "default_settings", "benchmark_point", "work_precision",
     "time_to_error", "time_to_error_table", "markdown_table", "save_benchmark",
     "plot_work_precision", "benchmark_scene", "BENCHMARK_SCENES", "STIFF_MASS_RATIO",
@@ -233,7 +233,7 @@ def velocity_error(traj: Trajectory, reference: Reference) -> float:
 
 
 # --------------------------------------------------------------------- self-similarity
-def collapse_residual(scene: Scene, method: str, lam: float = 8.0, *, rtol: float = 1e-8,
+def method_collapse_residual(scene: Scene, method: str, lam: float = 8.0, *, rtol: float = 1e-8,
                       dt: float | None = None, base: Trajectory | None = None) -> float:
     """Self-similarity residual of ``method`` between impact velocities ``v0`` and ``λ v0``.
 
@@ -448,7 +448,7 @@ def benchmark_point(scene: Scene, method: str, reference: Reference, setting: fl
                               deviation)
     cres = nan
     if collapse_lam is not None:
-        cres = collapse_residual(scene, method, collapse_lam, rtol=rtol, dt=dt, base=traj)
+        cres = method_collapse_residual(scene, method, collapse_lam, rtol=rtol, dt=dt, base=traj)
     for _ in range(warmup):
         _solve_quiet(scene, method, kw)
     times = []

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .solvers.base import DEFAULT_METHOD
+
 __all__ = ["main", "build_parser", "studies_dir", "available_studies", "MAX_CONTAINER_T_END"]
 
 #: Longest ``chainode container --t-end``, in s: about 1000 program time units, some 700 traverses
@@ -34,14 +36,15 @@ def _container(args: argparse.Namespace) -> int:
                          f"{MAX_CONTAINER_T_END:g}], got {args.t_end:g}; 2 program time units are "
                          f"{PU.to_si(2.0, 'time'):.5g} s, i.e. --t-end {PU.to_si(2.0, 'time'):.5g}")
     chain = Chain.container()
-    scene = Scene(chain, impact_velocity=args.velocity, t_end=args.t_end, n_out=args.n_out)
+    scene = Scene(chain, impact_velocity=args.impact_velocity, t_end=args.t_end, n_out=args.n_out)
     traj = solve(scene, method=args.method, rtol=args.rtol)
     s = traj.stats
     t28 = PU.from_si(traj.arrival_time(28), "time")
     t140 = PU.from_si(traj.arrival_time(140), "time")
     x28 = PU.from_si(np.nanmax(np.abs(traj.bead_series(28))), "length")
     print("chainode: the granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads)")
-    print(f"  impact velocity      {args.velocity:g} m/s = {PU.from_si(args.velocity, 'velocity'):.4g} program units")
+    v = args.impact_velocity
+    print(f"  impact velocity      {v:g} m/s = {PU.from_si(v, 'velocity'):.4g} program units")
     print(f"  method               {s.method} (rtol {args.rtol:g}): {s.nsteps} steps, "
           f"{s.nrhs} RHS calls, {s.wall_time:.3f} s")
     print(f"  energy drift         {traj.energy_error:.3e} (relative, max over {traj.time.size} output times)")
@@ -302,15 +305,16 @@ def build_parser() -> argparse.ArgumentParser:
     raw = _HelpFormatter
     c = sub.add_parser("container", help="solve the paper's granular container and print a summary",
                        description="The paper's granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads, "
-                                   "free ends), bead 1 struck at --velocity: solver statistics, energy drift and "
-                                   "when the wave reaches beads 28 and 140.",
+                                   "free ends), bead 1 struck at --impact-velocity: solver statistics, energy drift "
+                                   "and when the wave reaches beads 28 and 140.",
                        epilog="examples:\n  chainode container\n  chainode container --method dp5 --rtol 1e-9\n"
-                              "  chainode container --velocity 1.6 --t-end 1.3335e-3", formatter_class=raw)
-    c.add_argument("--velocity", type=float, default=0.2, help="impact velocity of bead 1, m/s (default 0.2)")
+                              "  chainode container --impact-velocity 1.6 --t-end 1.3335e-3", formatter_class=raw)
+    c.add_argument("--impact-velocity", "--velocity", dest="impact_velocity", type=float, default=0.2,
+                   help="impact velocity of bead 1, m/s (default 0.2; --velocity is the old spelling)")
     c.add_argument("--t-end", type=float, default=2.0204e-3,
                    help="end time in s, SI like t_end in TOML files (default 2.0204e-3 s = 2 program time units)")
     c.add_argument("--n-out", type=int, default=2001, help="number of output times (default 2001)")
-    c.add_argument("--method", default="RK45", help="integration method (default RK45)")
+    c.add_argument("--method", default=DEFAULT_METHOD, help=f"integration method (default {DEFAULT_METHOD})")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
     c.set_defaults(func=_container)
     i = sub.add_parser("info", help="print a summary of a chainode netCDF file or sweep folder",

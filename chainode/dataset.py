@@ -54,7 +54,7 @@ from .trajectory import Trajectory
 
 __all__ = [
     "SCHEMA_VERSION", "TIME_MAPPINGS", "to_dataset", "scene_from_dataset", "scaled_output_times",
-    "time_scaling_exponent", "provenance", "describe_dataset",
+    "time_scaling_exponent", "provenance", "describe_dataset", "label_ranges",
 ]
 
 #: Version of the dataset layout written by :func:`to_dataset` (global attribute
@@ -471,7 +471,7 @@ def scene_from_dataset(ds: xr.Dataset, lam: float | None = None) -> Scene:
         raise DataError(f"{SCENE_RECORD_ATTR}: scene {i} cannot be rebuilt ({type(e).__name__}: {e})") from None
 
 
-def _label_ranges(labels: np.ndarray) -> str:
+def label_ranges(labels: np.ndarray) -> str:
     """``[1, 2, 3, 7, 9, 10]`` as ``'1-3, 7, 9-10'``."""
     out, labels = [], [int(v) for v in labels]
     i = 0
@@ -512,7 +512,7 @@ def describe_dataset(ds: xr.Dataset, name: str = "dataset") -> str:
         + (f"atol {a['atol']:.3g}" if "atol" in a else "atol") + f" ({a.get('atol_kind', 'per-state')})",
         "  dims        " + ", ".join(f"{d} {n}" for d, n in ds.sizes.items()),
         f"  time        {mapping}; physical times {np.nanmin(t):.6g} .. {np.nanmax(t):.6g} s",
-        f"  beads       {_label_ranges(ds['bead'].values)} ({ds.sizes['bead']} recorded of {n_chain_text})",
+        f"  beads       {label_ranges(ds['bead'].values)} ({ds.sizes['bead']} recorded of {n_chain_text})",
         "  variables   " + ", ".join(f"{v} [{ds[v].attrs.get('units', '-')}]" for v in
                                      ("displacement", "velocity", "sensor", "force", "overlap", "energy")
                                      if v in ds),

@@ -40,12 +40,11 @@ import numpy as np
 
 from ._validate import finite_scalar, positive_count
 from .errors import InputError
+from .solvers.base import DEFAULT_METHOD
 
 __all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "DEFAULT_METHOD", "check_value", "check_params",
            "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed"]
 
-#: The integration method used when none is given (see :func:`chainode.solve`).
-DEFAULT_METHOD = "RK45"
 
 #: A function from a parameter's key to the name an error message shows.
 Namer = Callable[[str], str]
@@ -381,7 +380,7 @@ def solver_settings(params: Mapping) -> dict:
     --------
     >>> from chainode.params import solver_settings
     >>> solver_settings({"lam": 2.0, "rtol": 1e-6})
-    {'method': 'RK45', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001}
+    {'method': 'dp5', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001}
     """
     out = {k: params.get(k, PARAMETERS[k].default) for k in SOLVER_KEYS}
     out.update(dict(out.pop("options") or {}))

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "plot_chain", "save_figure",
-           "check_figure_path"]
+           "check_figure_path", "pyplot"]
 
 
 def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
@@ -53,7 +53,7 @@ def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
     with atomic_path(target) as tmp:
         fig.savefig(tmp, dpi=dpi, format=fmt)
     if close:
-        _pyplot().close(fig)
+        pyplot().close(fig)
     return path
 
 
@@ -81,7 +81,7 @@ def check_figure_path(path: Any, name: str = "path") -> None:
         raise InputError(f"{name}: the folder {folder!r} does not exist")
 
 
-def _pyplot():
+def pyplot():
     """matplotlib.pyplot, with the Agg backend unless one was chosen already."""
     import matplotlib
 
@@ -183,7 +183,7 @@ def plot_bead(ds: Any, bead: int | None = None, *, quantity: str = "displacement
     _check_units(units)
     bead = _check_bead(ds, bead)
     if ax is None:
-        _, ax = _pyplot().subplots(figsize=(6.4, 4.0))
+        _, ax = pyplot().subplots(figsize=(6.4, 4.0))
     kind = "length" if quantity == "displacement" else "velocity"
     for i in range(ds.sizes["lam"]):
         run = ds.isel(lam=i)
@@ -240,7 +240,7 @@ def plot_spacetime(ds: Any, lam: float | None = None, *, quantity: str | None = 
         raise InputError(f"lam: no run at lam = {lam:g}; runs at {', '.join(f'{v:g}' for v in lams)}")
     run = ds.isel(lam=matches[0])
     if ax is None:
-        _, ax = _pyplot().subplots(figsize=(6.4, 4.0))
+        _, ax = pyplot().subplots(figsize=(6.4, 4.0))
     kind = "length" if quantity == "displacement" else "velocity"
     t = units.from_si(run["time_phys"].values, "time")
     z = units.from_si(run[quantity].values, kind)          # (time, bead)
@@ -290,7 +290,7 @@ def plot_dataset(ds: Any, bead: int | None = None, path: str | os.PathLike | Non
         _check_lam(lam)
     if path is not None:
         check_figure_path(path)
-    plt = _pyplot()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.0, 4.2), layout="constrained")
     plot_bead(ds, bead, units=units, ax=a1)
     plot_spacetime(ds, lam, units=units, ax=a2)
@@ -349,7 +349,7 @@ def plot_chain(chain: Any, path: str | os.PathLike | None = None, *, ax: Axes | 
         label_every = max(1, M // 10)
     elif isinstance(label_every, bool) or not isinstance(label_every, (int, np.integer)) or label_every < 1:
         raise InputError(f"label_every: expected a whole number >= 1, got {label_every!r}")
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.patches import Circle, Rectangle
 
     r = chain.radius * 1e3
@@ -398,6 +398,6 @@ def plot_chain(chain: Any, path: str | os.PathLike | None = None, *, ax: Axes | 
 
 
 def _ranges(labels: list[int]) -> str:
-    from .dataset import _label_ranges
+    from .dataset import label_ranges
 
-    return _label_ranges(np.asarray(labels))
+    return label_ranges(np.asarray(labels))

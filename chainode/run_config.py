@@ -20,7 +20,7 @@ point with the same values build the same scene.
     default 2.0204e-3, two program time units), ``n_out``, ``beads`` (1-based labels or
     ``"all"``), ``quantities``.
 ``[solver]``
-    ``method`` (default ``"RK45"``; see :func:`chainode.available_methods`), ``rtol``,
+    ``method`` (default ``"dp5"``, as everywhere; see :func:`chainode.available_methods`), ``rtol``,
     ``atol``, ``energy_bound``, ``options`` (a table of method options).
 ``[output]``
     ``path`` (the netCDF file, relative to the working directory; required unless

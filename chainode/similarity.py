@@ -18,7 +18,7 @@ The functions here measure that law on computed trajectories:
 - :func:`scaled_scene` builds the ``λ``-run of a scene, sampled at the times that map
   onto the scene's own output times, and :func:`lambda_sweep` solves a set of them;
 - :func:`rescale` predicts the run at ``λ`` from a solved run (or dataset) by exact
-  rescaling; :meth:`Sweep.rescaled` and :func:`rescale_dataset` map runs back onto the
+  rescaling; :meth:`LambdaSweep.rescaled` and :func:`rescale_dataset` map runs back onto the
   reference (``λ = 1``) frame;
 - :func:`collapse_residual` compares the rescaled runs sample by sample (no
   interpolation enters, so the residual measures the solver);
@@ -72,7 +72,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
-    "rescale", "rescale_dataset", "Sweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
+    "rescale", "rescale_dataset", "LambdaSweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
     "COLLAPSE_QUANTITIES", "COLLAPSE_NORMS", "COLLAPSE_WINDOWS",
     "ExponentFit", "fit_exponents", "loading_ratio",
 ]
@@ -286,7 +286,7 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
 
 @dataclass(frozen=True, eq=False)
 class ScaledRun:
-    """A ``λ``-run mapped onto the reference frame (see :meth:`Sweep.rescaled`).
+    """A ``λ``-run mapped onto the reference frame (see :meth:`LambdaSweep.rescaled`).
 
     Attributes
     ----------
@@ -403,7 +403,7 @@ def _to_reference(traj: Trajectory, lam: float, p: float | None = None) -> Scale
 
 
 @dataclass(frozen=True, eq=False)
-class Sweep:
+class LambdaSweep:
     """Runs of one scene at several velocity factors ``λ`` (see :func:`lambda_sweep`).
 
     Attributes
@@ -456,9 +456,14 @@ def _solve_one(args):
     return solve(scene, method=method, rtol=rtol, atol=atol, **options)
 
 
+#: The former name of :class:`LambdaSweep` (kept so that old code runs; ``chainode.sweep`` is the
+#: parameter-sweep function, a different thing).
+Sweep = LambdaSweep
+
+
 def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, method: str = "RK45",
                  rtol: float = 1e-10, atol: Any = "fixed", scale_precompression: bool = False,
-                 executor: Executor | None = None, **options: Any) -> Sweep:
+                 executor: Executor | None = None, **options: Any) -> LambdaSweep:
     """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
 
     Run ``λ`` is :func:`scaled_scene` ``(scene, λ)``: its output times are the scene's
@@ -496,7 +501,7 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
 
     Returns
     -------
-    Sweep
+    LambdaSweep
 
     Examples
     --------
@@ -542,19 +547,20 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
     scenes = [scaled_scene(scene, float(lm), scale_precompression=scale_precompression) for lm in lam_arr]
     jobs = [(s, method, rtol, atol_value, dict(options)) for s in scenes]
     runs = tuple(executor.map(_solve_one, jobs)) if executor is not None else tuple(map(_solve_one, jobs))
-    return Sweep(scene=scene, lams=tuple(float(x) for x in lam_arr), runs=runs, p=p,
+    return LambdaSweep(scene=scene, lams=tuple(float(x) for x in lam_arr), runs=runs, p=p,
                  scale_precompression=bool(scale_precompression), atol_mode=mode, options=dict(options))
 
 
-def _pairs(sweep: Sweep | Sequence[tuple[float, Trajectory]]) -> tuple[list[float], list[Trajectory], float | None]:
-    if isinstance(sweep, Sweep):
+def _pairs(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]]
+           ) -> tuple[list[float], list[Trajectory], float | None]:
+    if isinstance(sweep, LambdaSweep):
         return list(sweep.lams), list(sweep.runs), sweep.p
     try:
         items = list(sweep)
         lams = [_lam("sweep", lm) for lm, _ in items]
         runs = [tr for _, tr in items]
     except (TypeError, ValueError):
-        raise InputError("sweep: expected a Sweep or a sequence of (lam, Trajectory) pairs") from None
+        raise InputError("sweep: expected a LambdaSweep or a sequence of (lam, Trajectory) pairs") from None
     for tr in runs:
         if not isinstance(tr, Trajectory):
             raise InputError(f"sweep: expected (lam, Trajectory) pairs, got a {type(tr).__name__}")
@@ -881,13 +887,13 @@ def _window_stats(A: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarr
         return np.nanmax(S, axis=1), np.sqrt(np.nanmean(S**2, axis=1))
 
 
-def collapse_residual(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
+def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
                       quantity: str = "displacement", split_time: float | None = None) -> CollapseResidual:
     """The collapse residuals of a ``λ``-sweep, sample by sample (no interpolation).
 
     Parameters
     ----------
-    sweep : Sweep, sequence of (lam, Trajectory), or xarray.Dataset
+    sweep : LambdaSweep, sequence of (lam, Trajectory), or xarray.Dataset
         Runs sampled on one scaled grid (as :func:`lambda_sweep` makes them; a dataset
         from :func:`chainode.to_dataset` of such runs, or loaded from its file): run
         ``λ``'s times, mapped by ``t0 + λ^((p−1)/(p+1)) (t − t0)``, must equal the
@@ -1115,7 +1121,7 @@ def _feature_start(lams, runs, iref, probe):
     return float(a), float(b)
 
 
-def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
+def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
                   beads: Sequence[int] | None = None, window: float = 0.9,
                   start: tuple[float, float] | None = None, leave_one_out: bool = True) -> ExponentFit:
     """Fit both exponents of the law by minimising the collapse residual.
@@ -1132,7 +1138,7 @@ def fit_exponents(sweep: Sweep | Sequence[tuple[float, Trajectory]], *, referenc
 
     Parameters
     ----------
-    sweep : Sweep or sequence of (lam, Trajectory)
+    sweep : LambdaSweep or sequence of (lam, Trajectory)
         At least two runs with displacement and velocity recorded, whose windows
         cover the same stretch of the reference run's dynamics.
     reference : float, optional

@@ -29,10 +29,10 @@ import time
 import warnings
 
 import numpy as np
+from _shared import check_numpy_rhs, numpy_rhs_factory
 from scipy.integrate import solve_ivp
 
 import chainode as cn
-from chainode import kernel
 from chainode.files import write_text
 from chainode.solvers import resolve_atol
 
@@ -40,41 +40,6 @@ T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
 
 
 # ------------------------------------------------------------------ user script
-def numpy_rhs_factory(chain: cn.Chain):
-    """The baseline: the chain's equations written the way a user script would, in numpy.
-
-    State ``[x_1..x_M, v_1..v_M]`` (not chainode's interleaved one); free ends, no
-    precompression (the reference scene). Checked against :func:`chainode.kernel.rhs` below.
-    """
-    m, k, p = chain.mass, chain.k, chain.p
-    M = chain.n_beads
-
-    def f(t, y):
-        x, v = y[:M], y[M:]
-        delta = x[:-1] - x[1:]
-        force = k * np.maximum(delta, 0.0) ** p
-        acc = np.zeros(M)
-        acc[:-1] -= force
-        acc[1:] += force
-        return np.concatenate([v, acc / m])
-
-    return f
-
-
-def check_numpy_rhs(chain: cn.Chain, f) -> float:
-    """Largest relative difference between the numpy RHS and the kernel at a random state."""
-    M = chain.n_beads
-    rng = np.random.default_rng(0)
-    y = np.zeros(2 * M)
-    y[0::2] = rng.normal(scale=1e-7, size=M)
-    y[1::2] = rng.normal(scale=0.1, size=M)
-    ref = np.empty(2 * M)
-    kernel.rhs(y, ref, chain.kernel_params())
-    got = f(0.0, np.concatenate([y[0::2], y[1::2]]))
-    ref_split = np.concatenate([ref[0::2], ref[1::2]])
-    return float(np.max(np.abs(got - ref_split)) / np.max(np.abs(ref_split)))
-
-
 # ------------------------------------------------------------------ methods
 class Method:
     """One contender: ``run(knob) -> displacement (n_times, M)``; ``knob`` is rtol or dt."""

@@ -29,19 +29,15 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
-import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
+from _shared import check_numpy_rhs as check_baseline  # the one numpy baseline
+from _shared import numpy_rhs_factory
 
 import chainode as cn
 from chainode.solvers import resolve_atol
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_compiled import check_numpy_rhs as check_baseline  # noqa: E402  (the one numpy baseline)
-from bench_compiled import numpy_rhs_factory  # noqa: E402
 
 T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
 
@@ -50,7 +46,7 @@ T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
 def numpy_rhs(chain: cn.Chain, calls: list | None = None):
     """The baseline user's right-hand side in scikit-sundae's form ``rhs(t, y, yp)``.
 
-    The equations are the numpy ones of ``studies/bench_compiled.py`` (state
+    The equations are the numpy ones of ``studies/_shared.py`` (state
     ``[x_1..x_M, v_1..v_M]``, free ends), checked there against the kernel. ``calls[0]``
     counts the calls (scikit-sundae's nfev leaves out the finite-difference Jacobian's).
     """

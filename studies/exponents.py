@@ -27,13 +27,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _shared import pyplot, write_summary
 
 import chainode as cn
 from chainode.files import write_text
 from chainode.plotting import save_figure
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from self_similarity import _plt, write_summary  # noqa: E402
 
 P_VALUES = (1.25, 1.5, 2.0, 2.5, 3.0)
 V0 = 0.2
@@ -123,7 +121,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     """Draw ``exponents.png`` from the table ``nc_path``."""
     import xarray as xr
 
-    plt = _plt()
+    plt = pyplot()
     with xr.open_dataset(nc_path) as ds:
         ds = ds.load()
     pp = np.linspace(1.05, 3.2, 200)

@@ -29,12 +29,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _shared import BEAD, PU, T_END, V0, pyplot, write_summary
 
 import chainode as cn
 from chainode.plotting import save_figure
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from self_similarity import BEAD, PU, T_END, V0, _plt, write_summary  # noqa: E402
 
 #: The paper's l0 = 1e-4 in its two readings, in m.
 READINGS = {"program_units": 1e-4 * PU.length, "mm": 1e-4 * 1e-3}
@@ -157,7 +155,7 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, t_end: float, fig3_l
 
 def make_figures(out: Path) -> list[Path]:
     """Draw ``fig3.png`` and ``loading.png`` from the netCDF files in ``out``."""
-    plt = _plt()
+    plt = pyplot()
     written = []
     names = [n for n in READINGS if (out / f"fig3_{n}_fixed.nc").exists()]
     fig, ax = plt.subplots(2, len(names), figsize=(6.5 * len(names), 8), squeeze=False)

@@ -31,21 +31,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _shared import BEAD, PU, T_END, V0, pyplot, write_summary  # noqa: F401  (re-exported for other studies)
 
 import chainode as cn
-from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import save_figure
 
-PU = cn.PROGRAM_UNITS
-#: The reference impact velocity, m s-1.
-V0 = 0.2
 #: The velocity factors: 1 (the reference), 6 (the paper's text), 8 (its caption's 1.6 m/s).
 LAMS = (1.0, 6.0, 8.0)
-#: The bead of the paper's Fig. 2 (1-based: the 8th small bead).
-BEAD = 28
-#: End of the window, in program time units: one traverse and the first reflection
-#: (the container's dynamics amplify perturbations strongly after t ≈ 1.5).
-T_END = 2.0
 
 DEFAULTS = {"method": "RK45", "rtol": 1e-13, "n_out": 2001}
 QUICK = {"method": "RK45", "rtol": 1e-8, "n_out": 201}
@@ -111,33 +103,10 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
 
 
 # ----------------------------------------------------------------------------- files
-def write_summary(ds, path: Path) -> Path:
-    """Write a small summary dataset (not a run dataset) to netCDF atomically.
-
-    Adds the CF global attributes and the software versions; float coordinates get no
-    fill value (CF forbids one on coordinates).
-    """
-    ds = ds.copy()
-    ds.attrs = {**global_attrs(title=str(ds.attrs.get("title", "chainode study summary")),
-                               source=f"chainode {cn.__version__} studies", history="written by chainode studies",
-                               comment=str(ds.attrs.get("comment", "a summary of a chainode study"))),
-                **ds.attrs}
-    return write_netcdf(ds, path)
-
-
 # ----------------------------------------------------------------------------- figures
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def make_figures(nc_path: Path, out: Path) -> list[Path]:
     """Draw the figures from the saved netCDF file ``nc_path`` into ``out``."""
-    plt = _plt()
+    plt = pyplot()
     ds = cn.load_dataset(nc_path)
     rs = cn.rescale_dataset(ds)
     res = cn.collapse_residual(ds)

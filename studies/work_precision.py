@@ -12,7 +12,7 @@ On the reference scene (the container) two "user scripts" run side by side with
 chainode in the same process:
 
 - scipy ``solve_ivp(method="DOP853")`` on a plain vectorised numpy right-hand side
-  (the one of ``studies/bench_compiled.py``, checked there against the kernel);
+  (the one of ``studies/_shared.py``, checked against the kernel);
 - scikit-sundae CVODE (Adams, dense linear solver) on the same numpy RHS.
 
 The study prints the time to error 1e-4 of the fastest chainode method against the
@@ -33,20 +33,17 @@ import math
 import os
 import shutil
 import statistics
-import sys
 import time
 import warnings
 
 import numpy as np
+from _shared import check_numpy_rhs, numpy_rhs_factory  # the baseline user RHS
 from scipy.integrate import solve_ivp
 
 import chainode as cn
 from chainode import benchmark as B
 from chainode.files import write_json, write_text
 from chainode.solvers import resolve_atol
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_compiled import check_numpy_rhs, numpy_rhs_factory  # noqa: E402  (the baseline user RHS)
 
 TARGET = 1e-4
 

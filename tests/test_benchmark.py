@@ -82,15 +82,15 @@ def test_collapse_residual_measures_nothing_for_verlet(tiny):
     dt = 0.2 * B.verlet_step_scale(scene)
     traj = cn.solve(scene, "verlet", dt=dt, energy_bound=None)
     assert B.displacement_error(traj, ref) > 1e-4
-    assert B.collapse_residual(scene, "verlet", 8.0, dt=dt, base=traj) < 1e-10
+    assert B.method_collapse_residual(scene, "verlet", 8.0, dt=dt, base=traj) < 1e-10
 
 
 def test_collapse_residual_needs_the_law():
     chain = cn.Chain.uniform(4, 4e-3, static_force=1.0)
     scene = cn.Scene(chain, impact_velocity=0.2, t_end=5e-5, n_out=11)
-    assert math.isnan(B.collapse_residual(scene, "RK45", 8.0, rtol=1e-6))
+    assert math.isnan(B.method_collapse_residual(scene, "RK45", 8.0, rtol=1e-6))
     with pytest.raises(cn.InputError, match=r"^lam:"):
-        B.collapse_residual(scene, "RK45", 1.0)
+        B.method_collapse_residual(scene, "RK45", 1.0)
 
 
 def test_work_precision_dataset(tiny, tmp_path):

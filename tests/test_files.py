@@ -48,9 +48,9 @@ def test_every_file_the_package_writes_is_group_readable_under_umask_022(tmp_pat
     written += sorted(out.iterdir())
     bench = xr.Dataset({"nrhs": (("method",), np.array([10, 20]))}, coords={"method": ["a", "b"]})
     written.append(B.save_benchmark(bench, tmp_path / "bench" / "wp.nc"))
-    from chainode.plotting import _pyplot, save_figure
+    from chainode.plotting import pyplot, save_figure
 
-    fig, ax = _pyplot().subplots()
+    fig, ax = pyplot().subplots()
     ax.plot([0, 1])
     written.append(save_figure(fig, tmp_path / "fig.png"))
     names = {os.path.basename(p) for p in written}

@@ -12,7 +12,7 @@ from .._validate import finite_array, finite_scalar
 from ..errors import InputError, SolverError
 from ..scene import Scene
 from ..trajectory import Trajectory
-from .base import Result
+from .base import DEFAULT_METHOD, Result
 from .registry import get_method
 
 __all__ = ["solve", "resolve_atol", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWarning"]
@@ -51,7 +51,7 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
     return np.array(finite_array("atol", atol, positive=True, size=n))
 
 
-def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,
+def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,
           raise_on_failure: bool = True, energy_bound: float | None = ENERGY_BOUND,
           verify: Any = None, **options: Any) -> Trajectory:
     """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
@@ -61,8 +61,11 @@ def solve(scene: Scene, method: str = "DOP853", *, rtol: float = 1e-8, atol: flo
     scene : Scene
         The chain, its initial condition and what to record (SI units).
     method : str
-        An integration method; see :func:`chainode.available_methods`. scipy's
-        ``'DOP853'``, ``'RK45'``, ``'LSODA'``, ``'Radau'`` are always available.
+        An integration method; see :func:`chainode.available_methods`. Default
+        ``'dp5'`` (compiled Dormand–Prince 5(4) with PI control: the fastest to a given
+        error on the reference scene), the default of configurations, sweeps and the
+        command line too. scipy's ``'DOP853'``, ``'RK45'``, ``'LSODA'``, ``'Radau'`` are
+        always available as well.
     rtol : float
         Relative tolerance, in (0, 1). Default 1e-8.
     atol : None, float or array_like

@@ -1,0 +1,77 @@
+"""What several studies share: the paper's reference scene, the summary writer, matplotlib, the numpy baseline.
+
+Not a study itself (``chainode study`` lists no file whose name starts with ``_``): the
+scripts of this folder import it as a sibling module (a script's folder is the first
+entry of its import path).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import chainode as cn
+from chainode import kernel
+from chainode.encoding import global_attrs, write_netcdf
+from chainode.plotting import pyplot
+
+__all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs"]
+
+PU = cn.PROGRAM_UNITS
+#: The reference impact velocity of the paper's container, m s-1.
+V0 = 0.2
+#: The bead of the paper's Fig. 2 (1-based: the 8th small bead).
+BEAD = 28
+#: End of the window, in program time units: one traverse and the first reflection
+#: (the container's dynamics amplify perturbations strongly after t ≈ 1.5).
+T_END = 2.0
+
+
+def write_summary(ds, path: Path) -> Path:
+    """Write a small summary dataset (not a run dataset) to netCDF atomically, with the package's encoder.
+
+    Adds the CF global attributes and the software versions; float coordinates get no
+    fill value (CF forbids one on coordinates).
+    """
+    ds = ds.copy()
+    ds.attrs = {**global_attrs(title=str(ds.attrs.get("title", "chainode study summary")),
+                               source=f"chainode {cn.__version__} studies", history="written by chainode studies",
+                               comment=str(ds.attrs.get("comment", "a summary of a chainode study"))),
+                **ds.attrs}
+    return write_netcdf(ds, path)
+
+
+def numpy_rhs_factory(chain: cn.Chain):
+    """The baseline: the chain's equations written the way a user script would, in numpy.
+
+    State ``[x_1..x_M, v_1..v_M]`` (not chainode's interleaved one); free ends, no
+    precompression (the reference scene). Checked against :func:`chainode.kernel.rhs` below.
+    """
+    m, k, p = chain.mass, chain.k, chain.p
+    M = chain.n_beads
+
+    def f(t, y):
+        x, v = y[:M], y[M:]
+        delta = x[:-1] - x[1:]
+        force = k * np.maximum(delta, 0.0) ** p
+        acc = np.zeros(M)
+        acc[:-1] -= force
+        acc[1:] += force
+        return np.concatenate([v, acc / m])
+
+    return f
+
+
+def check_numpy_rhs(chain: cn.Chain, f) -> float:
+    """Largest relative difference between the numpy RHS and the kernel at a random state."""
+    M = chain.n_beads
+    rng = np.random.default_rng(0)
+    y = np.zeros(2 * M)
+    y[0::2] = rng.normal(scale=1e-7, size=M)
+    y[1::2] = rng.normal(scale=0.1, size=M)
+    ref = np.empty(2 * M)
+    kernel.rhs(y, ref, chain.kernel_params())
+    got = f(0.0, np.concatenate([y[0::2], y[1::2]]))
+    ref_split = np.concatenate([ref[0::2], ref[1::2]])
+    return float(np.max(np.abs(got - ref_split)) / np.max(np.abs(ref_split)))

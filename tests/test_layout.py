@@ -1,0 +1,84 @@
+"""The developer page matches the code: every module in its layer table, no upward import, named files exist."""
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "chainode"
+PAGE = ROOT / "docs" / "developer.rst"
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def package_modules() -> dict[str, Path]:
+    return {module_name(p): p for p in PACKAGE.rglob("*.py") if p.name != "__main__.py"}
+
+
+def layers() -> dict[str, int]:
+    """Module -> layer index, from the table of the developer page."""
+    text = PAGE.read_text(encoding="utf-8")
+    table = text.split("Layers\n------", 1)[1].split("Data flow", 1)[0]
+    rows = [line for line in table.splitlines() if line and not line.startswith("=")][1:]  # no header
+    modules = package_modules()
+    out, layer = {}, -1
+    for line in rows:
+        if not line.startswith(" "):
+            layer += 1
+        for name in re.findall(r"``([\w.]+)``", line):
+            if name == "__init__":
+                out.setdefault("chainode", layer)
+                continue
+            for candidate in (f"chainode.{name}", f"chainode.solvers.{name}", f"chainode.sweeps.{name}"):
+                if candidate in modules:
+                    out.setdefault(candidate, layer)
+                    break
+    return out
+
+
+def imports_of(path: Path, name: str) -> set[str]:
+    """Modules of the package that ``path`` imports (at the top or inside functions)."""
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = package.split(".")
+            base = base[:len(base) - node.level + 1]
+            target = ".".join(base + ([node.module] if node.module else []))
+            if node.module:
+                out.add(target)
+            out.update(f"{target}.{a.name}" for a in node.names)
+    return out
+
+
+def test_every_module_of_the_package_is_in_the_layer_table():
+    missing = set(package_modules()) - set(layers()) - {"chainode.solvers", "chainode.sweeps"}  # faces
+    assert not missing, f"modules the developer page does not place: {sorted(missing)}"
+
+
+def test_no_import_runs_up_a_layer():
+    layer = layers()
+    mods = package_modules()
+    face = {"chainode.solvers": layer["chainode.solvers.api"], "chainode.sweeps": layer["chainode.sweeps.run"]}
+    layer.update(face)
+    upward = []
+    for name, path in mods.items():
+        if name not in layer:
+            continue
+        for target in imports_of(path, name):
+            if target in layer and target != name and layer[target] > layer[name]:
+                upward.append(f"{name} (layer {layer[name]}) imports {target} (layer {layer[target]})")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_files_the_page_names_exist():
+    text = PAGE.read_text(encoding="utf-8")
+    named = set(re.findall(r"``((?:chainode|studies|tests|docs)/[\w/]+\.(?:py|rst))``", text))
+    assert len(named) >= 10
+    assert not [p for p in named if not (ROOT / p).is_file()]
