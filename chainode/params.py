@@ -150,7 +150,7 @@ _MATERIAL_KEYS = ("youngs_modulus", "poisson_ratio", "density", "name")
 def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -> Any:
     """Check one value of parameter ``par``, shown as ``name`` in errors; return it normalised.
 
-    Types, and with ``bounds`` the parameter's bound (:attr:`Parameter.bound`), are
+    Types, and with ``bounds`` the parameter's bound (``Parameter.bound``), are
     checked here; what depends on other parameters (a bead label beyond the chain,
     ``t_end`` before ``t_start``) is checked when the scene is built.
     """

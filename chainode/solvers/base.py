@@ -61,8 +61,8 @@ SHARED_OPTIONS = ("first_step", "max_step", "min_step", "max_num_steps")
 class Result(enum.IntEnum):
     """The outcome of one integration, the same for every backend.
 
-    Each member has a :attr:`message` (what happened) and a :attr:`remedy` (what to
-    try). The numbers are stored as ``status``; negative is a failure.
+    Each member has a ``message`` (what happened) and a ``remedy`` (what to try). The
+    numbers are stored as ``status``; negative is a failure.
     """
 
     SUCCESSFUL = 0
