@@ -35,7 +35,8 @@ def layers() -> dict[str, int]:
             if name == "__init__":
                 out.setdefault("chainode", layer)
                 continue
-            for candidate in (f"chainode.{name}", f"chainode.solvers.{name}", f"chainode.sweeps.{name}"):
+            for candidate in (f"chainode.{name}", f"chainode.solvers.{name}", f"chainode.sweeps.{name}",
+                              f"chainode.reduced.{name}"):
                 if candidate in modules:
                     out.setdefault(candidate, layer)
                     break
@@ -58,14 +59,16 @@ def imports_of(path: Path, name: str) -> set[str]:
 
 
 def test_every_module_of_the_package_is_in_the_layer_table():
-    missing = set(package_modules()) - set(layers()) - {"chainode.solvers", "chainode.sweeps"}  # faces
+    faces = {"chainode.solvers", "chainode.sweeps", "chainode.reduced"}
+    missing = set(package_modules()) - set(layers()) - faces
     assert not missing, f"modules the developer page does not place: {sorted(missing)}"
 
 
 def test_no_import_runs_up_a_layer():
     layer = layers()
     mods = package_modules()
-    face = {"chainode.solvers": layer["chainode.solvers.api"], "chainode.sweeps": layer["chainode.sweeps.run"]}
+    face = {"chainode.solvers": layer["chainode.solvers.api"], "chainode.sweeps": layer["chainode.sweeps.run"],
+            "chainode.reduced": layer["chainode.reduced.bca"]}
     layer.update(face)
     upward = []
     for name, path in mods.items():
