@@ -20,19 +20,16 @@ coarser map in seconds.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from _shared import pyplot, write_summary
 
 import chainode as cn
 from chainode.files import write_text
 from chainode.plotting import save_figure
 from chainode.reduced import valid_range
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from self_similarity import _plt, write_summary  # noqa: E402
 
 DEFAULTS = {"tapers": (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7), "ratios": (0.03, 0.1, 0.3, 1, 3, 10, 30, 100, 300),
             "n_out": 1001, "repeats": 9, "n_bca": 10, "n_linear": 30}
@@ -74,7 +71,7 @@ def report(paths: list[Path], out: Path) -> str:
 
 
 def draw(paths: list[Path], out: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), layout="constrained")
     for path in paths:
         with xr.open_dataset(path) as ds:
