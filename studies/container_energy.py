@@ -30,13 +30,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _shared import PU, pyplot, write_summary
 
 import chainode as cn
 from chainode.energy_transfer import default_sections
 from chainode.plotting import save_figure
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from self_similarity import PU, _plt, write_summary  # noqa: E402
 
 V0 = 0.2
 A = 4e-3
@@ -159,7 +157,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     """Draw ``container_energy.png`` from the saved ``container_energy.nc``."""
     from chainode.encoding import read_netcdf
 
-    plt = _plt()
+    plt = pyplot()
     ds = read_netcdf(nc_path)
     fig, ax = plt.subplots(1, 4, figsize=(17, 4))
     n_fixed = int(ds.attrs["n_small_fixed"])

@@ -19,12 +19,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _shared import pyplot, write_summary
 
 import chainode as cn
 from chainode.plotting import save_figure
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from self_similarity import _plt, write_summary  # noqa: E402
 
 KEYS = ("speed", "peak_velocity", "peak_force", "width_beads", "nesterenko_speed", "nesterenko_force",
         "nesterenko_width", "speed_difference", "force_difference", "width_difference", "peak_velocity_spread")
@@ -84,7 +82,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     """Draw ``solitary_wave.png`` from ``solitary_wave.nc``."""
     from chainode.encoding import read_netcdf
 
-    plt = _plt()
+    plt = pyplot()
     ds = read_netcdf(nc_path)
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     t = ds.tau.values * 1e6
