@@ -21,8 +21,8 @@ from ..errors import ChainodeError, InputError
 from ..params import resolve_params, scene_from_params, solver_settings, time_scale
 from ..solvers.base import Result
 
-__all__ = ["STATUS_EXCEPTION", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of", "reference_times",
-           "run_block"]
+__all__ = ["STATUS_EXCEPTION", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
+           "reference_times", "run_block"]
 
 #: Status code of a point whose scene could not be built or whose solve raised.
 STATUS_EXCEPTION = int(Result.POINT_RAISED)
