@@ -103,3 +103,20 @@ def test_reduced_models_go_into_datasets_like_any_solver():
     assert {"bca", "linear"} <= set(cn.available_methods())
     with pytest.raises(cn.InputError, match="^max_collisions"):
         cn.solve(scene, method="bca", max_collisions=0)
+
+
+def test_reduced_models_report_through_the_shared_result_codes():
+    scene = cn.Scene(cn.tapered_chain(6, taper=0.2), impact_velocity=0.1, t_end=1e-4, n_out=21)
+    ok = cn.solve(scene, method="bca")
+    assert ok.stats.success and ok.stats.extra["result"] == "SUCCESSFUL"
+    short = cn.solve(scene, method="bca", max_collisions=1, raise_on_failure=False)
+    assert not short.stats.success and short.stats.extra["result"] == "MAX_STEPS_REACHED"
+    assert short.stats.status == int(cn.solvers.Result.MAX_STEPS_REACHED)
+    assert "max_collisions" in short.stats.message and short.stats.t_reached < scene.t_end
+    with pytest.raises(cn.SolverError, match="max_collisions"):
+        cn.solve(scene, method="bca", max_collisions=1)
+    ds = cn.to_dataset([ok, short], lam=[1.0, 2.0])
+    assert list(ds.result.values) == ["SUCCESSFUL", "MAX_STEPS_REACHED"]
+    lin = cn.solve(cn.Scene(cn.Chain.uniform(8, right_wall="same", static_force=5.0), impact_velocity=1e-4,
+                            t_end=1e-5, n_out=11), method="linear")
+    assert lin.stats.success and lin.stats.extra["result"] == "SUCCESSFUL"

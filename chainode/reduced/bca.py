@@ -41,8 +41,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..scene import Scene
+from ..solvers.base import Result, make_stats
 from ..solvers.registry import MethodInfo, register
-from ..trajectory import Recorder, SolverStats, Trajectory, record_block
+from ..trajectory import Recorder, Trajectory, record_block
 from .twobody import collision_curve
 
 __all__ = ["run_bca", "BCA_OPTIONS", "MAX_COLLISIONS"]
@@ -131,7 +132,7 @@ def run_bca(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     has_left, has_right = chain.left_wall is not None, chain.right_wall is not None
     segments = []                             # (t_a, t_b, x_a, v_a, collision or None)
     n_coll = 0
-    status, message = 0, "the binary-collision approximation reached t_end"
+    result, detail = Result.SUCCESSFUL, ""
     while t < t_end:
         dt, c = _next(x, v, has_left, has_right) if M > 1 or has_left or has_right else (math.inf, None)
         t_hit = t + dt
@@ -144,8 +145,8 @@ def run_bca(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
             x = x + v * dt
             t = t_hit
         if n_coll >= max_coll:
-            status, message = -3, (f"max_collisions = {max_coll} collisions done before t_end; raise "
-                                   "max_collisions (or shorten the window)")
+            result, detail = Result.MAX_STEPS_REACHED, (f"max_collisions = {max_coll} collisions done before t_end; "
+                                                        "raise max_collisions (or shorten the window)")
             break
         col = _start(c, t, x, v, chain, mass)
         n_coll += 1
@@ -163,7 +164,7 @@ def run_bca(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
         t = t_b
     rec = Recorder(scene)
     times = scene.times
-    t_reached = t if status == 0 else (segments[-1][1] if segments else scene.t_start)
+    t_reached = t if result.success else (segments[-1][1] if segments else scene.t_start)
     model_energy = np.full(times.size, np.nan)
     if rec.force is not None:
         rec.force[:] = np.nan
@@ -196,10 +197,10 @@ def run_bca(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
                 if hit.size:
                     rec.force[rows, hit[0]] = f_act
     rec.energy = model_energy
-    stats = SolverStats(method="bca", backend="reduced", rtol=float("nan"), atol=None, nrhs=0, njac=0,
-                        nsteps=n_coll, nreject=None, wall_time=time.perf_counter() - wall0, success=status == 0,
-                        status=status, message=message, t_reached=float(t_reached),
-                        extra={"model": "binary-collision approximation", "collisions": n_coll})
+    stats = make_stats(method="bca", backend="reduced", result=result, rtol=float("nan"), atol=None, nrhs=0,
+                       njac=0, nsteps=n_coll, nreject=None, wall_time=time.perf_counter() - wall0,
+                       t_reached=float(t_reached), detail=detail,
+                       extra={"model": "binary-collision approximation", "collisions": n_coll})
     return rec.trajectory(stats)
 
 

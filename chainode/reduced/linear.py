@@ -40,8 +40,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..scene import Scene
+from ..solvers.base import Result, make_stats
 from ..solvers.registry import MethodInfo, register
-from ..trajectory import Recorder, SolverStats, Trajectory, record_block
+from ..trajectory import Recorder, Trajectory, record_block
 
 __all__ = ["run_linear", "stiffness", "normal_modes"]
 
@@ -106,12 +107,11 @@ def run_linear(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     rec.energy = 0.5 * np.einsum("tb,b->t", V * V, m) + pe
     if rec.force is not None:
         rec.force[:] = chain.static_force + kap[rec.cidx] * d[:, rec.cidx]
-    stats = SolverStats(method="linear", backend="reduced", rtol=float("nan"), atol=None, nrhs=0, njac=0,
-                        nsteps=0, nreject=None, wall_time=time.perf_counter() - wall0, success=True, status=0,
-                        message="the linearised chain was solved exactly by its normal modes",
-                        t_reached=float(scene.t_end),
-                        extra={"model": "linearised chain (normal modes)", "modes": int(w2.size),
-                               "omega_max": float(np.sqrt(max(float(w2.max()), 0.0)))})
+    stats = make_stats(method="linear", backend="reduced", result=Result.SUCCESSFUL, rtol=float("nan"), atol=None,
+                       nrhs=0, njac=0, nsteps=0, nreject=None, wall_time=time.perf_counter() - wall0,
+                       t_reached=float(scene.t_end),
+                       extra={"model": "linearised chain (normal modes)", "modes": int(w2.size),
+                              "omega_max": float(np.sqrt(max(float(w2.max()), 0.0)))})
     return rec.trajectory(stats)
 
 
