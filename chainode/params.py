@@ -202,6 +202,10 @@ def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -
         for key in value:
             if key not in _MATERIAL_KEYS:
                 raise InputError(f"{name}.{key}: unknown material key; allowed: {list(_MATERIAL_KEYS)}")
+        missing = [key for key in _MATERIAL_KEYS if key not in value]
+        if missing:
+            raise InputError(f"{name}: the material table lacks {', '.join(missing)}; give all of "
+                             f"{{{', '.join(_MATERIAL_KEYS)}}} (Pa, 1, kg m-3), or 'steel'")
         return dict(value)
     if k == "labels":
         if isinstance(value, str):

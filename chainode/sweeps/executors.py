@@ -7,6 +7,7 @@ scheduler address is given; a local Dask cluster on request; or any Executor pas
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -38,6 +39,55 @@ class _InlineExecutor(Executor):
         return f
 
 
+#: Seconds to wait for a Dask scheduler to answer before the sweep gives up on it.
+SCHEDULER_TIMEOUT = 5.0
+
+
+def _connect(client_class, scheduler):
+    """``Client(scheduler)`` within :data:`SCHEDULER_TIMEOUT`, or an InputError naming the address."""
+    if not isinstance(scheduler, str):
+        raise InputError(f"scheduler: expected the address of a dask.distributed scheduler ('tcp://host:8786'), "
+                         f"got {scheduler!r}; pass a Client as executor=")
+    try:
+        return client_class(scheduler, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as e:
+        raise InputError(f"scheduler: no Dask scheduler answered at {scheduler!r} within {SCHEDULER_TIMEOUT:g} s "
+                         f"({type(e).__name__}: {e}); check the address (tcp://host:port) and that the scheduler "
+                         "runs ('dask scheduler')") from None
+
+
+def _die_with_parent(parent: int) -> None:
+    """Pool worker initializer: exit when the sweep's process dies; leave Ctrl-C to the parent."""
+    import signal
+    import threading
+    import time
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)       # the parent stops the sweep (no traceback per worker)
+    try:                                                # Linux: the kernel kills us when the parent dies
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, 9, 0, 0, 0)   # PR_SET_PDEATHSIG, SIGKILL
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+    def watch() -> None:                                # elsewhere (and in case): look twice a second
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="chainode-parent-watch").start()
+    if os.getppid() != parent:                          # the parent died before the prctl
+        os._exit(1)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's workers now (their points in flight are recomputed on resume) and shut it down."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        with contextlib.suppress(OSError, AttributeError):
+            proc.kill()
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
 @contextmanager
 def _dask_executor(scheduler: str | None, local: bool, workers: int | None):
     try:
@@ -55,7 +105,7 @@ def _dask_executor(scheduler: str | None, local: bool, workers: int | None):
                                                        scheduler_kwargs={"dashboard": False}))
             client = stack.enter_context(Client(cluster))
         else:
-            client = stack.enter_context(Client(scheduler))
+            client = stack.enter_context(_connect(Client, scheduler))
             n = workers or _dask_threads(client)
         yield client.get_executor(), n
 
@@ -115,8 +165,10 @@ def executor_for(executor: Executor | None, workers: int | None, scheduler: str 
     if n == 1:
         yield _InlineExecutor(), 1
         return
-    pool = ProcessPoolExecutor(max_workers=n)
+    pool = ProcessPoolExecutor(max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),))
     try:
         yield pool, n
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:                    # Ctrl-C or an error: do not wait for the points in flight
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True, cancel_futures=True)

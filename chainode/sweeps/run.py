@@ -6,7 +6,9 @@ which is how an interrupted sweep resumes.
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
@@ -16,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ChainodeError, InputError
+from ..errors import ChainodeError, DataError, InputError
 from ..params import solver_settings
 from ..progress import progress_bar
 from .executors import executor_for
+from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
-from .store import BLOCK_PATTERN, block_dataset, prepare_dir, sweep_coordinates, write_block
+from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
 from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, scale_of, warm_up_all
 
 __all__ = ["SweepResult", "sweep"]
@@ -47,6 +50,10 @@ class SweepResult:
         Every block is written.
     elapsed : float
         Wall time of this call, in s.
+    rejected : tuple of str
+        Block files found that did not hold what the configuration assigns them
+        (unreadable, corrupt, of another sweep or another block): set aside as
+        ``<name>.rejected`` and recomputed.
     """
 
     path: Path
@@ -57,6 +64,7 @@ class SweepResult:
     failed: int
     complete: bool
     elapsed: float
+    rejected: tuple[str, ...] = ()
 
 
 def _coerce_spec(config) -> SweepSpec:
@@ -157,51 +165,105 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
                                    or max_blocks < 0):
         raise InputError(f"max_blocks: expected a whole number >= 0 or None, got {max_blocks!r}")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"out: {str(out)!r} is a file; give the folder of the sweep")
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):                       # one writer per folder, for the whole run
+        return _run_locked(spec, out, t0, workers=workers, executor=executor, scheduler=scheduler,
+                           local_dask=local_dask, progress=progress, max_blocks=max_blocks, on_block=on_block)
+
+
+def _verified_blocks(spec: SweepSpec, out: Path, swept: dict) -> tuple[set[int], list[tuple[str, str]]]:
+    """The blocks on disk that hold exactly what the configuration assigns them; set the others aside."""
+    spec_json = json.dumps(spec.to_dict(), sort_keys=True)
+    done, rejected = set(), []
+    for b in range(spec.n_blocks):
+        path = out / BLOCK_PATTERN.format(b)
+        if not (path.exists() or path.is_symlink()):
+            continue
+        try:
+            why = block_problem(read_block(path), block=b, spec_json=spec_json, points=list(spec.block_points(b)),
+                                swept=swept, sweep_format=SWEEP_FORMAT)
+        except DataError as e:
+            why = f"it cannot be read ({e})"
+        if why is None:
+            done.add(b)
+            continue
+        aside = set_aside(path)
+        rejected.append((path.name, why))
+        print(f"chainode sweep: {path.name} is not block {b} of this sweep: {why}; set aside as {aside.name}, "
+              "recomputing it", file=sys.stderr, flush=True)
+    return done, rejected
+
+
+def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, scheduler, local_dask, progress,
+                max_blocks, on_block) -> SweepResult:
     prepare_dir(spec, out)
-    for stale in out.glob("block_*.nc.*.tmp"):  # left by an interrupted write
-        stale.unlink(missing_ok=True)
-    done = {b for b in range(spec.n_blocks) if (out / BLOCK_PATTERN.format(b)).exists()}
+    swept = sweep_coordinates(spec)
+    done, rejected = _verified_blocks(spec, out, swept)
     todo = [b for b in range(spec.n_blocks) if b not in done]
     if max_blocks is not None:
         todo = todo[:max_blocks]
-    resumed = sum(len(spec.block_points(b)) for b in done)
+    journal = PointJournal(out, spec_digest(spec.to_dict()))
+    have: dict[int, dict] = {}                     # finished points of unfinished blocks (on disk)
+    for b in todo:
+        for i in spec.block_points(b):
+            record = journal.read(i)
+            if record is not None:
+                have[i] = record
+    resumed = sum(len(spec.block_points(b)) for b in done) + len(have)
     computed = failed = 0
     if todo:
         layout = _template_layout(spec)
-        swept = sweep_coordinates(spec)
-        methods = sorted({str(solver_settings(spec.point_params(i))["method"])
-                          for b in todo for i in spec.block_points(b)})
-        with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
-            # Start the workers and load the compiled code in them before anything else runs here
-            # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
-            for fut in [ex.submit(warm_up_all, methods) for _ in range(n_workers)]:
-                fut.result()
-            bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
-                                                   progress=progress))
-            window = max(2 * n_workers, 2)
-            queue = list(reversed(todo))
-            running: dict[Future, int] = {}
-            try:
-                while queue or running:
-                    while queue and len(running) < window:
-                        b = queue.pop()
-                        items = [(i, spec.point_params(i)) for i in spec.block_points(b)]
-                        running[ex.submit(run_block, spec.builder, items, layout)] = b
-                    finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                    for fut in sorted(finished, key=running.__getitem__):
-                        b = running.pop(fut)
-                        results = fut.result()
-                        ds = block_dataset(spec, b, layout, results, swept)
-                        write_block(ds, out / BLOCK_PATTERN.format(b))
-                        computed += len(results)
-                        failed += sum(not r["stats"]["success"] for r in results)
-                        bar.update(len(results))
-                        if on_block is not None:
-                            on_block(b)
-            finally:
-                for fut in running:
-                    fut.cancel()
-        done.update(todo)
+
+        def finish_block(b: int) -> None:
+            points = list(spec.block_points(b))
+            write_block(block_dataset(spec, b, layout, [have[i] for i in points], swept),
+                        out / BLOCK_PATTERN.format(b))
+            journal.remove(points)
+            for i in points:
+                del have[i]
+            done.add(b)
+            if on_block is not None:
+                on_block(b)
+
+        for b in todo:                             # blocks whose every point was already on disk
+            if all(i in have for i in spec.block_points(b)):
+                finish_block(b)
+        queue = [i for b in todo if b not in done for i in spec.block_points(b) if i not in have]
+        block_of = {i: b for b in todo for i in spec.block_points(b)}
+        methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in queue})
+        if queue:
+            with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
+                # Start the workers and load the compiled code in them before anything else runs here
+                # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
+                for fut in [ex.submit(warm_up_all, methods) for _ in range(n_workers)]:
+                    fut.result()
+                bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
+                                                       progress=progress))
+                window = max(2 * n_workers, 2)    # at most one point per worker computing, one waiting
+                queue.reverse()
+                running: dict[Future, int] = {}
+                try:
+                    while queue or running:
+                        while queue and len(running) < window:
+                            i = queue.pop()
+                            running[ex.submit(run_block, spec.builder, [(i, spec.point_params(i))], layout)] = i
+                        finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
+                        for fut in sorted(finished, key=running.__getitem__):
+                            i = running.pop(fut)
+                            (record,) = fut.result()
+                            journal.write(i, record)          # on disk as soon as it is back
+                            have[i] = record
+                            computed += 1
+                            failed += not record["stats"]["success"]
+                            bar.update(1)
+                            b = block_of[i]
+                            if all(j in have for j in spec.block_points(b)):
+                                finish_block(b)
+                finally:
+                    for fut in running:
+                        fut.cancel()
     return SweepResult(path=out, n_points=spec.n_points, n_blocks=spec.n_blocks, computed=computed,
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
-                       elapsed=time.perf_counter() - t0)
+                       elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected))

@@ -221,7 +221,10 @@ class SweepSpec:
             if key not in top:
                 raise InputError(f"{key}: unknown top-level key of a sweep configuration; allowed: "
                                  f"{list(top[:4])}")
-        settings = dict(d.get("sweep", {}))
+        settings = d.get("sweep", {})
+        if not isinstance(settings, Mapping):
+            raise InputError(f"sweep: expected a table [sweep] (block_size, builder, title), got {settings!r}")
+        settings = dict(settings)
         for key in settings:
             if key not in ("block_size", "builder", "title"):
                 raise InputError(f"sweep.{key}: unknown key; allowed: ['block_size', 'builder', 'title']")
@@ -255,6 +258,11 @@ def load_sweep_config(path: str | os.PathLike) -> SweepSpec:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise InputError(f"config: no such file {str(p)!r}") from None
+    except OSError as e:                         # a folder, no permission, ...
+        raise InputError(f"config: cannot read {str(p)!r} ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"config: {str(p)!r} is not UTF-8 text (byte {e.start}: {e.reason}); TOML files are "
+                         "UTF-8: save it with that encoding") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"config: {p.name} is not valid TOML: {e}") from None
     return SweepSpec.from_dict(data)

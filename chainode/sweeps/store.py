@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["SWEEP_FORMAT", "CONFIG_FILE", "BLOCK_PATTERN", "sweep_coordinates", "block_dataset", "write_block",
-           "read_block", "prepare_dir", "open_sweep", "unstack_grid", "lam_dataset"]
+           "read_block", "read_config", "prepare_dir", "open_sweep", "unstack_grid", "lam_dataset"]
 
 #: Version of the on-disk layout of a sweep directory.
 SWEEP_FORMAT = "chainode-sweep/1"
@@ -161,6 +161,27 @@ def read_block(path: Path):
     return read_netcdf(path, remedy="delete it and run the sweep again to recompute that block")
 
 
+def read_config(folder: Path, name: str) -> dict:
+    """The ``sweep.json`` of ``folder``, checked for the keys a reader relies on (a DataError naming it if not)."""
+    cfg_path = Path(folder) / CONFIG_FILE
+    try:
+        cfg = json.loads(cfg_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DataError(f"{name}: {str(cfg_path)!r} is unreadable ({e}); it is not a sweep.json written by "
+                        "chainode.sweep (restore it, or run the sweep into a new folder)") from None
+    if not isinstance(cfg, dict):
+        raise DataError(f"{name}: {str(cfg_path)!r} holds a JSON {type(cfg).__name__}, not the object chainode.sweep "
+                        "writes")
+    if cfg.get("format") != SWEEP_FORMAT:
+        raise DataError(f"{name}: {str(cfg_path)!r} has format {cfg.get('format')!r}, expected {SWEEP_FORMAT!r}")
+    for key in ("n_blocks", "n_points"):
+        value = cfg.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise DataError(f"{name}: {str(cfg_path)!r} has {key} = {value!r}, expected a whole number >= 0 "
+                            "(the file was edited or damaged)")
+    return cfg
+
+
 def prepare_dir(spec: SweepSpec, out: Path) -> None:
     """Create ``out`` and write the resolved configuration, or check it is the same sweep."""
     out.mkdir(parents=True, exist_ok=True)
@@ -170,11 +191,12 @@ def prepare_dir(spec: SweepSpec, out: Path) -> None:
     if spec.builder is None:
         resolved["defaults"] = {k: p.default for k, p in PARAMETERS.items()}
     if cfg_path.exists():
-        try:
-            old = json.loads(cfg_path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise DataError(f"out: {cfg_path} is unreadable ({e}); use a new directory") from None
-        old.pop("chainode_version", None)
+        old = read_config(out, "out")
+        version, this = old.pop("chainode_version", None), provenance()["chainode_version"]
+        if version != this:
+            raise InputError(f"out: {str(out)!r} was started by chainode {version}; this is chainode {this}. A sweep "
+                             "does not resume across versions (the points already written could differ from the "
+                             f"ones computed now): finish it with chainode {version}, or use a new folder")
         if old != json.loads(json.dumps(resolved)):
             raise InputError(f"out: {out} holds a different sweep (its {CONFIG_FILE} differs from this "
                              "configuration); use a new directory to run this one")
@@ -226,13 +248,8 @@ def open_sweep(path: str | os.PathLike, *, partial: bool = False,
     cfg_path = p / CONFIG_FILE
     if not cfg_path.is_file():
         raise DataError(f"path: {str(p)!r} is not a sweep directory (no {CONFIG_FILE})")
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise DataError(f"path: {cfg_path} is unreadable: {e}") from None
-    if cfg.get("format") != SWEEP_FORMAT:
-        raise DataError(f"path: {cfg_path} has format {cfg.get('format')!r}, expected {SWEEP_FORMAT!r}")
-    n_blocks = int(cfg["n_blocks"])
+    cfg = read_config(p, "path")
+    n_blocks = cfg["n_blocks"]
     files = [p / BLOCK_PATTERN.format(b) for b in range(n_blocks)]
     present = [f for f in files if f.exists()]
     missing = [b for b, f in enumerate(files) if not f.exists()]

@@ -1,0 +1,226 @@
+"""Sweeps under faults: damaged, foreign and misplaced blocks, kills, interrupts, two runs at once."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import chainode as cn
+
+BASE = {"chain": "uniform", "n_beads": 4, "radius": 2e-3, "t_end": 4e-5, "n_out": 9, "method": "dp5",
+        "rtol": 1e-8}
+
+
+def spec(lams=(1.0, 2.0, 3.0, 4.0), block_size=2, **base):
+    return cn.SweepSpec(base={**BASE, **base}, grid={"lam": list(lams)}, block_size=block_size)
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    """A finished sweep of 4 points in 2 blocks, and its data."""
+    out = tmp_path_factory.mktemp("sweeps") / "done"
+    cn.sweep(spec(), out, workers=1, progress=False)
+    return out, cn.open_sweep(out)
+
+
+def _copy(done, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(done[0], out, symlinks=True)
+    return out
+
+
+def _same(out, ref):
+    ds = cn.open_sweep(out)
+    for q in ("displacement", "velocity", "lam", "point"):
+        assert np.array_equal(ds[q].values, ref[q].values)
+
+
+@pytest.mark.parametrize("damage", ["corrupt", "truncated", "misplaced", "foreign"])
+def test_resume_verifies_each_block(done, tmp_path, damage):
+    # a corrupt block counted as done ("resumed 16, computed 0"); a block symlinked in from another
+    # sweep was resumed too (lam 8, 16, 4 read where 1, 2, 4 were asked)
+    out = _copy(done, tmp_path)
+    block = out / "block_000001.nc"
+    data = bytearray(block.read_bytes())
+    if damage == "corrupt":
+        for i in range(len(data) // 2, len(data) // 2 + 64):
+            data[i] ^= 0xFF
+        block.write_bytes(bytes(data))
+    elif damage == "truncated":
+        block.write_bytes(bytes(data[: len(data) // 3]))
+    elif damage == "misplaced":
+        shutil.copy(out / "block_000000.nc", block)
+    else:
+        other = tmp_path / "other"
+        cn.sweep(spec(lams=(8.0, 16.0, 4.0, 5.0)), other, workers=1, progress=False)
+        block.unlink()
+        block.symlink_to(other / "block_000001.nc")
+    r = cn.sweep(spec(), out, workers=1, progress=False)
+    assert (r.resumed, r.computed) == (2, 2)
+    assert r.rejected == ("block_000001.nc",)
+    assert (out / "block_000001.nc.rejected").exists() or (out / "block_000001.nc.rejected").is_symlink()
+    _same(out, done[1])
+    if damage == "foreign":
+        assert (tmp_path / "other" / "block_000001.nc").is_file()      # the other sweep's file is untouched
+
+
+@pytest.mark.parametrize("content", ["[]", "{", '{"format": "chainode-sweep/1"}',
+                                     '{"format": "chainode-sweep/1", "n_blocks": "two"}'])
+def test_a_malformed_sweep_json_is_a_data_error(done, tmp_path, capsys, content):
+    out = _copy(done, tmp_path)
+    (out / "sweep.json").write_text(content)
+    with pytest.raises(cn.DataError, match=r"sweep\.json"):
+        cn.open_sweep(out)
+    from chainode.cli import main
+
+    for command in ("info", "validate"):
+        assert main([command, str(out)]) == 1
+        assert "sweep.json" in capsys.readouterr().err
+    with pytest.raises(cn.ChainodeError, match=r"sweep\.json"):
+        cn.sweep(spec(), out, workers=1, progress=False)
+
+
+def test_a_sweep_does_not_resume_across_chainode_versions(done, tmp_path):
+    out = _copy(done, tmp_path)
+    d = json.loads((out / "sweep.json").read_text())
+    d["chainode_version"] = "0.0.1"
+    (out / "sweep.json").write_text(json.dumps(d))
+    with pytest.raises(cn.InputError, match=rf"^out: .*chainode 0\.0\.1.*{cn.__version__}"):
+        cn.sweep(spec(), out, workers=1, progress=False)
+
+
+def test_one_writer_per_sweep_folder(done, tmp_path):
+    from chainode.sweeps.journal import FolderLock  # noqa: I001
+
+    out = _copy(done, tmp_path)
+    with FolderLock(out):
+        with pytest.raises(cn.InputError, match=rf"^out: another chainode sweep .*process {os.getpid()}"):
+            cn.sweep(spec(), out, workers=1, progress=False)
+    assert cn.sweep(spec(), out, workers=1, progress=False).resumed == 4     # free again afterwards
+
+
+@pytest.mark.parametrize("scheduler", ["tcp://127.0.0.1:9", "nonsense"])
+def test_unreachable_scheduler_fails_fast(tmp_path, scheduler):
+    # Client(address) waited 30 s in silence, then a 21-frame traceback
+    t0 = time.perf_counter()
+    with pytest.raises(cn.InputError, match=r"^scheduler: "):
+        cn.sweep(spec(), tmp_path / "s", scheduler=scheduler, progress=False)
+    assert time.perf_counter() - t0 < 25
+
+
+def test_scheduler_of_a_wrong_type(tmp_path):
+    with pytest.raises(cn.InputError, match=r"^scheduler: "):
+        cn.sweep(spec(), tmp_path / "s", scheduler=object(), progress=False)
+
+
+@pytest.mark.parametrize("text, name", [
+    ("sweep = 3\n", "sweep"),
+    ('[base]\nmaterial = { density = 1.0 }\n', "base.material"),
+    (b'[base]\nn_beads = 3 # caf\xe9\n', "config"),
+])
+def test_sweep_config_errors(tmp_path, text, name):
+    cfg = tmp_path / "s.toml"
+    (cfg.write_bytes if isinstance(text, bytes) else cfg.write_text)(text)
+    with pytest.raises(cn.InputError, match=rf"^{name}\b"):
+        cn.load_sweep_config(cfg)
+    with pytest.raises(cn.InputError, match=r"^config\b"):
+        cn.load_sweep_config(tmp_path)
+
+
+_BUILDER = textwrap.dedent("""
+    import os, time
+    from chainode.sweeps import scene_from_params
+
+    def build(params):
+        with open(os.environ["FAULT_LOG"], "a") as f:
+            f.write(f"{os.getpid()} {params['lam']!r}\\n")
+        time.sleep(float(os.environ.get("FAULT_DELAY", "0.3")))
+        return scene_from_params(params)
+""")
+
+
+def _children(pid):
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+def _alive(pid):
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[-1].split()[0] != "Z"
+
+
+def _builder_config(tmp_path, n=12, block=4):
+    (tmp_path / "slow.py").write_text(_BUILDER)
+    lams = ", ".join(f"{1 + 0.25 * i:g}" for i in range(n))
+    base = "\n".join(f"{k} = {json.dumps(v)}" for k, v in BASE.items())
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(f'[sweep]\nblock_size = {block}\nbuilder = "slow:build"\n\n'
+                   f"[base]\n{base}\n\n[grid]\nlam = [{lams}]\n")
+    return cfg
+
+
+def _start(cfg, out, log, delay="0.3"):
+    # output to files: orphaned workers would hold a pipe open
+    path = os.pathsep.join([str(cfg.parent), os.environ.get("PYTHONPATH", "")])
+    return subprocess.Popen([sys.executable, "-m", "chainode", "sweep", str(cfg), "--out", str(out), "--workers", "2"],
+                            stdout=open(log.with_suffix(".out"), "w"), stderr=open(log.with_suffix(".err"), "w"),
+                            env={**os.environ, "FAULT_LOG": str(log), "FAULT_DELAY": delay, "PYTHONPATH": path})
+
+
+def _worker_points(log, parent):
+    """lam of the points the workers started (the parent builds the first scene once, for the layout)."""
+    rows = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
+    return {lam for pid, lam in rows if int(pid) != parent}
+
+
+def _wait_for_lines(log, n, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.exists() and len(log.read_text().splitlines()) >= n:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"the sweep did not start {n} points in {timeout} s")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_a_killed_sweep_loses_only_the_points_in_flight(tmp_path, sig):
+    # SIGKILL left both pool workers running for 30 s and lost 8 of 12 computed points; SIGINT printed
+    # a traceback
+    cfg, out, log = _builder_config(tmp_path), tmp_path / "out", tmp_path / "log.txt"
+    proc = _start(cfg, out, log)
+    _wait_for_lines(log, 7)                          # mid-sweep: the second block of four under way
+    workers = _children(proc.pid)
+    assert len(workers) >= 2
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    err = log.with_suffix(".err").read_text()
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers), "workers outlived their parent"
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "Traceback" not in err and "interrupted" in err
+    started = _worker_points(log, proc.pid)
+    log.unlink()
+    again = _start(cfg, out, log, delay="0")
+    again.wait(timeout=300)
+    assert again.returncode == 0, log.with_suffix(".err").read_text()
+    recomputed = _worker_points(log, again.pid)
+    assert len(recomputed & started) <= 2             # at most one point per worker was in flight
+    assert len(cn.open_sweep(out)["point"]) == 12
