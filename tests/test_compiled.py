@@ -155,7 +155,7 @@ def test_verlet_default_step_is_well_inside_the_stability_limit(container_scene)
     assert 0.0 < s.extra["omega_dt_max"] <= 2 * compiled.VERLET_SAFETY
     assert traj.energy_error < 1e-3
     # steps land on the output times: ceil(interval / dt) equal steps per interval
-    n_per = math.ceil((container_scene.times[1] - container_scene.times[0]) / s.extra["dt"])
+    n_per = math.ceil((container_scene.times[1] - container_scene.times[0]) / s.extra["dt_requested"])
     assert s.nsteps == n_per * (container_scene.times.size - 1)
 
 

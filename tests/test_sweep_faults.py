@@ -224,3 +224,35 @@ def test_a_killed_sweep_loses_only_the_points_in_flight(tmp_path, sig):
     recomputed = _worker_points(log, again.pid)
     assert len(recomputed & started) <= 2             # at most one point per worker was in flight
     assert len(cn.open_sweep(out)["point"]) == 12
+
+
+# ----------------------------------------------------------------------------- solver options (the solver base)
+_SMALL = cn.Scene(cn.Chain.uniform(4, radius=2e-3), impact_velocity=0.1, t_end=4e-5, n_out=9)
+
+
+@pytest.mark.parametrize("rtol", ["garbage", -1.0, float("nan"), None])
+def test_verlet_checks_rtol_like_every_method(rtol):
+    # rtol='garbage' was ignored by Verlet where every other method rejects it
+    with pytest.raises(cn.InputError, match="^rtol"):
+        cn.solve(_SMALL, method="verlet", rtol=rtol)
+
+
+def test_verlet_reports_the_step_it_took():
+    # a dt larger than the output spacing (5e-6 s) is cut to land on the output times; stats said 1e-5
+    traj = cn.solve(_SMALL, method="verlet", dt=1e-5, energy_bound=None)
+    spacing = _SMALL.times[1] - _SMALL.times[0]
+    x = traj.stats.extra
+    assert x["dt_requested"] == 1e-5 and x["dt_clipped"] and x["dt"] == pytest.approx(spacing, rel=1e-12)
+    assert traj.stats.nsteps == _SMALL.times.size - 1
+    fine = cn.solve(_SMALL, method="verlet", dt=spacing / 4.5, energy_bound=None).stats.extra
+    assert not fine["dt_clipped"] or fine["dt"] < fine["dt_requested"]
+    assert fine["dt"] == pytest.approx(spacing / 5, rel=1e-12)            # ceil(4.5) = 5 equal steps
+
+
+@pytest.mark.parametrize("method", ["cvode-adams", "cvode-bdf"])
+def test_cvode_max_step_is_checked_up_front(method):
+    # max_step = 1e-13 ran 10 s before CV_TOO_MUCH_WORK
+    t0 = time.perf_counter()
+    with pytest.raises(cn.InputError, match="^max_step"):
+        cn.solve(_SMALL, method=method, max_step=1e-13)
+    assert time.perf_counter() - t0 < 5

@@ -108,10 +108,10 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
     if not isinstance(scene, Scene):
         raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
     info = get_method(method)
+    rtol = finite_scalar("rtol", rtol)            # checked for every method: a fixed-step one ignores a valid one
+    if not 0.0 < rtol < 1.0:
+        raise InputError(f"rtol: must lie in (0, 1), got {rtol!r}")
     if info.adaptive:
-        rtol = finite_scalar("rtol", rtol)
-        if not 0.0 < rtol < 1.0:
-            raise InputError(f"rtol: must lie in (0, 1), got {rtol!r}")
         if rtol < RTOL_MIN:
             raise InputError(f"rtol: {rtol!r} is below 100 machine epsilons ({RTOL_MIN:.3g}), which no "
                              "method in double precision can honour; use rtol >= 2.3e-14")

@@ -215,11 +215,18 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         message = f"the state became inf or NaN by t = {t_reached:.6g} s (dt = {dt:.4g} s)"
     elif result is Result.MAX_STEPS_REACHED:
         message = f"too many steps: max_num_steps = {max_num_steps} reached"
+    # The step really taken: dt is cut to land on every output time (h = gap / ceil(gap / dt) per gap)
+    edges = np.unique(np.concatenate([[scene.t_start], times[(times > scene.t_start) & (times < t_reached)],
+                                      [t_reached]]))
+    gaps = np.diff(edges)
+    gaps = gaps[gaps > 0]
+    dt_used = float(np.max(gaps / np.maximum(np.ceil(gaps / dt * (1.0 - 1e-12)), 1.0))) if gaps.size else dt
     stats = make_stats(
         method="verlet", backend="compiled", result=result, rtol=float("nan"), atol=None,
         nrhs=int(w.n[_verlet.NRHS]), njac=0, nsteps=int(w.n[_verlet.NSTEPS]), nreject=0,
         wall_time=wall, t_reached=t_reached, detail=message,
-        extra={"dt": dt, "dt_default": dt_default, "omega_dt_max": omega_h,
+        extra={"dt": dt_used, "dt_requested": dt, "dt_clipped": bool(dt_used < dt * (1 - 1e-9)),
+               "dt_default": dt_default, "omega_dt_max": omega_h,
                **(_active.active_stats(aw) if active else {"active": False})},
     )
     return rec.trajectory(stats)
