@@ -459,8 +459,8 @@ def fault_damaged_block(work: Path, cfg: Path, env: dict, ref, how: str) -> None
     shutil.copytree(work / "reference", out_dir)
     block = out_dir / "block_000001.nc"
     data = bytearray(block.read_bytes())
-    if how == "corrupt":                                          # flip bytes inside the data
-        for i in range(len(data) // 2, len(data) // 2 + 64):
+    if how == "corrupt":                                          # flip bytes all through the file
+        for i in range(len(data) // 10, 9 * len(data) // 10, 97):
             data[i] ^= 0xFF
         block.write_bytes(bytes(data))
     elif how == "truncated":

@@ -50,8 +50,8 @@ def test_resume_verifies_each_block(done, tmp_path, damage):
     out = _copy(done, tmp_path)
     block = out / "block_000001.nc"
     data = bytearray(block.read_bytes())
-    if damage == "corrupt":
-        for i in range(len(data) // 2, len(data) // 2 + 64):
+    if damage == "corrupt":                          # bytes flipped all through the file: data and metadata
+        for i in range(len(data) // 10, 9 * len(data) // 10, 97):
             data[i] ^= 0xFF
         block.write_bytes(bytes(data))
     elif damage == "truncated":
