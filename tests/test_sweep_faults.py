@@ -222,7 +222,9 @@ def test_a_killed_sweep_loses_only_the_points_in_flight(tmp_path, sig):
     again.wait(timeout=300)
     assert again.returncode == 0, log.with_suffix(".err").read_text()
     recomputed = _worker_points(log, again.pid)
-    assert len(recomputed & started) <= 2             # at most one point per worker was in flight
+    # in flight: the points submitted and not yet on disk (computing, or back but not yet written: the
+    # submission window is two per worker)
+    assert len(recomputed & started) <= 4
     assert len(cn.open_sweep(out)["point"]) == 12
 
 
