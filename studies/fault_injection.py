@@ -486,8 +486,8 @@ def fault_damaged_block(work: Path, cfg: Path, env: dict, ref, how: str) -> None
     redone = len(log.read_text().split()) if log.exists() else 0
     if proc.returncode == 0 and redone == 0:
         problem("silently_accepted", name, "resumed as done (nothing recomputed, nothing refused)")
-    elif proc.returncode == 0 and redone > 2:
-        problem("recomputed_beyond_in_flight", name, f"{redone} points recomputed for one block of 2")
+    elif proc.returncode == 0 and redone > 4 + 1:   # one block of 4, and the parent builds one scene for the layout
+        problem("recomputed_beyond_in_flight", name, f"{redone} scenes built for one block of 4")
     if proc.returncode == 0:
         same_results(name, out_dir, ref)
     if how == "foreign" and not (work / "other_sweep" / "block_000001.nc").is_file():
