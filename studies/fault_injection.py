@@ -418,7 +418,7 @@ def fault_sweep_kill(work: Path, cfg: Path, env: dict, ref, delay: float, sig: i
                 os.kill(w, signal.SIGKILL)
     started = [float(x) for x in log.read_text().split()] if log.exists() else []
     written = on_disk_points(out_dir) if out_dir.exists() else set()
-    in_flight = 2                      # one point per worker
+    in_flight = 2 * 2                  # the submission window: two points per worker, two workers
     lost = len(set(started) - written)
     if lost > in_flight:
         problem("recomputed_beyond_in_flight", name, f"{len(set(started))} points started, {len(written)} on disk: "
@@ -447,8 +447,8 @@ def fault_concurrent(work: Path, cfg: Path, env: dict, ref) -> None:
     computed = [len(log.read_text().split()) if log.exists() else 0 for log in logs]
     if codes != [0, 1] or "another" not in "".join(err for _, err in results):
         problem("silently_accepted", name, f"exit statuses {codes}; expected one run and one refusal naming it")
-    if sum(computed) > ref.sizes["point"]:
-        problem("recomputed_beyond_in_flight", name, f"{sum(computed)} points computed for {ref.sizes['point']}")
+    if sum(computed) > ref.sizes["point"] + 1:    # every point once, and the parent builds one scene for the layout
+        problem("recomputed_beyond_in_flight", name, f"{sum(computed)} scenes built for {ref.sizes['point']} points")
     same_results(name, out_dir, ref)
 
 
