@@ -154,6 +154,11 @@ class PointJournal:
             with contextlib.suppress(FileNotFoundError):
                 self.path(i).unlink()
 
+    def tidy(self) -> None:
+        """Remove the journal's folder once no point is left in it (a finished sweep holds only its files)."""
+        with contextlib.suppress(OSError):
+            self.dir.rmdir()
+
 
 def block_problem(ds: Any, *, block: int, spec_json: str, points: list[int], swept: dict[str, np.ndarray],
                   sweep_format: str) -> str | None:
@@ -161,7 +166,7 @@ def block_problem(ds: Any, *, block: int, spec_json: str, points: list[int], swe
     attrs = ds.attrs
     if attrs.get("sweep_format") != sweep_format:
         return f"format {attrs.get('sweep_format')!r}, expected {sweep_format!r}"
-    if str(attrs.get("block")) != str(block):
+    if "block" in attrs and str(attrs["block"]) != str(block):   # blocks carry no number now: their points say it
         return f"it says it is block {attrs.get('block')!r}"
     try:
         same = json.loads(str(attrs.get("sweep_json"))) == json.loads(spec_json)

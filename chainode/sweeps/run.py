@@ -264,6 +264,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 finally:
                     for fut in running:
                         fut.cancel()
+    journal.tidy()
     return SweepResult(path=out, n_points=spec.n_points, n_blocks=spec.n_blocks, computed=computed,
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
                        elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected))
