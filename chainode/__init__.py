@@ -35,6 +35,7 @@ from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
 from .contacts import ContactLaw, PowerLaw
 from .dataset import scene_from_dataset, to_dataset
+from .dissipation import Dashpot, HuntCrossley, ViscoelasticHertz
 from .energy_transfer import interface_transfer, section_energy, trapped_energy
 from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
 from .events import SolveSpec, arrival_times, locate_events, solve_spec, states_at
@@ -112,6 +113,7 @@ __all__ = [
     "sweep", "open_sweep", "unstack_grid", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",
+    "ViscoelasticHertz", "Dashpot", "HuntCrossley",
     "RESTITUTION_C1", "RESTITUTION_C2", "viscoelastic_epsilon", "restitution_series", "dimensionless_damping",
     "damping_ratio", "dashpot_restitution", "dimensionless_restitution", "clipping_gain", "damping_for_restitution",
     "ErrorEstimate", "verify", "PerturbationGrowth", "perturbation_growth",

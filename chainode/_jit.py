@@ -22,8 +22,8 @@ __all__ = ["njit", "COMPILED_SOURCES"]
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
 #: Modules (relative to the package) whose compiled functions call each other.
-COMPILED_SOURCES = ("_jit.py", "contacts.py", "kernel.py", "energy_transfer.py", "solvers/_dopri.py",
-                    "solvers/_active.py", "solvers/_verlet.py", "solvers/_sundials.py")
+COMPILED_SOURCES = ("_jit.py", "contacts.py", "kernel.py", "energy_transfer.py", "dissipation.py",
+                    "solvers/_dopri.py", "solvers/_active.py", "solvers/_verlet.py", "solvers/_sundials.py")
 
 
 def _package_stamp() -> str:

@@ -69,10 +69,10 @@ def positive_count(name: str, value: Any) -> int:
 
 
 def exponent(name: str, value: Any) -> float:
-    """Check a contact-law exponent (p > 1)."""
+    """Check a contact-law exponent (p >= 1; p = 1 is a linear spring)."""
     p = finite_scalar(name, value)
-    if not p > 1.0:
-        raise InputError(f"{name}: the contact exponent must be > 1 (Hertz: 1.5), got {p!r}")
+    if not p >= 1.0:
+        raise InputError(f"{name}: the contact exponent must be >= 1 (Hertz: 1.5, a linear spring: 1), got {p!r}")
     return p
 
 

@@ -228,6 +228,7 @@ class Chain:
     static_force: float = 0.0
     materials: tuple[Material, ...] | None = field(default=None, compare=False)
     law: ContactLaw | tuple[ContactLaw, ...] = PowerLaw()
+    gap: Any = 0.0
 
     def __post_init__(self) -> None:
         radius = finite_array("radius", self.radius, positive=True, unit="m")
@@ -268,13 +269,23 @@ class Chain:
         object.__setattr__(self, "k", k)
         object.__setattr__(self, "p", p)
         object.__setattr__(self, "static_force", F0)
+        g_in = np.full(M - 1, self.gap, dtype=float) if np.ndim(self.gap) == 0 and not isinstance(
+            self.gap, (str, bytes, bool)) and _is_number(self.gap) else self.gap
+        gap = finite_array("gap", g_in, nonnegative=True, size=M - 1, unit="m")
+        if F0 > 0 and gap.size and gap.max() > 0:
+            c = int(np.argmax(gap > 0)) + 1
+            raise InputError(f"gap: contact {c} has a gap of {gap[c - 1]:g} m while the chain is preloaded "
+                             f"(static_force = {F0:g} N on every contact): a contact cannot be open and preloaded "
+                             "at once; give either gaps (a loose chain) or static_force")
+        object.__setattr__(self, "gap", gap)
 
     # ------------------------------------------------------------------ builders
     @classmethod
     def from_beads(cls, radii: Sequence[float], materials: Material | Sequence[Material] = STEEL,
                    *, p: float | Sequence[float] = HERTZ_EXPONENT,
                    k: float | Sequence[float] | None = None, left_wall: Any = None,
-                   right_wall: Any = None, static_force: float = 0.0, law: Any = None) -> "Chain":
+                   right_wall: Any = None, static_force: float = 0.0, law: Any = None,
+                   gap: Any = 0.0) -> "Chain":
         """A chain from per-bead radii and materials.
 
         Parameters
@@ -347,12 +358,13 @@ class Chain:
         lw = _make_wall(left_wall, "left", radius[0], mats[0], p_first, first_law)
         rw = _make_wall(right_wall, "right", radius[-1], mats[-1], p_last, last_law)
         return cls(radius=radius, mass=mass, k=k_arr, p=p_arr, left_wall=lw, right_wall=rw,
-                   static_force=static_force, materials=mats, law=laws)
+                   static_force=static_force, materials=mats, law=laws, gap=gap)
 
     @classmethod
     def uniform(cls, n_beads: int, radius: float = 4e-3, material: Material = STEEL, *,
                 p: float = HERTZ_EXPONENT, k: float | None = None, left_wall: Any = None,
-                right_wall: Any = None, static_force: float = 0.0, law: Any = None) -> "Chain":
+                right_wall: Any = None, static_force: float = 0.0, law: Any = None,
+                gap: Any = 0.0) -> "Chain":
         """A chain of ``n_beads`` identical beads of ``radius`` (m).
 
         Examples
@@ -365,13 +377,13 @@ class Chain:
         r = finite_scalar("radius", radius, positive=True, unit="m")
         _material("material", material)
         return cls.from_beads([r] * n, material, p=p, k=k, left_wall=left_wall,
-                              right_wall=right_wall, static_force=static_force, law=law)
+                              right_wall=right_wall, static_force=static_force, law=law, gap=gap)
 
     @classmethod
     def container(cls, n_left: int = 20, n_middle: int = 100, n_right: int = 20, *,
                   r_large: float = 4e-3, r_small: float = 2e-3, material: Material = STEEL,
                   left_wall: Any = None, right_wall: Any = None,
-                  static_force: float = 0.0, law: Any = None) -> "Chain":
+                  static_force: float = 0.0, law: Any = None, gap: Any = 0.0) -> "Chain":
         """The "granular container": large beads, then small ones, then large ones.
 
         The defaults are the paper's scene: 20 steel beads of radius 4 mm, 100 of 2 mm,
@@ -414,7 +426,7 @@ class Chain:
         _material("material", material)
         radii = [a] * nl + [b] * nm + [a] * nr
         return cls.from_beads(radii, material, left_wall=left_wall, right_wall=right_wall,
-                              static_force=static_force, law=law)
+                              static_force=static_force, law=law, gap=gap)
 
     # ------------------------------------------------------------- derived data
     @property
@@ -453,7 +465,7 @@ class Chain:
         out = np.zeros(self.n_contacts)
         for law, idx in self.law_groups():
             out[idx] = law.static_overlap(self.static_force, self.k[idx], self.p[idx])
-        return out
+        return out - self.gap
 
     def wall_delta0(self, side: str) -> float:
         """Static overlap of the ``side`` (``'left'``/``'right'``) wall contact, in m."""
@@ -571,6 +583,7 @@ class Chain:
             "materials": None if self.materials is None else [m.to_dict() for m in self.materials],
             "law": (self.law.to_dict() if isinstance(self.law, ContactLaw)
                     else [law.to_dict() for law in self.law]),
+            "gap": self.gap.tolist(),
         }
 
     @classmethod
@@ -583,7 +596,7 @@ class Chain:
                    right_wall=None if d.get("right_wall") is None else Wall(**d["right_wall"]),
                    static_force=d.get("static_force", 0.0),
                    materials=None if mats is None else tuple(Material(**m) for m in mats),
-                   law=d.get("law"))
+                   law=d.get("law"), gap=d.get("gap", 0.0))
 
     def __repr__(self) -> str:
         lw = self.left_wall and self.left_wall.kind
@@ -609,6 +622,14 @@ def _normalise_law(spec: Any, n_contacts: int) -> ContactLaw | tuple[ContactLaw,
     if laws and all(x == laws[0] for x in laws):
         return laws[0]
     return laws if laws else PowerLaw()
+
+
+def _is_number(x: Any) -> bool:
+    try:
+        float(x)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _count(name: str, value: Any, minimum: int = 0) -> int:

@@ -85,6 +85,8 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
     "sensor": {"long_name": "embedded-sensor force: mean of the bead's two contact forces", "units": "N"},
     "overlap": {"long_name": "contact overlap delta0 + x_c - x_(c+1) (> 0: in contact)", "units": "m"},
     "energy": {"long_name": "mechanical energy above the static state", "units": "J"},
+    "dissipated": {"long_name": "work dissipated by the contact laws since the start, integrated with the solution",
+                   "units": "J"},
     "radius": {"long_name": "bead radius", "units": "m"},
     "mass": {"long_name": "bead mass", "units": "kg"},
     "impact_velocity": {"long_name": "impact velocity of the run (bead 1, or the striker if any)",
@@ -357,6 +359,11 @@ def to_dataset(trajectories: Trajectory | Sequence[Trajectory], lam: Any = None,
     if "energy" in quantities:
         data["energy"] = (("lam", "time"), np.stack([_padded(t.energy, n_time) for t in trajs]),
                           VARIABLE_ATTRS["energy"])
+    if any(t.dissipated is not None for t in trajs):
+        zero = np.zeros(n_time)
+        data["dissipated"] = (("lam", "time"), np.stack([_padded(zero if t.dissipated is None else t.dissipated,
+                                                                 n_time) for t in trajs]),
+                              VARIABLE_ATTRS["dissipated"])
     data["radius"] = ("bead", np.asarray(radius, dtype=float), VARIABLE_ATTRS["radius"])
     data["mass"] = ("bead", np.asarray(mass, dtype=float), VARIABLE_ATTRS["mass"])
 

@@ -42,7 +42,7 @@ __all__ = [
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
     "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "contact_potential", "wall_potential",
     "overlaps", "forces", "net_forces",
-    "energy", "energy_series", "dissipated_power", "Counter", "scipy_functions",
+    "energy", "energy_series", "dissipated_power", "state_size", "work_state", "Counter", "scipy_functions",
 ]
 
 LBAND = 3
@@ -180,11 +180,17 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
         dydt[2 * M - 1] += P.external[1]
     for i in range(lo, hi):
         dydt[2 * i + 1] *= P.inv_mass[i]
+    if lo == 0 and hi == M and dydt.shape[0] > 2 * M:   # the whole chain, with the dissipated work
+        dydt[2 * M] = dissipated_power(y, P)
 
 
 @_jit
 def rhs(y, dydt, P):
-    """Write ``dy/dt`` of the interleaved state ``y`` into ``dydt`` (in place)."""
+    """Write ``dy/dt`` of the interleaved state ``y`` into ``dydt`` (in place).
+
+    A state one longer than ``2M`` carries the work dissipated so far (J) as its last
+    entry (:func:`work_state`): its rate, :func:`dissipated_power`, is written there.
+    """
     M = P.inv_mass.shape[0]
     rhs_window(y, dydt, P, 0, M, 0, M - 1)
 
@@ -428,6 +434,24 @@ def energy_series(Y, P):
     return out
 
 
+def state_size(P: KernelParams) -> int:
+    """Length of the integrated state: ``2M``, plus one for the dissipated work if some law dissipates."""
+    return 2 * P.inv_mass.shape[0] + (1 if P.dissipative else 0)
+
+
+def work_state(y0: np.ndarray, P: KernelParams) -> np.ndarray:
+    """The initial state ``y0`` (2M,) with the dissipated work (0 J) appended when the chain dissipates.
+
+    Every backend integrates this state, so the work dissipated is integrated with the
+    solution, to the solver's own tolerance, and the energy balance
+    ``E(t) + W(t) = E(t0)`` checks each run (:attr:`chainode.Trajectory.energy_error`).
+    The Jacobian leaves out the row of the work (it depends on every bead; nothing
+    depends on it, so Newton iterations converge without it).
+    """
+    y0 = np.asarray(y0, dtype=float)
+    return np.append(y0, 0.0) if P.dissipative and y0.shape[0] == 2 * P.inv_mass.shape[0] else y0
+
+
 class Counter:
     """Counts real right-hand-side and Jacobian evaluations."""
 
@@ -449,7 +473,7 @@ def scipy_functions(P: KernelParams, counter: Counter, *, jac: str = "banded"):
     jac : {'banded', 'dense', 'sparse'}
         Storage of the returned Jacobian (band storage with :func:`bands` ``(P)``).
     """
-    n = 2 * P.inv_mass.shape[0]
+    n = state_size(P)
     lband, uband = bands(P)
 
     def f(t, y):

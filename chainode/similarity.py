@@ -236,7 +236,24 @@ def _lam(name: str, lam: Any) -> float:
     return finite_scalar(name, lam, positive=True)
 
 
-def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False) -> Scene:
+def _scaled_chain_laws(chain: Chain, lam: float, p: float) -> Chain:
+    """``chain`` with the constant of every dissipative contact law (walls too) scaled by ``λ^σ``."""
+    def sc(law):
+        return law.scaled(lam, p) if getattr(law, "dissipative", False) and hasattr(law, "scaled") else law
+
+    laws = chain.law if not isinstance(chain.law, tuple) else tuple(sc(x) for x in chain.law)
+    if not isinstance(laws, tuple):
+        laws = sc(laws)
+    walls = {}
+    for side in ("left_wall", "right_wall"):
+        w = getattr(chain, side)
+        if w is not None:
+            walls[side] = replace(w, law=sc(w.law))
+    return replace(chain, law=laws, **walls)
+
+
+def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False, scale_damping: bool = False,
+                 scale_gaps: bool = False) -> Scene:
     """The scene struck at ``λ`` times its velocity, sampled where the law maps its times.
 
     The ``λ``-scene has impact (and striker) velocity ``λ v0``, the same start time
@@ -254,6 +271,13 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
         Also multiply the static force by ``λ^(2p/(p+1))`` (static overlaps by
         ``λ^(2/(p+1))``): the only way a precompressed chain can keep the law.
         Default False: the static force is kept, which breaks the law.
+    scale_damping : bool
+        Also multiply the constant of every dissipative contact law by ``λ^σ``
+        (:meth:`ScalingExponents.damping`: viscoelastic time ``λ^(−(p−1)/(p+1))``, dashpot
+        ``λ^((p−1)/(p+1))``, Hunt–Crossley ``λ^−1``): a damping law brings its own time
+        scale, and only so does the law survive it. Default False (the constants kept).
+    scale_gaps : bool
+        Also multiply the gaps of a loose chain by ``λ^(2/(p+1))`` (a gap is a length).
 
     Returns
     -------
@@ -275,6 +299,10 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
     chain = scene.chain
     if scale_precompression and chain.static_force > 0:
         chain = chain.with_static_force(chain.static_force * lam ** e.force)
+    if scale_damping:
+        chain = _scaled_chain_laws(chain, lam, e.p)
+    if scale_gaps and np.any(chain.gap > 0):
+        chain = replace(chain, gap=chain.gap * lam ** e.amplitude)
     striker = scene.striker
     if striker is not None:
         striker = replace(striker, velocity=striker.velocity * lam)
@@ -463,6 +491,7 @@ Sweep = LambdaSweep
 
 def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, method: str = "RK45",
                  rtol: float = 1e-10, atol: Any = "fixed", scale_precompression: bool = False,
+                 scale_damping: bool = False, scale_gaps: bool = False,
                  executor: Executor | None = None, **options: Any) -> LambdaSweep:
     """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
 
@@ -493,6 +522,9 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
         A number or a per-state array: used for every run as it is.
     scale_precompression : bool
         Scale the static force by ``λ^(2p/(p+1))`` (see :func:`scaled_scene`).
+    scale_damping, scale_gaps : bool
+        Scale the constants of dissipative contact laws by ``λ^σ`` and the gaps of a loose
+        chain by ``λ^(2/(p+1))`` (see :func:`scaled_scene`).
     executor : concurrent.futures.Executor, optional
         Run the solves through ``executor.map`` (for instance a process pool);
         default: one after the other in this process.
@@ -544,7 +576,8 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
         atol_value = None
     else:
         atol_value = atol
-    scenes = [scaled_scene(scene, float(lm), scale_precompression=scale_precompression) for lm in lam_arr]
+    scenes = [scaled_scene(scene, float(lm), scale_precompression=scale_precompression, scale_damping=scale_damping,
+                           scale_gaps=scale_gaps) for lm in lam_arr]
     jobs = [(s, method, rtol, atol_value, dict(options)) for s in scenes]
     runs = tuple(executor.map(_solve_one, jobs)) if executor is not None else tuple(map(_solve_one, jobs))
     return LambdaSweep(scene=scene, lams=tuple(float(x) for x in lam_arr), runs=runs, p=p,

@@ -100,6 +100,8 @@ class Recorder:
         self.sensor = np.full((n, nb), nan) if "sensor" in q else None
         # energy is always kept: it is one number per time and it checks every solve
         self.energy = np.full(n, nan)
+        # the work dissipated since t_start (J), integrated with the solution; zero for elastic chains
+        self.dissipated = np.full(n, nan) if self.params.dissipative else None
         self.n_recorded = 0
 
     @staticmethod
@@ -109,7 +111,11 @@ class Recorder:
         return np.array([i for i in scene.bead_index if i < nc], dtype=int)
 
     def record(self, j: int, y: np.ndarray) -> None:
-        """Store the state ``y`` (interleaved, SI) as output ``j``."""
+        """Store the state ``y`` (interleaved, SI; an entry past ``2M`` is the dissipated work) as output ``j``."""
+        n = 2 * self.params.inv_mass.shape[0]
+        if y.shape[0] > n:
+            self.dissipated[j] = y[n]
+            y = y[:n]
         x = y[0::2]
         if self.displacement is not None:
             self.displacement[j] = x[self.idx]
@@ -135,7 +141,7 @@ class Recorder:
             scene=scene, time=np.asarray(self.times), bead=scene.bead_labels,
             contact=self.cidx + scene.label_offset, displacement=self.displacement,
             velocity=self.velocity, force=self.force, overlap=self.overlap,
-            energy=self.energy, stats=stats, sensor=self.sensor,
+            energy=self.energy, stats=stats, sensor=self.sensor, dissipated=self.dissipated,
         )
 
 
@@ -184,6 +190,9 @@ class Trajectory:
     error_estimate : ErrorEstimate or None
         The estimated global error, if the solve was asked to verify itself
         (``solve(..., verify=True)``; see :func:`chainode.verify`).
+    dissipated : ndarray, shape (n_times,), or None
+        Work dissipated by the contact laws since the start, in J, integrated with the
+        solution (one more state); ``None`` for elastic chains.
 
     Examples
     --------
@@ -212,6 +221,7 @@ class Trajectory:
     stats: SolverStats
     sensor: np.ndarray | None = None
     error_estimate: Any = None
+    dissipated: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -230,12 +240,15 @@ class Trajectory:
 
     @property
     def energy_error(self) -> float:
-        """Largest relative energy change ``max |E(t) − E(t0)| / |E(t0)|`` over the run.
+        """Largest relative error of the energy balance ``max |E(t) + W(t) − E(t0)| / |E(t0)|``.
 
-        Needs no reference solution. ``nan`` if the run recorded no energy; for a chain
-        with zero energy the change is relative to 1 J.
+        ``W`` is the work dissipated since ``t0`` (:attr:`dissipated`, integrated with the
+        solution; zero for elastic contacts, where this is the energy change). Needs no
+        reference solution. ``nan`` if the run recorded no energy; for a chain with zero
+        energy the error is relative to 1 J.
         """
-        e = self.energy[np.isfinite(self.energy)]
+        e = self.energy if self.dissipated is None else self.energy + self.dissipated
+        e = e[np.isfinite(e)]
         if e.size == 0:
             return float("nan")
         e0 = abs(e[0]) if e[0] != 0 else 1.0

@@ -22,7 +22,7 @@ STEEL = cn.STEEL
     (lambda: cn.Chain.from_beads([1e-3, 0.0], STEEL), "radii"),
     (lambda: cn.Chain.from_beads([1e-3, -1e-3], STEEL), "radii"),
     (lambda: cn.Chain.from_beads([1e-3, math.nan], STEEL), "radii"),
-    (lambda: cn.Chain.from_beads([1e-3, 1e-3], STEEL, p=1.0, k=1e9), "p"),
+    (lambda: cn.Chain.from_beads([1e-3, 1e-3], STEEL, p=0.9, k=1e9), "p"),
     (lambda: cn.Chain.from_beads([1e-3, 1e-3], STEEL, p=0.5, k=1e9), "p"),
     (lambda: cn.Chain.from_beads([1e-3, 1e-3], STEEL, p=math.inf, k=1e9), "p"),
     (lambda: cn.Chain.from_beads([1e-3, 1e-3], STEEL, p=2.0), "k"),

@@ -220,6 +220,8 @@ def _attempt_window(w, h, P, lo, hi, c_lo, c_hi):
     k2, k3, k4, k5, k6, k7 = w.k[0], w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
     s0, s1 = 2 * lo, 2 * hi
     a, b = s0, s1 - 2
+    if lo == 0 and hi == P.inv_mass.shape[0]:
+        s1 = y.shape[0]                     # the whole chain: the dissipated work too, if it is a state
     edge[0, 0], edge[0, 1] = y[a], y[b]
     for i in range(s0, s1):
         ys[i] = y[i] + h * A21 * k1[i]

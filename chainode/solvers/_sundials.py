@@ -20,6 +20,7 @@ Parameter block ("user data") handed to the callbacks, float64::
     [3] RHS calls   [4] Jacobian calls   [5] non-finite RHS results
     [6] time of the first non-finite RHS result   [7] total length of the block
     [8] upper bandwidth the Jacobian is written with (:func:`chainode.kernel.bands`)
+    [9] states beyond 2M (1: the dissipated work of a dissipative chain, :func:`chainode.kernel.state_size`)
     [HEADER:] inv_mass (M), delta0 (M-1), law (M-1, int64 bits), par ((M-1) x NPAR),
               wall (2, int64 bits), wall_law (2, int64 bits), wall_par (2 x NPAR),
               wall_delta0 (2), external (2)
@@ -51,7 +52,7 @@ CV_BDF = 2
 CV_NORMAL = 1
 
 #: Length of the header of the parameter block.
-HEADER = 9
+HEADER = 10
 
 #: CVODE return flags: name and meaning.
 FLAG_NAMES = {
@@ -307,6 +308,7 @@ def pack_params(P: kernel.KernelParams) -> np.ndarray:
     pack[0] = M
     pack[7] = pack.size
     pack[8] = kernel.bands(P)[1]
+    pack[9] = kernel.state_size(P) - 2 * M
     pack[HEADER:] = body
     return pack
 
@@ -409,7 +411,7 @@ def _callbacks(kind_classes: tuple):
     @numba.cfunc(types.int32(types.float64, types.voidptr, types.voidptr, types.voidptr), cache=True)
     def rhs_cb(t, y, ydot, ud):
         pack = block(ud)
-        n = 2 * int(pack[0])
+        n = 2 * int(pack[0]) + int(pack[9])
         ya = vector(y, n)
         da = vector(ydot, n)
         rhs(ya, da, params(pack))
@@ -428,7 +430,7 @@ def _callbacks(kind_classes: tuple):
                              types.voidptr, types.voidptr, types.voidptr), cache=True)
     def jac_cb(t, y, fy, J, ud, tmp1, tmp2, tmp3):
         pack = block(ud)
-        n = 2 * int(pack[0])
+        n = 2 * int(pack[0]) + int(pack[9])
         ldim, smu, uband = int(pack[1]), int(pack[2]), int(pack[8])
         ya = vector(y, n)
         data = numba.carray(load_pointer(load_pointer(J, 0), _BAND_DATA), (n, ldim), f8)

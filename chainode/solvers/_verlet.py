@@ -6,7 +6,20 @@ One step of size ``h`` for ``ẍ = a(x)``::
     x_(n+1)   = x_n + h v_(n+1/2)
     v_(n+1)   = v_(n+1/2) + (h/2) a(x_(n+1))
 
-It is symplectic and time-reversible, of order 2, and costs one evaluation of
+Velocity-dependent (dissipative) contact forces ``a(x, v)``: the last half kick is made
+implicit, the trapezoidal rule on the velocities::
+
+    v_(n+1) = v_(n+1/2) + (h/2) a(x_(n+1), v_(n+1))
+
+solved by fixed-point iteration from ``v_(n+1/2) + (h/2) a_n`` to a relative change of
+:data:`VELOCITY_RTOL` (one RHS call per iteration; it contracts by about
+``(h/2) max(∂a/∂v)``, far below 1 at any stable step of a weakly damped chain). With
+``x_(n+1) = x_n + h v_n + (h²/2) a_n`` and ``v_(n+1) = v_n + (h/2)(a_n + a_(n+1))`` the
+scheme stays of order 2, and for elastic forces it *is* velocity Verlet (the
+iteration is not run). The dissipated work, the state's last entry, is integrated by
+the trapezoidal rule from the power at the two ends of the step (order 2 too).
+
+It is symplectic and time-reversible (elastic forces), of order 2, and costs one evaluation of
 :func:`chainode.kernel.rhs` per step (the acceleration at the new positions is the
 next step's first). Energy errors stay bounded, O((ω h)²), instead of drifting —
 as long as the step is below the stability limit ``ω_max h < 2`` of the highest
@@ -30,8 +43,8 @@ import numpy as np
 from .. import kernel
 from .._jit import njit
 
-__all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT",
-           "SUCCESS", "BUFFER_FULL", "TOO_MANY_STEPS", "UNSTABLE", "NOT_FINITE"]
+__all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT", "VELOCITY_RTOL", "MAX_ITERATIONS",
+           "SUCCESS", "BUFFER_FULL", "TOO_MANY_STEPS", "UNSTABLE", "NOT_FINITE", "NOT_CONVERGED"]
 
 _jit = njit
 
@@ -40,6 +53,12 @@ BUFFER_FULL = 1      #: the output buffer is full; call advance again
 TOO_MANY_STEPS = -3  #: max_num_steps steps taken (same code as the other backends)
 UNSTABLE = -4        #: ω_max h reached the stability limit
 NOT_FINITE = -5      #: the state became inf or NaN
+NOT_CONVERGED = -7   #: the implicit velocity update of a dissipative chain did not converge (same code as CVODE's)
+
+#: Relative change of the velocities at which the implicit half kick stops iterating.
+VELOCITY_RTOL = 1e-14
+#: Iterations of the implicit half kick before the step counts as failed.
+MAX_ITERATIONS = 60
 
 #: Velocity Verlet is linearly stable for ω h < 2.
 STABILITY_LIMIT = 2.0
@@ -61,6 +80,7 @@ class VerletWork(NamedTuple):
     scratch: np.ndarray
     s: np.ndarray
     n: np.ndarray
+    vhalf: np.ndarray
 
 
 def new_work(y0: np.ndarray, t0: float) -> VerletWork:
@@ -69,14 +89,48 @@ def new_work(y0: np.ndarray, t0: float) -> VerletWork:
     s = np.zeros(4)
     s[T] = t0
     return VerletWork(y=np.array(y0, dtype=float), dydt=np.zeros(n), scratch=np.zeros(max(n // 2 - 1, 1)),
-                      s=s, n=np.zeros(2, dtype=np.int64))
+                      s=s, n=np.zeros(2, dtype=np.int64), vhalf=np.zeros(max(n // 2, 1)))
 
 
 @_jit
 def _step(w, h, P):
-    """One kick–drift–kick step of size ``h`` (s); one RHS call."""
-    m = w.y.shape[0] // 2
+    """One kick–drift–kick step of size ``h`` (s); one RHS call (more for a dissipative chain).
+
+    Returns False if the implicit half kick of a dissipative chain did not converge.
+    """
+    m = P.inv_mass.shape[0]
+    if w.y.shape[0] > 2 * m:
+        return _step_dissipative(w, h, P)
     _step_window(w, h, P, 0, m, 0, m - 1)
+    return True
+
+
+@_jit
+def _step_dissipative(w, h, P):
+    """The step with the implicit (trapezoidal) last half kick and the dissipated work (module docstring)."""
+    y, a, vh = w.y, w.dydt, w.vhalf
+    m = P.inv_mass.shape[0]
+    power_old = a[2 * m]
+    for i in range(m):
+        vh[i] = y[2 * i + 1] + 0.5 * h * a[2 * i + 1]
+        y[2 * i] += h * vh[i]
+        y[2 * i + 1] = vh[i] + 0.5 * h * a[2 * i + 1]
+    converged = False
+    for _ in range(MAX_ITERATIONS):
+        kernel.rhs(y, a, P)
+        w.n[NRHS] += 1
+        change, size = 0.0, 0.0
+        for i in range(m):
+            v_new = vh[i] + 0.5 * h * a[2 * i + 1]
+            change = max(change, abs(v_new - y[2 * i + 1]))
+            size = max(size, abs(v_new))
+            y[2 * i + 1] = v_new
+        if change <= VELOCITY_RTOL * size:
+            converged = True
+            break
+    y[2 * m] += 0.5 * h * (power_old + a[2 * m])
+    w.n[NSTEPS] += 1
+    return converged
 
 
 @_jit
@@ -195,7 +249,8 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
                 return TOO_MANY_STEPS, n_filled
             if not _stable(w, h, P):
                 return UNSTABLE, n_filled
-            _step(w, h, P)
+            if not _step(w, h, P):
+                return NOT_CONVERGED, n_filled
             s[T] = target if k == n_sub - 1 else t_from + (k + 1) * h
         if not _finite(w.y):
             return NOT_FINITE, n_filled

@@ -40,15 +40,34 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
     used as it is.
     """
     n = 2 * scene.model_chain.n_beads
+    P = scene.kernel_params()
+    work = P.dissipative                       # the dissipated work is integrated as one more state
     if atol is None:
         xs, vs = scene.characteristic_scales()
-        a = np.empty(n)
-        a[0::2] = rtol * xs / np.sqrt(n)
-        a[1::2] = rtol * vs / np.sqrt(n)
+        a = np.empty(n + work)
+        a[0:n:2] = rtol * xs / np.sqrt(n)
+        a[1:n:2] = rtol * vs / np.sqrt(n)
+        if work:
+            a[n] = rtol * _energy_scale(scene, P) / np.sqrt(n)
         return a
     if np.ndim(atol) == 0:
-        return np.full(n, finite_scalar("atol", atol, positive=True))
-    return np.array(finite_array("atol", atol, positive=True, size=n))
+        a = np.full(n, finite_scalar("atol", atol, positive=True))
+    elif work and np.size(atol) == n + 1:        # already with the dissipated work's tolerance
+        return np.array(finite_array("atol", atol, positive=True, size=n + 1))
+    else:
+        a = np.array(finite_array("atol", atol, positive=True, size=n))
+    if work:
+        xs, vs = scene.characteristic_scales()
+        a = np.append(a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene, P) / np.sqrt(n))
+    return a
+
+
+def _energy_scale(scene: Scene, P) -> float:
+    """The scene's energy scale (J): its initial energy above the static state, or 1 J if zero."""
+    from .. import kernel
+
+    e = abs(float(kernel.energy(scene.initial_state(), P)))
+    return e if e > 0 else 1.0
 
 
 def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,

@@ -120,7 +120,8 @@ _TEXT: dict[Result, tuple[str, str]] = {
     Result.ERROR_TEST_FAILURES: ("the error test failed repeatedly during one step, or with |h| = min_step",
                                  "lower min_step, loosen rtol, or use an explicit method (dp5)"),
     Result.CONVERGENCE_FAILURES: ("the nonlinear solver failed to converge repeatedly, or with |h| = min_step",
-                                  "use Newton iteration (nonlinear_solver='newton'), lower min_step or loosen rtol"),
+                                  "use Newton iteration (nonlinear_solver='newton'), lower min_step or loosen rtol "
+                                  "(verlet on a dissipative chain: reduce dt)"),
     Result.LINEAR_SOLVER_FAILED: ("the linear solver failed", "loosen rtol/atol; check the step is not subnormal"),
     Result.TOO_MUCH_ACCURACY: ("the solver could not satisfy the accuracy demanded by rtol/atol",
                                "loosen rtol or atol"),

@@ -66,10 +66,13 @@ def _buffer(n_times: int, n_state: int) -> np.ndarray:
     return np.empty((rows, n_state))
 
 
-def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
+def _active_options(options: dict, norm_allowed: bool, n_beads: int, dissipative: bool = False) -> tuple[bool, str]:
     active = options.get("active")
+    if dissipative and active:
+        raise InputError("active: the active window does not integrate the dissipated work of velocity-dependent "
+                         "contact laws yet; pass active=False (every bead)")
     if active is None:
-        active = n_beads >= ACTIVE_MIN_BEADS
+        active = n_beads >= ACTIVE_MIN_BEADS and not dissipative
     if not isinstance(active, (bool, np.bool_)):
         raise InputError(f"active: expected True (integrate the moving window only), False (every bead) "
                          f"or None (True from {ACTIVE_MIN_BEADS} beads on), got {active!r}")
@@ -87,15 +90,16 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     opts = parse_options(options, span)
     max_num_steps, first_step = opts.max_num_steps, opts.first_step
     h_max = span if opts.max_step is None else min(span, opts.max_step)
-    active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
     P = scene.kernel_params()
+    active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads,
+                                   dissipative=P.dissipative)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     atol = np.ascontiguousarray(atol, dtype=float)
-    Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
+    Yout = _buffer(times.size, kernel.state_size(P))
 
     t0 = time.perf_counter()
-    y0 = scene.initial_state()
+    y0 = kernel.work_state(scene.initial_state(), P)
     w = _dopri.new_work(y0, scene.t_start, scene.t_end, 0.0, h_max)
     aw = _active.new_active_work(y0, P, atol, norm) if active else None
     h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
@@ -181,14 +185,15 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         dt, dt_default = finite_scalar("dt", options["dt"], positive=True, unit="s"), False
     else:
         dt, dt_default = default_verlet_step(scene), True
-    active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads)
     P = scene.kernel_params()
+    active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads,
+                                dissipative=P.dissipative)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
-    Yout = _buffer(times.size, 2 * scene.model_chain.n_beads)
+    Yout = _buffer(times.size, kernel.state_size(P))
 
     t0 = time.perf_counter()
-    y0 = scene.initial_state()
+    y0 = kernel.work_state(scene.initial_state(), P)
     w = _verlet.new_work(y0, scene.t_start)
     aw = _active.new_active_work(y0, P, np.ascontiguousarray(atol, dtype=float)) if active else None
     j, status = 0, _verlet.BUFFER_FULL
@@ -211,6 +216,10 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         message = (f"dt: the step {h:.4g} s is beyond velocity Verlet's stability limit 2/omega_max = "
                    f"{limit:.4g} s at t = {float(w.s[_verlet.T_WORST]):.6g} s (omega_max dt = {omega_h:.3g} >= 2, "
                    f"omega_max from the contact stiffness there)")
+    elif result is Result.CONVERGENCE_FAILURES:
+        message = (f"dt: the implicit velocity update of the dissipative contacts did not converge in "
+                   f"{_verlet.MAX_ITERATIONS} iterations at t = {t_reached:.6g} s: the step {dt:.4g} s is too "
+                   "large for the damping; reduce dt")
     elif result is Result.NOT_FINITE:
         message = f"the state became inf or NaN by t = {t_reached:.6g} s (dt = {dt:.4g} s)"
     elif result is Result.MAX_STEPS_REACHED:
@@ -236,7 +245,8 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
 _DP5_RESULTS = {_dopri.SUCCESS: Result.SUCCESSFUL, _dopri.STEP_UNDERFLOW: Result.STEP_UNDERFLOW,
                 _dopri.TOO_MANY_STEPS: Result.MAX_STEPS_REACHED}
 _VERLET_RESULTS = {_verlet.SUCCESS: Result.SUCCESSFUL, _verlet.TOO_MANY_STEPS: Result.MAX_STEPS_REACHED,
-                   _verlet.UNSTABLE: Result.UNSTABLE_STEP, _verlet.NOT_FINITE: Result.NOT_FINITE}
+                   _verlet.UNSTABLE: Result.UNSTABLE_STEP, _verlet.NOT_FINITE: Result.NOT_FINITE,
+                   _verlet.NOT_CONVERGED: Result.CONVERGENCE_FAILURES}
 
 register(MethodInfo(name="dp5", backend="compiled", run=run_dp5, options=DP5_OPTIONS,
                     description="compiled Dormand–Prince 5(4) with Hairer's PI step control and dense output"))

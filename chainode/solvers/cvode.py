@@ -454,8 +454,8 @@ def _make_run(name: str):
         opts = parse_options(name, options, scene.t_end - scene.t_start)
         P = scene.kernel_params()
         rec = Recorder(scene, P)
-        out = integrate(P, scene.initial_state(), scene.t_start, scene.times, scene.t_end, rtol, atol, opts,
-                        rec.record)
+        y0 = kernel.work_state(scene.initial_state(), P)
+        out = integrate(P, y0, scene.t_start, scene.times, scene.t_end, rtol, atol, opts, rec.record)
         if out.success:
             result = Result.SUCCESSFUL if out.n_recorded == scene.times.size else Result.ENDED_EARLY
         else:

@@ -32,7 +32,7 @@ def _run(name: str):
     def run(scene, rtol, atol, options):
         P = scene.kernel_params()
         counter = kernel.Counter()
-        y0 = scene.initial_state()
+        y0 = kernel.work_state(scene.initial_state(), P)
         rec = Recorder(scene, P)
         times = scene.times
         opts = parse_options(options, scene.t_end - scene.t_start)
