@@ -44,7 +44,7 @@ from .contacts import (
 )
 from .errors import InputError
 
-__all__ = ["ViscoelasticHertz", "Dashpot", "HuntCrossley", "DISSIPATIVE_LAWS"]
+__all__ = ["ViscoelasticHertz", "Dashpot", "HuntCrossley", "DISSIPATIVE_LAWS", "RateLaw", "RateCompiled"]
 
 
 # ------------------------------------------------------------------ compiled formulas
@@ -101,25 +101,30 @@ def _power(law, k, p, a, d, dd):
     return (_force(law, k, p, a, d, dd) - power_law_force(k, p, d)) * dd
 
 
-class ViscoelasticCompiled(CompiledLaw):
-    """``k δ^p + A k p δ^(p−1) δ̇``, clipped at zero (table columns k, p, A)."""
+class RateCompiled(CompiledLaw):
+    """The three rate laws, clipped at zero (table columns k, p, the law's constant, the law's code).
+
+    Column 3 holds the law's code (0 viscoelastic ``A``, 1 dashpot
+    ``c``, 2 Hunt–Crossley ``χ``), so one compiled class serves every dissipative law and
+    a chain mixing them still has a single law type in the kernel.
+    """
 
     dissipative = True
 
     @staticmethod
     @njit
     def force(par, c, d, dd):
-        return _force(0, par[c, 0], par[c, 1], par[c, 2], d, dd)
+        return _force(int(par[c, 3]), par[c, 0], par[c, 1], par[c, 2], d, dd)
 
     @staticmethod
     @njit
     def stiffness(par, c, d, dd):
-        return _stiffness(0, par[c, 0], par[c, 1], par[c, 2], d, dd)
+        return _stiffness(int(par[c, 3]), par[c, 0], par[c, 1], par[c, 2], d, dd)
 
     @staticmethod
     @njit
     def damping(par, c, d, dd):
-        return _damping(0, par[c, 0], par[c, 1], par[c, 2], d, dd)
+        return _damping(int(par[c, 3]), par[c, 0], par[c, 1], par[c, 2], d, dd)
 
     @staticmethod
     @njit
@@ -129,69 +134,7 @@ class ViscoelasticCompiled(CompiledLaw):
     @staticmethod
     @njit
     def power(par, c, d, dd):
-        return _power(0, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-
-class DashpotCompiled(CompiledLaw):
-    """``k δ^p + c δ̇``, clipped at zero (table columns k, p, c)."""
-
-    dissipative = True
-
-    @staticmethod
-    @njit
-    def force(par, c, d, dd):
-        return _force(1, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def stiffness(par, c, d, dd):
-        return _stiffness(1, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def damping(par, c, d, dd):
-        return _damping(1, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def potential(par, c, d):
-        return power_law_potential(par[c, 0], par[c, 1], d)
-
-    @staticmethod
-    @njit
-    def power(par, c, d, dd):
-        return _power(1, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-
-class HuntCrossleyCompiled(CompiledLaw):
-    """``k δ^p (1 + χ δ̇)``, clipped at zero (table columns k, p, χ)."""
-
-    dissipative = True
-
-    @staticmethod
-    @njit
-    def force(par, c, d, dd):
-        return _force(2, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def stiffness(par, c, d, dd):
-        return _stiffness(2, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def damping(par, c, d, dd):
-        return _damping(2, par[c, 0], par[c, 1], par[c, 2], d, dd)
-
-    @staticmethod
-    @njit
-    def potential(par, c, d):
-        return power_law_potential(par[c, 0], par[c, 1], d)
-
-    @staticmethod
-    @njit
-    def power(par, c, d, dd):
-        return _power(2, par[c, 0], par[c, 1], par[c, 2], d, dd)
+        return _power(int(par[c, 3]), par[c, 0], par[c, 1], par[c, 2], d, dd)
 
 
 # ------------------------------------------------------------------------ user layer
@@ -204,12 +147,16 @@ def _constant(name: str, value: Any, unit: str) -> float:
 
 
 @dataclass(frozen=True)
-class _RateLaw(ContactLaw):
-    """Common part of the dissipative laws (not registered)."""
+class RateLaw(ContactLaw):
+    """The common part of the dissipative laws: one damping constant, a rate term ``c δ^q δ̇``.
+
+    Not a law of its own (it has no name and is not registered); subclass it for a new rate
+    law and give its constant, ``overlap_power`` and the map to the effective constant ``c``.
+    """
 
     dissipative: ClassVar[bool] = True
-    #: Compiled class of the law.
-    _compiled: ClassVar[type[CompiledLaw]]
+    #: The law's code in :class:`RateCompiled` (table column 3).
+    _code: ClassVar[int]
     #: Name of the damping constant (the dataclass field).
     constant: ClassVar[str] = ""
 
@@ -218,10 +165,10 @@ class _RateLaw(ContactLaw):
         object.__setattr__(self, self.constant, _constant(self.constant, getattr(self, self.constant), par.unit))
 
     def compiled(self, p: np.ndarray) -> type[CompiledLaw]:
-        return self._compiled
+        return RateCompiled
 
     def extra_columns(self) -> tuple[float, ...]:
-        return (getattr(self, self.constant),)
+        return (getattr(self, self.constant), float(self._code))
 
     @classmethod
     def overlap_power(cls, p: float) -> float:
@@ -233,7 +180,7 @@ class _RateLaw(ContactLaw):
         raise NotImplementedError
 
     @classmethod
-    def _from_effective(cls, c: float, k: float, p: float) -> "_RateLaw":
+    def _from_effective(cls, c: float, k: float, p: float) -> "RateLaw":
         raise NotImplementedError
 
     def scaling_exponent(self, p: float) -> float:
@@ -242,14 +189,14 @@ class _RateLaw(ContactLaw):
 
         return scaling_exponents(p).damping(self.overlap_power(p))
 
-    def scaled(self, lam: float, p: float) -> "_RateLaw":
+    def scaled(self, lam: float, p: float) -> "RateLaw":
         """This law with its constant multiplied by ``λ^σ`` (:meth:`scaling_exponent`)."""
         lam = finite_scalar("lam", lam, positive=True)
         return type(self)(**{self.constant: getattr(self, self.constant) * lam ** self.scaling_exponent(p)})
 
     @classmethod
     def from_restitution(cls, restitution: float, impact_velocity: float, k: float, reduced_mass: float,
-                         p: float = 1.5) -> "_RateLaw":
+                         p: float = 1.5) -> "RateLaw":
         """The law whose two-body collision at ``impact_velocity`` (m s-1) has ``restitution``.
 
         ``k`` (N m-p), ``p`` and ``reduced_mass`` (kg) are those of the pair (the bead's mass
@@ -263,7 +210,7 @@ class _RateLaw(ContactLaw):
 
 
 @dataclass(frozen=True)
-class ViscoelasticHertz(_RateLaw):
+class ViscoelasticHertz(RateLaw):
     """Viscoelastic Hertz contact (Kuwabara & Kono 1987; Brilliantov et al. 1996).
 
     ``F = max(k δ^p + A k p δ^(p−1) δ̇, 0)`` for ``δ > 0``; for Hertz (p = 1.5)
@@ -286,7 +233,7 @@ class ViscoelasticHertz(_RateLaw):
     damping_time: float = 0.0
     constant: ClassVar[str] = "damping_time"
     parameters: ClassVar[tuple[Parameter, ...]] = (K, P, Parameter("damping_time", "s", "viscoelastic time A"))
-    _compiled: ClassVar[type[CompiledLaw]] = ViscoelasticCompiled
+    _code: ClassVar[int] = 0
 
     @classmethod
     def overlap_power(cls, p: float) -> float:
@@ -327,7 +274,7 @@ class ViscoelasticHertz(_RateLaw):
 
 
 @dataclass(frozen=True)
-class Dashpot(_RateLaw):
+class Dashpot(RateLaw):
     """Power law with a linear dashpot: ``F = max(k δ^p + c δ̇, 0)`` for ``δ > 0``.
 
     Parameters
@@ -346,7 +293,7 @@ class Dashpot(_RateLaw):
     c: float = 0.0
     constant: ClassVar[str] = "c"
     parameters: ClassVar[tuple[Parameter, ...]] = (K, P, Parameter("c", "N s m-1", "dashpot constant"))
-    _compiled: ClassVar[type[CompiledLaw]] = DashpotCompiled
+    _code: ClassVar[int] = 1
 
     @classmethod
     def overlap_power(cls, p: float) -> float:
@@ -361,7 +308,7 @@ class Dashpot(_RateLaw):
 
 
 @dataclass(frozen=True)
-class HuntCrossley(_RateLaw):
+class HuntCrossley(RateLaw):
     """Hunt–Crossley contact: ``F = max(k δ^p (1 + χ δ̇), 0)`` for ``δ > 0``.
 
     Parameters
@@ -381,7 +328,7 @@ class HuntCrossley(_RateLaw):
     chi: float = 0.0
     constant: ClassVar[str] = "chi"
     parameters: ClassVar[tuple[Parameter, ...]] = (K, P, Parameter("chi", "s m-1", "Hunt-Crossley damping factor"))
-    _compiled: ClassVar[type[CompiledLaw]] = HuntCrossleyCompiled
+    _code: ClassVar[int] = 2
 
     @classmethod
     def overlap_power(cls, p: float) -> float:
@@ -396,4 +343,4 @@ class HuntCrossley(_RateLaw):
 
 
 #: The dissipative laws by name.
-DISSIPATIVE_LAWS: dict[str, type[_RateLaw]] = {c.name: c for c in (ViscoelasticHertz, Dashpot, HuntCrossley)}
+DISSIPATIVE_LAWS: dict[str, type[RateLaw]] = {c.name: c for c in (ViscoelasticHertz, Dashpot, HuntCrossley)}
