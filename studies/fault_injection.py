@@ -293,8 +293,11 @@ def alive(pid: int) -> bool:
     return False
 
 
-def on_disk_points(folder: Path) -> set[float]:
-    """lam values of the points whose results are on disk and readable (blocks and per-point records)."""
+def on_disk_points(folder: Path, lam_of=None) -> set[float]:
+    """lam values of the points whose results are on disk and readable (blocks and per-point records).
+
+    ``lam_of`` maps a point index to its lam (the reference sweep's); without it per-point records are not counted.
+    """
     import xarray as xr
 
     lams: set[float] = set()
@@ -303,6 +306,10 @@ def on_disk_points(folder: Path) -> set[float]:
             with xr.open_dataset(f, engine="netcdf4") as b:
                 if "lam" in b.variables and "point" in b.dims:
                     lams |= {float(v) for v in np.atleast_1d(b["lam"].values)}
+    if lam_of is not None:
+        for f in folder.glob(".points/point_*.npz"):              # the sweep's record of each finished point
+            with contextlib.suppress(Exception), np.load(f, allow_pickle=False) as z:
+                lams.add(float(lam_of[int(json.loads(str(z["__meta__"]))["index"])]))
     return lams
 
 
@@ -417,7 +424,7 @@ def fault_sweep_kill(work: Path, cfg: Path, env: dict, ref, delay: float, sig: i
             with contextlib.suppress(ProcessLookupError):
                 os.kill(w, signal.SIGKILL)
     started = [float(x) for x in log.read_text().split()] if log.exists() else []
-    written = on_disk_points(out_dir) if out_dir.exists() else set()
+    written = on_disk_points(out_dir, ref["lam"].values) if out_dir.exists() else set()
     in_flight = 2 * 2                  # the submission window: two points per worker, two workers
     lost = len(set(started) - written)
     if lost > in_flight:
@@ -427,7 +434,10 @@ def fault_sweep_kill(work: Path, cfg: Path, env: dict, ref, delay: float, sig: i
     proc = launch(["sweep", cfg, "--out", out_dir, "--workers", 2], env={**e, "FAULT_DELAY": "0"})
     out, err = wait_gone(proc, name + " (resume)", timeout=600)
     traceback_in(name + " (resume)", err)
-    recomputed = {float(x) for x in log.read_text().split()} if log.exists() else set()
+    built = [float(x) for x in log.read_text().split()] if log.exists() else []
+    if float(ref["lam"].values[0]) in built:   # the parent builds the first point once for the layout
+        built.remove(float(ref["lam"].values[0]))
+    recomputed = set(built)
     if recomputed & written:
         problem("results_lost", name, f"{len(recomputed & written)} point(s) on disk computed again on resume")
     same_results(name, out_dir, ref)
