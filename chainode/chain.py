@@ -210,6 +210,13 @@ class Chain:
     law : ContactLaw, str, dict or sequence of them, optional
         Contact law of the bead–bead contacts (:mod:`chainode.contacts`): one for all, or
         one per contact (M−1). Default the power law ``k δ^p``.
+    gap : float or array_like, shape (M-1,)
+        Gap of each bead–bead contact at rest, in m (>= 0; a loose chain). Not with
+        ``static_force``.
+    background_damping : float or array_like, shape (M,)
+        Damping ``η_i`` of each bead against the fixed frame (the force ``−η_i v_i``: a
+        surrounding fluid, a track), in kg s-1 (>= 0); one for all beads or one per bead.
+        Default 0.
 
     Examples
     --------
@@ -217,6 +224,8 @@ class Chain:
     >>> chain = cn.Chain.container()
     >>> chain.n_beads, f"{chain.mass[0]:.4g}", f"{chain.mass[20]:.4g}"
     (140, '0.002091', '0.0002614')
+    >>> cn.Chain.uniform(3, background_damping=0.01).background_damping.tolist()
+    [0.01, 0.01, 0.01]
     """
 
     radius: np.ndarray
@@ -229,6 +238,7 @@ class Chain:
     materials: tuple[Material, ...] | None = field(default=None, compare=False)
     law: ContactLaw | tuple[ContactLaw, ...] = PowerLaw()
     gap: Any = 0.0
+    background_damping: Any = 0.0
 
     def __post_init__(self) -> None:
         radius = finite_array("radius", self.radius, positive=True, unit="m")
@@ -278,6 +288,7 @@ class Chain:
                              f"(static_force = {F0:g} N on every contact): a contact cannot be open and preloaded "
                              "at once; give either gaps (a loose chain) or static_force")
         object.__setattr__(self, "gap", gap)
+        object.__setattr__(self, "background_damping", _per_bead_damping(self.background_damping, M))
 
     # ------------------------------------------------------------------ builders
     @classmethod
@@ -285,7 +296,7 @@ class Chain:
                    *, p: float | Sequence[float] = HERTZ_EXPONENT,
                    k: float | Sequence[float] | None = None, left_wall: Any = None,
                    right_wall: Any = None, static_force: float = 0.0, law: Any = None,
-                   gap: Any = 0.0) -> "Chain":
+                   gap: Any = 0.0, background_damping: Any = 0.0) -> "Chain":
         """A chain from per-bead radii and materials.
 
         Parameters
@@ -306,6 +317,10 @@ class Chain:
             Precompression F0, in N.
         law : ContactLaw, str, dict or sequence of them, optional
             Contact law(s) (:mod:`chainode.contacts`); the walls take that of their end contact.
+        gap : float or sequence of float
+            Gap(s) of the bead–bead contacts at rest, in m (a loose chain).
+        background_damping : float or sequence of float
+            Damping of each bead against the fixed frame, in kg s-1 (see :class:`Chain`).
 
         Examples
         --------
@@ -358,13 +373,14 @@ class Chain:
         lw = _make_wall(left_wall, "left", radius[0], mats[0], p_first, first_law)
         rw = _make_wall(right_wall, "right", radius[-1], mats[-1], p_last, last_law)
         return cls(radius=radius, mass=mass, k=k_arr, p=p_arr, left_wall=lw, right_wall=rw,
-                   static_force=static_force, materials=mats, law=laws, gap=gap)
+                   static_force=static_force, materials=mats, law=laws, gap=gap,
+                   background_damping=background_damping)
 
     @classmethod
     def uniform(cls, n_beads: int, radius: float = 4e-3, material: Material = STEEL, *,
                 p: float = HERTZ_EXPONENT, k: float | None = None, left_wall: Any = None,
                 right_wall: Any = None, static_force: float = 0.0, law: Any = None,
-                gap: Any = 0.0) -> "Chain":
+                gap: Any = 0.0, background_damping: Any = 0.0) -> "Chain":
         """A chain of ``n_beads`` identical beads of ``radius`` (m).
 
         Examples
@@ -377,13 +393,15 @@ class Chain:
         r = finite_scalar("radius", radius, positive=True, unit="m")
         _material("material", material)
         return cls.from_beads([r] * n, material, p=p, k=k, left_wall=left_wall,
-                              right_wall=right_wall, static_force=static_force, law=law, gap=gap)
+                              right_wall=right_wall, static_force=static_force, law=law, gap=gap,
+                              background_damping=background_damping)
 
     @classmethod
     def container(cls, n_left: int = 20, n_middle: int = 100, n_right: int = 20, *,
                   r_large: float = 4e-3, r_small: float = 2e-3, material: Material = STEEL,
                   left_wall: Any = None, right_wall: Any = None,
-                  static_force: float = 0.0, law: Any = None, gap: Any = 0.0) -> "Chain":
+                  static_force: float = 0.0, law: Any = None, gap: Any = 0.0,
+                  background_damping: Any = 0.0) -> "Chain":
         """The "granular container": large beads, then small ones, then large ones.
 
         The defaults are the paper's scene: 20 steel beads of radius 4 mm, 100 of 2 mm,
@@ -403,6 +421,8 @@ class Chain:
             Precompression F0, in N.
         law : ContactLaw, str, dict or sequence of them, optional
             Contact law(s), as in :meth:`from_beads`.
+        gap, background_damping
+            As in :meth:`from_beads`.
 
         Examples
         --------
@@ -426,7 +446,8 @@ class Chain:
         _material("material", material)
         radii = [a] * nl + [b] * nm + [a] * nr
         return cls.from_beads(radii, material, left_wall=left_wall, right_wall=right_wall,
-                              static_force=static_force, law=law, gap=gap)
+                              static_force=static_force, law=law, gap=gap,
+                              background_damping=background_damping)
 
     # ------------------------------------------------------------- derived data
     @property
@@ -546,7 +567,7 @@ class Chain:
         return KernelParams.make(
             inv_mass=1.0 / self.mass, delta0=self.delta0, law=law, par=par, wall=wall, wall_law=wall_law,
             wall_par=wall_par, wall_delta0=wall_d0, external=np.array(self.external_force),
-            kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
+            drag=self.background_damping, kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
         )
 
     def static_residual(self) -> float:
@@ -584,6 +605,7 @@ class Chain:
             "law": (self.law.to_dict() if isinstance(self.law, ContactLaw)
                     else [law.to_dict() for law in self.law]),
             "gap": self.gap.tolist(),
+            "background_damping": self.background_damping.tolist(),
         }
 
     @classmethod
@@ -596,13 +618,16 @@ class Chain:
                    right_wall=None if d.get("right_wall") is None else Wall(**d["right_wall"]),
                    static_force=d.get("static_force", 0.0),
                    materials=None if mats is None else tuple(Material(**m) for m in mats),
-                   law=d.get("law"), gap=d.get("gap", 0.0))
+                   law=d.get("law"), gap=d.get("gap", 0.0),
+                   background_damping=d.get("background_damping", 0.0))
 
     def __repr__(self) -> str:
         lw = self.left_wall and self.left_wall.kind
         rw = self.right_wall and self.right_wall.kind
         walls = f"left_wall={lw}, right_wall={rw}"
         laws = "" if self.law_names == ["power"] else f", law={'+'.join(self.law_names)}"
+        if np.any(self.background_damping > 0):
+            laws += f", background_damping up to {self.background_damping.max():g} kg/s"
         return (f"Chain(n_beads={self.n_beads}, radius {self.radius.min():.3g}–{self.radius.max():.3g} m, "
                 f"p={np.unique(self.p).tolist()}{laws}, {walls}, static_force={self.static_force:g} N)")
 
@@ -622,6 +647,26 @@ def _normalise_law(spec: Any, n_contacts: int) -> ContactLaw | tuple[ContactLaw,
     if laws and all(x == laws[0] for x in laws):
         return laws[0]
     return laws if laws else PowerLaw()
+
+
+def _per_bead_damping(value: Any, n_beads: int) -> np.ndarray:
+    """``background_damping`` as ``n_beads`` values >= 0 (kg s-1): one for all beads, or one per bead."""
+    name, unit = "background_damping", "kg s-1"
+    if np.ndim(value) == 0:
+        eta = finite_scalar(name, value, unit=unit)
+        if eta < 0:
+            raise InputError(f"{name}: must be >= 0 kg s-1 (a negative damping feeds energy in), got {eta!r}")
+        out = np.full(n_beads, eta)
+        out.setflags(write=False)
+        return out
+    if np.ndim(value) == 1 and len(value) != n_beads:
+        raise InputError(f"{name}: expected one value for all beads or {n_beads} (one per bead), got {len(value)}")
+    eta = finite_array(name, value, size=n_beads, unit=unit)
+    if (eta < 0).any():
+        i = int(np.flatnonzero(eta < 0)[0])
+        raise InputError(f"{name}: must be >= 0 kg s-1 (a negative damping feeds energy in); "
+                         f"bead {i + 1} has {float(eta[i])!r}")
+    return eta
 
 
 def _is_number(x: Any) -> bool:

@@ -210,6 +210,9 @@ SCENE_VARIABLES: dict[str, tuple[str, str, dict[str, str]]] = {
     "contact_k": ("k", "chain_contact", {"long_name": "contact constant k of F = k delta^p", "units": "N m-p",
                                          "comment": "units N m^-p with p the contact's exponent"}),
     "contact_p": ("p", "chain_contact", {"long_name": "contact exponent p of F = k delta^p", "units": "1"}),
+    "chain_background_damping": ("background_damping", "chain_bead",
+                                 {"long_name": "background damping eta of each bead against the fixed frame "
+                                               "(force -eta v)", "units": "kg s-1"}),
 }
 _MATERIAL_FIELDS = {
     "youngs_modulus": {"long_name": "Young's modulus", "units": "Pa"},

@@ -12,11 +12,12 @@ with displacements ``x_i`` (m) from the static configuration and velocities ``v_
 (m s-1). The equations of motion are
 
     dx_i/dt = v_i
-    m_i dv_i/dt = f_{i-1} − f_i + [i = 1] (f_L + F_1) − [i = M] (f_R − F_M)
+    m_i dv_i/dt = f_{i-1} − f_i + [i = 1] (f_L + F_1) − [i = M] (f_R − F_M) − η_i v_i
 
 with bead–bead forces ``f_c = F_c(δ_c, δ̇_c)``, ``δ_c = δ0_c + x_c − x_{c+1}``,
 ``δ̇_c = v_c − v_{c+1}``, left-wall force ``f_L = F_L(δ0_L − x_1, −v_1)``, right-wall
-force ``f_R = F_R(δ0_R + x_M, v_M)`` and constant external forces ``F_1``, ``F_M``; each
+force ``f_R = F_R(δ0_R + x_M, v_M)``, constant external forces ``F_1``, ``F_M`` and the
+background damping ``η_i`` (kg s-1) of each bead against the fixed frame; each
 ``F`` is the contact law of that contact (elastic: ``k max(δ, 0)^p``). In this layout the
 Jacobian is banded with ``LBAND = 3`` sub-diagonals and ``UBAND = 1`` super-diagonal for
 elastic laws; a velocity-dependent law adds ``dv_c/dv_(c+1)`` on a second super-diagonal
@@ -42,7 +43,8 @@ __all__ = [
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
     "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "contact_potential", "wall_potential",
     "overlaps", "forces", "net_forces",
-    "energy", "energy_series", "dissipated_power", "state_size", "work_state", "Counter", "scipy_functions",
+    "energy", "energy_series", "dissipated_power", "window_power", "state_size", "work_state", "Counter",
+    "scipy_functions",
 ]
 
 LBAND = 3
@@ -57,7 +59,9 @@ class KernelParams(NamedTuple):
     ``par`` (M−1, :data:`chainode.contacts.NPAR`) its law's parameters (``k`` in N m-p,
     ``p``, then the law's own); ``wall`` (2,) int64, 1 where the (left, right) wall
     exists; ``wall_law``, ``wall_par``, ``wall_delta0`` the same for the wall contacts;
-    ``external`` (2,) the constant forces on bead 1 and bead M, in N; ``kinds`` a tuple of
+    ``external`` (2,) the constant forces on bead 1 and bead M, in N; ``drag`` (M,) the
+    background damping ``η_i`` of each bead against the fixed frame (the force ``−η_i v_i``),
+    in kg s-1; ``kinds`` a tuple of
     :class:`chainode.contacts.CompiledLaw` markers, one per compiled law present (its
     *type* selects the compiled code).
     """
@@ -71,6 +75,7 @@ class KernelParams(NamedTuple):
     wall_par: np.ndarray
     wall_delta0: np.ndarray
     external: np.ndarray
+    drag: np.ndarray
     kinds: tuple
 
     @classmethod
@@ -92,14 +97,22 @@ class KernelParams(NamedTuple):
         return self.par[:, 1]
 
     @property
-    def dissipative(self) -> bool:
+    def rate_dependent(self) -> bool:
         """Whether some compiled law of the chain depends on the overlap rate."""
         return any(getattr(kd.law, "dissipative", False) for kd in self.kinds)
 
+    @property
+    def dissipative(self) -> bool:
+        """Whether the chain loses energy: a rate-dependent contact law or background damping."""
+        return self.rate_dependent or bool(np.any(self.drag > 0.0))
+
 
 def bands(P: KernelParams) -> tuple[int, int]:
-    """``(lband, uband)`` of the Jacobian of :func:`rhs`: ``(3, 1)``, or ``(3, 2)`` with a dissipative law."""
-    return (LBAND, 2) if P.dissipative else (LBAND, UBAND)
+    """``(lband, uband)`` of the Jacobian of :func:`rhs`: ``(3, 1)``, or ``(3, 2)`` with a rate-dependent law.
+
+    Background damping adds to the diagonal only.
+    """
+    return (LBAND, 2) if P.rate_dependent else (LBAND, UBAND)
 
 
 @_jit
@@ -146,6 +159,10 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
     left out (``c_lo = lo``: the window's left end free) exerts no force. The walls and
     external forces act when bead 1 or bead M is in the window. :func:`rhs` is this
     function over the whole chain (``0, M, 0, M − 1``): the equations are written once.
+
+    A state one longer than ``2M`` carries the dissipated work: its rate, the power
+    dissipated by the contacts ``c_lo .. c_hi−1`` and the background damping of the beads
+    ``lo .. hi−1`` (:func:`window_power`), is written to ``dydt[2M]``.
     """
     M = P.inv_mass.shape[0]
     for i in range(lo, hi):
@@ -179,9 +196,9 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
     if hi == M and lo < M:
         dydt[2 * M - 1] += P.external[1]
     for i in range(lo, hi):
-        dydt[2 * i + 1] *= P.inv_mass[i]
-    if lo == 0 and hi == M and dydt.shape[0] > 2 * M:   # the whole chain, with the dissipated work
-        dydt[2 * M] = dissipated_power(y, P)
+        dydt[2 * i + 1] = (dydt[2 * i + 1] - P.drag[i] * y[2 * i + 1]) * P.inv_mass[i]
+    if dydt.shape[0] > 2 * M:                 # the dissipated work is a state
+        dydt[2 * M] = window_power(y, P, lo, hi, c_lo, c_hi)
 
 
 @_jit
@@ -238,6 +255,8 @@ def jacobian_banded(y, ab, P):
             _band_add(ab, ub, a, b, g * ma)
             _band_add(ab, ub, b, a, g * mb)
             _band_add(ab, ub, b, b, -g * mb)
+    for i in range(M):
+        ab[ub, 2 * i + 1] -= P.drag[i] * P.inv_mass[i]   # background damping: dv_i/dv_i
     if P.wall[0] != 0:
         d, dd = P.wall_delta0[0] - y[0], -y[1]
         ab[ub + 1, 0] -= wall_stiffness(P, 0, d, dd) * P.inv_mass[0]
@@ -409,18 +428,33 @@ def energy(y, P):
 
 @_jit
 def dissipated_power(y, P):
-    """Power (W) the contact laws dissipate at the state ``y``: zero for elastic laws.
+    """Power (W) the contact laws and the background damping dissipate at the state ``y``.
 
-    ``dE/dt = −dissipated_power``: integrated along a run it closes the energy balance.
+    Zero for elastic laws without background damping. ``dE/dt = −dissipated_power``:
+    integrated along a run it closes the energy balance.
+    """
+    M = P.inv_mass.shape[0]
+    return window_power(y, P, 0, M, 0, M - 1)
+
+
+@_jit
+def window_power(y, P, lo, hi, c_lo, c_hi):
+    """:func:`dissipated_power` of the contacts ``c_lo .. c_hi−1`` and the beads ``lo .. hi−1`` (W).
+
+    The walls count when bead 1 or bead M is among the beads; the background damping of
+    bead ``i`` dissipates ``η_i v_i²``.
     """
     M = P.inv_mass.shape[0]
     w = 0.0
-    for c in range(M - 1):
+    for c in range(c_lo, c_hi):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
         w += contacts.power(P.kinds, P.law[c], P.par, c, d, y[2 * c + 1] - y[2 * c + 3])
-    if P.wall[0] != 0:
+    for i in range(lo, hi):
+        v = y[2 * i + 1]
+        w += P.drag[i] * v * v
+    if lo == 0 and hi > 0 and P.wall[0] != 0:
         w += contacts.power(P.kinds, P.wall_law[0], P.wall_par, 0, P.wall_delta0[0] - y[0], -y[1])
-    if P.wall[1] != 0:
+    if hi == M and lo < M and P.wall[1] != 0:
         w += contacts.power(P.kinds, P.wall_law[1], P.wall_par, 1, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
     return w
 

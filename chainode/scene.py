@@ -231,7 +231,11 @@ class Scene:
 
     @property
     def model_chain(self) -> Chain:
-        """The chain that is integrated: with the striker prepended as bead 0, if any."""
+        """The chain that is integrated: with the striker prepended as bead 0, if any.
+
+        The striker moves through the same surroundings as bead 1: it takes bead 1's
+        background damping.
+        """
         if self.striker is None:
             return self.chain
         ch, s = self.chain, self.striker
@@ -248,7 +252,8 @@ class Scene:
                      mass=np.concatenate([[s.mass], ch.mass]),
                      k=np.concatenate([[k], ch.k]), p=np.concatenate([[p], ch.p]),
                      left_wall=None, right_wall=ch.right_wall, static_force=0.0, materials=mats,
-                     law=ch.law if not isinstance(ch.law, tuple) else (ch.law[0],) + ch.law)
+                     law=ch.law if not isinstance(ch.law, tuple) else (ch.law[0],) + ch.law,
+                     background_damping=np.concatenate([ch.background_damping[:1], ch.background_damping]))
 
     @property
     def label_offset(self) -> int:

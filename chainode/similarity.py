@@ -237,7 +237,11 @@ def _lam(name: str, lam: Any) -> float:
 
 
 def _scaled_chain_laws(chain: Chain, lam: float, p: float) -> Chain:
-    """``chain`` with the constant of every dissipative contact law (walls too) scaled by ``λ^σ``."""
+    """``chain`` with the constant of every dissipative contact law (walls too) scaled by ``λ^σ``.
+
+    The background damping of the beads (a force ``−η v``: ``q = 0``, ``r = 1``) scales by
+    ``λ^((p−1)/(p+1))``.
+    """
     def sc(law):
         return law.scaled(lam, p) if getattr(law, "dissipative", False) and hasattr(law, "scaled") else law
 
@@ -249,6 +253,9 @@ def _scaled_chain_laws(chain: Chain, lam: float, p: float) -> Chain:
         w = getattr(chain, side)
         if w is not None:
             walls[side] = replace(w, law=sc(w.law))
+    eta = chain.background_damping
+    if np.any(eta > 0):
+        walls["background_damping"] = eta * lam ** scaling_exponents(p).damping(0.0, 1.0)
     return replace(chain, law=laws, **walls)
 
 
@@ -274,7 +281,8 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
     scale_damping : bool
         Also multiply the constant of every dissipative contact law by ``λ^σ``
         (:meth:`ScalingExponents.damping`: viscoelastic time ``λ^(−(p−1)/(p+1))``, dashpot
-        ``λ^((p−1)/(p+1))``, Hunt–Crossley ``λ^−1``): a damping law brings its own time
+        ``λ^((p−1)/(p+1))``, Hunt–Crossley ``λ^−1``) and the chain's background damping by
+        ``λ^((p−1)/(p+1))``: a damping law brings its own time
         scale, and only so does the law survive it. Default False (the constants kept).
     scale_gaps : bool
         Also multiply the gaps of a loose chain by ``λ^(2/(p+1))`` (a gap is a length).

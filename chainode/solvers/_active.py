@@ -13,7 +13,9 @@ integrate the beads of one window ``lo .. hi−1`` and advance the others exactl
   the window grows and the step is tried again. With precompression every contact
   is closed and this test sees any motion of the loaded chain: the window then
   spreads as fast as the motion does.
-- **behind** (beads ``.. lo−1``): frozen into ballistic motion ``x(t) = x_f + v_f (t − t_f)``.
+- **behind** (beads ``.. lo−1``): frozen into ballistic motion ``x(t) = x_f + v_f (t − t_f)``
+  (under background damping ``η`` the exact damped motion ``v(t) = v_f e^(−(t − t_f)/τ)``,
+  ``x(t) = x_f + v_f τ (1 − e^(−(t − t_f)/τ))``, ``τ = m/η``).
   Bead ``lo`` is frozen when no wall or external force acts on it and the forces of
   its contacts are negligible (below :data:`ETA` of the local velocity tolerance per
   step: ``f ≤ η m v_tol / h``, ``v_tol`` the absolute velocity tolerance in its
@@ -24,6 +26,14 @@ integrate the beads of one window ``lo .. hi−1`` and advance the others exactl
   bead is thawed (at its exact ballistic state) and the step repeated. Behind a
   solitary wave the contacts carry only tolerance-level forces (their overlaps
   scale with rtol): without this threshold they would keep the whole tail active.
+
+Dissipative chains: the dissipated work, the state's last entry, is integrated over
+the window (the power of its contacts and the background damping of its beads,
+:func:`chainode.kernel.window_power`); a frozen bead's loss to background damping,
+``½ m v_f² (1 − e^(−2(t − t_f)/τ))``, is exact: added to the outputs while it is frozen
+and to the work when it thaws. The checks at both ends pass the overlap rates to the
+contact laws, so a velocity-dependent force that would move a bead outside the
+window is seen like an elastic one.
 
 The error norm (DP5) is the RMS over the window's states with ``atol`` scaled by
 ``√(2M / n_window)``: an error concentrated on one state counts as in the full
@@ -81,7 +91,8 @@ class ActiveWork(NamedTuple):
     steps, bead-derivative evaluations); ``xf`` (m), ``vf`` (m s-1), ``tf`` (s) the
     frozen beads' state and time of freezing; ``mvtol`` (N s) ``ETA m_i v_tol,i``
     (divided by the step it is the negligible force); ``vtol`` (m s-1) the velocity
-    tolerance of each bead; ``c`` the DOPRI5 stage times.
+    tolerance of each bead; ``c`` the DOPRI5 stage times; ``rate`` (s-1) ``η_i / m_i``,
+    the decay rate of a frozen bead's velocity under background damping.
     """
 
     iw: np.ndarray
@@ -91,12 +102,13 @@ class ActiveWork(NamedTuple):
     mvtol: np.ndarray
     vtol: np.ndarray
     c: np.ndarray
+    rate: np.ndarray
 
 
 def initial_window(y0: np.ndarray) -> tuple[int, int]:
     """The first window: bead 1 up to the last bead not at rest in ``y0``, plus :data:`GROW` beads."""
     M = y0.shape[0] // 2
-    moving = np.flatnonzero((y0[0::2] != 0.0) | (y0[1::2] != 0.0))
+    moving = np.flatnonzero((y0[0:2 * M:2] != 0.0) | (y0[1:2 * M:2] != 0.0))
     last = int(moving[-1]) if moving.size else 0
     return 0, min(M, last + 1 + GROW)
 
@@ -109,7 +121,9 @@ def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, no
     iw[LO], iw[HI], iw[NORM_CHAIN] = lo, hi, 1 if norm == "chain" else 0
     vtol = np.asarray(atol, dtype=float)[1::2] * math.sqrt(2 * M)
     mvtol = ETA * vtol / P.inv_mass
-    return ActiveWork(iw=iw, xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M), mvtol=mvtol, vtol=vtol, c=_C.copy())
+    rate = np.ascontiguousarray(P.drag * P.inv_mass, dtype=float)
+    return ActiveWork(iw=iw, xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M), mvtol=mvtol, vtol=vtol, c=_C.copy(),
+                      rate=rate)
 
 
 def active_stats(aw: ActiveWork) -> dict:
@@ -132,8 +146,45 @@ def _contacts(lo, hi, M):
 
 
 @_jit
+def _tau(r, dt):
+    """``∫_0^dt e^(−r s) ds`` (s): ``dt`` without damping."""
+    if r == 0.0:
+        return dt
+    return -math.expm1(-r * dt) / r
+
+
+@_jit
 def _ballistic_x(aw, i, t):
-    return aw.xf[i] + aw.vf[i] * (t - aw.tf[i])
+    """Displacement (m) of the frozen bead ``i`` at time ``t``."""
+    if aw.rate[i] == 0.0:
+        return aw.xf[i] + aw.vf[i] * (t - aw.tf[i])
+    return aw.xf[i] + aw.vf[i] * _tau(aw.rate[i], t - aw.tf[i])
+
+
+@_jit
+def _ballistic_v(aw, i, t):
+    """Velocity (m s-1) of the frozen bead ``i`` at time ``t``."""
+    if aw.rate[i] == 0.0:
+        return aw.vf[i]
+    return aw.vf[i] * math.exp(-aw.rate[i] * (t - aw.tf[i]))
+
+
+@_jit
+def _frozen_work(aw, P, i, t):
+    """Work (J) the background damping took from the frozen bead ``i`` since it was frozen."""
+    if aw.rate[i] == 0.0:
+        return 0.0
+    return -0.5 * aw.vf[i] * aw.vf[i] / P.inv_mass[i] * math.expm1(-2.0 * aw.rate[i] * (t - aw.tf[i]))
+
+
+@_jit
+def _refresh_work_rate(aw, y, deriv, P):
+    """After a partial derivative update: the work's rate over the whole window again."""
+    M = P.inv_mass.shape[0]
+    if deriv.shape[0] > 2 * M:
+        lo, hi = aw.iw[LO], aw.iw[HI]
+        c_lo, c_hi = _contacts(lo, hi, M)
+        deriv[2 * M] = kernel.window_power(y, P, lo, hi, c_lo, c_hi)
 
 
 @_jit
@@ -154,6 +205,7 @@ def _grow_front(aw, y, deriv, P):
     aw.iw[BEAD_RHS] += new_hi - hi
     aw.iw[HI] = new_hi
     aw.iw[N_GROW] += 1
+    _refresh_work_rate(aw, y, deriv, P)
     return True
 
 
@@ -163,13 +215,16 @@ def _thaw(aw, y, deriv, P, t):
     M = P.inv_mass.shape[0]
     g = aw.iw[LO] - 1
     y[2 * g] = _ballistic_x(aw, g, t)
-    y[2 * g + 1] = aw.vf[g]
+    y[2 * g + 1] = _ballistic_v(aw, g, t)
+    if y.shape[0] > 2 * M:            # its loss while frozen joins the integrated work
+        y[2 * M] += _frozen_work(aw, P, g, t)
     aw.iw[LO] = g
     hi2 = min(g + 2, aw.iw[HI])
     c_lo = g if g > 0 else 0
     kernel.rhs_window(y, deriv, P, g, hi2, c_lo, min(hi2, M - 1))
     aw.iw[BEAD_RHS] += hi2 - g
     aw.iw[N_THAW] += 1
+    _refresh_work_rate(aw, y, deriv, P)
 
 
 @_jit
@@ -185,6 +240,7 @@ def _freeze(aw, y, deriv, P, t):
     kernel.rhs_window(y, deriv, P, lo, lo + 1, lo, min(lo + 1, M - 1))
     aw.iw[BEAD_RHS] += 1
     aw.iw[N_FREEZE] += 1
+    _refresh_work_rate(aw, y, deriv, P)
 
 
 @_jit
@@ -205,17 +261,37 @@ def _can_freeze(aw, y, P, t, h, t_end):
         # other at a tolerance-level speed at most, or it stays negligible up to the end of the run
         g = i - 1
         xg = _ballistic_x(aw, g, t)
+        vg = _ballistic_v(aw, g, t)
         f_neg = FREEZE_FRACTION * _negligible(aw, g, h)
         d = P.delta0[g] + xg - x
-        if kernel.contact_force(P, g, d, 0.0) > f_neg:
+        if kernel.contact_force(P, g, d, vg - v) > f_neg:
             return False
-        u = max(aw.vf[g] - v, 0.0)
-        if (u > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i])
-                and kernel.contact_force(P, g, d + u * (t_end - t), 0.0) > f_neg):
+        u = max(vg - v, 0.0)
+        span = t_end - t
+        closing = _closing(vg, aw.rate[g], v, aw.rate[i], span)
+        if (closing > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i]) * span
+                and kernel.contact_force(P, g, d + closing, u) > f_neg):
             return False
     # the contact in front of it becomes the window's back: negligible for a while
     d = P.delta0[i] + x - y[2 * i + 2] + max(v - y[2 * i + 3], 0.0) * FREEZE_LOOKAHEAD * h
-    return kernel.contact_force(P, i, d, 0.0) <= FREEZE_FRACTION * _negligible(aw, i, h)
+    return kernel.contact_force(P, i, d, v - y[2 * i + 3]) <= FREEZE_FRACTION * _negligible(aw, i, h)
+
+
+@_jit
+def _closing(vg, rg, vi, ri, span):
+    """Largest approach (m) of two frozen beads over ``span`` (s): ``max_s ∫_0^s (v_g(u) − v_i(u)) du``.
+
+    Velocities ``vg``, ``vi`` now (m s-1), decaying at the rates ``rg``, ``ri`` (s-1) of
+    their background damping; without damping ``max(vg − vi, 0) span``.
+    """
+    if rg == 0.0 and ri == 0.0:
+        return max(vg - vi, 0.0) * span
+    best = max(vg * _tau(rg, span) - vi * _tau(ri, span), 0.0)
+    if rg != ri and vg != 0.0 and vi != 0.0 and vg / vi > 0.0:
+        s = math.log(vg / vi) / (rg - ri)         # where the velocities cross
+        if 0.0 < s < span:
+            best = max(best, vg * _tau(rg, s) - vi * _tau(ri, s))
+    return best
 
 
 @_jit
@@ -239,8 +315,9 @@ def _adjust(aw, y, deriv, P, t, h, t_end):
         lo = aw.iw[LO]
         g = lo - 1
         xg = _ballistic_x(aw, g, t)
-        d = P.delta0[g] + xg - y[2 * lo] + max(aw.vf[g] - y[2 * lo + 1], 0.0) * THAW_LOOKAHEAD * h
-        if kernel.contact_force(P, g, d, 0.0) <= _negligible(aw, g, h):
+        rate = _ballistic_v(aw, g, t) - y[2 * lo + 1]
+        d = P.delta0[g] + xg - y[2 * lo] + max(rate, 0.0) * THAW_LOOKAHEAD * h
+        if kernel.contact_force(P, g, d, rate) <= _negligible(aw, g, h):
             break
         _thaw(aw, y, deriv, P, t)
     # back: freeze what no longer moves
@@ -249,22 +326,22 @@ def _adjust(aw, y, deriv, P, t, h, t_end):
     lo = aw.iw[LO]
     if lo > 0:                       # the frozen neighbour at its exact state (read by checks)
         y[2 * lo - 2] = _ballistic_x(aw, lo - 1, t)
-        y[2 * lo - 1] = aw.vf[lo - 1]
+        y[2 * lo - 1] = _ballistic_v(aw, lo - 1, t)
 
 
 @_jit
-def _back_ok(aw, P, x_lo, t_stage, h):
-    """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m)."""
+def _back_ok(aw, P, x_lo, v_lo, t_stage, h):
+    """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m), ``v_lo`` (m s-1)."""
     g = aw.iw[LO] - 1
     d = P.delta0[g] + _ballistic_x(aw, g, t_stage) - x_lo
-    return kernel.contact_force(P, g, d, 0.0) <= _negligible(aw, g, h)
+    return kernel.contact_force(P, g, d, _ballistic_v(aw, g, t_stage) - v_lo) <= _negligible(aw, g, h)
 
 
 @_jit
-def _front_ok(aw, y, P, x_last):
-    """The front contact carries exactly its static force with bead ``hi − 1`` at ``x_last`` (m)."""
+def _front_ok(aw, y, P, x_last, v_last):
+    """The front contact carries exactly its static force with bead ``hi − 1`` at ``x_last`` (m), ``v_last`` (m s-1)."""
     b = aw.iw[HI] - 1
-    f = kernel.contact_force(P, b, P.delta0[b] + x_last - y[2 * b + 2], 0.0)
+    f = kernel.contact_force(P, b, P.delta0[b] + x_last - y[2 * b + 2], v_last - y[2 * b + 3])
     return f == kernel.contact_force(P, b, P.delta0[b] - y[2 * b + 2], 0.0)
 
 
@@ -278,11 +355,18 @@ def _record_step(aw):
 
 
 @_jit
-def _fill_outside(aw, t, row):
-    """Frozen beads at their ballistic state at time ``t`` (s); the beads ahead stay as they are."""
+def _fill_outside(aw, P, t, row):
+    """Frozen beads at their ballistic state at time ``t`` (s); the beads ahead stay as they are.
+
+    A row carrying the dissipated work gets the frozen beads' losses to background damping too.
+    """
+    M = P.inv_mass.shape[0]
+    long_row = row.shape[0] > 2 * M
     for i in range(aw.iw[LO]):
         row[2 * i] = _ballistic_x(aw, i, t)
-        row[2 * i + 1] = aw.vf[i]
+        row[2 * i + 1] = _ballistic_v(aw, i, t)
+        if long_row:
+            row[2 * M] += _frozen_work(aw, P, i, t)
 
 
 # --------------------------------------------------------------------- DP5
@@ -306,16 +390,20 @@ def dp5_initial_step(w, aw, rtol, atol, P):
 
 
 @_jit
-def _emit_dp5(w, aw, t_out, j, Yout, n_filled):
+def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled):
     """:func:`chainode.solvers._dopri._emit` with the window's dense output and exact values outside it."""
     t = w.s[_dopri.T]
     s0, s1 = 2 * aw.iw[LO], 2 * aw.iw[HI]
+    n = 2 * P.inv_mass.shape[0]
+    work = w.y.shape[0] > n
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
         row = Yout[n_filled]
         row[:] = w.y
         if t_out[j] != t and w.n[_dopri.STARTED] != 0:
             _dopri._dense_range(w, t_out[j], row, s0, s1)
-        _fill_outside(aw, t_out[j], row)
+            if work:
+                _dopri._dense_range(w, t_out[j], row, n, n + 1)
+        _fill_outside(aw, P, t_out[j], row)
         j += 1
         n_filled += 1
     return j, n_filled
@@ -333,8 +421,16 @@ def _dp5_ends_ok(w, aw, P, h):
         f_neg = _negligible(aw, g, h)
         base = P.delta0[g] + _ballistic_x(aw, g, t)
         vg = aw.vf[g]
+        rg = aw.rate[g]
         for st in range(7):
-            if kernel.contact_force(P, g, base + vg * (aw.c[st] * h) - edge[st, 0], 0.0) > f_neg:
+            v_lo = _stage(w, st)[2 * lo]           # the stage derivative of x is the stage velocity
+            if rg == 0.0:
+                d, rate = base + vg * (aw.c[st] * h) - edge[st, 0], vg - v_lo
+            else:
+                ts = t + aw.c[st] * h
+                d = P.delta0[g] + _ballistic_x(aw, g, ts) - edge[st, 0]
+                rate = _ballistic_v(aw, g, ts) - v_lo
+            if kernel.contact_force(P, g, d, rate) > f_neg:
                 return 1
     if hi < M:                      # the front contact carries exactly its static force
         b = hi - 1
@@ -342,9 +438,31 @@ def _dp5_ends_ok(w, aw, P, h):
         f_static = kernel.contact_force(P, b, d_static, 0.0)
         for st in range(7):
             x = edge[st, 1]
-            if x != 0.0 and kernel.contact_force(P, b, d_static + x, 0.0) != f_static:
+            v = _stage(w, st)[2 * b] - w.y[2 * b + 3]
+            if (x != 0.0 or v != 0.0) and kernel.contact_force(P, b, d_static + x, v) != f_static:
                 return 2
     return 0
+
+
+@_jit
+def _stage(w, st):
+    """The derivative at DOPRI5 stage ``st`` (0 .. 6) of the last attempt."""
+    if st == 0:
+        return w.k1
+    return w.k[st - 1]
+
+
+@_jit
+def _work_attempt(w, h, n):
+    """The 5th-order update and the error estimate of the dissipated work (state ``n``) over a window.
+
+    Its stage rates are the window's dissipated power (:func:`chainode.kernel.rhs_window`).
+    """
+    k1, k = w.k1, w.k
+    w.y_new[n] = w.y[n] + h * (_dopri.B1 * k1[n] + _dopri.B3 * k[1][n] + _dopri.B4 * k[2][n]
+                               + _dopri.B5 * k[3][n] + _dopri.B6 * k[4][n])
+    w.y_stage[n] = h * (_dopri.E1 * k1[n] + _dopri.E3 * k[1][n] + _dopri.E4 * k[2][n] + _dopri.E5 * k[3][n]
+                        + _dopri.E6 * k[4][n] + _dopri.E7 * k[5][n])
 
 
 @_jit
@@ -354,7 +472,9 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     M = P.inv_mass.shape[0]
     t_end = s[_dopri.T_END]
     n_filled = 0
-    j, n_filled = _emit_dp5(w, aw, t_out, j, Yout, n_filled)
+    n = 2 * M
+    work = w.y.shape[0] > n
+    j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
     while True:
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
             return _dopri.BUFFER_FULL, n_filled
@@ -372,6 +492,9 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         lo, hi = aw.iw[LO], aw.iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
         _dopri._attempt_window(w, h, P, lo, hi, c_lo, c_hi)
+        whole = lo == 0 and hi == M            # the attempt then advanced the work itself
+        if work and not whole:
+            _work_attempt(w, h, n)
         aw.iw[BEAD_RHS] += 6 * (hi - lo)
         bad = _dp5_ends_ok(w, aw, P, h)
         if bad != 0:                            # the window was too small: widen it, same step again
@@ -382,22 +505,29 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
                 _grow_front(aw, w.y, w.k1, P)
             continue
         scale, count = _atol_scale(aw, M)
-        err = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count)
+        if work:                                # the work counts in the norm as in a full integration
+            e_states = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
+            e_work = _dopri._error_norm_range(w, rtol, atol, n, n + 1, scale, count + 1)
+            err = math.sqrt(e_states * e_states + e_work * e_work)
+        else:
+            err = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count)
         if _dopri._control(w, h, err):
             _dopri._accept_range(w, h, 2 * lo, 2 * hi)
+            if work:
+                _dopri._accept_range(w, h, n, n + 1)
             s[_dopri.T] = t_end if last else s[_dopri.T_OLD] + h
             _record_step(aw)
-            j, n_filled = _emit_dp5(w, aw, t_out, j, Yout, n_filled)
+            j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
 
 
 # ------------------------------------------------------------------ Verlet
 @_jit
-def _emit_verlet(w, aw, t_out, j, Yout, n_filled):
+def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled):
     t = w.s[_verlet.T]
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
         row = Yout[n_filled]
         row[:] = w.y
-        _fill_outside(aw, t, row)
+        _fill_outside(aw, P, t, row)
         j += 1
         n_filled += 1
     return j, n_filled
@@ -415,13 +545,13 @@ def _verlet_ends_ok(w, aw, P, h):
     if lo > 0:
         vh = y[2 * lo + 1] + 0.5 * h * a[2 * lo + 1]
         xn = y[2 * lo] + h * vh
-        if not _back_ok(aw, P, xn, w.s[_verlet.T] + h, h):
+        if not _back_ok(aw, P, xn, vh, w.s[_verlet.T] + h, h):
             return 1
     if hi < M:
         b = hi - 1
         vh = y[2 * b + 1] + 0.5 * h * a[2 * b + 1]
         xn = y[2 * b] + h * vh
-        if not _front_ok(aw, y, P, xn):
+        if not _front_ok(aw, y, P, xn, vh):
             return 2
     return 0
 
@@ -438,8 +568,9 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
         kernel.rhs_window(w.y, w.dydt, P, lo, hi, c_lo, c_hi)
         aw.iw[BEAD_RHS] += hi - lo
         cnt[_verlet.NRHS] = 1
+    work = w.y.shape[0] > 2 * M
     while True:
-        j, n_filled = _emit_verlet(w, aw, t_out, j, Yout, n_filled)
+        j, n_filled = _emit_verlet(w, aw, P, t_out, j, Yout, n_filled)
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
             return _verlet.BUFFER_FULL, n_filled
         if s[_verlet.T] >= t_end:
@@ -464,8 +595,15 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
             if not _verlet._stable_window(w, h, P, lo, hi):
                 return _verlet.UNSTABLE, n_filled
             c_lo, c_hi = _contacts(lo, hi, M)
-            _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
-            aw.iw[BEAD_RHS] += hi - lo
+            if work:
+                n0 = w.n[_verlet.NRHS]
+                ok = _verlet._step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi)
+                aw.iw[BEAD_RHS] += (w.n[_verlet.NRHS] - n0) * (hi - lo)
+                if not ok:
+                    return _verlet.NOT_CONVERGED, n_filled
+            else:
+                _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
+                aw.iw[BEAD_RHS] += hi - lo
             s[_verlet.T] = target if k == n_sub - 1 else t_from + (k + 1) * h
             _record_step(aw)
         if not _verlet._finite_range(w.y, 2 * aw.iw[LO], 2 * aw.iw[HI]):

@@ -23,7 +23,7 @@ Parameter block ("user data") handed to the callbacks, float64::
     [9] states beyond 2M (1: the dissipated work of a dissipative chain, :func:`chainode.kernel.state_size`)
     [HEADER:] inv_mass (M), delta0 (M-1), law (M-1, int64 bits), par ((M-1) x NPAR),
               wall (2, int64 bits), wall_law (2, int64 bits), wall_par (2 x NPAR),
-              wall_delta0 (2), external (2)
+              wall_delta0 (2), external (2), drag (M)
 
 The contact laws' compiled code is chosen by the *type* of ``KernelParams.kinds``;
 :func:`callbacks` builds one pair of callbacks per law set (cached).
@@ -302,7 +302,7 @@ def pack_params(P: kernel.KernelParams) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.int64).view(np.float64)
 
     parts = [P.inv_mass, P.delta0, bits(P.law), P.par, bits(P.wall), bits(P.wall_law), P.wall_par,
-             P.wall_delta0, P.external]
+             P.wall_delta0, P.external, P.drag]
     body = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])
     pack = np.zeros(HEADER + body.size)
     pack[0] = M
@@ -397,7 +397,7 @@ def _callbacks(kind_classes: tuple):
         wall_par = pack[o:o + 2 * npar].reshape((2, npar))
         o += 2 * npar
         return KP(inv_mass, delta0, law, par, wall, wall_law, wall_par, pack[o:o + 2], pack[o + 2:o + 4],
-                  make_kinds())
+                  pack[o + 4:o + 4 + M], make_kinds())
 
     @numba.njit(cache=True)
     def vector(v, n):

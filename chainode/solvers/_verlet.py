@@ -108,19 +108,30 @@ def _step(w, h, P):
 @_jit
 def _step_dissipative(w, h, P):
     """The step with the implicit (trapezoidal) last half kick and the dissipated work (module docstring)."""
+    m = P.inv_mass.shape[0]
+    return _step_dissipative_window(w, h, P, 0, m, 0, m - 1)
+
+
+@_jit
+def _step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi):
+    """:func:`_step_dissipative` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``.
+
+    ``dydt[2M]`` must hold the power dissipated in that window at the step's start
+    (:func:`chainode.kernel.window_power`); the work advances by the trapezoidal rule.
+    """
     y, a, vh = w.y, w.dydt, w.vhalf
     m = P.inv_mass.shape[0]
     power_old = a[2 * m]
-    for i in range(m):
+    for i in range(lo, hi):
         vh[i] = y[2 * i + 1] + 0.5 * h * a[2 * i + 1]
         y[2 * i] += h * vh[i]
         y[2 * i + 1] = vh[i] + 0.5 * h * a[2 * i + 1]
     converged = False
     for _ in range(MAX_ITERATIONS):
-        kernel.rhs(y, a, P)
+        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
         w.n[NRHS] += 1
         change, size = 0.0, 0.0
-        for i in range(m):
+        for i in range(lo, hi):
             v_new = vh[i] + 0.5 * h * a[2 * i + 1]
             change = max(change, abs(v_new - y[2 * i + 1]))
             size = max(size, abs(v_new))

@@ -15,6 +15,8 @@ registered with :func:`chainode.solve`:
 ``active=True`` integrates only the window of beads that move and advances the others
 exactly (at rest, or ballistic once their contact forces are negligible; see
 ``chainode.solvers._active``); ``active=False`` integrates every bead at every step.
+Dissipative chains too: the window integrates the dissipated work (and the exact loss of
+frozen beads to background damping).
 The default (``active=None``) is on for chains of at least :data:`ACTIVE_MIN_BEADS` beads:
 on shorter chains the window's bookkeeping can cost more than it saves once the wave has
 spread over most of the chain (the 140-bead container over T = 2: about 1.6x slower with
@@ -66,13 +68,10 @@ def _buffer(n_times: int, n_state: int) -> np.ndarray:
     return np.empty((rows, n_state))
 
 
-def _active_options(options: dict, norm_allowed: bool, n_beads: int, dissipative: bool = False) -> tuple[bool, str]:
+def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
     active = options.get("active")
-    if dissipative and active:
-        raise InputError("active: the active window does not integrate the dissipated work of velocity-dependent "
-                         "contact laws yet; pass active=False (every bead)")
     if active is None:
-        active = n_beads >= ACTIVE_MIN_BEADS and not dissipative
+        active = n_beads >= ACTIVE_MIN_BEADS
     if not isinstance(active, (bool, np.bool_)):
         raise InputError(f"active: expected True (integrate the moving window only), False (every bead) "
                          f"or None (True from {ACTIVE_MIN_BEADS} beads on), got {active!r}")
@@ -91,8 +90,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     max_num_steps, first_step = opts.max_num_steps, opts.first_step
     h_max = span if opts.max_step is None else min(span, opts.max_step)
     P = scene.kernel_params()
-    active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads,
-                                   dissipative=P.dissipative)
+    active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     atol = np.ascontiguousarray(atol, dtype=float)
@@ -186,8 +184,7 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     else:
         dt, dt_default = default_verlet_step(scene), True
     P = scene.kernel_params()
-    active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads,
-                                dissipative=P.dissipative)
+    active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     Yout = _buffer(times.size, kernel.state_size(P))
