@@ -21,7 +21,7 @@ import numpy as np
 
 import chainode as cn
 
-__all__ = ["MethodCase", "METHODS", "contact_time", "case_options", "case_scene"]
+__all__ = ["MethodCase", "METHODS", "contact_time", "case_options", "case_scene", "check_dissipative_run"]
 
 
 @dataclass(frozen=True)
@@ -97,3 +97,22 @@ def case_options(case: MethodCase, scene: cn.Scene) -> dict:
     if case.dt_per_contact_time is not None:
         kw["dt"] = case.dt_per_contact_time * contact_time(scene)
     return kw
+
+
+def check_dissipative_run(case: MethodCase, scene: cn.Scene, ref: cn.Trajectory, *, min_loss: float,
+                          loss_tol: float, balance: float = 1e-5) -> None:
+    """Run ``case`` on the dissipative ``scene`` and hold it to the reference ``ref``.
+
+    The scene must lose at least ``min_loss`` of its energy; the run's energy balance must
+    hold to ``balance`` (not suspect), its dissipated work agree with the reference's to
+    ``loss_tol`` of the initial energy, its displacements to a tenth of ``case.max_error``.
+    """
+    scene = case_scene(case, scene)
+    traj = cn.solve(scene, method=case.name, **case_options(case, scene))
+    n = traj.time.size
+    lost = ref.dissipated[n - 1] / ref.energy[0]
+    assert min_loss < lost < 0.95, lost                              # the scene does dissipate
+    assert traj.energy_error < balance and not traj.stats.suspect, traj.energy_error
+    assert abs(traj.dissipated[-1] / ref.energy[0] - lost) < loss_tol
+    err = np.max(np.abs(traj.displacement - ref.displacement[:n])) / np.max(np.abs(ref.displacement[:n]))
+    assert err < case.max_error / 10, err

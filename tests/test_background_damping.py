@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
-from methods import METHODS, case_options, case_scene
+from methods import METHODS, check_dissipative_run
 
 import chainode as cn
 from chainode import kernel
@@ -78,15 +78,7 @@ def damped_reference():
 @pytest.mark.parametrize("case", METHODS, ids=[c.name for c in METHODS])
 def test_energy_balance_with_background_damping_on_every_method(case, damped_reference):
     scene, ref = damped_reference
-    scene = case_scene(case, scene)
-    traj = cn.solve(scene, method=case.name, **case_options(case, scene))
-    n = traj.time.size
-    lost = ref.dissipated[n - 1] / ref.energy[0]
-    assert lost > 0.01  # the scene does dissipate
-    assert traj.energy_error < 1e-5 and not traj.stats.suspect
-    assert traj.dissipated[-1] / ref.energy[0] == pytest.approx(lost, abs=1e-6)
-    err = np.max(np.abs(traj.displacement - ref.displacement[:n])) / np.max(np.abs(ref.displacement[:n]))
-    assert err < case.max_error / 10
+    check_dissipative_run(case, scene, ref, min_loss=0.01, loss_tol=1e-6)
 
 
 # ------------------------------------------------------------------ similarity

@@ -73,7 +73,7 @@ def test_bad_damping_parameters_name_the_argument():
 
 
 # ---------------------------------------------------------------- energy balance, every method
-from methods import METHODS, case_options, case_scene  # noqa: E402
+from methods import METHODS, check_dissipative_run  # noqa: E402
 
 
 def _lossy_scene():
@@ -91,15 +91,7 @@ def lossy_reference():
 @pytest.mark.parametrize("case", METHODS, ids=[c.name for c in METHODS])
 def test_energy_balance_and_agreement_on_every_method(case, lossy_reference):
     scene, ref = lossy_reference
-    scene = case_scene(case, scene)
-    traj = cn.solve(scene, method=case.name, **case_options(case, scene))
-    n = traj.time.size
-    lost = ref.dissipated[n - 1] / ref.energy[0]
-    assert 0.05 < lost < 0.95                                        # the scene does dissipate
-    assert traj.energy_error < 1e-5 and not traj.stats.suspect
-    assert traj.dissipated[-1] / ref.energy[0] == pytest.approx(lost, abs=1e-5)
-    err = np.max(np.abs(traj.displacement - ref.displacement[:n])) / np.max(np.abs(ref.displacement[:n]))
-    assert err < case.max_error / 10
+    check_dissipative_run(case, scene, ref, min_loss=0.05, loss_tol=1e-5)
 
 
 def test_suspect_flag_fires_on_a_bad_dissipative_run(lossy_reference):
