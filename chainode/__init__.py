@@ -78,6 +78,7 @@ from .similarity import (
 from .similarity import Sweep as Sweep  # the former name of LambdaSweep, kept for old code
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
+from .contact_validity import ContactValidityWarning, OverlapValidity, overlap_validity
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
@@ -110,6 +111,7 @@ __all__ = [
     "loading_ratio",
     "bca_validity", "linear_validity",
     "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
+    "overlap_validity", "OverlapValidity", "ContactValidityWarning",
     "sweep", "open_sweep", "unstack_grid", "SweepSpec", "SweepResult", "load_sweep_config",
     "SolverStats", "Trajectory",
     "PROGRAM_UNITS", "SI", "UnitSystem",

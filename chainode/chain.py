@@ -511,6 +511,31 @@ class Chain:
         """This chain under precompression ``static_force`` (N)."""
         return replace(self, static_force=static_force)
 
+    def overlap_bounds(self, energy: float) -> tuple[np.ndarray, float, float]:
+        """Largest overlaps (m) the contacts can reach with mechanical energy ``energy`` (J).
+
+        Each contact law gives its own bound (:meth:`chainode.contacts.ContactLaw.overlap_bound`;
+        for ``k δ^p`` it is ``δ0 + ((p+1) E / k)^(1/(p+1))``). It bounds the Verlet step and
+        decides whether a run can leave its laws' range of validity
+        (:mod:`chainode.contact_validity`).
+
+        Returns
+        -------
+        d : ndarray
+            Bound for each bead–bead contact, in m.
+        d_left, d_right : float
+            Bounds for the wall contacts, in m (0 where there is no wall).
+        """
+        d = np.zeros(self.n_contacts)
+        d0 = self.delta0
+        for law, idx in self.law_groups():
+            d[idx] = law.overlap_bound(self.k[idx], self.p[idx], d0[idx], energy)
+        walls = []
+        for side, w in (("left", self.left_wall), ("right", self.right_wall)):
+            walls.append(0.0 if w is None else float(w.law.overlap_bound(
+                np.array([w.k]), np.array([w.p]), np.array([self.wall_delta0(side)]), energy)[0]))
+        return np.ascontiguousarray(d), walls[0], walls[1]
+
     def static_force_for_overlap(self, overlap: float, contact: int | str) -> float:
         """The F0 (N) that gives ``contact`` the static overlap ``overlap`` (m).
 

@@ -142,14 +142,15 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _outcomes(ds) -> str:
-    """'n succeeded, n suspect, n failed': a suspect run (energy check failed) is not counted as a success."""
+    """'n succeeded, n suspect, n failed': a suspect run (a self-check failed) is not counted as a success."""
     import numpy as np
 
     ok = np.asarray(ds["success"].values, dtype=bool)
     suspect = np.asarray(ds["suspect"].values, dtype=bool) & ok if "suspect" in ds else np.zeros_like(ok)
     text = f"{int((ok & ~suspect).sum())} succeeded, {int(suspect.sum())} suspect, {int((~ok).sum())} failed"
     if suspect.any():
-        text += " (suspect: the solver reported success but the energy check failed; tighten rtol)"
+        text += (" (suspect: the solver reported success but a self-check failed: the energy balance, an error "
+                 "estimate or the contact law's range of validity; see solver_extra)")
     return text
 
 
@@ -180,9 +181,9 @@ def _run(args: argparse.Namespace) -> int:
               f"{result.path}", file=sys.stderr)
         return 1
     if s.suspect:
-        print(f"chainode: error: {s.method}: the result is suspect: the solver reported success but the energy "
-              f"changed by {result.trajectory.energy_error:.3g} (relative), more than energy_bound; tighten "
-              f"[solver] rtol. The run was written to {result.path} with suspect = 1", file=sys.stderr)
+        print(f"chainode: error: {s.method}: the result is suspect: the solver reported success but "
+              f"{result.trajectory.suspect_reason}. The run was written to {result.path} with suspect = 1",
+              file=sys.stderr)
         return 1
     return 0
 

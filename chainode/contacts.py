@@ -297,6 +297,10 @@ class ContactLaw:
 
     name: ClassVar[str] = ""
     parameters: ClassVar[tuple[Parameter, ...]] = (K, P)
+    #: Largest strain ``δ / R*`` (overlap over the contact's reduced radius) at which the
+    #: law is trusted as a model of the contact; :func:`chainode.solve` flags a run beyond
+    #: it (:mod:`chainode.contact_validity`). 0.1: a Hertz contact radius ``sqrt(R* δ)`` of 0.32 R*.
+    max_strain: ClassVar[float] = 0.1
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
@@ -339,11 +343,14 @@ class ContactLaw:
         The energy above the static state is a sum of non-negative terms, one per contact,
         ``U(δ) − U(δ0) − U'(δ0)(δ − δ0)``, plus the kinetic energy. For ``U = k δ^(p+1)/(p+1)``
         with ``p ≥ 1`` each contact term is at least ``U(δ − δ0)``, so no contact exceeds
-        ``δ0 + ((p+1) E / k)^(1/(p+1))``. Dissipation only lowers the energy: the bound holds.
+        ``δ0 + ((p+1) E / k)^(1/(p+1))``. A contact that starts open (a gap, ``δ0 < 0``)
+        carries no static force: its term is ``U(max(δ, 0))``, so its bound is
+        ``((p+1) E / k)^(1/(p+1))`` itself. Dissipation only lowers the energy: the bound holds.
         """
         e = max(float(energy), 0.0)
         p = np.asarray(p, dtype=float)
-        return np.asarray(delta0, dtype=float) + ((p + 1.0) * e / np.asarray(k, dtype=float)) ** (1.0 / (p + 1.0))
+        d0 = np.maximum(np.asarray(delta0, dtype=float), 0.0)
+        return d0 + ((p + 1.0) * e / np.asarray(k, dtype=float)) ** (1.0 / (p + 1.0))
 
     # -- configs and datasets
     def to_dict(self) -> dict:

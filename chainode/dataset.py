@@ -97,7 +97,8 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
     "nreject": {"long_name": "rejected step attempts (-1: not reported by the method)", "units": "1"},
     "wall_time": {"long_name": "wall time of the integration", "units": "s"},
     "success": {"long_name": "the solver reached the end of the time window"},
-    "suspect": {"long_name": "the energy error exceeded the bound given to solve (energy_bound)"},
+    "suspect": {"long_name": "a self-check failed though the solver reported success (energy balance, "
+                            "error estimate or contact-law validity)"},
     "status": {"long_name": "solver result code (0: success, negative: failure; the same for every method, "
                             "named in result)", "units": "1"},
     "result": {"long_name": "name of the solver result code (chainode.solvers.Result), the same for every method"},

@@ -6,7 +6,7 @@ where there is one, says what would be accepted instead.
 
 from __future__ import annotations
 
-__all__ = ["ChainodeError", "InputError", "SolverError", "DataError", "WriteError"]
+__all__ = ["ChainodeError", "InputError", "SolverError", "DataError", "WriteError", "SuspectResultWarning"]
 
 
 class ChainodeError(Exception):
@@ -69,4 +69,12 @@ class WriteError(ChainodeError, OSError):
 
     The message names the file. Writes are atomic, so the target is left as it was
     (the old file, or none). Subclasses :class:`OSError`.
+    """
+
+
+class SuspectResultWarning(UserWarning):
+    """A solver reported success but the result fails one of its own checks.
+
+    The energy balance (``solve(..., energy_bound=...)``), a requested global error
+    estimate (``verify=``) or the contact laws' range of validity (``strain_bound=``).
     """

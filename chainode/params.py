@@ -134,11 +134,13 @@ PARAMETERS: dict[str, Parameter] = dict([
     _p("atol", None, "float", "", "absolute tolerance (default: scaled to the scene)", bound="positive"),
     _p("energy_bound", 1e-3, "float", "", "relative energy change beyond which a result is flagged suspect",
        bound="positive"),
+    _p("strain_bound", "law", "strain", "", "largest strain overlap/R* accepted before a result is flagged "
+       "suspect: 'law' (each contact law's own, 0.1), a number, or 'none' (no check)"),
     _p("options", {}, "table", "", "method-specific options passed to chainode.solve"),
 ])
 
 #: Parameters that go to :func:`chainode.solve`, whatever the builder.
-SOLVER_KEYS = ("method", "rtol", "atol", "energy_bound", "options")
+SOLVER_KEYS = ("method", "rtol", "atol", "energy_bound", "strain_bound", "options")
 
 #: The chain builders of the ``chain`` parameter.
 CHAINS = ("container", "uniform")
@@ -190,6 +192,12 @@ def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise InputError(f"{name}: {wanted}, got {value!r}")
         return finite_scalar(name, value, positive=bounds, unit="N m-p")
+    if k == "strain":
+        if isinstance(value, str):
+            if value not in ("law", "none"):
+                raise InputError(f"{name}: expected 'law', 'none' or a positive number, got {value!r}")
+            return value
+        return finite_scalar(name, value, positive=True)
     if k == "material":
         if isinstance(value, str):
             if value != "steel":
@@ -384,8 +392,10 @@ def solver_settings(params: Mapping) -> dict:
     --------
     >>> from chainode.params import solver_settings
     >>> solver_settings({"lam": 2.0, "rtol": 1e-6})
-    {'method': 'dp5', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001}
+    {'method': 'dp5', 'rtol': 1e-06, 'atol': None, 'energy_bound': 0.001, 'strain_bound': 'law'}
     """
     out = {k: params.get(k, PARAMETERS[k].default) for k in SOLVER_KEYS}
+    if out["strain_bound"] == "none":
+        out["strain_bound"] = None
     out.update(dict(out.pop("options") or {}))
     return out

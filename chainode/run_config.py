@@ -21,7 +21,7 @@ point with the same values build the same scene.
     ``"all"``), ``quantities``.
 ``[solver]``
     ``method`` (default ``"dp5"``, as everywhere; see :func:`chainode.available_methods`), ``rtol``,
-    ``atol``, ``energy_bound``, ``options`` (a table of method options).
+    ``atol``, ``energy_bound``, ``strain_bound``, ``options`` (a table of method options).
 ``[output]``
     ``path`` (the netCDF file, relative to the working directory; required unless
     given on the command line), ``overwrite`` (default false), ``title``, ``dtype``
@@ -68,7 +68,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "chain": ("builder", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
               "radius", "material", "p", "k", "law", "left_wall", "right_wall", "static_force", "l0"),
     "scene": ("impact_velocity", "t_start", "t_end", "n_out", "beads", "quantities"),
-    "solver": ("method", "rtol", "atol", "energy_bound", "options"),
+    "solver": ("method", "rtol", "atol", "energy_bound", "strain_bound", "options"),
     "output": ("path", "overwrite", "title", "dtype"),
 }
 

@@ -103,6 +103,37 @@ class Recorder:
         # the work dissipated since t_start (J), integrated with the solution; zero for elastic chains
         self.dissipated = np.full(n, nan) if self.params.dissipative else None
         self.n_recorded = 0
+        self.max_overlap = self._overlap_tracker(scene, self.params)
+
+    @staticmethod
+    def _overlap_tracker(scene: Scene, params: kernel.KernelParams):
+        """Running largest overlaps (m), for the validity check; ``None`` when not needed.
+
+        ``[contacts (M−1,), left wall, right wall]`` (a wall entry is NaN where there is
+        no wall). Not needed when the scene's energy already bounds every strain below
+        :data:`chainode.contact_validity.STRAIN_TRACK_FLOOR` (see :mod:`chainode.contact_validity`).
+        """
+        from .contact_validity import STRAIN_TRACK_FLOOR, energy_strain_bound
+
+        s, sl, sr = energy_strain_bound(scene, params)
+        if not (np.any(s > STRAIN_TRACK_FLOOR) or sl > STRAIN_TRACK_FLOOR or sr > STRAIN_TRACK_FLOOR):
+            return None
+        ch = scene.model_chain
+        return [np.full(ch.n_contacts, -np.inf), -np.inf if ch.left_wall is not None else np.nan,
+                -np.inf if ch.right_wall is not None else np.nan]
+
+    def _track(self, X: np.ndarray) -> None:
+        """Fold the displacements ``X`` (``(M,)`` or ``(n, M)``, m) into :attr:`max_overlap` (NaN rows skipped)."""
+        t = self.max_overlap
+        X = np.atleast_2d(X)
+        if X.shape[0] == 0:
+            return
+        np.fmax(t[0], kernel.overlaps(X, self.params).max(axis=0), out=t[0])
+        ch = self.scene.model_chain
+        if t[1] == t[1]:
+            t[1] = float(np.fmax(t[1], np.max(ch.wall_delta0("left") - X[:, 0])))
+        if t[2] == t[2]:
+            t[2] = float(np.fmax(t[2], np.max(ch.wall_delta0("right") + X[:, -1])))
 
     @staticmethod
     def _contact_index(scene: Scene) -> np.ndarray:
@@ -117,6 +148,8 @@ class Recorder:
             self.dissipated[j] = y[n]
             y = y[:n]
         x = y[0::2]
+        if self.max_overlap is not None:
+            self._track(x)
         if self.displacement is not None:
             self.displacement[j] = x[self.idx]
         if self.velocity is not None:
@@ -142,6 +175,7 @@ class Recorder:
             contact=self.cidx + scene.label_offset, displacement=self.displacement,
             velocity=self.velocity, force=self.force, overlap=self.overlap,
             energy=self.energy, stats=stats, sensor=self.sensor, dissipated=self.dissipated,
+            max_overlap=None if self.max_overlap is None else tuple(self.max_overlap),
         )
 
 
@@ -152,6 +186,8 @@ def record_block(rec: Recorder, rows: np.ndarray, X: np.ndarray, V: np.ndarray) 
     models). Overlaps and forces come from the kernel's vectorised functions; the energy
     is left to the caller (a model records its own).
     """
+    if rec.max_overlap is not None:
+        rec._track(X)
     if rec.displacement is not None:
         rec.displacement[rows] = X[:, rec.idx]
     if rec.velocity is not None:
@@ -193,6 +229,13 @@ class Trajectory:
     dissipated : ndarray, shape (n_times,), or None
         Work dissipated by the contact laws since the start, in J, integrated with the
         solution (one more state); ``None`` for elastic chains.
+    max_overlap : tuple or None
+        Largest overlap (m) of every bead–bead contact ``(M − 1,)`` and of the left and
+        right wall contacts seen at the output times, kept when the scene's energy does
+        not already bound the strains (:mod:`chainode.contact_validity`); else ``None``.
+    validity : OverlapValidity or None
+        The run's largest strain against its contact laws' validity
+        (:func:`chainode.overlap_validity`), set by :func:`chainode.solve`.
 
     Examples
     --------
@@ -222,6 +265,8 @@ class Trajectory:
     sensor: np.ndarray | None = None
     error_estimate: Any = None
     dissipated: np.ndarray | None = None
+    max_overlap: tuple | None = None
+    validity: Any = None
 
     @property
     def success(self) -> bool:
@@ -237,6 +282,26 @@ class Trajectory:
     def message(self) -> str:
         """The solver's own words on how the run ended (why it stopped, for a failure)."""
         return self.stats.message
+
+    @property
+    def suspect_reason(self) -> str:
+        """Why :attr:`SolverStats.suspect` is set, with the remedy (``''`` when it is not).
+
+        The run's own checks: its contact laws' range of validity (:attr:`validity`), a
+        requested global error estimate (:attr:`error_estimate`), its energy balance.
+        """
+        if not self.stats.suspect:
+            return ""
+        why = []
+        if self.validity is not None and self.validity.exceeds:
+            why.append(f"its overlaps left the contact law's range of validity ({self.validity}): lower the "
+                       "impact velocity or check k and p")
+        if self.error_estimate is not None and getattr(self.error_estimate, "exceeds", False):
+            why.append(f"its {self.error_estimate}: tighten rtol (or use a smaller step), or shorten the window")
+        if not why:
+            why.append(f"its energy balance is off by {self.energy_error:.3g} (relative), more than "
+                       "energy_bound: tighten rtol (or use a smaller step)")
+        return "; ".join(why)
 
     @property
     def energy_error(self) -> float:

@@ -167,12 +167,18 @@ def bad_inputs(work: Path) -> None:
             bad_api(f"solve({name})", call)
             continue
         bad_api(f"solve({name})", lambda kw=kw: cn.solve(small, **{"method": "dp5", **kw}))
-    for name, kw in [("p=10 k=1e9 (overlap past two radii)", {"p": 10.0, "k": 1e9}),
+    for name, kw in [("p=10 k=1e9 (overlap past two radii)", {"p": 10.0, "k": 1e9, "_t_end": 2e-2}),
                      ("v0=1e3 m/s (half a radius)", {"_v0": 1e3})]:
         kw = dict(kw)
-        v0 = kw.pop("_v0", 0.1)
-        scene = cn.Scene(cn.Chain.uniform(4, radius=2e-3, **kw), impact_velocity=v0, t_end=4e-5, n_out=9)
-        bad_api(f"solve(overlap outside validity, {name})", lambda s=scene: cn.solve(s, method="dp5"))
+        v0, t_end = kw.pop("_v0", 0.1), kw.pop("_t_end", 4e-5)
+        scene = cn.Scene(cn.Chain.uniform(4, radius=2e-3, **kw), impact_velocity=v0, t_end=t_end, n_out=9)
+
+        def flagged(s=scene):
+            """A run outside its contact law's validity must come back suspect, saying so."""
+            t = cn.solve(s, method="dp5")
+            if t.stats.suspect and t.validity is not None and t.validity.exceeds:
+                raise cn.SolverError(f"flagged: {t.validity}")  # the answer the user gets, as a warning
+        bad_api(f"solve(overlap outside validity, {name})", flagged)
     # -- files
     (work / "junk.nc").write_bytes(b"not netcdf at all")
     (work / "empty.nc").write_bytes(b"")

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import finite_array, finite_scalar
-from ..errors import InputError, SolverError
+from ..errors import InputError, SolverError, SuspectResultWarning
 from ..scene import Scene
 from ..trajectory import Trajectory
 from .base import DEFAULT_METHOD, Result
@@ -20,9 +20,6 @@ __all__ = ["solve", "resolve_atol", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWa
 #: Default relative energy change beyond which a result is flagged as suspect.
 ENERGY_BOUND = 1e-3
 
-
-class SuspectResultWarning(UserWarning):
-    """A solver reported success but the result fails its own energy check."""
 
 #: Smallest relative tolerance accepted: 100 machine epsilons.
 RTOL_MIN = 100 * np.finfo(float).eps
@@ -72,7 +69,7 @@ def _energy_scale(scene: Scene, P) -> float:
 
 def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, atol: float | np.ndarray | None = None,
           raise_on_failure: bool = True, energy_bound: float | None = ENERGY_BOUND,
-          verify: Any = None, **options: Any) -> Trajectory:
+          verify: Any = None, strain_bound: Any = "law", **options: Any) -> Trajectory:
     """Integrate ``scene`` with ``method`` and return the recorded :class:`Trajectory`.
 
     Parameters
@@ -105,6 +102,14 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
         1e-3), a number as the bound, a dict of :func:`chainode.verify` options. The
         estimate is ``traj.error_estimate``; a run beyond the bound is marked suspect
         and warns (:class:`SuspectResultWarning`). Default: no check.
+    strain_bound : 'law', float or None
+        Every solve also checks that its overlaps stayed small against the beads, where
+        the contact law is a model of the contact: the largest strain ``δ / R*``
+        (overlap over the contact's reduced radius, :mod:`chainode.contact_validity`) against
+        each law's :attr:`~chainode.ContactLaw.max_strain` (``'law'``, default;
+        0.1 for the shipped laws) or this number. A run beyond it is marked suspect and
+        warns (:class:`~chainode.ContactValidityWarning`); the check is
+        ``traj.validity``. ``None`` switches it off.
     **options
         Method-specific options (for instance ``first_step``, ``max_step`` in s).
         An unknown option raises :class:`~chainode.InputError` naming it.
@@ -148,6 +153,10 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
     from ..verify import VERIFY_FACTOR, verify_options
 
     check = verify_options(verify)
+    from ..contact_validity import overlap_validity, strain_limits, warn_if_outside
+
+    if strain_bound is not None:
+        strain_limits(scene.model_chain, strain_bound)     # a bad value fails before the run
     scene.chain.check_static_equilibrium()
     traj = info.run(scene, rtol, atol_arr, dict(options))
     e_err = traj.energy_error
@@ -157,6 +166,12 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
         warnings.warn(f"{info.name}: the solver reported success but the energy changed by {e_err:.3g} "
                       f"(relative) > energy_bound = {energy_bound:g}: the result is suspect; tighten rtol "
                       "(or use a smaller step)", SuspectResultWarning, stacklevel=2)
+    validity = overlap_validity(traj, strain_bound)
+    traj = dataclasses.replace(traj, validity=validity, stats=dataclasses.replace(
+        traj.stats, suspect=bool(traj.stats.suspect or (traj.stats.success and validity.exceeds)),
+        extra={**traj.stats.extra, **validity.to_dict()} if validity.basis != "not checked" else traj.stats.extra))
+    if traj.stats.success:
+        warn_if_outside(info.name, validity)
     if check is not None:
         from ..verify import verify as _verify
 

@@ -133,27 +133,11 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
 
 # --------------------------------------------------------------------- verlet
 def overlap_bound(chain, energy: float) -> tuple[np.ndarray, float, float]:
-    """Largest overlaps (m) the contacts of ``chain`` can reach with mechanical energy ``energy`` (J).
+    """Largest overlaps (m) the contacts of ``chain`` can reach with energy ``energy`` (J).
 
-    Each contact law gives its own bound (:meth:`chainode.contacts.ContactLaw.overlap_bound`;
-    for ``k δ^p`` it is ``δ0 + ((p+1) E / k)^(1/(p+1))``).
-
-    Returns
-    -------
-    d : ndarray
-        Bound for each bead–bead contact, in m.
-    d_left, d_right : float
-        Bounds for the wall contacts, in m (0 where there is no wall).
+    :meth:`chainode.Chain.overlap_bounds`: ``(bead–bead contacts, left wall, right wall)``.
     """
-    d = np.zeros(chain.n_contacts)
-    d0 = chain.delta0
-    for law, idx in chain.law_groups():
-        d[idx] = law.overlap_bound(chain.k[idx], chain.p[idx], d0[idx], energy)
-    walls = []
-    for side, w in (("left", chain.left_wall), ("right", chain.right_wall)):
-        walls.append(0.0 if w is None else float(w.law.overlap_bound(np.array([w.k]), np.array([w.p]),
-                                                                     np.array([chain.wall_delta0(side)]), energy)[0]))
-    return np.ascontiguousarray(d), walls[0], walls[1]
+    return chain.overlap_bounds(energy)
 
 
 def default_verlet_step(scene: Scene) -> float:

@@ -1,0 +1,200 @@
+"""Whether a run stayed inside its contact laws' range of validity.
+
+A contact law is a model of two touching spheres, valid for overlaps small against the
+spheres: Hertz theory assumes a contact radius ``a = sqrt(R* δ)`` small against the
+reduced radius ``R* = R_i R_j / (R_i + R_j)`` (``R*`` is the bead's own radius at a flat
+wall). A solver does not know that: with ``p = 10, k = 1e9`` or an impact at
+1000 m/s it integrates overlaps of a whole radius (bead centres crossing) to full
+accuracy. Every :func:`chainode.solve` therefore measures the largest *strain*
+``δ / R*`` of each contact and compares it with the bound of the contact's law
+(:attr:`chainode.ContactLaw.max_strain`, 0.1 for the shipped laws, where
+``a ≈ 0.32 R*``) or one the caller gives; a run beyond it is marked suspect and warns
+with :class:`ContactValidityWarning`.
+
+How the strain is known (:attr:`OverlapValidity.basis`):
+
+``"energy bound"``
+    The scene's energy bounds every overlap a priori
+    (:meth:`chainode.Chain.overlap_bounds`): if that bound is inside the
+    validity range no run of the scene can leave it. Most scenes end here (the
+    reference container at 0.2 m/s reaches at most a strain of about 1.5e-3).
+``"output samples"``
+    Otherwise the recorder tracks the largest overlap of *every* contact (recorded or
+    not) at each output time. Peaks between output times are not seen, so the
+    measured strain is a lower bound on the true one: a run it flags is certainly
+    outside; one it passes is inside up to what falls between two outputs.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError, SuspectResultWarning
+
+__all__ = ["ContactValidityWarning", "OverlapValidity", "STRAIN_TRACK_FLOOR", "contact_radii",
+           "energy_strain_bound", "overlap_validity", "strain_limits"]
+
+#: Below this a priori strain (energy bound) the recorder does not track overlaps (a cost of
+#: O(M) per output time): the shipped laws' bound 0.1 lies far above it, so the energy
+#: bound alone decides. A ``strain_bound`` below the a priori strain of such a scene is
+#: reported ``"not checked"``.
+STRAIN_TRACK_FLOOR = 1e-2
+
+
+class ContactValidityWarning(SuspectResultWarning):
+    """A run's overlaps left the range in which its contact law is a model of the contact."""
+
+
+@dataclass(frozen=True)
+class OverlapValidity:
+    """The largest strain ``δ / R*`` a run reached, against its contact laws' bounds.
+
+    Attributes
+    ----------
+    strain : float
+        Largest ratio of the strain to its contact's bound, times that bound: the worst
+        contact's strain ``δ / R*`` (dimensionless). For ``basis = "energy bound"`` an
+        upper bound, for ``"output samples"`` the largest value seen.
+    limit : float
+        The strain bound of that contact (dimensionless).
+    contact : str
+        Where: ``"contact c"`` (joining beads ``c`` and ``c+1``), ``"left wall"``,
+        ``"right wall"``.
+    basis : str
+        ``"energy bound"``, ``"output samples"`` or ``"not checked"`` (see the module).
+    exceeds : bool
+        True when ``strain > limit``: the run is outside its contact law's validity.
+    """
+
+    strain: float
+    limit: float
+    contact: str
+    basis: str
+    exceeds: bool
+
+    def __str__(self) -> str:
+        if self.basis == "not checked":
+            return "overlap validity not checked"
+        rel = "above" if self.exceeds else "within"
+        how = "at most" if self.basis == "energy bound" else "reached"
+        return (f"largest strain δ/R* {how} {self.strain:.3g} at {self.contact} ({self.basis}), "
+                f"{rel} the contact law's bound {self.limit:g}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"max_strain": self.strain, "strain_limit": self.limit, "strain_contact": self.contact,
+                "strain_basis": self.basis}
+
+
+def contact_radii(chain) -> tuple[np.ndarray, float, float]:
+    """Reduced radii ``R* = R_i R_j / (R_i + R_j)`` (m) of the contacts of ``chain``.
+
+    Returns the bead–bead values ``(M − 1,)`` and the left and right wall values (the
+    end bead's radius: a flat wall is a sphere of infinite radius; ``nan`` without a wall).
+    """
+    r = np.asarray(chain.radius, dtype=float)
+    rc = r[:-1] * r[1:] / (r[:-1] + r[1:])
+    left = float(r[0]) if chain.left_wall is not None else float("nan")
+    right = float(r[-1]) if chain.right_wall is not None else float("nan")
+    return rc, left, right
+
+
+def strain_limits(chain, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
+    """The strain bound of every contact of ``chain``: its law's ``max_strain``, or ``strain_bound``."""
+    if isinstance(strain_bound, str):
+        if strain_bound != "law":
+            raise InputError(f"strain_bound: expected 'law', a positive number or None, got {strain_bound!r}")
+        lim = np.array([chain.contact_law(c).max_strain for c in range(chain.n_contacts)], dtype=float)
+        walls = [float(w.law.max_strain) if w is not None else float("nan")
+                 for w in (chain.left_wall, chain.right_wall)]
+        return lim, walls[0], walls[1]
+    from ._validate import finite_scalar
+
+    b = finite_scalar("strain_bound", strain_bound, positive=True)
+    return np.full(chain.n_contacts, b), b, b
+
+
+def energy_strain_bound(scene, params=None) -> tuple[np.ndarray, float, float]:
+    """A priori bound of the strain ``δ / R*`` of every contact of ``scene`` from its energy."""
+    from . import kernel
+
+    chain = scene.model_chain
+    P = scene.kernel_params() if params is None else params
+    d, dl, dr = chain.overlap_bounds(kernel.energy(scene.initial_state(), P))
+    rc, rl, rr = contact_radii(chain)
+    return d / rc, dl / rl, dr / rr
+
+
+def _worst(strain: np.ndarray, sl: float, sr: float, limits) -> tuple[float, float, str]:
+    """The contact whose strain is largest against its bound: (strain, limit, where)."""
+    lim, ll, lr = limits
+    cand = []
+    if strain.size:
+        with np.errstate(invalid="ignore"):
+            q = np.where(np.isfinite(strain), strain / lim, -np.inf)
+        c = int(np.argmax(q))
+        cand.append((q[c], float(strain[c]), float(lim[c]), c))
+    for s, lm, name in ((sl, ll, "left wall"), (sr, lr, "right wall")):
+        if np.isfinite(s) and np.isfinite(lm):
+            cand.append((s / lm, float(s), float(lm), name))
+    if not cand:
+        return 0.0, float("nan"), "no contact"
+    _, s, lm, where = max(cand, key=lambda t: t[0])
+    return s, lm, where
+
+
+def overlap_validity(traj, strain_bound: Any = "law") -> OverlapValidity:
+    """Check the overlaps of the run ``traj`` against its contact laws' validity.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A solve's result.
+    strain_bound : 'law', float or None
+        The largest strain ``δ / R*`` accepted: ``'law'`` (default) takes each contact
+        law's :attr:`~chainode.ContactLaw.max_strain`; a number applies to every
+        contact; ``None`` skips the check.
+
+    Returns
+    -------
+    OverlapValidity
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> scene = cn.Scene(cn.Chain.uniform(4, radius=2e-3), impact_velocity=0.1, t_end=4e-5, n_out=9)
+    >>> v = cn.overlap_validity(cn.solve(scene, method="dp5"))
+    >>> v.basis, v.exceeds
+    ('energy bound', False)
+    """
+    if strain_bound is None:
+        return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
+    scene = traj.scene
+    chain = scene.model_chain
+    limits = strain_limits(chain, strain_bound)
+    rc, rl, rr = contact_radii(chain)
+    ub = energy_strain_bound(scene)
+    s, lm, where = _worst(*ub, limits)
+    offset = scene.label_offset
+    name = where if isinstance(where, str) else f"contact {where + offset}"
+    if not s > lm:
+        return OverlapValidity(s, lm, name, "energy bound", False)
+    seen = traj.max_overlap
+    if seen is None:
+        return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
+    d, dl, dr = seen
+    s, lm, where = _worst(d / rc, dl / rl, dr / rr, limits)
+    name = where if isinstance(where, str) else f"contact {where + offset}"
+    return OverlapValidity(s, lm, name, "output samples", bool(s > lm))
+
+
+def warn_if_outside(method: str, check: OverlapValidity, stacklevel: int = 3) -> None:
+    """Issue :class:`ContactValidityWarning` for a run outside its laws' validity."""
+    if check.exceeds:
+        warnings.warn(f"{method}: the run left its contact law's range of validity: {check}; the overlaps "
+                      "are no longer small against the beads (lower the impact velocity, check the contact "
+                      "constant k and exponent p, or pass strain_bound= to accept larger strains)",
+                      ContactValidityWarning, stacklevel=stacklevel)
