@@ -33,6 +33,7 @@ from .benchmark import (
 )
 from .chain import Chain, Wall, hertz_constant, two_body_collision
 from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
+from .contact_validity import ContactValidityWarning, OverlapValidity, overlap_validity
 from .contacts import ContactLaw, PowerLaw
 from .dataset import scene_from_dataset, to_dataset
 from .dissipation import Dashpot, HuntCrossley, ViscoelasticHertz
@@ -78,7 +79,6 @@ from .similarity import (
 from .similarity import Sweep as Sweep  # the former name of LambdaSweep, kept for old code
 from .solvers import MethodInfo, available_methods, solve
 from .solvers.api import SuspectResultWarning
-from .contact_validity import ContactValidityWarning, OverlapValidity, overlap_validity
 from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
 from .trajectory import SolverStats, Trajectory
 from .units import PROGRAM_UNITS, SI, UnitSystem
