@@ -35,8 +35,15 @@ import numpy as np
 
 from .errors import InputError, SuspectResultWarning
 
-__all__ = ["ContactValidityWarning", "OverlapValidity", "STRAIN_TRACK_FLOOR", "contact_radii",
-           "energy_strain_bound", "overlap_validity", "strain_limits"]
+__all__ = [
+    "ContactValidityWarning",
+    "OverlapValidity",
+    "STRAIN_TRACK_FLOOR",
+    "contact_radii",
+    "energy_strain_bound",
+    "overlap_validity",
+    "strain_limits",
+]
 
 #: Below this a priori strain (energy bound) the recorder does not track overlaps (a cost of
 #: O(M) per output time): the shipped laws' bound 0.1 lies far above it, so the energy
@@ -81,12 +88,18 @@ class OverlapValidity:
             return "overlap validity not checked"
         rel = "above" if self.exceeds else "within"
         how = "at most" if self.basis == "energy bound" else "reached"
-        return (f"largest strain δ/R* {how} {self.strain:.3g} at {self.contact} ({self.basis}), "
-                f"{rel} the contact law's bound {self.limit:g}")
+        return (
+            f"largest strain δ/R* {how} {self.strain:.3g} at {self.contact} ({self.basis}), "
+            f"{rel} the contact law's bound {self.limit:g}"
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"max_strain": self.strain, "strain_limit": self.limit, "strain_contact": self.contact,
-                "strain_basis": self.basis}
+        return {
+            "max_strain": self.strain,
+            "strain_limit": self.limit,
+            "strain_contact": self.contact,
+            "strain_basis": self.basis,
+        }
 
 
 def contact_radii(chain) -> tuple[np.ndarray, float, float]:
@@ -108,8 +121,9 @@ def strain_limits(chain, strain_bound: Any = "law") -> tuple[np.ndarray, float, 
         if strain_bound != "law":
             raise InputError(f"strain_bound: expected 'law', a positive number or None, got {strain_bound!r}")
         lim = np.array([chain.contact_law(c).max_strain for c in range(chain.n_contacts)], dtype=float)
-        walls = [float(w.law.max_strain) if w is not None else float("nan")
-                 for w in (chain.left_wall, chain.right_wall)]
+        walls = [
+            float(w.law.max_strain) if w is not None else float("nan") for w in (chain.left_wall, chain.right_wall)
+        ]
         return lim, walls[0], walls[1]
     from ._validate import finite_scalar
 
@@ -194,7 +208,10 @@ def overlap_validity(traj, strain_bound: Any = "law") -> OverlapValidity:
 def warn_if_outside(method: str, check: OverlapValidity, stacklevel: int = 3) -> None:
     """Issue :class:`ContactValidityWarning` for a run outside its laws' validity."""
     if check.exceeds:
-        warnings.warn(f"{method}: the run left its contact law's range of validity: {check}; the overlaps "
-                      "are no longer small against the beads (lower the impact velocity, check the contact "
-                      "constant k and exponent p, or pass strain_bound= to accept larger strains)",
-                      ContactValidityWarning, stacklevel=stacklevel)
+        warnings.warn(
+            f"{method}: the run left its contact law's range of validity: {check}; the overlaps "
+            "are no longer small against the beads (lower the impact velocity, check the contact "
+            "constant k and exponent p, or pass strain_bound= to accept larger strains)",
+            ContactValidityWarning,
+            stacklevel=stacklevel,
+        )

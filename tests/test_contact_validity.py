@@ -20,7 +20,7 @@ def test_reference_container_is_inside_by_its_energy_bound_and_is_not_tracked():
     scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=2e-4, n_out=11, beads=[1, 28])
     traj, w = _solve(scene)
     assert traj.validity.basis == "energy bound" and not traj.validity.exceeds
-    assert 1e-4 < traj.validity.strain < 1e-2          # about 3.5e-3 at the first small bead
+    assert 1e-4 < traj.validity.strain < 1e-2  # about 3.5e-3 at the first small bead
     assert traj.max_overlap is None and not traj.stats.suspect and not w
     assert traj.stats.extra["strain_basis"] == "energy bound"
 
@@ -39,7 +39,7 @@ def test_an_impact_at_1000_m_s_is_flagged_from_unrecorded_contacts_too():
 
 
 def test_sampled_strain_is_the_largest_recorded_overlap_over_the_reduced_radius():
-    chain = cn.Chain.uniform(4, radius=2e-3, p=10.0, k=1e9)       # a contact too soft to stop the bead
+    chain = cn.Chain.uniform(4, radius=2e-3, p=10.0, k=1e9)  # a contact too soft to stop the bead
     scene = cn.Scene(chain, impact_velocity=0.1, t_end=1e-2, n_out=41, quantities=("displacement", "overlap"))
     traj, w = _solve(scene)
     rc, _, _ = contact_radii(chain)
@@ -83,7 +83,7 @@ def test_the_energy_bound_of_a_loose_contact_covers_the_gap():
     traj = cn.solve(scene, method="dp5", rtol=1e-10)
     rc, _, _ = contact_radii(chain)
     bound = energy_strain_bound(scene)[0][0] * rc[0]
-    assert np.nanmax(traj.overlap) > 0          # the contact closed
+    assert np.nanmax(traj.overlap) > 0  # the contact closed
     assert np.nanmax(traj.overlap) <= bound
 
 
@@ -98,9 +98,11 @@ def test_a_bound_below_what_the_recorder_tracks_is_reported_not_checked():
 def test_the_command_line_names_the_validity_check_and_a_config_can_accept_larger_strains(tmp_path, capsys):
     from chainode.cli import main
 
-    text = ("[chain]\nbuilder = \"uniform\"\nn_beads = 4\nradius = 2e-3\n"
-            "[scene]\nimpact_velocity = 1000.0\nt_end = 4e-5\nn_out = 9\n"
-            "[solver]\nmethod = \"dp5\"\n{extra}\n[output]\npath = \"{path}\"\noverwrite = true\n")
+    text = (
+        '[chain]\nbuilder = "uniform"\nn_beads = 4\nradius = 2e-3\n'
+        "[scene]\nimpact_velocity = 1000.0\nt_end = 4e-5\nn_out = 9\n"
+        '[solver]\nmethod = "dp5"\n{extra}\n[output]\npath = "{path}"\noverwrite = true\n'
+    )
     cfg = tmp_path / "run.toml"
     cfg.write_text(text.replace("{path}", (tmp_path / "run.nc").as_posix()).replace("{extra}", ""))
     with warnings.catch_warnings():
