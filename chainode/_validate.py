@@ -50,13 +50,13 @@ def finite_array(name: str, value: Any, *, ndim: int = 1, positive: bool = False
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad.ravel())[0])
-        raise InputError(f"{name}: must be finite{_u(unit)}; entry {i} is {a.ravel()[i]!r}")
+        raise InputError(f"{name}: must be finite{_u(unit)}; entry {i} is {float(a.ravel()[i])!r}")
     if positive and not (a > 0).all():
         i = int(np.flatnonzero(~(a > 0))[0])
-        raise InputError(f"{name}: every entry must be > 0{_u(unit)}; entry {i} is {a[i]!r}")
+        raise InputError(f"{name}: every entry must be > 0{_u(unit)}; entry {i} is {float(a[i])!r}")
     if nonnegative and (a < 0).any():
         i = int(np.flatnonzero(a < 0)[0])
-        raise InputError(f"{name}: every entry must be >= 0{_u(unit)}; entry {i} is {a[i]!r}")
+        raise InputError(f"{name}: every entry must be >= 0{_u(unit)}; entry {i} is {float(a[i])!r}")
     a.setflags(write=False)
     return a
 

@@ -537,6 +537,25 @@ WRITER = textwrap.dedent("""
 """)
 
 
+def _same_data(path: Path, source: Path) -> bool:
+    """True when ``path`` holds every variable of the dataset ``source``, value for value."""
+    import numpy as np
+
+    try:
+        a, b = cn.load_dataset(path), cn.load_dataset(source)
+    except cn.ChainodeError:
+        return False
+    if set(a.data_vars) != set(b.data_vars):
+        return False
+    for v in b.data_vars:
+        x, y = a[v].values, b[v].values
+        if x.dtype.kind in "fc" and not np.array_equal(x, y, equal_nan=True):
+            return False
+        if x.dtype.kind not in "fc" and not np.array_equal(x, y):
+            return False
+    return True
+
+
 def fault_write(work: Path, source: Path, delay: float, sig: int, k: int) -> float:
     name = f"{signal.Signals(sig).name} of a large write at {delay:.2f} s"
     TOTALS["faults"] += 1
@@ -561,8 +580,9 @@ def fault_write(work: Path, source: Path, delay: float, sig: int, k: int) -> flo
         cn.load_dataset(target)
     except cn.ChainodeError as e:
         problem("results_lost", name, f"the target is not a readable dataset: {e}")
-    if proc.returncode != 0 and target.read_bytes() != old:
-        problem("results_lost", name, "an interrupted write changed the old file")
+    if proc.returncode != 0 and target.read_bytes() != old and not _same_data(target, source):
+        # a signal that lands after the rename finds the new file complete in place: not a loss
+        problem("results_lost", name, "an interrupted write left neither the old file nor the new one")
     cn.save_dataset(cn.to_dataset(cn.solve(small, method="dp5")), target, overwrite=True)
     left = [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
     if left:

@@ -117,3 +117,10 @@ def test_failed_solve_raises_with_partial_trajectory_or_returns_it():
     assert 0 < info.value.t_reached < 2e-3
     back = cn.solve(scene, method="DOP853", rtol=1e-8, max_num_steps=50, raise_on_failure=False)
     assert not back.stats.success and back.stats.status == -3
+
+
+def test_array_errors_print_the_bad_entry_as_a_plain_number():
+    import chainode as cn
+
+    with pytest.raises(cn.InputError, match=r"gap: every entry must be >= 0 \(in m\); entry 1 is -2e-06$"):
+        cn.Chain.uniform(3, gap=[1e-6, -2e-6])
