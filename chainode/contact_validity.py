@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, SuspectResultWarning
+from .trajectory import Trajectory
 
 __all__ = [
     "ContactValidityWarning",
@@ -160,7 +161,7 @@ def _worst(strain: np.ndarray, sl: float, sr: float, limits) -> tuple[float, flo
     return s, lm, where
 
 
-def overlap_validity(traj, strain_bound: Any = "law") -> OverlapValidity:
+def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapValidity:
     """Check the overlaps of the run ``traj`` against its contact laws' validity.
 
     Parameters

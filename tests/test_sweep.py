@@ -115,10 +115,12 @@ def test_interrupted_sweep_resumes_without_recomputing_or_losing(tmp_path):
 
     built_before = n_built(log)
     last = sweep(spec, out, workers=2, progress=False)
-    assert (last.computed, last.resumed, last.complete) == (4, 4, True)
-    # every scene built in the resumed run belongs to the 4 points not yet written (the template point
+    # the 4 points of the two blocks on disk are resumed, and so is any point of a third block that
+    # reached the point journal before the interrupt took effect (a race on a loaded machine)
+    assert last.complete and last.computed + last.resumed == 8 and 4 <= last.resumed <= 6
+    # every scene built in the resumed run belongs to a point not yet written (the template point
     # is built once more in the parent to learn what is recorded)
-    assert n_built(log) - built_before == 4 + 1
+    assert n_built(log) - built_before == last.computed + 1
     assert built_first == 2 + 1
     # the workers loaded the compiled code before their first point (once per process, by a warm-up)
     rows = worker_lines(log)
