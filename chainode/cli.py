@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from .solvers.base import DEFAULT_METHOD
 
-__all__ = ["main", "build_parser", "studies_dir", "available_studies", "MAX_CONTAINER_T_END"]
+__all__ = ["main", "run", "build_parser", "studies_dir", "available_studies", "MAX_CONTAINER_T_END"]
 
 #: Longest ``chainode container --t-end``, in s: about 1000 program time units, some 700 traverses
 #: of the wave and far past the container's predictability horizon (t ≈ 1.5 program units). A
@@ -445,5 +448,23 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> NoReturn:
+    """The ``chainode`` console command: :func:`main` on the process's arguments, then exit with its status.
+
+    After an interrupt (status 130) the process ends at once, once the standard
+    streams are flushed (``os._exit``): by then every file chainode wrote is complete
+    and closed and every temporary file removed, and the interpreter's own shutdown
+    (0.5–1.5 s with xarray, dask and numba loaded, on a busy machine) would only
+    delay the exit that Ctrl-C asks for.
+    """
+    code = main()
+    if code == 130:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(130)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

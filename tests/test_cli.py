@@ -250,3 +250,19 @@ def test_study_without_a_checkout_says_where_it_looked(tmp_path, monkeypatch, ca
     err = capsys.readouterr().err
     assert err.startswith("chainode: error: study: no studies/ folder next to the package")
     assert str(tmp_path / "site-packages" / "studies") in err
+
+
+def test_the_console_command_exits_with_mains_status_and_at_once_after_an_interrupt(monkeypatch):
+    import chainode.cli as cli
+
+    ended = []
+    monkeypatch.setattr(cli.os, "_exit", lambda code: ended.append(code))
+    for code in (0, 1, 2):
+        monkeypatch.setattr(cli, "main", lambda code=code: code)
+        with pytest.raises(SystemExit) as e:
+            cli.run()
+        assert e.value.code == code and not ended          # an ordinary exit: the interpreter shuts down
+    monkeypatch.setattr(cli, "main", lambda: 130)
+    with pytest.raises(SystemExit):                         # reached only because the patched _exit returns
+        cli.run()
+    assert ended == [130]
