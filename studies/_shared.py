@@ -16,7 +16,8 @@ from chainode import kernel
 from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import pyplot
 
-__all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs"]
+__all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs",
+           "study_main"]
 
 PU = cn.PROGRAM_UNITS
 #: The reference impact velocity of the paper's container, m s-1.
@@ -40,6 +41,30 @@ def write_summary(ds, path: Path) -> Path:
                                comment=str(ds.attrs.get("comment", "a summary of a chainode study"))),
                 **ds.attrs}
     return write_netcdf(ds, path)
+
+
+def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: dict, argv=None, *,
+               quick_help: str = "a fast, looser run") -> int:
+    """The command line of a study: ``--out``, ``--quick``, ``--method``, ``--rtol``; run, then draw from the file.
+
+    ``run(out, **config)`` returns the netCDF path; ``make_figures(path, out)`` the figures drawn from it.
+    """
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path(f"out/{name}"), help=f"output folder (default out/{name})")
+    ap.add_argument("--quick", action="store_true", help=quick_help)
+    ap.add_argument("--method", default=None, help=f"integration method (default {defaults['method']})")
+    ap.add_argument("--rtol", type=float, default=None, help=f"relative tolerance (default {defaults['rtol']:g})")
+    args = ap.parse_args(argv)
+    cfg = dict(quick if args.quick else defaults)
+    for k in ("method", "rtol"):
+        if getattr(args, k) is not None:
+            cfg[k] = getattr(args, k)
+    path = run(args.out, **cfg)
+    for p in make_figures(path, args.out):
+        print(f"  wrote {p}")
+    return 0
 
 
 def numpy_rhs_factory(chain: cn.Chain):

@@ -23,14 +23,13 @@ then ``container_energy.png`` drawn from it. ``--quick`` runs in well under a mi
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _shared import PU, pyplot, write_summary
+from _shared import PU, pyplot, study_main, write_summary
 
 import chainode as cn
 from chainode.energy_transfer import default_sections
@@ -190,21 +189,8 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("out/container_energy"),
-                    help="output folder (default out/container_energy)")
-    ap.add_argument("--quick", action="store_true", help="small chains, a few points (under a minute)")
-    ap.add_argument("--method", default=None, help="integration method (default dp5)")
-    ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-9)")
-    args = ap.parse_args(argv)
-    cfg = dict(QUICK if args.quick else DEFAULTS)
-    for k in ("method", "rtol"):
-        if getattr(args, k) is not None:
-            cfg[k] = getattr(args, k)
-    path = run(args.out, **cfg)
-    for p in make_figures(path, args.out):
-        print(f"  wrote {p}")
-    return 0
+    return study_main(__doc__, "container_energy", run, make_figures, DEFAULTS, QUICK, argv,
+                      quick_help="small chains, a few points (under a minute)")
 
 
 if __name__ == "__main__":

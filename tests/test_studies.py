@@ -117,3 +117,33 @@ def test_solitary_wave_quick(tmp_path):
     assert abs(ds.attrs["speed_force_exponent"] - 1 / 6) < 1e-6
     assert np.all(np.abs(ds.peak_velocity / ds.v0 - 0.68) < 0.01)
     assert_png(out / "solitary_wave.png")
+
+
+def test_dissipation_quick(tmp_path):
+    out = tmp_path / "di"
+    text = run_study("dissipation.py", out)
+    assert "energy lost per section" in text and "fitted decay" in text
+    with xr.open_dataset(out / "dissipation.nc") as ds:
+        ds = ds.load()
+    # restitution: the chain's solver against the reduced equation and the exact dashpot forms
+    assert np.max(np.abs(ds.restitution - ds.restitution_reduced)) < 1e-7
+    assert np.max(np.abs(ds.dashpot_restitution - ds.dashpot_exact_clipped)) < 1e-7
+    assert np.min(np.abs(ds.dashpot_restitution - ds.dashpot_exact_unclipped)) > 1e-3   # clipping is seen
+    excess = (ds.restitution - ds.restitution_series - ds.clipping_gain) / ds.epsilon**3
+    assert np.all((excess > -1.0) & (excess < -0.3))              # beyond the series: clipping, then O(eps^3)
+    # the leading pulse decays algebraically and stays a solitary wave (V ∝ v_m^(1/5))
+    v = ds.peak_velocity.values
+    assert v[-20] < 0.8 * v[10]
+    assert ds.attrs["decay_algebraic_residual"] < 1e-3 < ds.attrs["decay_fit_residual"]
+    assert abs(ds.attrs["speed_amplitude_exponent"] - 0.2) < 0.01
+    # fixed damping breaks the collapse, the scaled constant restores it
+    for name in ("viscoelastic", "background"):
+        fixed, scaled = ds[f"collapse_{name}_fixed"].values, ds[f"collapse_{name}_scaled"].values
+        assert fixed[0] < 1e-8 and np.all(fixed[1:] > 1e-4) and np.all(np.diff(fixed) > 0)
+        assert np.all(scaled < 1e-8)
+    # losses per section: their sum is the integrated work, and lost + held is the impact energy
+    np.testing.assert_allclose(ds.lost_quadrature, ds.lost_integrated, rtol=1e-3)
+    np.testing.assert_allclose(ds.lost_integrated + ds.section_stored.sum("section"), 1.0, atol=1e-6)
+    assert np.all(ds.section_lost.sel(section="middle") > ds.section_lost.sel(section="left"))
+    for name in ("restitution.png", "decay.png", "similarity.png", "sections.png"):
+        assert_png(out / name)
