@@ -38,7 +38,13 @@ def _container(args: argparse.Namespace) -> int:
         raise InputError(f"--t-end: expected an end time in s (SI, as t_end in TOML files) in (0, "
                          f"{MAX_CONTAINER_T_END:g}], got {args.t_end:g}; 2 program time units are "
                          f"{PU.to_si(2.0, 'time'):.5g} s, i.e. --t-end {PU.to_si(2.0, 'time'):.5g}")
-    chain = Chain.container()
+    try:
+        chain = Chain.container(law=_law_option(args.law), background_damping=args.background_damping, gap=args.gap)
+    except InputError as e:                      # name the option, as the command line calls it
+        option = {"background_damping": "--background-damping", "gap": "--gap"}.get(e.argument)
+        if option is None:
+            raise
+        raise e.about(option) from None
     scene = Scene(chain, impact_velocity=args.impact_velocity, t_end=args.t_end, n_out=args.n_out)
     traj = solve(scene, method=args.method, rtol=args.rtol)
     s = traj.stats
@@ -50,11 +56,37 @@ def _container(args: argparse.Namespace) -> int:
     print(f"  impact velocity      {v:g} m/s = {PU.from_si(v, 'velocity'):.4g} program units")
     print(f"  method               {s.method} (rtol {args.rtol:g}): {s.nsteps} steps, "
           f"{s.nrhs} RHS calls, {s.wall_time:.3f} s")
-    print(f"  energy drift         {traj.energy_error:.3e} (relative, max over {traj.time.size} output times)")
+    if traj.dissipated is None:
+        print(f"  energy drift         {traj.energy_error:.3e} (relative, max over {traj.time.size} output times)")
+    else:
+        print(f"  dissipated           {traj.dissipated[-1] / traj.energy[0]:.4f} of the impact energy by t_end "
+              f"({', '.join(chain.law_names)}, background damping {args.background_damping:g} kg/s)")
+        print(f"  energy balance       {traj.energy_error:.3e} (max |E + W - E0| / E0 over {traj.time.size} output "
+              "times)")
     print(f"  wave reaches bead 28 at t = {t28:.4f} program time units ({traj.arrival_time(28) * 1e3:.4f} ms)")
     print(f"  wave reaches bead 140 at t = {t140:.4f} program time units ({traj.arrival_time(140) * 1e3:.4f} ms)")
     print(f"  max |x| of bead 28   {x28:.4g} program length units")
     return 0
+
+
+def _law_option(text: str | None):
+    """``--law``: a law's name or an inline TOML table ``{name = ..., <constant> = ...}``, checked."""
+    import tomllib
+
+    from .errors import InputError
+    from .params import check_law
+
+    if text is None:
+        return None
+    spec = text
+    if text.lstrip().startswith("{"):
+        try:
+            spec = tomllib.loads(f"law = {text}")["law"]
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"--law: not an inline TOML table ({exc}); write e.g. "
+                             "--law '{name = \"viscoelastic\", damping_time = 1e-7}'") from None
+    check_law("--law", spec)
+    return spec
 
 
 def _waves(args: argparse.Namespace) -> int:
@@ -312,7 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "free ends), bead 1 struck at --impact-velocity: solver statistics, energy drift "
                                    "and when the wave reaches beads 28 and 140.",
                        epilog="examples:\n  chainode container\n  chainode container --method dp5 --rtol 1e-9\n"
-                              "  chainode container --impact-velocity 1.6 --t-end 1.3335e-3", formatter_class=raw)
+                              "  chainode container --impact-velocity 1.6 --t-end 1.3335e-3\n"
+                              "  chainode container --law '{name = \"viscoelastic\", damping_time = 1e-7}'\n"
+                              "  chainode container --background-damping 0.01 --gap 1e-7", formatter_class=raw)
     c.add_argument("--impact-velocity", "--velocity", dest="impact_velocity", type=float, default=0.2,
                    help="impact velocity of bead 1, m/s (default 0.2; --velocity is the old spelling)")
     c.add_argument("--t-end", type=float, default=2.0204e-3,
@@ -320,6 +354,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--n-out", type=int, default=2001, help="number of output times (default 2001)")
     c.add_argument("--method", default=DEFAULT_METHOD, help=f"integration method (default {DEFAULT_METHOD})")
     c.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
+    c.add_argument("--law", default=None, help="contact law of every contact: a name or an inline TOML table, e.g. "
+                   "'{name = \"viscoelastic\", damping_time = 1e-7}' (default the elastic power law)")
+    c.add_argument("--background-damping", type=float, default=0.0,
+                   help="damping of every bead against the fixed frame, kg/s (default 0)")
+    c.add_argument("--gap", type=float, default=0.0, help="gap of every contact at rest, m (default 0)")
     c.set_defaults(func=_container)
     i = sub.add_parser("info", help="print a summary of a chainode netCDF file or sweep folder",
                        description="Provenance, method and tolerances, dims, recorded beads and variables, and "

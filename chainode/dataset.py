@@ -85,7 +85,8 @@ VARIABLE_ATTRS: dict[str, dict[str, str]] = {
     "sensor": {"long_name": "embedded-sensor force: mean of the bead's two contact forces", "units": "N"},
     "overlap": {"long_name": "contact overlap delta0 + x_c - x_(c+1) (> 0: in contact)", "units": "m"},
     "energy": {"long_name": "mechanical energy above the static state", "units": "J"},
-    "dissipated": {"long_name": "work dissipated by the contact laws since the start, integrated with the solution",
+    "dissipated": {"long_name": "work dissipated by the contact laws and the background damping since the start, "
+                                "integrated with the solution (0 for an elastic chain)",
                    "units": "J"},
     "radius": {"long_name": "bead radius", "units": "m"},
     "mass": {"long_name": "bead mass", "units": "kg"},

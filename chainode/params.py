@@ -42,8 +42,9 @@ from ._validate import finite_scalar, positive_count
 from .errors import InputError
 from .solvers.base import DEFAULT_METHOD
 
-__all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "DEFAULT_METHOD", "check_value", "check_params",
-           "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed"]
+__all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "CONTACT_TYPES", "DEFAULT_METHOD", "check_value",
+           "check_params", "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed",
+           "contact_types", "check_law"]
 
 
 #: A function from a parameter's key to the name an error message shows.
@@ -70,7 +71,8 @@ class Parameter:
         Value when none is given (``None``: unset).
     kind : str
         ``'float'``, ``'int'``, ``'str'``, ``'bool'``, ``'labels'`` (list of ints or
-        ``'all'``), ``'names'`` (list of str), ``'wall'``, ``'material'``, ``'table'``.
+        ``'all'``), ``'names'`` (list of str), ``'wall'``, ``'material'``, ``'law'``,
+        ``'laws'`` (a table of laws by contact type), ``'table'``.
     unit : str
         SI unit (``''`` for dimensionless).
     description : str
@@ -117,6 +119,12 @@ PARAMETERS: dict[str, Parameter] = dict([
        bound="positive"),
     _p("law", "power", "law", "", "contact law of every contact (chainode.contacts): a name or a table "
        "{name = ..., <constant> = ...}"),
+    _p("contact_laws", {}, "laws", "", "contact laws by contact type, overriding law: a table {<type> = <law>}; "
+       "types 'large-large', 'large-small', 'small-small' (container), 'bead-bead' (uniform), 'wall'"),
+    _p("gap", 0.0, "float", "m", "gap of every bead-bead contact at rest (a loose chain; not with static_force "
+       "or l0)", bound="nonnegative"),
+    _p("background_damping", 0.0, "float", "kg s-1", "damping of every bead against the fixed frame (a force "
+       "-eta v)", bound="nonnegative"),
     _p("left_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("right_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("static_force", 0.0, "float", "N", "precompression F0 carried by every contact", bound="nonnegative"),
@@ -146,6 +154,10 @@ SOLVER_KEYS = ("method", "rtol", "atol", "energy_bound", "strain_bound", "option
 CHAINS = ("container", "uniform")
 
 _WALLS = ("none", "same", "rigid")
+
+#: The contact types of each chain builder (keys of ``contact_laws``).
+CONTACT_TYPES: dict[str, tuple[str, ...]] = {"container": ("large-large", "large-small", "small-small", "wall"),
+                                            "uniform": ("bead-bead", "wall")}
 _MATERIAL_KEYS = ("youngs_modulus", "poisson_ratio", "density", "name")
 
 
@@ -229,15 +241,32 @@ def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -
             raise InputError(f"{name}: expected a list of names, got {value!r}")
         return list(value)
     if k == "law":
-        from .contacts import law_from_spec
-
-        law_from_spec(dict(value) if isinstance(value, Mapping) else value, name)   # checked here, built later
+        check_law(name, value)                                                      # checked here, built later
         return dict(value) if isinstance(value, Mapping) else value
+    if k == "laws":
+        if not isinstance(value, Mapping):
+            raise InputError(f"{name}: expected a table {{<contact type> = <law>}}, e.g. "
+                             "{large-small = {name = \"dashpot\", c = 2.0}}; got " + repr(value))
+        for key, spec in value.items():
+            check_law(f"{name}.{key}", spec)
+        return {str(key): (dict(spec) if isinstance(spec, Mapping) else spec) for key, spec in value.items()}
     if k == "table":
         if not isinstance(value, Mapping):
             raise InputError(f"{name}: expected a table (a dict), got {value!r}")
         return dict(value)
     raise AssertionError(k)  # pragma: no cover
+
+
+def check_law(name: str, spec: Any) -> None:
+    """Build the law ``spec`` once to check it; errors name ``name`` (a constant as ``name.constant``)."""
+    from .contacts import law_from_spec
+
+    try:
+        law_from_spec(dict(spec) if isinstance(spec, Mapping) else spec, name)
+    except InputError as e:
+        if e.argument == name or e.argument.startswith(name + "."):
+            raise
+        raise e.about(f"{name}.{e.argument}") from None
 
 
 def check_params(values: Mapping, *, name: Namer = _same, known: bool = True, bounds: bool = True) -> dict:
@@ -291,6 +320,14 @@ def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
         raise InputError(f"{name('radius_ratio')}: give r_small or radius_ratio, not both")
     if given.get("l0") is not None and given.get("static_force", 0.0) != 0.0:
         raise InputError(f"{name('l0')}: give static_force or l0, not both")
+    if given.get("gap", 0.0) > 0.0 and (given.get("static_force", 0.0) > 0.0 or given.get("l0") is not None):
+        other = "static_force" if given.get("static_force", 0.0) > 0.0 else "l0"
+        raise InputError(f"{name('gap')}: a contact cannot be open (a gap) and preloaded ({name(other)}) at once; "
+                         "give gap (a loose chain) or the preload, not both")
+    for key in given.get("contact_laws", {}):
+        if key not in CONTACT_TYPES[chain]:
+            raise InputError(f"{name('contact_laws')}.{key}: not a contact type of chain = {chain!r}; its types: "
+                             f"{', '.join(CONTACT_TYPES[chain])}")
     out = {k: (p.default if not isinstance(p.default, (list, dict)) else type(p.default)(p.default))
            for k, p in PARAMETERS.items() if not p.chains or chain in p.chains}
     out.update(given)
@@ -362,8 +399,21 @@ def _build(q: Mapping):
                                 r_small=r_small, material=mat).radius
     else:
         radii = Chain.uniform(q["n_beads"], radius=q["radius"], material=mat).radius
-    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], law=q["law"],
-                              **walls)
+    laws = q["law"]
+    by_type = q["contact_laws"]
+    if by_type:
+        types = contact_types(q)
+        laws = [by_type.get(t, q["law"]) for t in types] if types else q["law"]
+    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], law=laws,
+                             gap=q["gap"], background_damping=q["background_damping"], **walls)
+    if "wall" in by_type:
+        from dataclasses import replace
+
+        from .contacts import law_from_spec
+
+        wall_law = law_from_spec(by_type["wall"], "contact_laws.wall")
+        chain = replace(chain, **{side: replace(getattr(chain, side), law=wall_law)
+                                  for side in ("left_wall", "right_wall") if getattr(chain, side) is not None})
     if q["l0"] is not None:
         if chain.n_contacts == 0:
             raise InputError("l0: the chain has one bead and no contact to precompress")
@@ -373,6 +423,25 @@ def _build(q: Mapping):
     t0 = q["t_start"]
     return Scene(chain, impact_velocity=q["lam"] * q["v0"], t_start=t0, t_end=t0 + (q["t_end"] - t0) * scale,
                  n_out=q["n_out"], beads=beads, quantities=tuple(q["quantities"]))
+
+
+def contact_types(q: Mapping) -> list[str]:
+    """The type (:data:`CONTACT_TYPES`) of each bead–bead contact of the chain the resolved parameters ``q`` build.
+
+    Container: ``'large-large'`` between two beads of the outer sections, ``'small-small'``
+    between two small beads, ``'large-small'`` across an interface; uniform: ``'bead-bead'``.
+
+    Examples
+    --------
+    >>> from chainode.params import contact_types, resolve_params
+    >>> contact_types(resolve_params({"n_left": 2, "n_middle": 2, "n_right": 1}))
+    ['large-large', 'large-small', 'small-small', 'large-small']
+    """
+    if q["chain"] == "uniform":
+        return ["bead-bead"] * max(q["n_beads"] - 1, 0)
+    section = [0] * q["n_left"] + [1] * q["n_middle"] + [0] * q["n_right"]
+    names = {(0, 0): "large-large", (1, 1): "small-small"}
+    return [names.get((a, b), "large-small") for a, b in zip(section[:-1], section[1:])]
 
 
 def time_scale(q: Mapping) -> float:

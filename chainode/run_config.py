@@ -66,7 +66,8 @@ __all__ = ["SECTIONS", "RunConfig", "RunResult", "load_run_config", "run_from_co
 #: (the sweep's ``v0`` at ``lam = 1``).
 SECTIONS: dict[str, tuple[str, ...]] = {
     "chain": ("builder", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
-              "radius", "material", "p", "k", "law", "left_wall", "right_wall", "static_force", "l0"),
+              "radius", "material", "p", "k", "law", "left_wall", "right_wall", "static_force", "l0",
+              "contact_laws", "gap", "background_damping"),
     "scene": ("impact_velocity", "t_start", "t_end", "n_out", "beads", "quantities"),
     "solver": ("method", "rtol", "atol", "energy_bound", "strain_bound", "options"),
     "output": ("path", "overwrite", "title", "dtype"),
@@ -345,7 +346,11 @@ def summary(result: RunResult, config: RunConfig | None = None) -> str:
     ]
     if not s.success:
         lines.append(f"  message    {s.message} (status {s.status}, reached t = {s.t_reached:.6g} s)")
-    lines.append(f"  energy     relative change {traj.energy_error:.3g}{' (SUSPECT)' if s.suspect else ''}")
+    if traj.dissipated is None:
+        lines.append(f"  energy     relative change {traj.energy_error:.3g}{' (SUSPECT)' if s.suspect else ''}")
+    else:
+        lines.append(f"  energy     {traj.dissipated[-1] / traj.energy[0]:.4g} of it dissipated by t_end; balance "
+                     f"|E + W - E0| / E0 {traj.energy_error:.3g}{' (SUSPECT)' if s.suspect else ''}")
     if traj.displacement is not None:
         last = int(traj.bead[-1])
         t_last = traj.arrival_time(last)

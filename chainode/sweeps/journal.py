@@ -45,7 +45,7 @@ LOCK_FILE = ".lock"
 #: The folder of per-point results not yet gathered into a block file.
 POINTS_DIR = ".points"
 
-_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "time_phys", "radius", "mass")
+_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys", "radius", "mass")
 
 
 def spec_digest(spec_dict: dict) -> str:

@@ -49,7 +49,7 @@ _STATS = {
 
 _BULK = {
     "displacement": ("time", "bead"), "velocity": ("time", "bead"),
-    "force": ("time", "contact"), "overlap": ("time", "contact"), "energy": ("time",),
+    "force": ("time", "contact"), "overlap": ("time", "contact"), "energy": ("time",), "dissipated": ("time",),
 }
 
 
@@ -143,7 +143,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
                      "success = 0, with its message.")),
         "sweep_format": SWEEP_FORMAT,
         "time_mapping": layout.mapping,
-        "quantities": " ".join(q for q in _BULK if q in data),
+        "quantities": " ".join(q for q in _BULK if q in data and q != "dissipated"),
         "n_blocks": spec.n_blocks,
         "n_points": spec.n_points,
         "swept": " ".join(spec.swept),

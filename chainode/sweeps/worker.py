@@ -113,6 +113,7 @@ def _record(traj, scene) -> dict:
     return {
         "displacement": traj.displacement, "velocity": traj.velocity, "force": traj.force,
         "overlap": traj.overlap, "energy": traj.energy, "time_phys": np.asarray(traj.time, dtype=float),
+        "dissipated": np.zeros(len(traj.time)) if traj.dissipated is None else traj.dissipated,   # 0: elastic
         "radius": ch.radius[idx], "mass": ch.mass[idx], "impact_velocity": float(scene.impact_velocity),
         "stats": {"method": s.method, "backend": s.backend, "nrhs": s.nrhs, "njac": s.njac, "nsteps": s.nsteps,
                   "nreject": s.nreject, "wall_time": s.wall_time, "success": bool(s.success),
@@ -129,7 +130,8 @@ def _failed_point(layout: Layout, method: str, error: BaseException) -> dict:
     q = set(layout.quantities)
     shape = {"displacement": (nt, nb), "velocity": (nt, nb), "force": (nt, nc), "overlap": (nt, nc)}
     out = {name: (np.full(sh, np.nan) if name in q else None) for name, sh in shape.items()}
-    out.update(energy=np.full(nt, np.nan), time_phys=np.full(nt, np.nan), radius=np.full(nb, np.nan),
+    out.update(energy=np.full(nt, np.nan), dissipated=np.full(nt, np.nan), time_phys=np.full(nt, np.nan),
+               radius=np.full(nb, np.nan),
                mass=np.full(nb, np.nan), impact_velocity=float("nan"))
     out["stats"] = {"method": method, "backend": "none", "nrhs": 0, "njac": 0, "nsteps": None, "nreject": None,
                     "wall_time": 0.0, "success": False, "suspect": False, "status": STATUS_EXCEPTION,
