@@ -116,6 +116,16 @@ def test_unreachable_scheduler_fails_fast(tmp_path, scheduler):
     assert time.perf_counter() - t0 < 25
 
 
+def test_a_refused_scheduler_address_is_told_by_the_socket_not_by_a_timeout(tmp_path):
+    from chainode.sweeps.executors import _probe
+
+    with pytest.raises(cn.InputError, match=r"^scheduler: .*ConnectionRefusedError"):
+        _probe("tcp://127.0.0.1:9")
+    with pytest.raises(cn.InputError, match=r"^scheduler: 'tcp://host' is not an address of the form"):
+        _probe("tcp://host")
+    _probe("inproc://whatever")                     # other transports are left to the client
+
+
 def test_scheduler_of_a_wrong_type(tmp_path):
     with pytest.raises(cn.InputError, match=r"^scheduler: "):
         cn.sweep(spec(), tmp_path / "s", scheduler=object(), progress=False)

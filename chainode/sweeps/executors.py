@@ -43,11 +43,37 @@ class _InlineExecutor(Executor):
 SCHEDULER_TIMEOUT = 5.0
 
 
+def _probe(scheduler: str) -> None:
+    """Fail at once on a TCP scheduler address that refuses connections or does not resolve.
+
+    A Dask client retries a refused connection until its timeout; a plain socket
+    knows within milliseconds. Addresses of other transports are left to the client.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+    if parts.scheme not in ("tcp", "tls"):
+        return
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        port = None
+    if not host or port is None:
+        raise InputError(f"scheduler: {scheduler!r} is not an address of the form tcp://host:port")
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT).close()
+    except OSError as e:
+        raise InputError(f"scheduler: no Dask scheduler answered at {scheduler!r} ({type(e).__name__}: {e}); "
+                         "check the address (tcp://host:port) and that the scheduler runs ('dask scheduler')") from None
+
+
 def _connect(client_class, scheduler):
     """``Client(scheduler)`` within :data:`SCHEDULER_TIMEOUT`, or an InputError naming the address."""
     if not isinstance(scheduler, str):
         raise InputError(f"scheduler: expected the address of a dask.distributed scheduler ('tcp://host:8786'), "
                          f"got {scheduler!r}; pass a Client as executor=")
+    _probe(scheduler)
     try:
         return client_class(scheduler, timeout=SCHEDULER_TIMEOUT)
     except (OSError, TimeoutError, ValueError, TypeError) as e:
