@@ -286,7 +286,8 @@ def method_collapse_residual(scene: Scene, method: str, lam: float = 8.0, *, rto
         other = solve(scaled, method, raise_on_failure=False, **kw_lam)
     if not (base.stats.success and other.stats.success):
         return float("nan")
-    return float(similarity.collapse_residual([(1.0, base), (lam, other)], reference=1.0).max)
+    return float(similarity.collapse_residual([(1.0, base), (lam, other)], reference=1.0,
+                                               arrivals=False).max)
 
 
 # ----------------------------------------------------------------------------- points

@@ -37,7 +37,66 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = ["default_bead", "plot_bead", "plot_spacetime", "plot_dataset", "plot_chain", "save_figure",
-           "check_figure_path", "pyplot"]
+           "check_figure_path", "pyplot", "positive_part", "axis_label", "plot_collapse_along_chain"]
+
+#: SI symbols of the quantities an axis may carry.
+_SI_UNIT = {"length": "m", "mass": "kg", "time": "s", "velocity": "m s-1", "acceleration": "m s-2", "force": "N",
+            "energy": "J", "momentum": "kg m s-1"}
+_PREFIXES = ((1e-9, "n"), (1e-6, "µ"), (1e-3, "m"), (1.0, ""), (1e3, "k"))
+
+
+def positive_part(values: Any) -> np.ndarray:
+    """``values`` as floats with every entry that is not > 0 replaced by NaN: what a log axis can draw.
+
+    Exact zeros (a residual before the wave arrives, the reference run compared with
+    itself) are left out of a log plot, not drawn at an artificial floor such as 1e-18.
+
+    Examples
+    --------
+    >>> from chainode.plotting import positive_part
+    >>> positive_part([0.0, 1e-3, -2.0, 5.0]).tolist()
+    [nan, 0.001, nan, 5.0]
+    """
+    a = np.array(values, dtype=float)
+    a[~(a > 0)] = np.nan
+    return a
+
+
+def axis_label(name: str, kind: str | None, units: UnitSystem = PROGRAM_UNITS) -> str:
+    """An axis label naming the unit system and, for program units, what one unit is in SI.
+
+    Parameters
+    ----------
+    name : str
+        What the axis shows, e.g. ``"t"`` or ``"x_28"``.
+    kind : str or None
+        ``"length"``, ``"time"``, ``"velocity"``, ``"force"`` … (``None``: a number without
+        a unit, labelled ``(1)``).
+    units : UnitSystem
+        The unit system of the values drawn; default the program units.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> from chainode.plotting import axis_label
+    >>> axis_label("t", "time")
+    't (program units, 1 = 1.0102 ms)'
+    >>> axis_label("x", "length", cn.SI), axis_label("residual", None)
+    ('x (m)', 'residual (1)')
+    """
+    _check_units(units)
+    if kind is None:
+        return f"{name} (1)"
+    if kind not in _SI_UNIT:
+        raise InputError(f"kind: expected one of {sorted(_SI_UNIT)} or None, got {kind!r}")
+    if units.name == "SI":
+        return f"{name} ({_SI_UNIT[kind]})"
+    one = float(units.to_si(1.0, kind))
+    factor, prefix = next(((f, p) for f, p in reversed(_PREFIXES) if one >= f), _PREFIXES[0])
+    unit = _SI_UNIT[kind]
+    if kind == "mass":            # no "mkg": grams
+        factor, prefix, unit = (1e-3, "", "g") if one >= 1e-3 else (1e-6, "m", "g")
+    return f"{name} ({units.name}, 1 = {one / factor:.5g} {prefix}{unit})"
 
 
 def save_figure(fig, path, *, dpi: int = 110, close: bool = True):
@@ -401,3 +460,83 @@ def _ranges(labels: list[int]) -> str:
     from .dataset import label_ranges
 
     return label_ranges(np.asarray(labels))
+
+
+def plot_collapse_along_chain(res: Any, ax: Axes | None = None, *, lam: float | None = None,
+                              title: str | None = None) -> Axes:
+    """The collapse measures of a :func:`chainode.collapse_residual` along the chain, on a log axis.
+
+    For one ``λ`` against the reference, per bead: the displacement residual relative to the
+    largest ``|x|`` of the run (the drift-dominated measure), the velocity residual relative
+    to each bead's own peak over the first traverse (the wave), and the relative shift of the
+    event-located arrival time (a change of the wave's speed). Entries that are exactly zero
+    or not measured are left out, not drawn at a floor.
+
+    Parameters
+    ----------
+    res : CollapseResidual
+        From :func:`chainode.collapse_residual`.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; default a new figure.
+    lam : float, optional
+        Which run against the reference; default the largest ``λ``.
+    title : str, optional
+        Default: what the panel shows and its largest values.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> from chainode.plotting import plot_collapse_along_chain
+    >>> scene = cn.Scene(cn.Chain.uniform(10, radius=2e-3), impact_velocity=0.1, t_end=1e-4, n_out=101)
+    >>> res = cn.collapse_residual(cn.lambda_sweep(scene, (1, 8), method="dp5", rtol=1e-10))
+    >>> ax = plot_collapse_along_chain(res)
+    >>> [line.get_label() for line in ax.get_lines()][:2]
+    ['displacement / max |x| (whole run)', 'velocity / own peak (first traverse)']
+    >>> import matplotlib.pyplot as plt; plt.close(ax.figure)
+    """
+    from .similarity import CollapseResidual
+
+    if not isinstance(res, CollapseResidual):
+        raise InputError(f"res: expected a CollapseResidual (from chainode.collapse_residual), got "
+                         f"{type(res).__name__}")
+    others = [lm for lm in res.lams if lm != res.reference]
+    if lam is None:
+        lam = max(others)
+    else:
+        lam = _check_lam(lam)
+        match = [lm for lm in others if np.isclose(lm, lam, rtol=1e-9, atol=0.0)]
+        if not match:
+            raise InputError(f"lam: no run at lam = {lam:g} against the reference; runs at "
+                             f"{', '.join(f'{v:g}' for v in others)}")
+        lam = match[0]
+    if ax is None:
+        _, ax = pyplot().subplots(figsize=(7.0, 4.0), layout="constrained")
+    d = res.data
+    bead = np.asarray(d["bead"].values)
+    lines = []
+    if "displacement_residual" in d:
+        lines.append(("displacement / max |x| (whole run)", "displacement",
+                      d["displacement_residual"].sel(norm="global", window="all", lam=lam), "-", "tab:blue"))
+    if "velocity_residual" in d:
+        lines.append(("velocity / own peak (first traverse)", "velocity",
+                      d["velocity_residual"].sel(norm="bead", window="first_traverse", lam=lam), "-", "tab:red"))
+    lines.append(("|arrival shift| / arrival time", "arrival", abs(d["relative_arrival_shift"].sel(lam=lam)), "--",
+                  "k"))
+    drawn = []
+    for label, short, da, ls, colour in lines:
+        y = positive_part(da.values)
+        if np.isfinite(y).any():
+            ax.semilogy(bead, y, ls, color=colour, lw=1.2, label=label)
+            drawn.append(f"{short} {np.nanmax(y):.2g}")
+    ax.set_xlabel("bead")
+    ax.set_ylabel(axis_label("residual", None))
+    if title is None:
+        title = f"λ = {lam:g} against λ = {res.reference:g}, largest: " + ", ".join(drawn)
+    ax.set_title(title, fontsize="small")
+    if drawn:
+        ax.legend(fontsize="small", loc="best")
+    return ax

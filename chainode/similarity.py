@@ -59,7 +59,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._arrival import ARRIVAL_FRACTION, crossing_times
 from ._validate import exponent, finite_array, finite_scalar
 from .chain import Chain
 from .errors import InputError
@@ -816,12 +815,13 @@ class CollapseResidual:
         arrival at the last recorded bead (NaN if it never arrives: then every sample
         is in the first traverse).
     arrival_time : ndarray, shape (n_beads,)
-        The reference run's arrival time at every recorded bead, s (the first time its
-        ``|x|`` reaches 1 % of its largest value, from the
-        samples; its resolution is a fraction of the output spacing).
+        The reference run's arrival time at every recorded bead, s: the first time the
+        bead's velocity reaches 1 % of its own peak, located on the solution by
+        :func:`chainode.arrival_times` (independent of the output grid). NaN where not
+        located (``arrivals=False``).
     arrival_shift : ndarray, shape (n_lams, n_beads)
-        Rescaled ``λ``-run's arrival time minus the reference's, s (reference clock),
-        at the same absolute level.
+        Rescaled ``λ``-run's arrival time (at 1 % of its own peak) minus the
+        reference's, s (reference clock).
     data : xarray.Dataset
         Every measure, labelled (see :func:`collapse_residual`).
     """
@@ -928,8 +928,33 @@ def _window_stats(A: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarr
         return np.nanmax(S, axis=1), np.sqrt(np.nanmean(S**2, axis=1))
 
 
+def _arrival_times(sweep, lams: Sequence[float], runs: Sequence[Trajectory] | None, labels: np.ndarray) -> np.ndarray:
+    """Event-located arrival times (s, each run's own clock) of every run at ``labels``; (lam, bead).
+
+    Each run is solved again with its own method and tolerances
+    (:func:`chainode.arrival_times`: the velocity reaches 1 % of the bead's own peak). A
+    failed run has no arrival times (NaN).
+    """
+    from .events import arrival_times, solve_spec, solve_specs
+
+    if runs is None:
+        specs = [s for _, s in solve_specs(sweep)]
+        ok = (np.asarray(sweep["success"].values, dtype=bool) if "success" in sweep.variables
+              else np.ones(len(lams), bool))
+    else:
+        specs = [solve_spec(tr) for tr in runs]
+        ok = np.array([bool(tr.stats.success) for tr in runs])
+    out = np.full((len(lams), labels.size), np.nan)
+    beads = [int(b) for b in labels]
+    for i, spec in enumerate(specs):
+        if ok[i]:
+            out[i] = np.asarray(arrival_times(spec, beads=beads).values, dtype=float)
+    return out
+
+
 def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
-                      quantity: str = "displacement", split_time: float | None = None) -> CollapseResidual:
+                      quantity: str = "displacement", split_time: float | None = None,
+                      arrivals: bool = True) -> CollapseResidual:
     """The collapse residuals of a ``λ``-sweep, sample by sample (no interpolation).
 
     Parameters
@@ -947,6 +972,13 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     split_time : float, optional
         End of the first traverse on the reference clock, in s; default the reference
         wave's arrival at the last recorded bead.
+    arrivals : bool
+        Locate every run's arrival times (default): each run is solved again with its
+        own method and tolerances by :func:`chainode.arrival_times` (the first time a
+        bead's velocity reaches 1 % of its own peak, located on the solution, not read
+        off the samples), which costs a few solves per run. With ``False`` nothing is
+        solved: the arrival fields are NaN and, unless ``split_time`` is given, so are
+        the ``first_traverse`` and ``later`` windows.
 
     Returns
     -------
@@ -974,6 +1006,9 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
 
     if quantity not in COLLAPSE_QUANTITIES:
         raise InputError(f"quantity: expected one of {list(COLLAPSE_QUANTITIES)}, got {quantity!r}")
+    if not isinstance(arrivals, (bool, np.bool_)):
+        raise InputError(f"arrivals: expected True (locate the arrival times) or False, got {arrivals!r}")
+    runs = None
     if _is_dataset(sweep):
         lams, scaled, pe = _dataset_runs(sweep)
     else:
@@ -999,27 +1034,32 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     if "force" in compared and not all(np.array_equal(s.contact, ref.contact) for s in scaled):
         compared.remove("force")
 
-    # arrival times on the reference clock, at one absolute level per bead
+    # arrival times, located on each run's own solution, mapped onto the reference clock
     t = ref.time
     t0 = ref.t0
     arrival = np.full(ref.bead.size, np.nan)
     shift = np.full((len(lams), ref.bead.size), np.nan)
-    if ref.displacement is not None:
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            amp_x = np.nanmax(np.abs(ref.displacement), axis=0)
-        level = ARRIVAL_FRACTION * amp_x
-        arrival = crossing_times(t, ref.displacement, level)
-        for i, s in enumerate(scaled):
-            shift[i] = crossing_times(s.time, s.displacement, level) - arrival
+    if arrivals:
+        own = _arrival_times(sweep, lams, runs, np.asarray(ref.bead))
+        factor = np.asarray([ScalingExponents(pe).factors(lm)["time"] for lm in lams])
+        mapped = np.stack([s.t0 for s in scaled])[:, None] + (own - np.stack([s.t0 for s in scaled])[:, None]) \
+            * factor[:, None]
+        arrival = mapped[iref]
+        shift = mapped - arrival[None, :]
     if split_time is None:
         split = float(arrival[-1]) if arrival.size else float("nan")
     else:
         split = finite_scalar("split_time", split_time, unit="s")
     masks = {"all": np.ones(t.size, bool)}
-    masks["first_traverse"] = t <= split if np.isfinite(split) else np.ones(t.size, bool)
-    masks["later"] = t > split if np.isfinite(split) else np.zeros(t.size, bool)
-    rel_shift = shift / (arrival - t0)[None, :] if arrival.size else shift
+    if np.isfinite(split):
+        masks["first_traverse"], masks["later"] = t <= split, t > split
+    elif arrivals:      # the wave never reaches the last bead: every sample is in the first traverse
+        masks["first_traverse"], masks["later"] = np.ones(t.size, bool), np.zeros(t.size, bool)
+    else:               # not located: the windows are not measured
+        masks["first_traverse"], masks["later"] = np.zeros(t.size, bool), np.zeros(t.size, bool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        span = arrival - t0
+        rel_shift = shift / np.where(span > 0, span, np.nan)[None, :] if arrival.size else shift
 
     lam_coord = np.asarray(lams, dtype=float)
     data_vars, headline = {}, None
@@ -1061,7 +1101,7 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
                     per_lam_max=np.nanmax(A, axis=(1, 2)), per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
                     bead=np.asarray(ref.contact if dim == "contact" else ref.bead), scale=scale)
     data_vars["arrival_time"] = (("bead",), arrival, {
-        "long_name": f"reference arrival time (|displacement| reaches {ARRIVAL_FRACTION:g} of its largest value)",
+        "long_name": "reference arrival time, event-located (the velocity reaches 1 % of the bead's own peak)",
         "units": "s"})
     data_vars["arrival_shift"] = (("lam", "bead"), shift, {
         "long_name": "rescaled arrival time minus the reference's, on the reference clock", "units": "s"})
@@ -1146,14 +1186,14 @@ class ExponentFit:
 
 
 def _feature_start(lams, runs, iref, probe):
-    """Log–log fit of the largest displacement and of the arrival time at bead ``probe``."""
+    """Log–log fit of the largest displacement and of the time bead ``probe`` reaches half of it (a start)."""
     amps, tarr = [], []
     for tr in runs:
         x = tr.displacement
         amps.append(float(np.nanmax(np.abs(x))))
         xp = x[:, probe]
-        level = 0.5 * float(np.nanmax(np.abs(xp)))
-        tarr.append(float(crossing_times(tr.time - tr.scene.t_start, xp[:, None], level)[0]))
+        hit = np.flatnonzero(np.abs(xp) >= 0.5 * float(np.nanmax(np.abs(xp))))   # a start: the first sample will do
+        tarr.append(float(tr.time[hit[0]] - tr.scene.t_start) if hit.size else float("nan"))
     ll = np.log(np.asarray(lams))
     a = np.polyfit(ll, np.log(amps), 1)[0]
     tt = np.asarray(tarr)

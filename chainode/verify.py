@@ -26,6 +26,10 @@ The estimate has three parts, each a number the run's user can hold against a bo
     event times: every bead's arrival (the first time its ``|x|`` reaches 1 % of
     its largest value, interpolated between output samples) compared between the runs,
     relative to the time the wave took to get there (``arrival_relative``), and in s.
+    Both runs are sampled at the same output times, so the interpolation errors of the
+    two crossings largely cancel in their difference; the estimate is cheap (no further
+    solve). Arrival times themselves, located on the solution independently of the
+    output grid, come from :func:`chainode.arrival_times` (a few more solves per run).
 
 A run is flagged (``exceeds``) when any of the three exceeds ``bound`` (default
 ``VERIFY_BOUND`` = 1e-3), or when the check itself fails. ``solve(..., verify=True)`` runs
@@ -60,7 +64,6 @@ from typing import Any
 
 import numpy as np
 
-from ._arrival import ARRIVAL_FRACTION, crossing_times
 from ._validate import finite_scalar
 from .errors import InputError
 from .trajectory import Trajectory
@@ -138,6 +141,35 @@ class ErrorEstimate:
         return (f"estimated global error (against {self.check_method} at {what}): displacement "
                 f"{self.displacement:.2e}, velocity {self.velocity:.2e}, arrival times {self.arrival_relative:.2e} "
                 f"(relative; {self.arrival_max:.2e} s); bound {self.bound:.1e}: {verdict}")
+
+
+#: Arrival level of the estimate, as a fraction of a bead's largest |displacement|.
+ARRIVAL_FRACTION = 0.01
+
+
+def _crossing_times(t: np.ndarray, X: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """First time each column of ``|X|`` reaches its ``level``, linearly interpolated; NaN if never.
+
+    NaN rows (past a failure) never cross; a column whose level is not positive and
+    finite gets NaN.
+    """
+    A = np.abs(np.asarray(X, dtype=float))
+    lev = np.broadcast_to(np.asarray(level, dtype=float), (A.shape[1],))
+    out = np.full(A.shape[1], np.nan)
+    with np.errstate(invalid="ignore"):
+        hit = A >= lev[None, :]
+    for c in range(A.shape[1]):
+        idx = np.flatnonzero(hit[:, c])
+        if not (np.isfinite(lev[c]) and lev[c] > 0) or idx.size == 0:
+            continue
+        j = int(idx[0])
+        if j == 0:
+            out[c] = t[0]
+            continue
+        a0, a1 = A[j - 1, c], A[j, c]
+        w = (lev[c] - a0) / (a1 - a0) if a1 > a0 else 1.0
+        out[c] = t[j - 1] + w * (t[j] - t[j - 1])
+    return out
 
 
 def _nanmax(a: np.ndarray) -> float:
@@ -274,13 +306,13 @@ def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VER
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             level = ARRIVAL_FRACTION * np.nanmax(np.abs(ref.displacement), axis=0)
-        ta_ref = crossing_times(ref.time, ref.displacement, level)
-        arrival = crossing_times(traj.time, traj.displacement, level) - ta_ref
+        ta_ref = _crossing_times(ref.time, ref.displacement, level)
+        arrival = _crossing_times(traj.time, traj.displacement, level) - ta_ref
         span = ta_ref - traj.scene.t_start
         with np.errstate(invalid="ignore", divide="ignore"):
             r = np.abs(arrival) / np.where(span > 0, span, np.nan)
         # a bead reached by one run and not by the other is an arrival error of the whole window
-        missed = np.isfinite(ta_ref) != np.isfinite(crossing_times(traj.time, traj.displacement, level))
+        missed = np.isfinite(ta_ref) != np.isfinite(_crossing_times(traj.time, traj.displacement, level))
         if missed.any():
             r = np.where(missed, 1.0, r)
         rel = _nanmax(r)

@@ -139,9 +139,29 @@ def baseline_curves(scene: cn.Scene, ref: B.Reference, rtols, repeats: int) -> d
             errs.append(err)
             meds.append(med)
             print(f"  {label:>32} rtol={rtol:.0e}  t={med:.3g} s  err={err:.2e}")
+        i = B.safe_index(errs, TARGET)
         out[label] = {"rtol": list(rtols), "error": errs, "time": meds,
-                      "time_to_target": B.time_to_error(errs, meds, TARGET)}
+                      "time_to_target": B.time_to_error(errs, meds, TARGET),
+                      "safe_rtol": math.nan if i is None else rtols[i], "safe_time": math.nan if i is None else meds[i]}
     return out
+
+
+def time_to_error_markdown(safe: dict, baselines: dict | None = None) -> str:
+    """The time-to-error table of one scene: best and safe setting, and both against ``dp5``'s safe time."""
+    def g(x, fmt=".2g"):
+        return "—" if not (isinstance(x, float) and math.isfinite(x)) else format(x, fmt)
+
+    rows = [(m, r["best_time"], r["best_setting"], r["safe_time"], r["safe_setting"]) for m, r in safe.items()]
+    for label, b in (baselines or {}).items():
+        rows.append((label, b["time_to_target"], math.nan, b["safe_time"], b["safe_rtol"]))
+    ref = safe.get("dp5", {}).get("safe_time", math.nan)
+    rows.sort(key=lambda r: (not math.isfinite(r[3]), r[3] if math.isfinite(r[3]) else r[1]))
+    lines = [f"| method | best time to {TARGET:g} (s) | best setting | safe time (s) | safe setting | "
+             "safe / dp5 safe |", "|---|---|---|---|---|---|"]
+    for m, bt, bs, st, ss in rows:
+        ratio = st / ref if math.isfinite(st) and math.isfinite(ref) else math.nan
+        lines.append(f"| {m} | {g(bt)} | {g(bs, '.3g')} | {g(st)} | {g(ss, '.3g')} | {g(ratio)} |")
+    return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------- main
@@ -171,8 +191,6 @@ def main(argv=None) -> dict:
         B.save_benchmark(ds, os.path.join(args.out, f"wp_{name}.nc"))
         paths = B.plot_work_precision(ds, os.path.join(args.out, f"wp_{name}"))
         table = B.markdown_table(ds)
-        tables.append(f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
-                      f"uncertainty {ref.uncertainty:.2e}\n\n{table}")
         tte = B.time_to_error_table(ds, TARGET)
         safe = B.time_to_error_summary(ds, TARGET)
         comp = {str(m): float(c) for m, c in zip(ds["method"].values, ds["compile_time"].values)}
@@ -211,6 +229,20 @@ def main(argv=None) -> dict:
             print(f"    scipy DOP853 + numpy RHS: {t_dop:.3g} s  -> ratio {t_dop / fastest[0]:.1f}x (target >= 20x)")
             print(f"    chainode cvode-adams: {t_cv:.3g} s; scikit-sundae dense + numpy RHS: {t_sun:.3g} s "
                   f"-> ratio {t_sun / t_cv:.1f}x (target >= 4x)")
+            s_dp5 = safe.get("dp5", {}).get("safe_time", math.nan)
+            s_dop = base["scipy DOP853 + numpy RHS"]["safe_time"]
+            s_sun, s_cv = base["scikit-sundae dense + numpy RHS"]["safe_time"], safe.get("cvode-adams", {}).get(
+                "safe_time", math.nan)
+            summary["ratios"].update({"dop853_numpy_over_dp5_safe": s_dop / s_dp5,
+                                      "sundae_dense_over_cvode_adams_safe": s_sun / s_cv})
+            print(f"    at the safe tolerances: scipy DOP853 + numpy RHS {s_dop:.3g} s / dp5 {s_dp5:.3g} s = "
+                  f"{s_dop / s_dp5:.1f}x; scikit-sundae {s_sun:.3g} s / cvode-adams {s_cv:.3g} s = "
+                  f"{s_sun / s_cv:.1f}x")
+        tt_md = time_to_error_markdown(safe, summary.get("baselines") if name == "container" else None)
+        print(tt_md)
+        tables.append(f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
+                      f"uncertainty {ref.uncertainty:.2e}\n\n### time to error {TARGET:g}\n\n{tt_md}\n"
+                      f"### every run\n\n{table}")
     write_text(os.path.join(args.out, "work_precision.md"),
                f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
                f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables))

@@ -103,7 +103,7 @@ def container_sweep():
 
 def test_unloaded_container_collapses(container_sweep):
     """Acceptance: the rescaled 1.2 and 1.6 m/s runs lie on the 0.2 m/s run to 1e-7 of max |x|."""
-    res = cn.collapse_residual(container_sweep)
+    res = cn.collapse_residual(container_sweep, arrivals=False)
     assert res.max <= 1e-7, str(res)
     assert res.per_lam_max[0] == 0.0 and res.per_lam_max[1] > 0 and res.per_lam_max[2] > 0
     assert res.per_bead_max.shape == (140,) and np.nanmax(res.per_bead_max) == pytest.approx(res.max)
@@ -122,7 +122,7 @@ def test_rescaled_run_matches_reference_velocity_and_energy(container_sweep):
     vmax = np.max(np.abs(ref.velocity))
     assert np.max(np.abs(y.velocity - ref.velocity)) / vmax < 1e-6
     np.testing.assert_allclose(y.energy, ref.energy, rtol=1e-8)
-    assert cn.collapse_residual(container_sweep, quantity="velocity").max < 1e-6
+    assert cn.collapse_residual(container_sweep, quantity="velocity", arrivals=False).max < 1e-6
 
 
 def test_loaded_container_breaks_the_collapse():
@@ -130,9 +130,10 @@ def test_loaded_container_breaks_the_collapse():
     chain = cn.Chain.container(right_wall="same")
     F0 = chain.static_force_for_overlap(1e-7, contact=1)
     loaded = cn.Scene(chain.with_static_force(F0), impact_velocity=0.2, t_end=T2, n_out=201)
-    broken = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10))
+    broken = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10), arrivals=False)
     assert broken.max > 1e-2, str(broken)
-    restored = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10, scale_precompression=True))
+    restored = cn.collapse_residual(cn.lambda_sweep(loaded, (1.0, 8.0), rtol=1e-10, scale_precompression=True),
+                                    arrivals=False)
     assert restored.max < 1e-5 < broken.max / 1e3, str(restored)
 
 
@@ -146,7 +147,7 @@ def test_loading_curve_rises_monotonically():
         F0 = base.chain.static_force_for_overlap(target * c["delta_max"], contact=1)
         scene = base.with_(chain=base.chain.with_static_force(F0))
         ratios.append(cn.loading_ratio(scene.chain, 0.2))
-        residuals.append(cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 8.0), rtol=1e-10)).max)
+        residuals.append(cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 8.0), rtol=1e-10), arrivals=False).max)
     np.testing.assert_allclose(ratios, np.logspace(-4, 0, 5), rtol=1e-12)
     assert np.all(np.diff(residuals) > 0), residuals
     assert residuals[0] > 1e3 * 1e-9  # far above the solver floor at rtol 1e-10
@@ -191,7 +192,7 @@ def test_fit_sees_broken_scaling():
 def test_collapse_from_a_saved_dataset_matches_the_sweep(tmp_path):
     """A sweep with a late impact (t_start > 0) survives to_dataset, netCDF and rescale_dataset."""
     scene = cn.Scene(cn.Chain.uniform(12), impact_velocity=0.2, t_start=3e-5, t_end=3e-5 + 2e-4, n_out=101)
-    sweep = cn.lambda_sweep(scene, (1.0, 3.0, 8.0), rtol=1e-10)
+    sweep = cn.lambda_sweep(scene, (1.0, 3.0, 8.0), method="dp5", rtol=1e-10)
     direct = cn.collapse_residual(sweep)
     ds = cn.to_dataset(list(sweep.runs), lam=list(sweep.lams))
     assert ds.attrs["time_mapping"] == "scaled"
@@ -199,6 +200,10 @@ def test_collapse_from_a_saved_dataset_matches_the_sweep(tmp_path):
     loaded = cn.load_dataset(path)
     from_file = cn.collapse_residual(loaded)
     assert from_file.max == pytest.approx(direct.max, rel=1e-12)
+    # the arrival times are located again from the file's record of the scenes and the solver
+    assert np.isfinite(direct.arrival_shift[:, 1:]).all() and direct.arrival_shift_max < 1e-6
+    np.testing.assert_allclose(from_file.arrival_time, direct.arrival_time, rtol=1e-12)
+    assert np.all(direct.arrival_time[1:] > scene.t_start) and direct.arrival_time[0] == scene.t_start
     np.testing.assert_allclose(from_file.per_bead_rms, direct.per_bead_rms, rtol=1e-12)
     rs = cn.rescale_dataset(loaded)
     e = cn.scaling_exponents(1.5)
@@ -264,6 +269,25 @@ def test_collapse_metric_arguments_are_checked(container_collapses):
         res.measure("velocity", window="late")
     with pytest.raises(cn.InputError, match=r"^quantity:"):
         cn.collapse_residual([(1.0, None)], quantity="energy")
+
+
+def test_arrivals_are_located_on_the_solution_or_not_at_all():
+    """Located arrivals do not depend on the output grid; without them nothing is solved and the windows are NaN."""
+    chain = cn.Chain.uniform(12)
+    shifts = []
+    for n_out in (41, 161):
+        scene = cn.Scene(chain, impact_velocity=0.2, t_end=1.5e-4, n_out=n_out)
+        res = cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 4.0), method="dp5", rtol=1e-10))
+        shifts.append(res.arrival_time)
+        assert res.arrival_shift_max < 1e-6 and math.isfinite(res.measure("velocity", window="first_traverse"))
+    np.testing.assert_allclose(shifts[0], shifts[1], rtol=1e-12)     # independent of n_out
+    sweep = cn.lambda_sweep(scene, (1.0, 4.0), method="dp5", rtol=1e-10)
+    quiet = cn.collapse_residual(sweep, arrivals=False)
+    assert quiet.max == pytest.approx(res.max, rel=1e-12)
+    assert np.isnan(quiet.arrival_time).all() and math.isnan(quiet.arrival_shift_max)
+    assert math.isnan(quiet.measure("velocity", window="first_traverse")) and math.isnan(quiet.split_time)
+    with pytest.raises(cn.InputError, match=r"^arrivals: expected True"):
+        cn.collapse_residual(sweep, arrivals="yes")
 
 
 def test_force_residual_and_an_explicit_split():

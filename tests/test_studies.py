@@ -34,10 +34,15 @@ def test_self_similarity_quick(tmp_path):
     ds = cn.load_dataset(out / "self_similarity.nc")
     assert ds.lam.values.tolist() == [1.0, 6.0, 8.0] and ds.attrs["time_mapping"] == "scaled"
     # the file alone reproduces the collapse the script printed
-    assert cn.collapse_residual(ds).max == pytest.approx(ds.attrs["collapse_max"], rel=1e-12)
+    assert cn.collapse_residual(ds, arrivals=False).max == pytest.approx(ds.attrs["collapse_max"], rel=1e-12)
     assert ds.attrs["collapse_max"] < 1e-3
     assert abs(ds.attrs["fit_amplitude"] - 0.8) < 1e-6 and abs(ds.attrs["fit_time"] - 0.2) < 1e-6
-    for name in ("fig2_bead28.png", "collapse_all_beads.png", "spacetime.png"):
+    assert ds.attrs["arrival_shift_max"] < 1e-6                      # the wave's speed collapses too
+    raw = cn.load_dataset(out / "self_similarity_raw.nc")           # every run over the whole window
+    t_end = raw.time_phys.max(dim="time")
+    np.testing.assert_allclose(t_end, cn.PROGRAM_UNITS.to_si(2.0, "time"), rtol=1e-12)
+    assert float(ds.time_phys.sel(lam=8.0).max()) < 0.7 * float(t_end.sel(lam=8.0))   # the scaled grid stops early
+    for name in ("fig1_container.png", "fig2_bead28.png", "collapse_all_beads.png", "spacetime.png"):
         assert_png(out / name)
 
 
