@@ -474,8 +474,9 @@ def plot_collapse_along_chain(res: Any, ax: Axes | None = None, *, lam: float | 
 
     Parameters
     ----------
-    res : CollapseResidual
-        From :func:`chainode.collapse_residual`.
+    res : CollapseResidual or xarray.Dataset
+        From :func:`chainode.collapse_residual`, or its ``data`` (as saved to a file and
+        read back).
     ax : matplotlib.axes.Axes, optional
         Where to draw; default a new figure.
     lam : float, optional
@@ -500,10 +501,14 @@ def plot_collapse_along_chain(res: Any, ax: Axes | None = None, *, lam: float | 
     """
     from .similarity import CollapseResidual
 
-    if not isinstance(res, CollapseResidual):
-        raise InputError(f"res: expected a CollapseResidual (from chainode.collapse_residual), got "
+    if isinstance(res, CollapseResidual):
+        d, reference = res.data, float(res.reference)
+    elif hasattr(res, "data_vars") and "relative_arrival_shift" in res and "reference_lam" in res.attrs:
+        d, reference = res, float(res.attrs["reference_lam"])
+    else:
+        raise InputError(f"res: expected a CollapseResidual (from chainode.collapse_residual) or its data, got "
                          f"{type(res).__name__}")
-    others = [lm for lm in res.lams if lm != res.reference]
+    others = [float(lm) for lm in d["lam"].values if float(lm) != reference]
     if lam is None:
         lam = max(others)
     else:
@@ -515,7 +520,6 @@ def plot_collapse_along_chain(res: Any, ax: Axes | None = None, *, lam: float | 
         lam = match[0]
     if ax is None:
         _, ax = pyplot().subplots(figsize=(7.0, 4.0), layout="constrained")
-    d = res.data
     bead = np.asarray(d["bead"].values)
     lines = []
     if "displacement_residual" in d:
@@ -535,7 +539,7 @@ def plot_collapse_along_chain(res: Any, ax: Axes | None = None, *, lam: float | 
     ax.set_xlabel("bead")
     ax.set_ylabel(axis_label("residual", None))
     if title is None:
-        title = f"λ = {lam:g} against λ = {res.reference:g}, largest: " + ", ".join(drawn)
+        title = f"λ = {lam:g} against λ = {reference:g}, largest: " + ", ".join(drawn)
     ax.set_title(title, fontsize="small")
     if drawn:
         ax.legend(fontsize="small", loc="best")

@@ -11,8 +11,8 @@ the collapse residual compares samples, not interpolants. The same λ-runs are a
 solved over the whole window on the 0.2 m/s run's clock (the raw picture: the scaled
 grid of the 1.6 m/s run ends at t = 2/8^(1/5) ≈ 1.3). The script writes two netCDF
 files (``self_similarity.nc``: the runs on the scaled grid; ``self_similarity_raw.nc``:
-the runs over the whole window; dims lam, time, bead), then draws every figure from
-them:
+the runs over the whole window; dims lam, time, bead) and ``self_similarity_collapse.nc``
+(every collapse measure, labelled), then draws every figure from them:
 
 - ``fig1_container.png``: the container drawn from the chain itself (radii to scale);
 - ``fig2_bead28.png``: bead 28's displacement against time, raw over the whole window
@@ -52,6 +52,7 @@ QUICK = {"method": "dp5", "rtol": 1e-8, "n_out": 201}
 
 NC_NAME = "self_similarity.nc"
 RAW_NAME = "self_similarity_raw.nc"
+COLLAPSE_NAME = "self_similarity_collapse.nc"
 
 
 def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True) -> dict:
@@ -89,6 +90,10 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
         **{k: float(v) for k, v in numbers.items()},
     })
     path = cn.save_dataset(ds, out / NC_NAME, overwrite=True)
+    cd = res.data.copy()
+    cd.attrs.update({"title": "Collapse measures of the granular container (lam = 1, 6, 8)",
+                     "comment": "chainode.collapse_residual(...).data of the runs in self_similarity.nc"})
+    write_summary(cd, out / COLLAPSE_NAME)
     # the same runs over the whole window on one clock, for the raw picture
     atol = cn.solvers.resolve_atol(scene, rtol, None)
     raw = [cn.solve(scene.with_(impact_velocity=V0 * lm), method=method, rtol=rtol, atol=atol) for lm in LAMS]
@@ -139,7 +144,15 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     raw_path = nc_path.with_name(RAW_NAME)
     raw = cn.load_dataset(raw_path) if raw_path.exists() else None
     rs = cn.rescale_dataset(ds)
-    res = cn.collapse_residual(ds)
+    collapse_path = nc_path.with_name(COLLAPSE_NAME)
+    if collapse_path.exists():
+        import xarray as xr
+
+        with xr.open_dataset(collapse_path) as cd:
+            cd = cd.load()
+    else:                                   # an older file: measure again (re-solves for the arrival times)
+        cd = cn.collapse_residual(ds).data
+    x_max = float(cd["displacement_residual"].sel(norm="global", window="all").max())
     lams = [float(x) for x in ds.lam.values]
     written = []
     how = f"{ds.attrs.get('solver_method', '')}, rtol {ds.attrs.get('rtol', float('nan')):g}"
@@ -192,7 +205,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
         et = max(ds.attrs["fit_time_stderr"], ds.attrs.get("fit_time_loo", 0.0))
         fit = (f"; fitted exponents {ds.attrs['fit_amplitude']:.7f} ± {ea:.0e} and {ds.attrs['fit_time']:.7f} ± "
                f"{et:.0e} (theory 0.8, 0.2)")
-    fig.suptitle(f"the container struck at 0.2 m/s and λ × 0.2 m/s ({how}): displacement residual {res.max:.2e} "
+    fig.suptitle(f"the container struck at 0.2 m/s and λ × 0.2 m/s ({how}): displacement residual {x_max:.2e} "
                  f"of max |x|{fit}", fontsize="medium")
     p = out / "fig2_bead28.png"
     save_figure(fig, p, dpi=120)
@@ -202,7 +215,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     fig, ax = plt.subplots(1, len(lams) - 1, figsize=(6.5 * (len(lams) - 1), 4.2), layout="constrained",
                            squeeze=False)
     for k, lm in enumerate(lams[1:]):
-        plot_collapse_along_chain(res, ax[0, k], lam=lm)
+        plot_collapse_along_chain(cd, ax[0, k], lam=lm)
         ax[0, k].axvspan(20.5, 120.5, color="0.93", zorder=0)
         ax[0, k].text(70.5, 0.98, "small beads", transform=ax[0, k].get_xaxis_transform(), ha="center",
                       va="top", fontsize=8, color="0.4")

@@ -47,7 +47,9 @@ def test_collapse_along_the_chain_draws_what_the_residual_measured(chain_collaps
         v = lines["velocity / own peak (first traverse)"].get_ydata()
         assert np.nanmax(v) == pytest.approx(res.measure("velocity", "bead", "first_traverse"))
         assert "λ = 8 against λ = 1" in ax.get_title()
-        plt.close(ax.figure)
+        again = plot_collapse_along_chain(res.data)          # from the labelled data, as a file gives it back
+        assert [ln.get_label() for ln in again.get_lines()] == list(lines) and again.get_title() == ax.get_title()
+        plt.close("all")
     # the panel shows a break where there is one and none where the law holds
     assert chain_collapses["unloaded"].arrival_shift_max < 1e-7
     assert chain_collapses["loaded"].arrival_shift_max > 1e-3

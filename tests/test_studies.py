@@ -42,6 +42,8 @@ def test_self_similarity_quick(tmp_path):
     t_end = raw.time_phys.max(dim="time")
     np.testing.assert_allclose(t_end, cn.PROGRAM_UNITS.to_si(2.0, "time"), rtol=1e-12)
     assert float(ds.time_phys.sel(lam=8.0).max()) < 0.7 * float(t_end.sel(lam=8.0))   # the scaled grid stops early
+    with xr.open_dataset(out / "self_similarity_collapse.nc") as cd:      # what the figures draw
+        assert float(abs(cd["relative_arrival_shift"]).max()) == pytest.approx(ds.attrs["arrival_shift_max"])
     for name in ("fig1_container.png", "fig2_bead28.png", "collapse_all_beads.png", "spacetime.png"):
         assert_png(out / name)
 
@@ -56,9 +58,18 @@ def test_precompression_quick(tmp_path):
     assert ld.attrs["mm_restored_residual"] < 1e-2 * ld.attrs["mm_residual"]
     r = ld.residual.isel(lam=-1).values
     assert np.all(np.diff(r) > 0) and np.all(ld.restored_residual.values < r)
+    # the wave measures fire under loading and stay at the solver's level when delta0 is scaled with lam
     for name in ("program_units", "mm"):
-        for tag in ("fixed", "scaled"):
+        assert ld.attrs[f"{name}_velocity_first"] > 1e-2 and ld.attrs[f"{name}_arrival_shift"] > 1e-4
+        assert ld.attrs[f"{name}_restored_velocity_first"] < 1e-3 and ld.attrs[f"{name}_restored_arrival_shift"] < 1e-8
+    assert np.all(ld.velocity_first.values > 10 * ld.restored_velocity_first.values)
+    assert np.all(np.diff(ld.arrival_shift.values) > 0)              # the wave's speed changes more with loading
+    assert ld.fit_residual_max.values[0] < ld.attrs["fit_meaningful_below"] < ld.fit_residual_max.values[-1]
+    for name in ("program_units", "mm"):
+        for tag in ("fixed", "scaled", "raw"):
             cn.validate_dataset(out / f"fig3_{name}_{tag}.nc")
+        with xr.open_dataset(out / f"fig3_{name}_collapse.nc") as cd:
+            assert cd["velocity_residual"].dims == ("norm", "window", "lam", "bead")
     for name in ("fig3.png", "loading.png"):
         assert_png(out / name)
 
