@@ -70,10 +70,23 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = [
-    "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun",
-    "rescale", "rescale_dataset", "LambdaSweep", "lambda_sweep", "CollapseResidual", "collapse_residual",
-    "COLLAPSE_QUANTITIES", "COLLAPSE_NORMS", "COLLAPSE_WINDOWS",
-    "ExponentFit", "fit_exponents", "loading_ratio",
+    "ScalingExponents",
+    "scaling_exponents",
+    "chain_exponent",
+    "scaled_scene",
+    "ScaledRun",
+    "rescale",
+    "rescale_dataset",
+    "LambdaSweep",
+    "lambda_sweep",
+    "CollapseResidual",
+    "collapse_residual",
+    "COLLAPSE_QUANTITIES",
+    "COLLAPSE_NORMS",
+    "COLLAPSE_WINDOWS",
+    "ExponentFit",
+    "fit_exponents",
+    "loading_ratio",
 ]
 
 #: Relative agreement required between the rescaled sample times of two runs.
@@ -151,8 +164,7 @@ class ScalingExponents:
     def factors(self, lam: float) -> dict[str, float]:
         """The factors ``λ^exponent`` for ``amplitude``, ``time``, ``velocity``, ``force``, ``energy``."""
         lam = finite_scalar("lam", lam, positive=True)
-        return {name: lam ** getattr(self, name) for name in ("amplitude", "time", "velocity", "force",
-                                                               "energy")}
+        return {name: lam ** getattr(self, name) for name in ("amplitude", "time", "velocity", "force", "energy")}
 
 
 def scaling_exponents(p: float) -> ScalingExponents:
@@ -198,8 +210,10 @@ def chain_exponent(chain: Chain | Scene) -> float:
     if not ps:
         raise InputError("chain: a single bead has no contact exponent; self-similarity needs contacts")
     if len(ps) > 1:
-        raise InputError(f"chain: self-similarity needs one contact exponent p for every contact "
-                         f"(walls included); this chain has p in {sorted(float(x) for x in ps)}")
+        raise InputError(
+            f"chain: self-similarity needs one contact exponent p for every contact "
+            f"(walls included); this chain has p in {sorted(float(x) for x in ps)}"
+        )
     return float(ps[0])
 
 
@@ -222,8 +236,11 @@ def loading_ratio(chain: Chain, impact_velocity: float, contact: int = 1) -> flo
     if not isinstance(chain, Chain):
         raise InputError(f"chain: expected a chainode Chain, got {type(chain).__name__}")
     v = finite_scalar("impact_velocity", impact_velocity, positive=True, unit="m s-1")
-    if (isinstance(contact, (bool, np.bool_)) or not isinstance(contact, (int, np.integer))
-            or not 1 <= contact <= chain.n_contacts):
+    if (
+        isinstance(contact, (bool, np.bool_))
+        or not isinstance(contact, (int, np.integer))
+        or not 1 <= contact <= chain.n_contacts
+    ):
         raise InputError(f"contact: expected a contact label in 1..{chain.n_contacts}, got {contact!r}")
     c = int(contact) - 1
     d = two_body_collision(chain.mass[c], chain.mass[c + 1], chain.k[c], chain.p[c], v)["delta_max"]
@@ -241,6 +258,7 @@ def _scaled_chain_laws(chain: Chain, lam: float, p: float) -> Chain:
     The background damping of the beads (a force ``−η v``: ``q = 0``, ``r = 1``) scales by
     ``λ^((p−1)/(p+1))``.
     """
+
     def sc(law):
         return law.scaled(lam, p) if getattr(law, "dissipative", False) and hasattr(law, "scaled") else law
 
@@ -258,8 +276,14 @@ def _scaled_chain_laws(chain: Chain, lam: float, p: float) -> Chain:
     return replace(chain, law=laws, **walls)
 
 
-def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False, scale_damping: bool = False,
-                 scale_gaps: bool = False) -> Scene:
+def scaled_scene(
+    scene: Scene,
+    lam: float,
+    *,
+    scale_precompression: bool = False,
+    scale_damping: bool = False,
+    scale_gaps: bool = False,
+) -> Scene:
     """The scene struck at ``λ`` times its velocity, sampled where the law maps its times.
 
     The ``λ``-scene has impact (and striker) velocity ``λ v0``, the same start time
@@ -302,21 +326,27 @@ def scaled_scene(scene: Scene, lam: float, *, scale_precompression: bool = False
         raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
     lam = _lam("lam", lam)
     e = ScalingExponents(chain_exponent(scene))
-    tf = lam ** e.time
+    tf = lam**e.time
     chain = scene.chain
     if scale_precompression and chain.static_force > 0:
-        chain = chain.with_static_force(chain.static_force * lam ** e.force)
+        chain = chain.with_static_force(chain.static_force * lam**e.force)
     if scale_damping:
         chain = _scaled_chain_laws(chain, lam, e.p)
     if scale_gaps and np.any(chain.gap > 0):
-        chain = replace(chain, gap=chain.gap * lam ** e.amplitude)
+        chain = replace(chain, gap=chain.gap * lam**e.amplitude)
     striker = scene.striker
     if striker is not None:
         striker = replace(striker, velocity=striker.velocity * lam)
     t0 = scene.t_start
     times = t0 + (np.asarray(scene.times) - t0) / tf
-    return replace(scene, chain=chain, impact_velocity=scene.impact_velocity * lam,
-                   t_end=t0 + (scene.t_end - t0) / tf, t_out=times, striker=striker)
+    return replace(
+        scene,
+        chain=chain,
+        impact_velocity=scene.impact_velocity * lam,
+        t_end=t0 + (scene.t_end - t0) / tf,
+        t_out=times,
+        striker=striker,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,8 +427,9 @@ def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) ->
     if _is_dataset(run):
         return _rescale_dataset_by(run, lam, p)
     if not isinstance(run, Trajectory):
-        raise InputError(f"run: expected a chainode Trajectory or a dataset from chainode.to_dataset, "
-                         f"got {type(run).__name__}")
+        raise InputError(
+            f"run: expected a chainode Trajectory or a dataset from chainode.to_dataset, got {type(run).__name__}"
+        )
     t_wall = _time.perf_counter()
     lam = _lam("lam", lam)
     e = ScalingExponents(chain_exponent(run.scene) if p is None else p)
@@ -411,14 +442,29 @@ def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) ->
     s = run.stats
     t0 = run.scene.t_start
     extra = {**s.extra, "rescaled_by": lam, "source_nrhs": s.nrhs, "source_wall_time": s.wall_time}
-    stats = replace(s, nrhs=0, njac=0, nsteps=0, nreject=0, extra=extra,
-                    t_reached=t0 + (s.t_reached - t0) / f["time"],
-                    message=f"rescaled by lam = {lam:.12g} from a run whose solver said: {s.message}",
-                    wall_time=_time.perf_counter() - t_wall)
-    return Trajectory(scene=scene, time=np.asarray(scene.times), bead=run.bead, contact=run.contact,
-                      displacement=sc(run.displacement, f["amplitude"]), velocity=sc(run.velocity, f["velocity"]),
-                      force=sc(run.force, f["force"]), overlap=sc(run.overlap, f["amplitude"]),
-                      energy=run.energy * f["energy"], stats=stats)
+    stats = replace(
+        s,
+        nrhs=0,
+        njac=0,
+        nsteps=0,
+        nreject=0,
+        extra=extra,
+        t_reached=t0 + (s.t_reached - t0) / f["time"],
+        message=f"rescaled by lam = {lam:.12g} from a run whose solver said: {s.message}",
+        wall_time=_time.perf_counter() - t_wall,
+    )
+    return Trajectory(
+        scene=scene,
+        time=np.asarray(scene.times),
+        bead=run.bead,
+        contact=run.contact,
+        displacement=sc(run.displacement, f["amplitude"]),
+        velocity=sc(run.velocity, f["velocity"]),
+        force=sc(run.force, f["force"]),
+        overlap=sc(run.overlap, f["amplitude"]),
+        energy=run.energy * f["energy"],
+        stats=stats,
+    )
 
 
 def _to_reference(traj: Trajectory, lam: float, p: float | None = None) -> ScaledRun:
@@ -431,10 +477,18 @@ def _to_reference(traj: Trajectory, lam: float, p: float | None = None) -> Scale
         return None if a is None else a / factor
 
     t0 = traj.scene.t_start
-    return ScaledRun(lam=lam, time=t0 + (traj.time - t0) * f["time"], bead=traj.bead, contact=traj.contact,
-                     displacement=sc(traj.displacement, f["amplitude"]),
-                     velocity=sc(traj.velocity, f["velocity"]), force=sc(traj.force, f["force"]),
-                     overlap=sc(traj.overlap, f["amplitude"]), energy=traj.energy / f["energy"], t0=float(t0))
+    return ScaledRun(
+        lam=lam,
+        time=t0 + (traj.time - t0) * f["time"],
+        bead=traj.bead,
+        contact=traj.contact,
+        displacement=sc(traj.displacement, f["amplitude"]),
+        velocity=sc(traj.velocity, f["velocity"]),
+        force=sc(traj.force, f["force"]),
+        overlap=sc(traj.overlap, f["amplitude"]),
+        energy=traj.energy / f["energy"],
+        t0=float(t0),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -496,10 +550,19 @@ def _solve_one(args):
 Sweep = LambdaSweep
 
 
-def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, method: str = "RK45",
-                 rtol: float = 1e-10, atol: Any = "fixed", scale_precompression: bool = False,
-                 scale_damping: bool = False, scale_gaps: bool = False,
-                 executor: Executor | None = None, **options: Any) -> LambdaSweep:
+def lambda_sweep(
+    scene: Scene,
+    lams: Sequence[float] = (1.0, 6.0, 8.0),
+    *,
+    method: str = "RK45",
+    rtol: float = 1e-10,
+    atol: Any = "fixed",
+    scale_precompression: bool = False,
+    scale_damping: bool = False,
+    scale_gaps: bool = False,
+    executor: Executor | None = None,
+    **options: Any,
+) -> LambdaSweep:
     """Solve ``scene`` struck at ``λ v0`` for each ``λ``, sampled on one scaled grid.
 
     Run ``λ`` is :func:`scaled_scene` ``(scene, λ)``: its output times are the scene's
@@ -583,16 +646,32 @@ def lambda_sweep(scene: Scene, lams: Sequence[float] = (1.0, 6.0, 8.0), *, metho
         atol_value = None
     else:
         atol_value = atol
-    scenes = [scaled_scene(scene, float(lm), scale_precompression=scale_precompression, scale_damping=scale_damping,
-                           scale_gaps=scale_gaps) for lm in lam_arr]
+    scenes = [
+        scaled_scene(
+            scene,
+            float(lm),
+            scale_precompression=scale_precompression,
+            scale_damping=scale_damping,
+            scale_gaps=scale_gaps,
+        )
+        for lm in lam_arr
+    ]
     jobs = [(s, method, rtol, atol_value, dict(options)) for s in scenes]
     runs = tuple(executor.map(_solve_one, jobs)) if executor is not None else tuple(map(_solve_one, jobs))
-    return LambdaSweep(scene=scene, lams=tuple(float(x) for x in lam_arr), runs=runs, p=p,
-                 scale_precompression=bool(scale_precompression), atol_mode=mode, options=dict(options))
+    return LambdaSweep(
+        scene=scene,
+        lams=tuple(float(x) for x in lam_arr),
+        runs=runs,
+        p=p,
+        scale_precompression=bool(scale_precompression),
+        atol_mode=mode,
+        options=dict(options),
+    )
 
 
-def _pairs(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]]
-           ) -> tuple[list[float], list[Trajectory], float | None]:
+def _pairs(
+    sweep: LambdaSweep | Sequence[tuple[float, Trajectory]],
+) -> tuple[list[float], list[Trajectory], float | None]:
     if isinstance(sweep, LambdaSweep):
         return list(sweep.lams), list(sweep.runs), sweep.p
     try:
@@ -689,8 +768,13 @@ def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
 
     lam = xr.DataArray(lams, dims=("lam",), coords={"lam": ds["lam"].values})
     out = ds.copy()
-    law = {"displacement": e.amplitude, "overlap": e.amplitude, "velocity": e.velocity, "force": e.force,
-           "energy": e.energy}
+    law = {
+        "displacement": e.amplitude,
+        "overlap": e.amplitude,
+        "velocity": e.velocity,
+        "force": e.force,
+        "energy": e.energy,
+    }
     for name, ex in law.items():
         if name in ds.data_vars:
             v = ds[name] / lam**ex
@@ -720,8 +804,14 @@ def _rescale_dataset_by(ds, lam: float, p: float | None = None):
     e = ScalingExponents(p_ds if p is None else p)
     f = e.factors(lam)
     out = ds.copy()
-    law = {"displacement": e.amplitude, "overlap": e.amplitude, "velocity": e.velocity, "force": e.force,
-           "energy": e.energy, "impact_velocity": e.velocity}
+    law = {
+        "displacement": e.amplitude,
+        "overlap": e.amplitude,
+        "velocity": e.velocity,
+        "force": e.force,
+        "energy": e.energy,
+        "impact_velocity": e.velocity,
+    }
     for name, ex in law.items():
         if name in ds.data_vars:
             v = ds[name] * lam**ex
@@ -750,6 +840,7 @@ def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
     r = rescale_dataset(ds, p)
     runs = []
     for i, lm in enumerate(lams):
+
         def get(name, i=i):
             return None if name not in r.data_vars else np.asarray(r[name].isel(lam=i).values)
 
@@ -757,10 +848,20 @@ def _dataset_runs(ds) -> tuple[list[float], list[ScaledRun], float]:
             t = np.asarray(r["time_phys"].isel(lam=i).values)
         else:
             t = np.asarray(r["time"].values)
-        runs.append(ScaledRun(lam=float(lm), time=t, bead=np.asarray(r["bead"].values),
-                              contact=np.asarray(r["contact"].values) if "contact" in r.coords else np.zeros(0, int),
-                              displacement=get("displacement"), velocity=get("velocity"), force=get("force"),
-                              overlap=get("overlap"), energy=get("energy"), t0=float(scenes[i].t_start)))
+        runs.append(
+            ScaledRun(
+                lam=float(lm),
+                time=t,
+                bead=np.asarray(r["bead"].values),
+                contact=np.asarray(r["contact"].values) if "contact" in r.coords else np.zeros(0, int),
+                displacement=get("displacement"),
+                velocity=get("velocity"),
+                force=get("force"),
+                overlap=get("overlap"),
+                energy=get("energy"),
+                t0=float(scenes[i].t_start),
+            )
+        )
     return [float(x) for x in lams], runs, p
 
 
@@ -848,8 +949,7 @@ class CollapseResidual:
         """The compared quantities."""
         return tuple(q for q in COLLAPSE_QUANTITIES if f"{q}_residual" in self.data)
 
-    def measure(self, quantity: str = "velocity", norm: str = "bead", window: str = "all",
-                stat: str = "max") -> float:
+    def measure(self, quantity: str = "velocity", norm: str = "bead", window: str = "all", stat: str = "max") -> float:
         """One number: the residual of ``quantity`` over the non-reference runs.
 
         Parameters
@@ -904,14 +1004,17 @@ class CollapseResidual:
         return out
 
     def __str__(self) -> str:
-        others = ", ".join(f"λ={lm:g}: {m:.3e}" for lm, m in zip(self.lams, self.per_lam_max)
-                           if lm != self.reference)
-        lines = [f"collapse residual of {self.quantity} (max, relative to max |{self.quantity}| = "
-                 f"{self.scale:.4g}): {self.max:.3e} (RMS {self.rms:.3e}); {others}"]
+        others = ", ".join(f"λ={lm:g}: {m:.3e}" for lm, m in zip(self.lams, self.per_lam_max) if lm != self.reference)
+        lines = [
+            f"collapse residual of {self.quantity} (max, relative to max |{self.quantity}| = "
+            f"{self.scale:.4g}): {self.max:.3e} (RMS {self.rms:.3e}); {others}"
+        ]
         for q in self.quantities:
             first, later = self.measure(q, "bead", "first_traverse"), self.measure(q, "bead", "later")
-            lines.append(f"  {q:<12} global {self.measure(q, 'global'):.3e}, per-bead amplitude "
-                         f"{self.measure(q, 'bead'):.3e}; first traverse {first:.3e}, later {later:.3e}")
+            lines.append(
+                f"  {q:<12} global {self.measure(q, 'global'):.3e}, per-bead amplitude "
+                f"{self.measure(q, 'bead'):.3e}; first traverse {first:.3e}, later {later:.3e}"
+            )
         lines.append(f"  arrival-time shift (relative) {self.arrival_shift_max:.3e}")
         return "\n".join(lines)
 
@@ -939,8 +1042,11 @@ def _arrival_times(sweep, lams: Sequence[float], runs: Sequence[Trajectory] | No
 
     if runs is None:
         specs = [s for _, s in solve_specs(sweep)]
-        ok = (np.asarray(sweep["success"].values, dtype=bool) if "success" in sweep.variables
-              else np.ones(len(lams), bool))
+        ok = (
+            np.asarray(sweep["success"].values, dtype=bool)
+            if "success" in sweep.variables
+            else np.ones(len(lams), bool)
+        )
     else:
         specs = [solve_spec(tr) for tr in runs]
         ok = np.array([bool(tr.stats.success) for tr in runs])
@@ -952,9 +1058,14 @@ def _arrival_times(sweep, lams: Sequence[float], runs: Sequence[Trajectory] | No
     return out
 
 
-def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
-                      quantity: str = "displacement", split_time: float | None = None,
-                      arrivals: bool = True) -> CollapseResidual:
+def collapse_residual(
+    sweep: LambdaSweep | Sequence[tuple[float, Trajectory]],
+    *,
+    reference: float | None = None,
+    quantity: str = "displacement",
+    split_time: float | None = None,
+    arrivals: bool = True,
+) -> CollapseResidual:
     """The collapse residuals of a ``λ``-sweep, sample by sample (no interpolation).
 
     Parameters
@@ -1022,12 +1133,15 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     tscale = max(abs(ref.time[-1]), abs(ref.time[0]), np.finfo(float).tiny)
     for s, lm in zip(scaled, lams):
         if s.time.shape != ref.time.shape or np.max(np.abs(s.time - ref.time)) > TIME_MATCH_RTOL * tscale:
-            raise InputError(f"sweep: the run at λ = {lm:g} is not sampled at the reference times mapped by "
-                             f"λ^((p−1)/(p+1)); build the runs with lambda_sweep or scaled_scene")
+            raise InputError(
+                f"sweep: the run at λ = {lm:g} is not sampled at the reference times mapped by "
+                f"λ^((p−1)/(p+1)); build the runs with lambda_sweep or scaled_scene"
+            )
         if not np.array_equal(s.bead, ref.bead):
             raise InputError(f"sweep: the run at λ = {lm:g} records other beads than the reference")
-    compared = [q for q in COLLAPSE_QUANTITIES if getattr(ref, q) is not None
-                and all(getattr(s, q) is not None for s in scaled)]
+    compared = [
+        q for q in COLLAPSE_QUANTITIES if getattr(ref, q) is not None and all(getattr(s, q) is not None for s in scaled)
+    ]
     if quantity not in compared:
         bad = next(lm for s, lm in zip(scaled, lams) if getattr(s, quantity) is None)
         raise InputError(f"quantity: {quantity!r} was not recorded in the run at λ = {bad:g}")
@@ -1042,8 +1156,10 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     if arrivals:
         own = _arrival_times(sweep, lams, runs, np.asarray(ref.bead))
         factor = np.asarray([ScalingExponents(pe).factors(lm)["time"] for lm in lams])
-        mapped = np.stack([s.t0 for s in scaled])[:, None] + (own - np.stack([s.t0 for s in scaled])[:, None]) \
-            * factor[:, None]
+        mapped = (
+            np.stack([s.t0 for s in scaled])[:, None]
+            + (own - np.stack([s.t0 for s in scaled])[:, None]) * factor[:, None]
+        )
         arrival = mapped[iref]
         shift = mapped - arrival[None, :]
     if split_time is None:
@@ -1053,9 +1169,9 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     masks = {"all": np.ones(t.size, bool)}
     if np.isfinite(split):
         masks["first_traverse"], masks["later"] = t <= split, t > split
-    elif arrivals:      # the wave never reaches the last bead: every sample is in the first traverse
+    elif arrivals:  # the wave never reaches the last bead: every sample is in the first traverse
         masks["first_traverse"], masks["later"] = np.ones(t.size, bool), np.zeros(t.size, bool)
-    else:               # not located: the windows are not measured
+    else:  # not located: the windows are not measured
         masks["first_traverse"], masks["later"] = np.zeros(t.size, bool), np.zeros(t.size, bool)
     with np.errstate(invalid="ignore", divide="ignore"):
         span = arrival - t0
@@ -1066,7 +1182,7 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
     units = {"displacement": "m", "velocity": "m s-1", "force": "N"}
     for q in compared:
         X0 = getattr(ref, q)
-        D = np.stack([getattr(s, q) - X0 for s in scaled])           # (lam, time, n)
+        D = np.stack([getattr(s, q) - X0 for s in scaled])  # (lam, time, n)
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             amp = np.nanmax(np.abs(X0), axis=0)
@@ -1083,12 +1199,21 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
                 rmax[a, b], rrms[a, b] = _window_stats(A, masks[w])
         dim = COLLAPSE_QUANTITIES[q]
         dims = ("norm", "window", "lam", dim)
-        data_vars[f"{q}_residual"] = (dims, rmax, {
-            "long_name": f"max over the window of |rescaled {q} - reference {q}| / norm", "units": "1"})
-        data_vars[f"{q}_rms"] = (dims, rrms, {
-            "long_name": f"RMS over the window of |rescaled {q} - reference {q}| / norm", "units": "1"})
-        data_vars[f"{q}_amplitude"] = ((dim,), amp, {"long_name": f"largest |{q}| of the reference run",
-                                                      "units": units[q]})
+        data_vars[f"{q}_residual"] = (
+            dims,
+            rmax,
+            {"long_name": f"max over the window of |rescaled {q} - reference {q}| / norm", "units": "1"},
+        )
+        data_vars[f"{q}_rms"] = (
+            dims,
+            rrms,
+            {"long_name": f"RMS over the window of |rescaled {q} - reference {q}| / norm", "units": "1"},
+        )
+        data_vars[f"{q}_amplitude"] = (
+            (dim,),
+            amp,
+            {"long_name": f"largest |{q}| of the reference run", "units": units[q]},
+        )
         if q == quantity:
             A = np.abs(D) / scale
             others = [i for i in range(len(lams)) if i != iref]
@@ -1096,28 +1221,64 @@ def collapse_residual(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *
             with np.errstate(invalid="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 headline = dict(
-                    max=float(np.nanmax(Ao)), rms=float(np.sqrt(np.nanmean(Ao**2))),
-                    per_bead_max=np.nanmax(Ao, axis=(0, 1)), per_bead_rms=np.sqrt(np.nanmean(Ao**2, axis=(0, 1))),
-                    per_lam_max=np.nanmax(A, axis=(1, 2)), per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
-                    bead=np.asarray(ref.contact if dim == "contact" else ref.bead), scale=scale)
-    data_vars["arrival_time"] = (("bead",), arrival, {
-        "long_name": "reference arrival time, event-located (the velocity reaches 1 % of the bead's own peak)",
-        "units": "s"})
-    data_vars["arrival_shift"] = (("lam", "bead"), shift, {
-        "long_name": "rescaled arrival time minus the reference's, on the reference clock", "units": "s"})
-    data_vars["relative_arrival_shift"] = (("lam", "bead"), rel_shift, {
-        "long_name": "arrival shift / (reference arrival time - t0)", "units": "1"})
-    coords = {"norm": ("norm", list(COLLAPSE_NORMS)), "window": ("window", list(COLLAPSE_WINDOWS)),
-              "lam": ("lam", lam_coord, {"long_name": "impact-velocity factor", "units": "1"}),
-              "bead": ("bead", np.asarray(ref.bead), {"long_name": "bead label (1-based)"})}
+                    max=float(np.nanmax(Ao)),
+                    rms=float(np.sqrt(np.nanmean(Ao**2))),
+                    per_bead_max=np.nanmax(Ao, axis=(0, 1)),
+                    per_bead_rms=np.sqrt(np.nanmean(Ao**2, axis=(0, 1))),
+                    per_lam_max=np.nanmax(A, axis=(1, 2)),
+                    per_lam_rms=np.sqrt(np.nanmean(A**2, axis=(1, 2))),
+                    bead=np.asarray(ref.contact if dim == "contact" else ref.bead),
+                    scale=scale,
+                )
+    data_vars["arrival_time"] = (
+        ("bead",),
+        arrival,
+        {
+            "long_name": "reference arrival time, event-located (the velocity reaches 1 % of the bead's own peak)",
+            "units": "s",
+        },
+    )
+    data_vars["arrival_shift"] = (
+        ("lam", "bead"),
+        shift,
+        {"long_name": "rescaled arrival time minus the reference's, on the reference clock", "units": "s"},
+    )
+    data_vars["relative_arrival_shift"] = (
+        ("lam", "bead"),
+        rel_shift,
+        {"long_name": "arrival shift / (reference arrival time - t0)", "units": "1"},
+    )
+    coords = {
+        "norm": ("norm", list(COLLAPSE_NORMS)),
+        "window": ("window", list(COLLAPSE_WINDOWS)),
+        "lam": ("lam", lam_coord, {"long_name": "impact-velocity factor", "units": "1"}),
+        "bead": ("bead", np.asarray(ref.bead), {"long_name": "bead label (1-based)"}),
+    }
     if "force" in compared:
         coords["contact"] = ("contact", np.asarray(ref.contact), {"long_name": "contact label"})
-    ds = xr.Dataset(data_vars, coords=coords, attrs={
-        "title": "chainode collapse residuals", "reference_lam": float(lams[iref]), "p": float(pe),
-        "split_time": split, "headline_quantity": quantity})
+    ds = xr.Dataset(
+        data_vars,
+        coords=coords,
+        attrs={
+            "title": "chainode collapse residuals",
+            "reference_lam": float(lams[iref]),
+            "p": float(pe),
+            "split_time": split,
+            "headline_quantity": quantity,
+        },
+    )
     ds["lam"].encoding["_FillValue"] = None
-    return CollapseResidual(lams=tuple(lams), reference=lams[iref], quantity=quantity, p=pe, split_time=split,
-                            arrival_time=arrival, arrival_shift=shift, data=ds, **headline)
+    return CollapseResidual(
+        lams=tuple(lams),
+        reference=lams[iref],
+        quantity=quantity,
+        p=pe,
+        split_time=split,
+        arrival_time=arrival,
+        arrival_shift=shift,
+        data=ds,
+        **headline,
+    )
 
 
 # --------------------------------------------------------------------------- exponent fit
@@ -1180,9 +1341,11 @@ class ExponentFit:
         return self.time - self.time_theory
 
     def __str__(self) -> str:
-        return (f"amplitude exponent {self.amplitude:.8f} ± {self.amplitude_stderr:.1e} (LOO {self.amplitude_loo:.1e})"
-                f" vs 2/(p+1) = {self.amplitude_theory:.8f}; time exponent {self.time:.8f} ± "
-                f"{self.time_stderr:.1e} (LOO {self.time_loo:.1e}) vs (p-1)/(p+1) = {self.time_theory:.8f}")
+        return (
+            f"amplitude exponent {self.amplitude:.8f} ± {self.amplitude_stderr:.1e} (LOO {self.amplitude_loo:.1e})"
+            f" vs 2/(p+1) = {self.amplitude_theory:.8f}; time exponent {self.time:.8f} ± "
+            f"{self.time_stderr:.1e} (LOO {self.time_loo:.1e}) vs (p-1)/(p+1) = {self.time_theory:.8f}"
+        )
 
 
 def _feature_start(lams, runs, iref, probe):
@@ -1192,7 +1355,7 @@ def _feature_start(lams, runs, iref, probe):
         x = tr.displacement
         amps.append(float(np.nanmax(np.abs(x))))
         xp = x[:, probe]
-        hit = np.flatnonzero(np.abs(xp) >= 0.5 * float(np.nanmax(np.abs(xp))))   # a start: the first sample will do
+        hit = np.flatnonzero(np.abs(xp) >= 0.5 * float(np.nanmax(np.abs(xp))))  # a start: the first sample will do
         tarr.append(float(tr.time[hit[0]] - tr.scene.t_start) if hit.size else float("nan"))
     ll = np.log(np.asarray(lams))
     a = np.polyfit(ll, np.log(amps), 1)[0]
@@ -1202,9 +1365,15 @@ def _feature_start(lams, runs, iref, probe):
     return float(a), float(b)
 
 
-def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, reference: float | None = None,
-                  beads: Sequence[int] | None = None, window: float = 0.9,
-                  start: tuple[float, float] | None = None, leave_one_out: bool = True) -> ExponentFit:
+def fit_exponents(
+    sweep: LambdaSweep | Sequence[tuple[float, Trajectory]],
+    *,
+    reference: float | None = None,
+    beads: Sequence[int] | None = None,
+    window: float = 0.9,
+    start: tuple[float, float] | None = None,
+    leave_one_out: bool = True,
+) -> ExponentFit:
     """Fit both exponents of the law by minimising the collapse residual.
 
     For trial exponents ``(a, b)`` each non-reference run is evaluated at the times
@@ -1264,8 +1433,11 @@ def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, re
         if isinstance(beads, (str, bytes)) or np.ndim(beads) != 1 or len(beads) == 0:
             raise InputError(f"beads: expected a non-empty sequence of bead labels, or None for all; got {beads!r}")
         for b in beads:
-            if (isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer, float, np.floating))
-                    or not float(b).is_integer()):
+            if (
+                isinstance(b, (bool, np.bool_))
+                or not isinstance(b, (int, np.integer, float, np.floating))
+                or not float(b).is_integer()
+            ):
                 raise InputError(f"beads: labels must be whole numbers, got {b!r} in {beads!r}")
     if start is not None:
         if isinstance(start, (str, bytes)) or np.ndim(start) != 1 or len(start) != 2:
@@ -1302,8 +1474,9 @@ def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, re
     for i in others:
         tr = runs[i]
         t = tr.time - tr.scene.t_start
-        splines.append(CubicHermiteSpline(t, tr.displacement[:, cols[i]] / scale,
-                                          tr.velocity[:, cols[i]] / scale, axis=0))
+        splines.append(
+            CubicHermiteSpline(t, tr.displacement[:, cols[i]] / scale, tr.velocity[:, cols[i]] / scale, axis=0)
+        )
         spans.append((t[0], t[-1]))
 
     def parts(theta, use):
@@ -1321,8 +1494,16 @@ def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, re
         return np.concatenate([r.ravel() for r in res]), np.concatenate(jac)
 
     def solve_fit(use, x0):
-        sol = least_squares(lambda th: parts(th, use)[0], x0, jac=lambda th: parts(th, use)[1],
-                            method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
+        sol = least_squares(
+            lambda th: parts(th, use)[0],
+            x0,
+            jac=lambda th: parts(th, use)[1],
+            method="lm",
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+            max_nfev=200,
+        )
         return sol
 
     if start is None:
@@ -1357,9 +1538,20 @@ def fit_exponents(sweep: LambdaSweep | Sequence[tuple[float, Trajectory]], *, re
         mx = float(np.max(np.abs(X)))
         ierr = max(ierr, float(np.max(np.abs(half(t[1::2]) - X[1::2]))) / mx)
     return ExponentFit(
-        amplitude=float(sol.x[0]), time=float(sol.x[1]), amplitude_theory=a_th, time_theory=b_th,
-        amplitude_stderr=float(se[0]), time_stderr=float(se[1]), amplitude_loo=float(loo[0]),
-        time_loo=float(loo[1]), amplitude_start=float(x0[0]), time_start=float(x0[1]),
-        residual_rms=float(np.sqrt(np.mean(r**2))), residual_max=float(np.max(np.abs(r))),
-        interpolation_error=ierr, lams=tuple(lams), reference=lams[iref], n_points=int(n),
+        amplitude=float(sol.x[0]),
+        time=float(sol.x[1]),
+        amplitude_theory=a_th,
+        time_theory=b_th,
+        amplitude_stderr=float(se[0]),
+        time_stderr=float(se[1]),
+        amplitude_loo=float(loo[0]),
+        time_loo=float(loo[1]),
+        amplitude_start=float(x0[0]),
+        time_start=float(x0[1]),
+        residual_rms=float(np.sqrt(np.mean(r**2))),
+        residual_max=float(np.max(np.abs(r))),
+        interpolation_error=ierr,
+        lams=tuple(lams),
+        reference=lams[iref],
+        n_points=int(n),
     )

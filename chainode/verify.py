@@ -131,16 +131,31 @@ class ErrorEstimate:
 
     def to_dict(self) -> dict[str, Any]:
         """The scalar fields (for a table or netCDF attributes)."""
-        return {k: getattr(self, k) for k in ("displacement", "velocity", "arrival_max", "arrival_relative",
-                                               "bound", "exceeds", "check_method", "check_rtol", "check_dt",
-                                               "check_wall_time", "check_success")}
+        return {
+            k: getattr(self, k)
+            for k in (
+                "displacement",
+                "velocity",
+                "arrival_max",
+                "arrival_relative",
+                "bound",
+                "exceeds",
+                "check_method",
+                "check_rtol",
+                "check_dt",
+                "check_wall_time",
+                "check_success",
+            )
+        }
 
     def __str__(self) -> str:
         what = f"rtol {self.check_rtol:.1e}" if math.isfinite(self.check_rtol) else f"dt {self.check_dt:.3g} s"
         verdict = ("exceeds the bound: " + "; ".join(self.reasons)) if self.exceeds else "within the bound"
-        return (f"estimated global error (against {self.check_method} at {what}): displacement "
-                f"{self.displacement:.2e}, velocity {self.velocity:.2e}, arrival times {self.arrival_relative:.2e} "
-                f"(relative; {self.arrival_max:.2e} s); bound {self.bound:.1e}: {verdict}")
+        return (
+            f"estimated global error (against {self.check_method} at {what}): displacement "
+            f"{self.displacement:.2e}, velocity {self.velocity:.2e}, arrival times {self.arrival_relative:.2e} "
+            f"(relative; {self.arrival_max:.2e} s); bound {self.bound:.1e}: {verdict}"
+        )
 
 
 #: Arrival level of the estimate, as a fraction of a bead's largest |displacement|.
@@ -211,13 +226,22 @@ def verify_options(verify: Any) -> dict[str, Any] | None:
         return dict(verify)
     if isinstance(verify, (int, float, np.floating, np.integer)) and not isinstance(verify, bool):
         return {"bound": finite_scalar("verify", verify, positive=True)}
-    raise InputError(f"verify: expected True, False, a bound (a number > 0) or a dict of chainode.verify "
-                     f"options, got {verify!r}")
+    raise InputError(
+        f"verify: expected True, False, a bound (a number > 0) or a dict of chainode.verify options, got {verify!r}"
+    )
 
 
-def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VERIFY_FACTOR,
-           method: str | None = None, rtol: float | None = None, atol: Any = None, dt: float | None = None,
-           options: Mapping[str, Any] | None = None) -> ErrorEstimate:
+def verify(
+    traj: Trajectory,
+    *,
+    bound: float = VERIFY_BOUND,
+    factor: float = VERIFY_FACTOR,
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: Any = None,
+    dt: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> ErrorEstimate:
     """Estimate the global error of ``traj`` by solving its scene again, more accurately.
 
     Parameters
@@ -276,8 +300,7 @@ def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VER
         if dt is None:
             run_dt = s.extra.get("dt") if check is own else None
             if run_dt is None:
-                raise InputError(f"dt: give the step (s) of the {check.name!r} check run; the run has none to "
-                                 "refine")
+                raise InputError(f"dt: give the step (s) of the {check.name!r} check run; the run has none to refine")
             dt = float(run_dt) / math.sqrt(factor)
         dt = finite_scalar("dt", dt, positive=True, unit="s")
         kw["dt"] = dt
@@ -295,9 +318,24 @@ def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VER
     if not ref.stats.success:
         reasons.append(f"the check run ({check.name}) failed: {ref.stats.message}")
     if reasons:
-        return ErrorEstimate(nan, nan, np.full(n, nan), np.full(n, nan), np.full(n, nan), nan, nan,
-                             np.asarray(traj.bead), bound, True, tuple(reasons), check.name, c_rtol, c_dt, wall,
-                             bool(ref.stats.success))
+        return ErrorEstimate(
+            nan,
+            nan,
+            np.full(n, nan),
+            np.full(n, nan),
+            np.full(n, nan),
+            nan,
+            nan,
+            np.asarray(traj.bead),
+            bound,
+            True,
+            tuple(reasons),
+            check.name,
+            c_rtol,
+            c_dt,
+            wall,
+            bool(ref.stats.success),
+        )
     gx, px = _compare(traj.displacement, ref.displacement)
     gv, pv = _compare(traj.velocity, ref.velocity)
     arrival = np.full(n, nan)
@@ -320,6 +358,21 @@ def verify(traj: Trajectory, *, bound: float = VERIFY_BOUND, factor: float = VER
     for name, v in (("displacement", gx), ("velocity", gv), ("arrival times", rel)):
         if not v <= bound and not math.isnan(v):
             reasons.append(f"{name} {v:.2e} > {bound:.1e}")
-    return ErrorEstimate(gx, gv, px if px.size else np.full(n, nan), pv if pv.size else np.full(n, nan), arrival,
-                         amax, rel, np.asarray(traj.bead), bound, bool(reasons), tuple(reasons), check.name, c_rtol,
-                         c_dt, wall, True)
+    return ErrorEstimate(
+        gx,
+        gv,
+        px if px.size else np.full(n, nan),
+        pv if pv.size else np.full(n, nan),
+        arrival,
+        amax,
+        rel,
+        np.asarray(traj.bead),
+        bound,
+        bool(reasons),
+        tuple(reasons),
+        check.name,
+        c_rtol,
+        c_dt,
+        wall,
+        True,
+    )

@@ -68,62 +68,101 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
     e = cn.scaling_exponents(cn.chain_exponent(chain))
     f6, f8 = e.factors(6.0), e.factors(8.0)
     numbers = {
-        "collapse_max": res.max, "collapse_rms": res.rms,
+        "collapse_max": res.max,
+        "collapse_rms": res.rms,
         **{f"collapse_max_lam{lm:g}": float(m) for lm, m in zip(res.lams, res.per_lam_max) if lm != 1.0},
         "collapse_max_bead28": float(res.per_bead_max[list(res.bead).index(BEAD)]),
-        "fit_amplitude": fit.amplitude, "fit_time": fit.time,
-        "fit_amplitude_stderr": fit.amplitude_stderr, "fit_time_stderr": fit.time_stderr,
-        "fit_amplitude_loo": fit.amplitude_loo, "fit_time_loo": fit.time_loo,
+        "fit_amplitude": fit.amplitude,
+        "fit_time": fit.time,
+        "fit_amplitude_stderr": fit.amplitude_stderr,
+        "fit_time_stderr": fit.time_stderr,
+        "fit_amplitude_loo": fit.amplitude_loo,
+        "fit_time_loo": fit.time_loo,
         "fit_interpolation_error": fit.interpolation_error,
-        "theory_amplitude": e.amplitude, "theory_time": e.time,
+        "theory_amplitude": e.amplitude,
+        "theory_time": e.time,
         "max_energy_error": max(tr.energy_error for tr in sweep.runs),
         "velocity_bead_first_traverse": res.measure("velocity", "bead", "first_traverse"),
         "arrival_shift_max": res.arrival_shift_max,
     }
-    ds = cn.to_dataset(list(sweep.runs), lam=list(sweep.lams), attrs={
-        "title": "Self-similarity of the granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads)",
-        "comment": ("Runs at lam x 0.2 m/s sampled at times that map onto one scaled grid; the paper's text says "
-                    "lam = 6, its caption's 1.6 m/s means lam = 8: both are run. Collapse residuals are relative "
-                    "to the largest displacement of the 0.2 m/s run."),
-        "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper",
-        "sweep_atol": "fixed: the 0.2 m/s scene's default absolute tolerance for every run",
-        **{k: float(v) for k, v in numbers.items()},
-    })
+    ds = cn.to_dataset(
+        list(sweep.runs),
+        lam=list(sweep.lams),
+        attrs={
+            "title": "Self-similarity of the granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads)",
+            "comment": (
+                "Runs at lam x 0.2 m/s sampled at times that map onto one scaled grid; the paper's text says "
+                "lam = 6, its caption's 1.6 m/s means lam = 8: both are run. Collapse residuals are relative "
+                "to the largest displacement of the 0.2 m/s run."
+            ),
+            "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper",
+            "sweep_atol": "fixed: the 0.2 m/s scene's default absolute tolerance for every run",
+            **{k: float(v) for k, v in numbers.items()},
+        },
+    )
     path = cn.save_dataset(ds, out / NC_NAME, overwrite=True)
     cd = res.data.copy()
-    cd.attrs.update({"title": "Collapse measures of the granular container (lam = 1, 6, 8)",
-                     "comment": "chainode.collapse_residual(...).data of the runs in self_similarity.nc"})
+    cd.attrs.update(
+        {
+            "title": "Collapse measures of the granular container (lam = 1, 6, 8)",
+            "comment": "chainode.collapse_residual(...).data of the runs in self_similarity.nc",
+        }
+    )
     write_summary(cd, out / COLLAPSE_NAME)
     # the same runs over the whole window on one clock, for the raw picture
     atol = cn.solvers.resolve_atol(scene, rtol, None)
     raw = [cn.solve(scene.with_(impact_velocity=V0 * lm), method=method, rtol=rtol, atol=atol) for lm in LAMS]
-    cn.save_dataset(cn.to_dataset(raw, lam=list(LAMS), attrs={
-        "title": "The granular container struck at lam x 0.2 m/s, every run over the whole window",
-        "comment": "The runs of self_similarity.nc on one physical output grid (not the scaled one)",
-        "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper"}),
-        out / RAW_NAME, overwrite=True)
+    cn.save_dataset(
+        cn.to_dataset(
+            raw,
+            lam=list(LAMS),
+            attrs={
+                "title": "The granular container struck at lam x 0.2 m/s, every run over the whole window",
+                "comment": "The runs of self_similarity.nc on one physical output grid (not the scaled one)",
+                "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper",
+            },
+        ),
+        out / RAW_NAME,
+        overwrite=True,
+    )
     if verbose:
         print("chainode: self-similarity of the granular container")
-        print(f"  runs             v0 = {V0} m/s times lam = {', '.join(f'{x:g}' for x in LAMS)}; {method}, "
-              f"rtol {rtol:g}, fixed atol; {n_out} samples up to t = {T_END} program time units; {wall:.1f} s")
-        print("  theory (p = 1.5) X(t; lam v0) = lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v0): amplitude "
-              f"lam^{e.amplitude:g}, time lam^{e.time:g}")
-        print(f"                   lam = 6: x {f6['amplitude']:.5f}, t / {f6['time']:.5f};  "
-              f"lam = 8: x {f8['amplitude']:.5f}, t / {f8['time']:.5f}")
+        print(
+            f"  runs             v0 = {V0} m/s times lam = {', '.join(f'{x:g}' for x in LAMS)}; {method}, "
+            f"rtol {rtol:g}, fixed atol; {n_out} samples up to t = {T_END} program time units; {wall:.1f} s"
+        )
+        print(
+            "  theory (p = 1.5) X(t; lam v0) = lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v0): amplitude "
+            f"lam^{e.amplitude:g}, time lam^{e.time:g}"
+        )
+        print(
+            f"                   lam = 6: x {f6['amplitude']:.5f}, t / {f6['time']:.5f};  "
+            f"lam = 8: x {f8['amplitude']:.5f}, t / {f8['time']:.5f}"
+        )
         print(f"  {res}")
         print(f"  bead {BEAD}: collapse residual {numbers['collapse_max_bead28']:.3e}")
-        print(f"  the wave: velocity per bead (first traverse) {numbers['velocity_bead_first_traverse']:.3e}, "
-              f"event-located arrival times (relative) {numbers['arrival_shift_max']:.3e}")
-        print(f"  fitted exponents  amplitude {fit.amplitude:.10f} (theory {e.amplitude:.10f}, "
-              f"diff {fit.amplitude_error:+.2e}, stderr {fit.amplitude_stderr:.1e}, leave-one-lam-out "
-              f"{fit.amplitude_loo:.1e})")
-        print(f"                    time      {fit.time:.10f} (theory {e.time:.10f}, diff {fit.time_error:+.2e}, "
-              f"stderr {fit.time_stderr:.1e}, leave-one-lam-out {fit.time_loo:.1e})")
-        print(f"                    interpolation-error bound {fit.interpolation_error:.1e} (cubic Hermite, "
-              "every other sample)")
+        print(
+            f"  the wave: velocity per bead (first traverse) {numbers['velocity_bead_first_traverse']:.3e}, "
+            f"event-located arrival times (relative) {numbers['arrival_shift_max']:.3e}"
+        )
+        print(
+            f"  fitted exponents  amplitude {fit.amplitude:.10f} (theory {e.amplitude:.10f}, "
+            f"diff {fit.amplitude_error:+.2e}, stderr {fit.amplitude_stderr:.1e}, leave-one-lam-out "
+            f"{fit.amplitude_loo:.1e})"
+        )
+        print(
+            f"                    time      {fit.time:.10f} (theory {e.time:.10f}, diff {fit.time_error:+.2e}, "
+            f"stderr {fit.time_stderr:.1e}, leave-one-lam-out {fit.time_loo:.1e})"
+        )
+        print(
+            f"                    interpolation-error bound {fit.interpolation_error:.1e} (cubic Hermite, "
+            "every other sample)"
+        )
         print(f"  energy error     {numbers['max_energy_error']:.2e} (largest of the runs)")
-        print("  the paper: its text says lam = 6, its Fig. 2 caption's 0.2 and 1.6 m/s mean lam = 8; both "
-              "collapse equally well, so the figure cannot tell them apart -- only the velocities can.")
+        print(
+            "  the paper: its text says lam = 6, its Fig. 2 caption's 0.2 and 1.6 m/s mean lam = 8; both "
+            "collapse equally well, so the figure cannot tell them apart -- only the velocities can."
+        )
         print(f"  wrote {path}")
     return numbers
 
@@ -150,7 +189,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
         with xr.open_dataset(collapse_path) as cd:
             cd = cd.load()
-    else:                                   # an older file: measure again (re-solves for the arrival times)
+    else:  # an older file: measure again (re-solves for the arrival times)
         cd = cn.collapse_residual(ds).data
     x_max = float(cd["displacement_residual"].sel(norm="global", window="all").max())
     lams = [float(x) for x in ds.lam.values]
@@ -159,12 +198,24 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
     # Fig. 1: the container itself
     chain = cn.scene_from_dataset(ds, lams[0]).chain
-    fig = plot_chain(chain, title=(f"Fig. 1: the granular container drawn from the chain (radii to scale): "
-                                   f"{chain.n_beads} steel beads, bead 1 struck at {V0} m/s; free ends"))
+    fig = plot_chain(
+        chain,
+        title=(
+            f"Fig. 1: the granular container drawn from the chain (radii to scale): "
+            f"{chain.n_beads} steel beads, bead 1 struck at {V0} m/s; free ends"
+        ),
+    )
     a = fig.axes[0]
     r1 = float(chain.radius[0]) * 1e3
-    a.annotate("v0", xy=(-0.05 * r1, 0.0), xytext=(-3.2 * r1, 0.0), ha="right", va="center", fontsize=8,
-               arrowprops={"arrowstyle": "->", "lw": 1.2})
+    a.annotate(
+        "v0",
+        xy=(-0.05 * r1, 0.0),
+        xytext=(-3.2 * r1, 0.0),
+        ha="right",
+        va="center",
+        fontsize=8,
+        arrowprops={"arrowstyle": "->", "lw": 1.2},
+    )
     a.set_xlim(left=-4.5 * r1)
     p = out / "fig1_container.png"
     save_figure(fig, p, dpi=130)
@@ -186,16 +237,24 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
         scale = float(np.nanmax(np.abs(rs[q].sel(lam=1.0).values)))
         for lm in lams[1:]:
             d = np.abs(rs[q].sel(lam=lm, bead=BEAD).values - ref) / scale
-            ax[2].semilogy(t1, positive_part(d), ls, color=COLOURS.get(lm), lw=1,
-                           label=f"{q}, λ = {lm:g}")
-    ax[0].set(xlabel=axis_label("t", "time"), ylabel=axis_label(f"x_{BEAD}", "length"),
-              title=f"bead {BEAD}: raw displacement over the whole window")
-    ax[1].set(xlabel=axis_label("λ^(1/5) t", "time"), ylabel=axis_label(f"λ^(-4/5) x_{BEAD}", "length"),
-              title=f"bead {BEAD}: rescaled by λ^(4/5), λ^(1/5): one curve")
+            ax[2].semilogy(t1, positive_part(d), ls, color=COLOURS.get(lm), lw=1, label=f"{q}, λ = {lm:g}")
+    ax[0].set(
+        xlabel=axis_label("t", "time"),
+        ylabel=axis_label(f"x_{BEAD}", "length"),
+        title=f"bead {BEAD}: raw displacement over the whole window",
+    )
+    ax[1].set(
+        xlabel=axis_label("λ^(1/5) t", "time"),
+        ylabel=axis_label(f"λ^(-4/5) x_{BEAD}", "length"),
+        title=f"bead {BEAD}: rescaled by λ^(4/5), λ^(1/5): one curve",
+    )
     top = max(float(np.nanmax(line.get_ydata())) for line in ax[2].get_lines())
     ax[2].set_ylim(top * 1e-7, top * 1e3)  # ahead of the wave the residual falls to 1e-270: not of interest
-    ax[2].set(xlabel=axis_label("λ^(1/5) t", "time"), ylabel=axis_label("|rescaled - reference| / max |q|", None),
-              title=f"bead {BEAD}: collapse residual, x and v")
+    ax[2].set(
+        xlabel=axis_label("λ^(1/5) t", "time"),
+        ylabel=axis_label("|rescaled - reference| / max |q|", None),
+        title=f"bead {BEAD}: collapse residual, x and v",
+    )
     ax[0].legend(fontsize=8, loc="upper left")
     ax[1].legend(fontsize=8, loc="upper left")
     ax[2].legend(fontsize=8, loc="upper left", ncol=2)
@@ -203,24 +262,36 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     if "fit_amplitude" in ds.attrs:
         ea = max(ds.attrs["fit_amplitude_stderr"], ds.attrs.get("fit_amplitude_loo", 0.0))
         et = max(ds.attrs["fit_time_stderr"], ds.attrs.get("fit_time_loo", 0.0))
-        fit = (f"; fitted exponents {ds.attrs['fit_amplitude']:.7f} ± {ea:.0e} and {ds.attrs['fit_time']:.7f} ± "
-               f"{et:.0e} (theory 0.8, 0.2)")
-    fig.suptitle(f"the container struck at 0.2 m/s and λ × 0.2 m/s ({how}): displacement residual {x_max:.2e} "
-                 f"of max |x|{fit}", fontsize="medium")
+        fit = (
+            f"; fitted exponents {ds.attrs['fit_amplitude']:.7f} ± {ea:.0e} and {ds.attrs['fit_time']:.7f} ± "
+            f"{et:.0e} (theory 0.8, 0.2)"
+        )
+    fig.suptitle(
+        f"the container struck at 0.2 m/s and λ × 0.2 m/s ({how}): displacement residual {x_max:.2e} of max |x|{fit}",
+        fontsize="medium",
+    )
     p = out / "fig2_bead28.png"
     save_figure(fig, p, dpi=120)
     written.append(p)
 
     # the collapse measures of every bead
-    fig, ax = plt.subplots(1, len(lams) - 1, figsize=(6.5 * (len(lams) - 1), 4.2), layout="constrained",
-                           squeeze=False)
+    fig, ax = plt.subplots(1, len(lams) - 1, figsize=(6.5 * (len(lams) - 1), 4.2), layout="constrained", squeeze=False)
     for k, lm in enumerate(lams[1:]):
         plot_collapse_along_chain(cd, ax[0, k], lam=lm)
         ax[0, k].axvspan(20.5, 120.5, color="0.93", zorder=0)
-        ax[0, k].text(70.5, 0.98, "small beads", transform=ax[0, k].get_xaxis_transform(), ha="center",
-                      va="top", fontsize=8, color="0.4")
-    fig.suptitle(f"collapse of every bead ({how}): the residuals are the solver's, not a break of the law",
-                 fontsize="medium")
+        ax[0, k].text(
+            70.5,
+            0.98,
+            "small beads",
+            transform=ax[0, k].get_xaxis_transform(),
+            ha="center",
+            va="top",
+            fontsize=8,
+            color="0.4",
+        )
+    fig.suptitle(
+        f"collapse of every bead ({how}): the residuals are the solver's, not a break of the law", fontsize="medium"
+    )
     p = out / "collapse_all_beads.png"
     save_figure(fig, p, dpi=120)
     written.append(p)
@@ -235,12 +306,18 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
         for col, lm in enumerate(pair):
             t = PU.from_si(data.time_phys.sel(lam=lm).values, "time")
             v = PU.from_si(data.velocity.sel(lam=lm).values, "velocity")
-            im = ax[row, col].pcolormesh(t, bead, v.T, cmap="RdBu_r", vmin=-vmax, vmax=vmax, shading="nearest",
-                                         rasterized=True)
+            im = ax[row, col].pcolormesh(
+                t, bead, v.T, cmap="RdBu_r", vmin=-vmax, vmax=vmax, shading="nearest", rasterized=True
+            )
             tl = "t" if kind == "raw" else "λ^(1/5) t"
             vl = "v" if kind == "raw" else "v / λ"
-            what = ("the faster wave reaches the end sooner" if kind == "raw" and lm != 1.0 else
-                    "on the 0.2 m/s clock" if kind == "rescaled" else "the reference")
+            what = (
+                "the faster wave reaches the end sooner"
+                if kind == "raw" and lm != 1.0
+                else "on the 0.2 m/s clock"
+                if kind == "rescaled"
+                else "the reference"
+            )
             ax[row, col].set(xlabel=axis_label(tl, "time"), title=f"{kind}: {_label(lm)}, {what}")
             if col == 0:
                 ax[row, col].set_ylabel("bead")
@@ -254,15 +331,24 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("out/self_similarity"),
-                    help="output folder (default out/self_similarity)")
+    ap.add_argument(
+        "--out", type=Path, default=Path("out/self_similarity"), help="output folder (default out/self_similarity)"
+    )
     ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
-    ap.add_argument("--method", default=None, help=f"integration method (default {DEFAULTS['method']}; "
-                    f"available: {', '.join(cn.available_methods())})")
-    ap.add_argument("--rtol", type=float, default=None, help=f"relative tolerance (default {DEFAULTS['rtol']:g}, "
-                    f"quick {QUICK['rtol']:g})")
-    ap.add_argument("--n-out", type=int, default=None, help=f"output samples (default {DEFAULTS['n_out']}, "
-                    f"quick {QUICK['n_out']})")
+    ap.add_argument(
+        "--method",
+        default=None,
+        help=f"integration method (default {DEFAULTS['method']}; available: {', '.join(cn.available_methods())})",
+    )
+    ap.add_argument(
+        "--rtol",
+        type=float,
+        default=None,
+        help=f"relative tolerance (default {DEFAULTS['rtol']:g}, quick {QUICK['rtol']:g})",
+    )
+    ap.add_argument(
+        "--n-out", type=int, default=None, help=f"output samples (default {DEFAULTS['n_out']}, quick {QUICK['n_out']})"
+    )
     args = ap.parse_args(argv)
     cfg = dict(QUICK if args.quick else DEFAULTS)
     for k in ("method", "rtol", "n_out"):

@@ -106,20 +106,22 @@ def baseline_curves(scene: cn.Scene, ref: B.Reference, rtols, repeats: int) -> d
     tspan = np.asarray(scene.times)
 
     def split_atol(rtol):
-        a = resolve_atol(scene, rtol, None)   # the same absolute tolerances as chainode's
+        a = resolve_atol(scene, rtol, None)  # the same absolute tolerances as chainode's
         return np.concatenate([a[0::2], a[1::2]])
 
     def dop853(rtol):
-        sol = solve_ivp(f_np, (scene.t_start, scene.t_end), y0, method="DOP853", t_eval=tspan,
-                        rtol=rtol, atol=split_atol(rtol))
+        sol = solve_ivp(
+            f_np, (scene.t_start, scene.t_end), y0, method="DOP853", t_eval=tspan, rtol=rtol, atol=split_atol(rtol)
+        )
         return sol.y[:M].T if sol.success else None
 
     def rhsfn(t, y, yp):
         yp[:] = f_np(t, y)
 
     def sundae(rtol):
-        solver = sun.cvode.CVODE(rhsfn, method="Adams", linsolver="dense", rtol=rtol, atol=split_atol(rtol),
-                                 max_num_steps=100_000)
+        solver = sun.cvode.CVODE(
+            rhsfn, method="Adams", linsolver="dense", rtol=rtol, atol=split_atol(rtol), max_num_steps=100_000
+        )
         sol = solver.solve(tspan, y0)
         return sol.y[:, :M] if sol.success else None
 
@@ -140,14 +142,20 @@ def baseline_curves(scene: cn.Scene, ref: B.Reference, rtols, repeats: int) -> d
             meds.append(med)
             print(f"  {label:>32} rtol={rtol:.0e}  t={med:.3g} s  err={err:.2e}")
         i = B.safe_index(errs, TARGET)
-        out[label] = {"rtol": list(rtols), "error": errs, "time": meds,
-                      "time_to_target": B.time_to_error(errs, meds, TARGET),
-                      "safe_rtol": math.nan if i is None else rtols[i], "safe_time": math.nan if i is None else meds[i]}
+        out[label] = {
+            "rtol": list(rtols),
+            "error": errs,
+            "time": meds,
+            "time_to_target": B.time_to_error(errs, meds, TARGET),
+            "safe_rtol": math.nan if i is None else rtols[i],
+            "safe_time": math.nan if i is None else meds[i],
+        }
     return out
 
 
 def time_to_error_markdown(safe: dict, baselines: dict | None = None) -> str:
     """The time-to-error table of one scene: best and safe setting, and both against ``dp5``'s safe time."""
+
     def g(x, fmt=".2g"):
         return "—" if not (isinstance(x, float) and math.isfinite(x)) else format(x, fmt)
 
@@ -156,8 +164,10 @@ def time_to_error_markdown(safe: dict, baselines: dict | None = None) -> str:
         rows.append((label, b["time_to_target"], math.nan, b["safe_time"], b["safe_rtol"]))
     ref = safe.get("dp5", {}).get("safe_time", math.nan)
     rows.sort(key=lambda r: (not math.isfinite(r[3]), r[3] if math.isfinite(r[3]) else r[1]))
-    lines = [f"| method | best time to {TARGET:g} (s) | best setting | safe time (s) | safe setting | "
-             "safe / dp5 safe |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"| method | best time to {TARGET:g} (s) | best setting | safe time (s) | safe setting | safe / dp5 safe |",
+        "|---|---|---|---|---|---|",
+    ]
     for m, bt, bs, st, ss in rows:
         ratio = st / ref if math.isfinite(st) and math.isfinite(ref) else math.nan
         lines.append(f"| {m} | {g(bt)} | {g(bs, '.3g')} | {g(st)} | {g(ss, '.3g')} | {g(ratio)} |")
@@ -180,14 +190,20 @@ def main(argv=None) -> dict:
     tables = []
     for name in args.scenes:
         scene = B.benchmark_scene(name, quick=args.quick)
-        print(f"\n== {name}: {scene.model_chain.n_beads} beads, T = {scene.t_end:.4g} s, "
-              f"{scene.times.size} outputs")
+        print(f"\n== {name}: {scene.model_chain.n_beads} beads, T = {scene.t_end:.4g} s, {scene.times.size} outputs")
         t0 = time.perf_counter()
         ref = B.make_reference(scene)
-        print(f"  reference {ref.methods} at rtol {ref.rtol:g}: uncertainty {ref.uncertainty:.2e} "
-              f"({ref.wall_time:.2f} s)")
-        ds = B.work_precision(scene, settings=scene_settings(name, scene, args.quick), repeats=args.repeats,
-                              reference=ref, name=name, progress=lambda s: print("  " + s))
+        print(
+            f"  reference {ref.methods} at rtol {ref.rtol:g}: uncertainty {ref.uncertainty:.2e} ({ref.wall_time:.2f} s)"
+        )
+        ds = B.work_precision(
+            scene,
+            settings=scene_settings(name, scene, args.quick),
+            repeats=args.repeats,
+            reference=ref,
+            name=name,
+            progress=lambda s: print("  " + s),
+        )
         B.save_benchmark(ds, os.path.join(args.out, f"wp_{name}.nc"))
         paths = B.plot_work_precision(ds, os.path.join(args.out, f"wp_{name}"))
         table = B.markdown_table(ds)
@@ -195,25 +211,33 @@ def main(argv=None) -> dict:
         safe = B.time_to_error_summary(ds, TARGET)
         comp = {str(m): float(c) for m, c in zip(ds["method"].values, ds["compile_time"].values)}
         horizon = cn.perturbation_growth(scene, rtol=1e-6)
-        summary["scenes"][name] = {"reference_uncertainty": ref.uncertainty, "time_to_target": tte,
-                                   "time_to_target_best_and_safe": safe, "compile_time": comp,
-                                   "max_growth": horizon.max_growth, "horizon_rtol_1e-8": horizon.horizon(1e-8),
-                                   "wall_time": time.perf_counter() - t0}
+        summary["scenes"][name] = {
+            "reference_uncertainty": ref.uncertainty,
+            "time_to_target": tte,
+            "time_to_target_best_and_safe": safe,
+            "compile_time": comp,
+            "max_growth": horizon.max_growth,
+            "horizon_rtol_1e-8": horizon.horizon(1e-8),
+            "wall_time": time.perf_counter() - t0,
+        }
         print(f"  time to error {TARGET:g} (s): " + ", ".join(f"{m} {t:.3g}" for m, t in tte.items()))
         print(f"  time to error {TARGET:g}, best and safe tolerance:")
         for m, r in safe.items():
-            print(f"    {m:>12}: best {r['best_time']:.3g} s (setting {r['best_setting']:.3g}), "
-                  f"safe {r['safe_time']:.3g} s (setting {r['safe_setting']:.3g})")
-        print(f"  perturbation growth over the window: max {horizon.max_growth:.3g}; an error of 1e-8 at the "
-              f"impact reaches 1 % at t = {horizon.horizon(1e-8):.4g} s (window end {scene.t_end:.4g} s)")
+            print(
+                f"    {m:>12}: best {r['best_time']:.3g} s (setting {r['best_setting']:.3g}), "
+                f"safe {r['safe_time']:.3g} s (setting {r['safe_setting']:.3g})"
+            )
+        print(
+            f"  perturbation growth over the window: max {horizon.max_growth:.3g}; an error of 1e-8 at the "
+            f"impact reaches 1 % at t = {horizon.horizon(1e-8):.4g} s (window end {scene.t_end:.4g} s)"
+        )
         print("  compile/first-call overhead (s): " + ", ".join(f"{m} {t:.2g}" for m, t in comp.items()))
         if args.docs and name == "container" and not args.quick:
             os.makedirs("docs/_static", exist_ok=True)
             for p in paths:
                 shutil.copy(p, os.path.join("docs/_static", os.path.basename(p)))
         if name == "container" and not args.no_baselines:
-            base = baseline_curves(scene, ref, FULL[1:] if not args.quick else (1e-3, 1e-5, 1e-7, 1e-9),
-                                   args.repeats)
+            base = baseline_curves(scene, ref, FULL[1:] if not args.quick else (1e-3, 1e-5, 1e-7, 1e-9), args.repeats)
             summary["baselines"] = base
             fastest = min((t, m) for m, t in tte.items() if math.isfinite(t))
             t_dop = base["scipy DOP853 + numpy RHS"]["time_to_target"]
@@ -227,25 +251,36 @@ def main(argv=None) -> dict:
             print(f"\n  time to error {TARGET:g} on the reference scene:")
             print(f"    fastest chainode method {fastest[1]}: {fastest[0]:.3g} s")
             print(f"    scipy DOP853 + numpy RHS: {t_dop:.3g} s  -> ratio {t_dop / fastest[0]:.1f}x (target >= 20x)")
-            print(f"    chainode cvode-adams: {t_cv:.3g} s; scikit-sundae dense + numpy RHS: {t_sun:.3g} s "
-                  f"-> ratio {t_sun / t_cv:.1f}x (target >= 4x)")
+            print(
+                f"    chainode cvode-adams: {t_cv:.3g} s; scikit-sundae dense + numpy RHS: {t_sun:.3g} s "
+                f"-> ratio {t_sun / t_cv:.1f}x (target >= 4x)"
+            )
             s_dp5 = safe.get("dp5", {}).get("safe_time", math.nan)
             s_dop = base["scipy DOP853 + numpy RHS"]["safe_time"]
-            s_sun, s_cv = base["scikit-sundae dense + numpy RHS"]["safe_time"], safe.get("cvode-adams", {}).get(
-                "safe_time", math.nan)
-            summary["ratios"].update({"dop853_numpy_over_dp5_safe": s_dop / s_dp5,
-                                      "sundae_dense_over_cvode_adams_safe": s_sun / s_cv})
-            print(f"    at the safe tolerances: scipy DOP853 + numpy RHS {s_dop:.3g} s / dp5 {s_dp5:.3g} s = "
-                  f"{s_dop / s_dp5:.1f}x; scikit-sundae {s_sun:.3g} s / cvode-adams {s_cv:.3g} s = "
-                  f"{s_sun / s_cv:.1f}x")
+            s_sun, s_cv = (
+                base["scikit-sundae dense + numpy RHS"]["safe_time"],
+                safe.get("cvode-adams", {}).get("safe_time", math.nan),
+            )
+            summary["ratios"].update(
+                {"dop853_numpy_over_dp5_safe": s_dop / s_dp5, "sundae_dense_over_cvode_adams_safe": s_sun / s_cv}
+            )
+            print(
+                f"    at the safe tolerances: scipy DOP853 + numpy RHS {s_dop:.3g} s / dp5 {s_dp5:.3g} s = "
+                f"{s_dop / s_dp5:.1f}x; scikit-sundae {s_sun:.3g} s / cvode-adams {s_cv:.3g} s = "
+                f"{s_sun / s_cv:.1f}x"
+            )
         tt_md = time_to_error_markdown(safe, summary.get("baselines") if name == "container" else None)
         print(tt_md)
-        tables.append(f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
-                      f"uncertainty {ref.uncertainty:.2e}\n\n### time to error {TARGET:g}\n\n{tt_md}\n"
-                      f"### every run\n\n{table}")
-    write_text(os.path.join(args.out, "work_precision.md"),
-               f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
-               f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables))
+        tables.append(
+            f"## {name}\n\nreference: {' + '.join(ref.methods)} at rtol {ref.rtol:g}, "
+            f"uncertainty {ref.uncertainty:.2e}\n\n### time to error {TARGET:g}\n\n{tt_md}\n"
+            f"### every run\n\n{table}"
+        )
+    write_text(
+        os.path.join(args.out, "work_precision.md"),
+        f"# Work–precision tables\n\ntarget error {TARGET:g}; times are medians of "
+        f"{args.repeats} warm runs, in s\n\n" + "\n".join(tables),
+    )
     summary["total_wall_time"] = time.perf_counter() - t_all
     write_json(os.path.join(args.out, "summary.json"), summary, indent=1, sort_keys=False, default=float)
     print(f"\ntotal {summary['total_wall_time']:.1f} s; outputs in {args.out}")

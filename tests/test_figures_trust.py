@@ -14,7 +14,7 @@ from chainode.plotting import axis_label, plot_collapse_along_chain, positive_pa
 def test_positive_part_leaves_zeros_out_instead_of_flooring_them():
     y = positive_part(np.array([0.0, 3e-300, -1.0, np.nan, 2.0]))
     assert np.isnan(y[[0, 2, 3]]).all()
-    assert y[1] == 3e-300 and y[4] == 2.0           # tiny positive values are drawn as they are
+    assert y[1] == 3e-300 and y[4] == 2.0  # tiny positive values are drawn as they are
 
 
 def test_axis_labels_name_the_unit_system_and_its_scale():
@@ -31,15 +31,17 @@ def test_axis_labels_name_the_unit_system_and_its_scale():
 def chain_collapses():
     chain = cn.Chain.uniform(12, right_wall="same")
     out = {}
-    for name, c in (("unloaded", chain), ("loaded", chain.with_static_force(
-            chain.static_force_for_overlap(3e-8, contact=1)))):
+    for name, c in (
+        ("unloaded", chain),
+        ("loaded", chain.with_static_force(chain.static_force_for_overlap(3e-8, contact=1))),
+    ):
         scene = cn.Scene(c, impact_velocity=0.2, t_end=1.2e-4, n_out=121)
         out[name] = cn.collapse_residual(cn.lambda_sweep(scene, (1.0, 8.0), method="dp5", rtol=1e-10))
     return out
 
 
 def test_collapse_along_the_chain_draws_what_the_residual_measured(chain_collapses):
-    for name, res in chain_collapses.items():
+    for res in chain_collapses.values():
         ax = plot_collapse_along_chain(res)
         lines = {ln.get_label(): ln for ln in ax.get_lines()}
         arrival = lines["|arrival shift| / arrival time"].get_ydata()
@@ -47,7 +49,7 @@ def test_collapse_along_the_chain_draws_what_the_residual_measured(chain_collaps
         v = lines["velocity / own peak (first traverse)"].get_ydata()
         assert np.nanmax(v) == pytest.approx(res.measure("velocity", "bead", "first_traverse"))
         assert "λ = 8 against λ = 1" in ax.get_title()
-        again = plot_collapse_along_chain(res.data)          # from the labelled data, as a file gives it back
+        again = plot_collapse_along_chain(res.data)  # from the labelled data, as a file gives it back
         assert [ln.get_label() for ln in again.get_lines()] == list(lines) and again.get_title() == ax.get_title()
         plt.close("all")
     # the panel shows a break where there is one and none where the law holds
