@@ -294,6 +294,12 @@ def verify(
             rtol = s.rtol / factor if (check is own and math.isfinite(s.rtol)) else 1e-10
             rtol = max(rtol, 1e-13, 10 * RTOL_MIN)
         rtol = finite_scalar("rtol", rtol, positive=True)
+        if check is own and math.isfinite(s.rtol) and not rtol < s.rtol:
+            raise InputError(
+                f"rtol: the check must be tighter than the run (rtol {s.rtol:g}), got {rtol:g}; at the "
+                "tightest tolerance chainode allows (1e-13) check with a second method instead, "
+                "e.g. verify(traj, method='DOP853', rtol=1e-13)"
+            )
         kw["rtol"], kw["atol"] = rtol, atol
         c_rtol, c_dt = rtol, float("nan")
     else:

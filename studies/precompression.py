@@ -121,6 +121,7 @@ def run(
         r_fixed, r_scaled = cn.collapse_residual(fixed), cn.collapse_residual(scaled)
         ratio = cn.loading_ratio(loaded, V0)
         w_fixed, w_scaled = _wave_measures(r_fixed), _wave_measures(r_scaled)
+        est = cn.verify(fixed.runs[0])  # the reference run's own global error: the floor of every measure
         numbers.update(
             {
                 f"{name}_F0": F0,
@@ -132,6 +133,8 @@ def run(
                 f"{name}_arrival_shift": w_fixed["arrival_shift"],
                 f"{name}_restored_velocity_first": w_scaled["velocity_first"],
                 f"{name}_restored_arrival_shift": w_scaled["arrival_shift"],
+                f"{name}_verify_displacement": est.displacement,
+                f"{name}_verify_velocity": est.velocity,
             }
         )
         for tag, sw, r in (("fixed", fixed, r_fixed), ("scaled", scaled, r_scaled)):
@@ -190,6 +193,7 @@ def run(
                 f"      delta0 scaled by lam^(2/(p+1)) (F0 by lam^(2p/(p+1))): {r_scaled.max:.3e}; velocity "
                 f"{w_scaled['velocity_first']:.3e}, arrival times {w_scaled['arrival_shift']:.3e}"
             )
+            print(f"      the 0.2 m/s run: {est}")
     # 2. the loading curve, 3. its restoration
     ratios = np.asarray(ratios, dtype=float)
     lam_cmp = np.asarray([lm for lm in fit_lams if lm != fit_lams[0]])

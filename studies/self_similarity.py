@@ -65,6 +65,10 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
     wall = time.perf_counter() - t0
     res = cn.collapse_residual(sweep)
     fit = cn.fit_exponents(sweep)
+    # what the reference run can be trusted for: its global error, estimated by solving it again
+    # tighter (or, at the tightest tolerance, with a second method)
+    check = {} if rtol >= 1e-11 else {"method": "DOP853", "rtol": 1e-13}
+    est = cn.verify(sweep.runs[0], **check)
     e = cn.scaling_exponents(cn.chain_exponent(chain))
     f6, f8 = e.factors(6.0), e.factors(8.0)
     numbers = {
@@ -82,6 +86,9 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
         "theory_amplitude": e.amplitude,
         "theory_time": e.time,
         "max_energy_error": max(tr.energy_error for tr in sweep.runs),
+        "verify_displacement": est.displacement,
+        "verify_velocity": est.velocity,
+        "verify_arrival": est.arrival_relative,
         "velocity_bead_first_traverse": res.measure("velocity", "bead", "first_traverse"),
         "arrival_shift_max": res.arrival_shift_max,
     }
@@ -159,6 +166,7 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
             "every other sample)"
         )
         print(f"  energy error     {numbers['max_energy_error']:.2e} (largest of the runs)")
+        print(f"  the 0.2 m/s run: {est}")
         print(
             "  the paper: its text says lam = 6, its Fig. 2 caption's 0.2 and 1.6 m/s mean lam = 8; both "
             "collapse equally well, so the figure cannot tell them apart -- only the velocities can."

@@ -38,6 +38,7 @@ def test_self_similarity_quick(tmp_path):
     assert ds.attrs["collapse_max"] < 1e-3
     assert abs(ds.attrs["fit_amplitude"] - 0.8) < 1e-6 and abs(ds.attrs["fit_time"] - 0.2) < 1e-6
     assert ds.attrs["arrival_shift_max"] < 1e-6                      # the wave's speed collapses too
+    assert 0 < ds.attrs["verify_displacement"] < 1e-3 and "the 0.2 m/s run: estimated global error" in text
     raw = cn.load_dataset(out / "self_similarity_raw.nc")           # every run over the whole window
     t_end = raw.time_phys.max(dim="time")
     np.testing.assert_allclose(t_end, cn.PROGRAM_UNITS.to_si(2.0, "time"), rtol=1e-12)

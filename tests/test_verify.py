@@ -103,3 +103,9 @@ def test_bad_verify_arguments_name_themselves():
         cn.verify(scene)
     with pytest.raises(cn.InputError, match=r"^dt: give the step"):
         cn.verify(run, method="verlet")
+    # a check no tighter than the run would estimate an error of zero: refused, with the remedy
+    with pytest.raises(cn.InputError, match=r"^rtol: the check must be tighter than the run .*method="):
+        cn.verify(cn.solve(scene, "dp5", rtol=1e-13))
+    with pytest.raises(cn.InputError, match=r"^rtol: the check must be tighter"):
+        cn.verify(run, rtol=1e-6)
+    assert cn.verify(run, rtol=1e-9).check_rtol == 1e-9
