@@ -84,7 +84,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "OK", "FAILED", "SILENTLY_WRONG", "CLASS_NAMES", "DEFAULT_RTOLS", "WRONG_FACTOR", "ERROR_BOUND",
-    "velocity_error", "safe_index", "time_to_error_summary",
+    "velocity_error", "safe_index", "time_to_error_summary", "integrators",
     "Reference", "BenchmarkPoint", "make_reference", "displacement_error", "method_collapse_residual",
     "classify", "verlet_step_scale", "default_settings", "benchmark_point", "work_precision",
     "time_to_error", "time_to_error_table", "markdown_table", "save_benchmark",
@@ -476,7 +476,8 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
     ----------
     scene : Scene
     methods : iterable of str, optional
-        Default: :func:`chainode.available_methods`.
+        Default: :func:`integrators` (every method that integrates the chain's equations;
+        the reduced models are not benchmarked against them).
     settings : mapping of method name to sequence of float, optional
         Per-method grids (``rtol``, or ``dt`` in s for fixed-step methods); methods
         not in it get :func:`default_settings`.
@@ -511,7 +512,7 @@ def work_precision(scene: Scene, methods: Iterable[str] | None = None,
         raise InputError(f"scene: expected a chainode Scene, got {type(scene).__name__}")
     if isinstance(methods, (str, bytes)):
         raise InputError(f"methods: expected a sequence of method names, e.g. [{methods!r}]")
-    methods = list(available_methods() if methods is None else methods)
+    methods = list(integrators() if methods is None else methods)
     if not methods:
         raise InputError("methods: give at least one method")
     infos = [get_method(m) for m in methods]
@@ -638,6 +639,22 @@ def _numbers(name: str, value: Any) -> np.ndarray:
     if a.ndim != 1 or (raw.size and raw.dtype.kind not in "iuf"):
         raise InputError(f"{name}: expected a 1-D sequence of numbers, got {value!r}")
     return a
+
+
+def integrators() -> list[str]:
+    """The registered methods that integrate the chain's equations of motion (the work–precision set).
+
+    :func:`chainode.available_methods` without the reduced models (backend
+    ``'reduced'``: ``bca``, ``linear`` …), which replace the equations by a model and
+    take neither a tolerance nor a step.
+
+    Examples
+    --------
+    >>> from chainode.benchmark import integrators
+    >>> "dp5" in integrators(), "bca" in integrators()
+    (True, False)
+    """
+    return [m for m in available_methods() if get_method(m).backend != "reduced"]
 
 
 def time_to_error(errors: Sequence[float], times: Sequence[float], target: float = 1e-4) -> float:

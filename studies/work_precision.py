@@ -67,7 +67,7 @@ def scene_settings(name: str, scene: cn.Scene, quick: bool) -> dict:
     else:
         full, scipy_grid, radau = FULL, FULL, SHORT[:3]
     out = {}
-    for m in cn.available_methods():
+    for m in B.integrators():  # not the reduced models: they take neither a tolerance nor a step
         info = cn.solvers.get_method(m)
         if not info.adaptive:
             out[m] = verlet

@@ -201,3 +201,13 @@ def test_time_to_error_summary_on_a_small_benchmark():
     bad = ds["displacement_error"].values[v] > B.ERROR_BOUND
     assert np.all(ds["run_class"].values[v][bad] != B.OK)
     assert "max velocity error" in B.markdown_table(ds)
+
+
+def test_the_work_precision_set_is_the_integrators_of_the_chain():
+    """The reduced models take neither a tolerance nor a step: they are not benchmarked (and do not crash the study)."""
+    names = B.integrators()
+    assert {"dp5", "verlet", "RK45"} <= set(names)
+    reduced = [m for m in cn.available_methods() if cn.solvers.get_method(m).backend == "reduced"]
+    assert reduced and not set(reduced) & set(names)
+    assert all(len(B.default_settings(m, cn.Scene(cn.Chain.uniform(4), impact_velocity=0.1, t_end=1e-5))) > 0
+               for m in names)
