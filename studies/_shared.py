@@ -17,7 +17,7 @@ from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import pyplot
 
 __all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs",
-           "study_main"]
+           "study_main", "save_whole_window_runs"]
 
 PU = cn.PROGRAM_UNITS
 #: The reference impact velocity of the paper's container, m s-1.
@@ -65,6 +65,19 @@ def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: di
     for p in make_figures(path, args.out):
         print(f"  wrote {p}")
     return 0
+
+
+def save_whole_window_runs(scene: cn.Scene, lams, path: Path, *, method: str, rtol: float, attrs: dict) -> Path:
+    """The runs at ``lam`` × the scene's impact velocity over its whole window, on its own output grid, saved.
+
+    The raw picture of a λ-sweep: on the scaled grid of :func:`chainode.lambda_sweep` the run at
+    ``λ`` stops at ``t_end / λ^((p−1)/(p+1))``. One absolute tolerance (the scene's default at
+    ``rtol``) for every run, as in the sweep.
+    """
+    atol = cn.solvers.resolve_atol(scene, rtol, None)
+    runs = [cn.solve(scene.with_(impact_velocity=scene.impact_velocity * lm), method=method, rtol=rtol, atol=atol)
+            for lm in lams]
+    return cn.save_dataset(cn.to_dataset(runs, lam=[float(x) for x in lams], attrs=attrs), path, overwrite=True)
 
 
 def numpy_rhs_factory(chain: cn.Chain):

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _shared import BEAD, PU, T_END, V0, pyplot, write_summary
+from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, write_summary
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_collapse_along_chain, positive_part, save_figure
@@ -165,22 +165,18 @@ def run(
         )
         write_summary(cd, out / f"fig3_{name}_collapse.nc")
         # the same runs over the whole window on one clock, for the raw picture
-        atol = cn.solvers.resolve_atol(scene, rtol, None)
-        raw = [cn.solve(scene.with_(impact_velocity=V0 * lm), method=method, rtol=rtol, atol=atol) for lm in fig3_lams]
-        cn.save_dataset(
-            cn.to_dataset(
-                raw,
-                lam=list(fig3_lams),
-                attrs={
-                    "title": f"Precompressed container, {READING_TEXT[name]}, every run over the whole window",
-                    "comment": f"F0 = {F0:.6g} N on bead 1, wall at the right; the fixed runs on one physical "
-                    "output grid",
-                    "references": "the granular-container paper, Fig. 3",
-                    "loading_ratio": float(ratio),
-                },
-            ),
+        save_whole_window_runs(
+            scene,
+            fig3_lams,
             out / f"fig3_{name}_raw.nc",
-            overwrite=True,
+            method=method,
+            rtol=rtol,
+            attrs={
+                "title": f"Precompressed container, {READING_TEXT[name]}, every run over the whole window",
+                "comment": f"F0 = {F0:.6g} N on bead 1, wall at the right; the fixed runs on one physical output grid",
+                "references": "the granular-container paper, Fig. 3",
+                "loading_ratio": float(ratio),
+            },
         )
         if verbose:
             print(f"  {READING_TEXT[name]}: F0 = {F0:.4g} N, delta0/delta_dyn = {ratio:.3g}")

@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _shared import BEAD, PU, T_END, V0, pyplot, write_summary  # noqa: F401  (re-exported for other studies)
+from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, write_summary  # noqa: F401  (re-exported for other studies)
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_chain, plot_collapse_along_chain, positive_part, save_figure
@@ -117,20 +117,17 @@ def run(out: Path, *, method: str, rtol: float, n_out: int, verbose: bool = True
     )
     write_summary(cd, out / COLLAPSE_NAME)
     # the same runs over the whole window on one clock, for the raw picture
-    atol = cn.solvers.resolve_atol(scene, rtol, None)
-    raw = [cn.solve(scene.with_(impact_velocity=V0 * lm), method=method, rtol=rtol, atol=atol) for lm in LAMS]
-    cn.save_dataset(
-        cn.to_dataset(
-            raw,
-            lam=list(LAMS),
-            attrs={
-                "title": "The granular container struck at lam x 0.2 m/s, every run over the whole window",
-                "comment": "The runs of self_similarity.nc on one physical output grid (not the scaled one)",
-                "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper",
-            },
-        ),
+    save_whole_window_runs(
+        scene,
+        LAMS,
         out / RAW_NAME,
-        overwrite=True,
+        method=method,
+        rtol=rtol,
+        attrs={
+            "title": "The granular container struck at lam x 0.2 m/s, every run over the whole window",
+            "comment": "The runs of self_similarity.nc on one physical output grid (not the scaled one)",
+            "references": "Coste, Falcon & Fauve, PRE 56, 6104 (1997); the granular-container paper",
+        },
     )
     if verbose:
         print("chainode: self-similarity of the granular container")
