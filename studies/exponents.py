@@ -31,7 +31,7 @@ from _shared import pyplot, write_summary
 
 import chainode as cn
 from chainode.files import write_text
-from chainode.plotting import save_figure
+from chainode.plotting import axis_label, positive_part, save_figure
 
 P_VALUES = (1.25, 1.5, 2.0, 2.5, 3.0)
 V0 = 0.2
@@ -125,25 +125,28 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     with xr.open_dataset(nc_path) as ds:
         ds = ds.load()
     pp = np.linspace(1.05, 3.2, 200)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    ax[0].plot(pp, 2 / (pp + 1), "k-", lw=1, label="2/(p+1)")
-    ax[0].plot(pp, (pp - 1) / (pp + 1), "k--", lw=1, label="(p−1)/(p+1)")
-    ax[0].plot(ds.p, ds.amplitude, "o", color="tab:blue", label="fitted amplitude exponent")
-    ax[0].plot(ds.p, ds.time, "s", color="tab:red", label="fitted time exponent")
-    ax[0].set(xlabel="contact exponent p", ylabel="exponent", title="X(t; λv0) = λ^a X(λ^b t; v0)")
-    ax[0].legend(fontsize=8)
-    tiny = 1e-17
-    ax[1].semilogy(ds.p, np.maximum(np.abs(ds.amplitude - ds.amplitude_theory), tiny), "o-", color="tab:blue",
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
+    ax[0].plot(pp, 2 / (pp + 1), "k-", lw=1, label="theory: 2/(p+1)")
+    ax[0].plot(pp, (pp - 1) / (pp + 1), "k--", lw=1, label="theory: (p−1)/(p+1)")
+    for k, marker, colour in (("amplitude", "o", "tab:blue"), ("time", "s", "tab:red")):
+        err = np.fmax(ds[f"{k}_stderr"].values, np.nan_to_num(ds[f"{k}_loo"].values))
+        ax[0].errorbar(ds.p, ds[k], yerr=err, fmt=marker, color=colour, capsize=3,
+                       label=f"fitted {k} exponent (± its error, far below the marker size)")
+    ax[0].set(xlabel=axis_label("contact exponent p", None), ylabel=axis_label("exponent", None),
+              title="fitted exponents of X(t; λv0) = λ^a X(λ^b t; v0) against theory")
+    ax[0].legend(fontsize=8, loc="upper right")
+    ax[1].semilogy(ds.p, positive_part(np.abs(ds.amplitude - ds.amplitude_theory)), "o-", color="tab:blue",
                    label="|a − 2/(p+1)|")
-    ax[1].semilogy(ds.p, np.maximum(np.abs(ds.time - ds.time_theory), tiny), "s-", color="tab:red",
+    ax[1].semilogy(ds.p, positive_part(np.abs(ds.time - ds.time_theory)), "s-", color="tab:red",
                    label="|b − (p−1)/(p+1)|")
-    ax[1].semilogy(ds.p, ds.amplitude_loo, "o:", color="tab:blue", alpha=0.5, label="a: leave-one-λ-out error")
-    ax[1].semilogy(ds.p, ds.time_loo, "s:", color="tab:red", alpha=0.5, label="b: leave-one-λ-out error")
-    ax[1].axhline(1e-5, color="0.6", lw=0.8)
-    ax[1].set(xlabel="contact exponent p", ylabel="deviation from theory",
-              title=f"fit error ({ds.attrs.get('solver_method', '')}, rtol {ds.attrs.get('rtol', float('nan')):g})")
-    ax[1].legend(fontsize=8)
-    fig.tight_layout()
+    ax[1].semilogy(ds.p, positive_part(ds.amplitude_loo), "o:", color="tab:blue", alpha=0.5,
+                   label="a: leave-one-λ-out error")
+    ax[1].semilogy(ds.p, positive_part(ds.time_loo), "s:", color="tab:red", alpha=0.5, label="b: leave-one-λ-out error")
+    ax[1].axhline(1e-5, color="0.6", lw=0.8, label="the test's bound, 1e-5")
+    ax[1].set(xlabel=axis_label("contact exponent p", None), ylabel=axis_label("deviation from theory", None),
+              title=f"fitted − theory, and the fit's own error ({ds.attrs.get('solver_method', '')}, "
+                    f"rtol {ds.attrs.get('rtol', float('nan')):g})")
+    ax[1].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
     p = out / "exponents.png"
     save_figure(fig, p, dpi=110)
     return [p]
