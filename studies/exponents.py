@@ -39,10 +39,15 @@ V0 = 0.2
 DELTA_REF = 1e-6
 RADIUS = 4e-3
 
-DEFAULTS = {"method": "RK45", "rtol": 1e-12, "n_beads": 30, "n_out": 2001, "lams": (1.0, 2.0, 4.0, 8.0),
-            "p_values": P_VALUES}
-QUICK = {"method": "RK45", "rtol": 1e-9, "n_beads": 12, "n_out": 401, "lams": (1.0, 2.0, 8.0),
-         "p_values": (1.5, 2.5)}
+DEFAULTS = {
+    "method": "RK45",
+    "rtol": 1e-12,
+    "n_beads": 30,
+    "n_out": 2001,
+    "lams": (1.0, 2.0, 4.0, 8.0),
+    "p_values": P_VALUES,
+}
+QUICK = {"method": "RK45", "rtol": 1e-9, "n_beads": 12, "n_out": 401, "lams": (1.0, 2.0, 8.0), "p_values": (1.5, 2.5)}
 
 
 def contact_constant(p: float) -> float:
@@ -56,59 +61,98 @@ def window(chain: cn.Chain) -> float:
     return 1.2 * pre.arrival_time(chain.n_beads)
 
 
-def run(out: Path, *, method: str, rtol: float, n_beads: int, n_out: int, lams, p_values,
-        verbose: bool = True) -> list[dict]:
+def run(
+    out: Path, *, method: str, rtol: float, n_beads: int, n_out: int, lams, p_values, verbose: bool = True
+) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     if verbose:
-        print(f"chainode: self-similarity exponents for f = k delta^p ({n_beads} steel beads of {RADIUS * 1e3:g} mm, "
-              f"v0 = {V0} m/s x lam = {', '.join(f'{x:g}' for x in lams)}; {method}, rtol {rtol:g})")
-        print("     p   k (N m^-p)   amplitude fit     2/(p+1)      diff     LOO      time fit    (p-1)/(p+1)"
-              "     diff     LOO    interp")
+        print(
+            f"chainode: self-similarity exponents for f = k delta^p ({n_beads} steel beads of {RADIUS * 1e3:g} mm, "
+            f"v0 = {V0} m/s x lam = {', '.join(f'{x:g}' for x in lams)}; {method}, rtol {rtol:g})"
+        )
+        print(
+            "     p   k (N m^-p)   amplitude fit     2/(p+1)      diff     LOO      time fit    (p-1)/(p+1)"
+            "     diff     LOO    interp"
+        )
     for p in p_values:
         k = contact_constant(p)
         chain = cn.Chain.uniform(n_beads, radius=RADIUS, p=p, k=k)
         T = window(chain)
         t0 = time.perf_counter()
-        runs = [cn.solve(cn.Scene(chain, impact_velocity=V0 * lm, t_end=T, n_out=n_out), method=method, rtol=rtol)
-                for lm in lams]
+        runs = [
+            cn.solve(cn.Scene(chain, impact_velocity=V0 * lm, t_end=T, n_out=n_out), method=method, rtol=rtol)
+            for lm in lams
+        ]
         fit = cn.fit_exponents(list(zip(lams, runs)))
         wall = time.perf_counter() - t0
         e = cn.scaling_exponents(p)
-        ds = cn.to_dataset(runs, lam=list(lams), attrs={
-            "title": f"Uniform chain, f = k delta^{p:g}: runs for the exponent fit",
-            "comment": f"k = {k:.6g} N m-{p:g}: the Hertz force at {DELTA_REF:g} m overlap. Same physical window "
-                       "for every run (time_mapping physical): the fit interpolates.",
-            "references": "chainode studies/exponents.py",
-            "fit_amplitude": fit.amplitude, "fit_time": fit.time})
+        ds = cn.to_dataset(
+            runs,
+            lam=list(lams),
+            attrs={
+                "title": f"Uniform chain, f = k delta^{p:g}: runs for the exponent fit",
+                "comment": f"k = {k:.6g} N m-{p:g}: the Hertz force at {DELTA_REF:g} m overlap. Same physical window "
+                "for every run (time_mapping physical): the fit interpolates.",
+                "references": "chainode studies/exponents.py",
+                "fit_amplitude": fit.amplitude,
+                "fit_time": fit.time,
+            },
+        )
         cn.save_dataset(ds, out / f"exponents_p{p:g}.nc", overwrite=True)
-        row = {"p": p, "k": k, "amplitude": fit.amplitude, "amplitude_theory": e.amplitude,
-               "amplitude_stderr": fit.amplitude_stderr, "amplitude_loo": fit.amplitude_loo, "time": fit.time,
-               "time_theory": e.time, "time_stderr": fit.time_stderr, "time_loo": fit.time_loo,
-               "interpolation_error": fit.interpolation_error, "residual_rms": fit.residual_rms, "wall_time": wall,
-               "max_energy_error": max(r.energy_error for r in runs)}
+        row = {
+            "p": p,
+            "k": k,
+            "amplitude": fit.amplitude,
+            "amplitude_theory": e.amplitude,
+            "amplitude_stderr": fit.amplitude_stderr,
+            "amplitude_loo": fit.amplitude_loo,
+            "time": fit.time,
+            "time_theory": e.time,
+            "time_stderr": fit.time_stderr,
+            "time_loo": fit.time_loo,
+            "interpolation_error": fit.interpolation_error,
+            "residual_rms": fit.residual_rms,
+            "wall_time": wall,
+            "max_energy_error": max(r.energy_error for r in runs),
+        }
         rows.append(row)
         if verbose:
-            print(f"  {p:4g}  {k:10.4g}  {fit.amplitude:.10f}  {e.amplitude:.10f}  {fit.amplitude_error:+.1e}  "
-                  f"{fit.amplitude_loo:.0e}  {fit.time:.10f}  {e.time:.10f}  {fit.time_error:+.1e}  "
-                  f"{fit.time_loo:.0e}  {fit.interpolation_error:.0e}")
+            print(
+                f"  {p:4g}  {k:10.4g}  {fit.amplitude:.10f}  {e.amplitude:.10f}  {fit.amplitude_error:+.1e}  "
+                f"{fit.amplitude_loo:.0e}  {fit.time:.10f}  {e.time:.10f}  {fit.time_error:+.1e}  "
+                f"{fit.time_loo:.0e}  {fit.interpolation_error:.0e}"
+            )
     import xarray as xr
 
     pv = np.array([r["p"] for r in rows])
     units = {"k": "N m-p", "wall_time": "s"}
-    ds = xr.Dataset({name: (("p",), np.array([r[name] for r in rows]),
-                            {"long_name": name.replace("_", " "), "units": units.get(name, "1")})
-                     for name in rows[0] if name != "p"},
-                    coords={"p": ("p", pv, {"long_name": "contact exponent p", "units": "1"})},
-                    attrs={"title": "Self-similarity exponents fitted against theory",
-                           "comment": f"{n_beads} beads, lam = {list(lams)}, {method} rtol {rtol:g}, {n_out} samples",
-                           "references": "chainode studies/exponents.py", "solver_method": method,
-                           "rtol": float(rtol)})
+    ds = xr.Dataset(
+        {
+            name: (
+                ("p",),
+                np.array([r[name] for r in rows]),
+                {"long_name": name.replace("_", " "), "units": units.get(name, "1")},
+            )
+            for name in rows[0]
+            if name != "p"
+        },
+        coords={"p": ("p", pv, {"long_name": "contact exponent p", "units": "1"})},
+        attrs={
+            "title": "Self-similarity exponents fitted against theory",
+            "comment": f"{n_beads} beads, lam = {list(lams)}, {method} rtol {rtol:g}, {n_out} samples",
+            "references": "chainode studies/exponents.py",
+            "solver_method": method,
+            "rtol": float(rtol),
+        },
+    )
     write_summary(ds, out / "exponents.nc")
     lines = ["p\tk (N m-p)\tamplitude\t2/(p+1)\ttime\t(p-1)/(p+1)\tamplitude LOO\ttime LOO"]
-    lines += [f"{r['p']:g}\t{r['k']:.6g}\t{r['amplitude']:.10f}\t{r['amplitude_theory']:.10f}\t"
-              f"{r['time']:.10f}\t{r['time_theory']:.10f}\t{r['amplitude_loo']:.2e}\t{r['time_loo']:.2e}"
-              for r in rows]
+    lines += [
+        f"{r['p']:g}\t{r['k']:.6g}\t{r['amplitude']:.10f}\t{r['amplitude_theory']:.10f}\t"
+        f"{r['time']:.10f}\t{r['time_theory']:.10f}\t{r['amplitude_loo']:.2e}\t{r['time_loo']:.2e}"
+        for r in rows
+    ]
     write_text(out / "exponents.txt", "\n".join(lines) + "\n")
     if verbose:
         worst = max(max(abs(r["amplitude"] - r["amplitude_theory"]), abs(r["time"] - r["time_theory"])) for r in rows)
@@ -130,22 +174,38 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
     ax[0].plot(pp, (pp - 1) / (pp + 1), "k--", lw=1, label="theory: (p−1)/(p+1)")
     for k, marker, colour in (("amplitude", "o", "tab:blue"), ("time", "s", "tab:red")):
         err = np.fmax(ds[f"{k}_stderr"].values, np.nan_to_num(ds[f"{k}_loo"].values))
-        ax[0].errorbar(ds.p, ds[k], yerr=err, fmt=marker, color=colour, capsize=3,
-                       label=f"fitted {k} exponent (± its error, far below the marker size)")
-    ax[0].set(xlabel=axis_label("contact exponent p", None), ylabel=axis_label("exponent", None),
-              title="fitted exponents of X(t; λv0) = λ^a X(λ^b t; v0) against theory")
+        ax[0].errorbar(
+            ds.p,
+            ds[k],
+            yerr=err,
+            fmt=marker,
+            color=colour,
+            capsize=3,
+            label=f"fitted {k} exponent (± its error, far below the marker size)",
+        )
+    ax[0].set(
+        xlabel=axis_label("contact exponent p", None),
+        ylabel=axis_label("exponent", None),
+        title="fitted exponents of X(t; λv0) = λ^a X(λ^b t; v0) against theory",
+    )
     ax[0].legend(fontsize=8, loc="upper right")
-    ax[1].semilogy(ds.p, positive_part(np.abs(ds.amplitude - ds.amplitude_theory)), "o-", color="tab:blue",
-                   label="|a − 2/(p+1)|")
-    ax[1].semilogy(ds.p, positive_part(np.abs(ds.time - ds.time_theory)), "s-", color="tab:red",
-                   label="|b − (p−1)/(p+1)|")
-    ax[1].semilogy(ds.p, positive_part(ds.amplitude_loo), "o:", color="tab:blue", alpha=0.5,
-                   label="a: leave-one-λ-out error")
+    ax[1].semilogy(
+        ds.p, positive_part(np.abs(ds.amplitude - ds.amplitude_theory)), "o-", color="tab:blue", label="|a − 2/(p+1)|"
+    )
+    ax[1].semilogy(
+        ds.p, positive_part(np.abs(ds.time - ds.time_theory)), "s-", color="tab:red", label="|b − (p−1)/(p+1)|"
+    )
+    ax[1].semilogy(
+        ds.p, positive_part(ds.amplitude_loo), "o:", color="tab:blue", alpha=0.5, label="a: leave-one-λ-out error"
+    )
     ax[1].semilogy(ds.p, positive_part(ds.time_loo), "s:", color="tab:red", alpha=0.5, label="b: leave-one-λ-out error")
     ax[1].axhline(1e-5, color="0.6", lw=0.8, label="the test's bound, 1e-5")
-    ax[1].set(xlabel=axis_label("contact exponent p", None), ylabel=axis_label("deviation from theory", None),
-              title=f"fitted − theory, and the fit's own error ({ds.attrs.get('solver_method', '')}, "
-                    f"rtol {ds.attrs.get('rtol', float('nan')):g})")
+    ax[1].set(
+        xlabel=axis_label("contact exponent p", None),
+        ylabel=axis_label("deviation from theory", None),
+        title=f"fitted − theory, and the fit's own error ({ds.attrs.get('solver_method', '')}, "
+        f"rtol {ds.attrs.get('rtol', float('nan')):g})",
+    )
     ax[1].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
     p = out / "exponents.png"
     save_figure(fig, p, dpi=110)
