@@ -571,8 +571,8 @@ class Chain:
             return compiled.index(cl)
 
         n_c = self.n_contacts
-        law = np.zeros(n_c, dtype=np.int64)
-        par = np.zeros((n_c, NPAR))
+        law = np.zeros(n_c + 2, dtype=np.int64)       # the bead–bead contacts, then the left and right walls
+        par = np.zeros((n_c + 2, NPAR))
         for contact_law, idx in self.law_groups():
             if idx.size == 0:
                 continue
@@ -580,18 +580,16 @@ class Chain:
             par[idx] = contact_law.table(self.k[idx], self.p[idx])
         walls = (self.left_wall, self.right_wall)
         wall = np.array([0 if w is None else 1 for w in walls])
-        wall_law = np.zeros(2, dtype=np.int64)
-        wall_par = np.zeros((2, NPAR))
         for s, w in enumerate(walls):
             if w is not None:
-                wall_law[s] = code(w.law.compiled(np.array([w.p])))
-                wall_par[s] = w.law.table(np.array([w.k]), np.array([w.p]))[0]
+                law[n_c + s] = code(w.law.compiled(np.array([w.p])))
+                par[n_c + s] = w.law.table(np.array([w.k]), np.array([w.p]))[0]
         if not compiled:
             compiled.append(HertzCompiled)          # no contact at all: any law types the kernel
         wall_d0 = np.array([self.wall_delta0("left"), self.wall_delta0("right")])
         return KernelParams.make(
-            inv_mass=1.0 / self.mass, delta0=self.delta0, law=law, par=par, wall=wall, wall_law=wall_law,
-            wall_par=wall_par, wall_delta0=wall_d0, external=np.array(self.external_force),
+            inv_mass=1.0 / self.mass, delta0=self.delta0, law=law, par=par, wall=wall,
+            wall_delta0=wall_d0, external=np.array(self.external_force),
             drag=self.background_damping, kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
         )
 

@@ -164,68 +164,59 @@ class CompiledLaw:
     """
 
     dissipative: ClassVar[bool] = False
+    #: The variant with every formula general (no constant folded in); ``None``: the class itself.
+    general: ClassVar[type | None] = None
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         cls.Kind = _make_kind(f"{cls.__module__}.{cls.__qualname__}", cls)
 
 
-class PowerCompiled(CompiledLaw):
-    """``F = k max(δ, 0)^p`` with per-contact k and p (table columns 0, 1)."""
+@njit
+def _no_rate(par, c, d, dd):
+    """``0``: the damping and the dissipated power of an elastic law."""
+    return 0.0
 
-    @staticmethod
-    @njit
+
+def _power_variant(name: str, doc: str, exponent: float | None = None,
+                   general: type[CompiledLaw] | None = None) -> type[CompiledLaw]:
+    """A compiled variant of the power law ``F = k max(δ, 0)^p`` (table columns k, p).
+
+    ``exponent=None`` reads ``p`` from the table; a number makes it a compile-time constant
+    (``1.5``: ``d*sqrt(d)`` with no ``pow``, the exponent's branches folded away). Every variant
+    is this one body around :func:`power_law_force`, :func:`power_law_stiffness` and
+    :func:`power_law_potential`: the formulas are written once.
+    """
+    if exponent is None:
+        def exponent_of(par, c):
+            return par[c, 1]
+    else:
+        fixed = float(exponent)
+
+        def exponent_of(par, c):
+            return fixed
+    exponent_of = njit(exponent_of)
+
     def force(par, c, d, dd):
-        return power_law_force(par[c, 0], par[c, 1], d)
+        return power_law_force(par[c, 0], exponent_of(par, c), d)
 
-    @staticmethod
-    @njit
     def stiffness(par, c, d, dd):
-        return power_law_stiffness(par[c, 0], par[c, 1], d)
+        return power_law_stiffness(par[c, 0], exponent_of(par, c), d)
 
-    @staticmethod
-    @njit
-    def damping(par, c, d, dd):
-        return 0.0
-
-    @staticmethod
-    @njit
     def potential(par, c, d):
-        return power_law_potential(par[c, 0], par[c, 1], d)
+        return power_law_potential(par[c, 0], exponent_of(par, c), d)
 
-    @staticmethod
-    @njit
-    def power(par, c, d, dd):
-        return 0.0
+    body = {"__doc__": doc, "__module__": __name__, "__qualname__": name, "exponent": exponent,
+            "force": staticmethod(njit(force)), "stiffness": staticmethod(njit(stiffness)),
+            "damping": staticmethod(_no_rate), "potential": staticmethod(njit(potential)),
+            "power": staticmethod(_no_rate), "general": general}
+    return type(name, (CompiledLaw,), body)
 
 
-class HertzCompiled(CompiledLaw):
-    """:class:`PowerCompiled` with ``p = 1.5`` a compile-time constant (``d*sqrt(d)``, no ``pow``)."""
-
-    @staticmethod
-    @njit
-    def force(par, c, d, dd):
-        return power_law_force(par[c, 0], 1.5, d)
-
-    @staticmethod
-    @njit
-    def stiffness(par, c, d, dd):
-        return power_law_stiffness(par[c, 0], 1.5, d)
-
-    @staticmethod
-    @njit
-    def damping(par, c, d, dd):
-        return 0.0
-
-    @staticmethod
-    @njit
-    def potential(par, c, d):
-        return power_law_potential(par[c, 0], 1.5, d)
-
-    @staticmethod
-    @njit
-    def power(par, c, d, dd):
-        return 0.0
+PowerCompiled = _power_variant("PowerCompiled", "``F = k max(δ, 0)^p`` with per-contact k and p (table columns 0, 1).")
+HertzCompiled = _power_variant(
+    "HertzCompiled", ":class:`PowerCompiled` with ``p = 1.5`` a compile-time constant (``d*sqrt(d)``, no ``pow``).",
+    exponent=HERTZ_EXPONENT, general=PowerCompiled)
 
 
 # ------------------------------------------------------------------------- dispatch

@@ -47,8 +47,9 @@ def _contact_energy(X, P, out_c, out_w):
             if P.wall[s] != 0:
                 d0 = P.wall_delta0[s]
                 d = d0 - X[r, 0] if s == 0 else d0 + X[r, M - 1]
-                f0 = kernel.wall_force(P, s, d0, 0.0)
-                out_w[r, s] = kernel.wall_potential(P, s, d) - kernel.wall_potential(P, s, d0) - f0 * (d - d0)
+                row = kernel.wall_row(P, s)
+                f0 = kernel.contact_force(P, row, d0, 0.0)
+                out_w[r, s] = kernel.contact_potential(P, row, d) - kernel.contact_potential(P, row, d0) - f0 * (d - d0)
 
 
 def bead_energies(Y: np.ndarray, P: kernel.KernelParams) -> tuple[np.ndarray, np.ndarray]:

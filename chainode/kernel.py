@@ -25,6 +25,17 @@ elastic laws; a velocity-dependent law adds ``dv_c/dv_(c+1)`` on a second super-
 
 The compiled functions take a :class:`KernelParams` tuple, so compiled integrators
 can call them from their own compiled loops.
+
+Specialisation
+--------------
+The compiled code of a chain is picked by two *types* in :class:`KernelParams`: the tuple
+of its contact laws' markers (``kinds``; e.g. all contacts Hertz → ``k*d*sqrt(d)`` with no
+``pow``, see :mod:`chainode.contacts`) and its :func:`layout` marker (``spec``): a
+:class:`PlainLayout` chain (free ends, no static overlaps, no external force, no
+background damping) compiles without those terms, which are all zero there; a
+:class:`GeneralLayout` chain keeps them. Both are the same source below, so the equations
+are still written once; :func:`generalise` gives the general variant of any chain, which
+the specialisations are tested against.
 """
 
 from __future__ import annotations
@@ -34,6 +45,7 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
+from numba.extending import overload
 
 from . import contacts
 from ._jit import njit as _jit
@@ -41,8 +53,8 @@ from ._jit import njit as _jit
 __all__ = [
     "KernelParams", "LBAND", "UBAND", "bands", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
-    "contact_force", "wall_force", "contact_stiffness", "wall_stiffness", "contact_potential", "wall_potential",
-    "overlaps", "forces", "net_forces",
+    "contact_force", "contact_stiffness", "contact_potential", "wall_row", "layout", "PlainLayout", "GeneralLayout",
+    "generalise", "overlaps", "forces", "net_forces",
     "energy", "energy_series", "dissipated_power", "window_power", "state_size", "work_state", "Counter",
     "scipy_functions",
 ]
@@ -54,16 +66,18 @@ UBAND = 1
 class KernelParams(NamedTuple):
     """Arrays describing a chain for the kernel (float64 unless said, contiguous).
 
-    ``inv_mass`` (M,) in kg-1; per bead–bead contact (M−1,): ``delta0`` the static overlap
-    (m), ``law`` (int64) the index of its compiled law in ``kinds``, and the row of
-    ``par`` (M−1, :data:`chainode.contacts.NPAR`) its law's parameters (``k`` in N m-p,
-    ``p``, then the law's own); ``wall`` (2,) int64, 1 where the (left, right) wall
-    exists; ``wall_law``, ``wall_par``, ``wall_delta0`` the same for the wall contacts;
-    ``external`` (2,) the constant forces on bead 1 and bead M, in N; ``drag`` (M,) the
-    background damping ``η_i`` of each bead against the fixed frame (the force ``−η_i v_i``),
-    in kg s-1; ``kinds`` a tuple of
-    :class:`chainode.contacts.CompiledLaw` markers, one per compiled law present (its
-    *type* selects the compiled code).
+    ``inv_mass`` (M,) in kg-1; ``delta0`` (M−1,) the static overlaps of the bead–bead
+    contacts (m); one row per contact in ``law`` (M+1,) (int64, the index of its compiled
+    law in ``kinds``) and ``par`` (M+1, :data:`chainode.contacts.NPAR`) (its law's
+    parameters: ``k`` in N m-p, ``p``, then the law's own): rows ``0 .. M−2`` the bead–bead
+    contacts, row ``M−1`` the left wall, row ``M`` the right wall (:func:`wall_row`);
+    ``wall`` (2,) int64, 1 where the (left, right) wall exists; ``wall_delta0`` (2,) their
+    static overlaps (m); ``external`` (2,) the constant forces on bead 1 and bead M, in N;
+    ``drag`` (M,) the background damping ``η_i`` of each bead against the fixed frame (the
+    force ``−η_i v_i``), in kg s-1; ``kinds`` a tuple of
+    :class:`chainode.contacts.CompiledLaw` markers, one per compiled law present, and
+    ``spec`` the :func:`layout` marker: their *types* select the compiled code (see the
+    module docstring).
     """
 
     inv_mass: np.ndarray
@@ -71,30 +85,33 @@ class KernelParams(NamedTuple):
     law: np.ndarray
     par: np.ndarray
     wall: np.ndarray
-    wall_law: np.ndarray
-    wall_par: np.ndarray
     wall_delta0: np.ndarray
     external: np.ndarray
     drag: np.ndarray
     kinds: tuple
+    spec: tuple
 
     @classmethod
-    def make(cls, *, kinds: tuple, **arrays: npt.ArrayLike) -> "KernelParams":
+    def make(cls, *, kinds: tuple, spec: tuple | None = None, **arrays: npt.ArrayLike) -> "KernelParams":
+        """Contiguous copies of ``arrays``; ``spec`` defaults to the :func:`layout` the arrays need."""
         out = {}
         for n, a in arrays.items():
-            dtype = np.int64 if n in ("law", "wall", "wall_law") else np.float64
+            dtype = np.int64 if n in ("law", "wall") else np.float64
             out[n] = np.ascontiguousarray(a, dtype=dtype).copy()
-        return cls(kinds=tuple(kinds), **out)
+        if spec is None:
+            loaded = np.any(out["delta0"] != 0.0) or np.any(out["external"] != 0.0) or np.any(out["drag"] != 0.0)
+            spec = layout(bool(np.any(out["wall"] != 0)), bool(loaded))
+        return cls(kinds=tuple(kinds), spec=spec, **out)
 
     @property
     def k(self) -> np.ndarray:
-        """Contact constants (table column 0), N m-p."""
-        return self.par[:, 0]
+        """Contact constants of the bead–bead contacts (table column 0), N m-p."""
+        return self.par[:-2, 0]
 
     @property
     def p(self) -> np.ndarray:
-        """Contact exponents (table column 1)."""
-        return self.par[:, 1]
+        """Contact exponents of the bead–bead contacts (table column 1)."""
+        return self.par[:-2, 1]
 
     @property
     def rate_dependent(self) -> bool:
@@ -115,38 +132,95 @@ def bands(P: KernelParams) -> tuple[int, int]:
     return (LBAND, 2) if P.rate_dependent else (LBAND, UBAND)
 
 
+class _Layout(NamedTuple):
+    code: int
+
+
+class PlainLayout(_Layout):
+    """Free ends, no static overlaps, no external forces, no background damping: the compiled code leaves them out."""
+
+    __slots__ = ()
+    general = False
+
+
+class GeneralLayout(_Layout):
+    """Walls, static overlaps (precompression or gaps), external forces or background damping: kept."""
+
+    __slots__ = ()
+    general = True
+
+
+def layout(walls: bool, loaded: bool) -> tuple:
+    """The :attr:`KernelParams.spec` marker of a chain with walls (or none) and static overlaps,
+    external forces or background damping (``loaded``; or none).
+
+    Its type selects the compiled code: :class:`PlainLayout` (no walls, nothing loaded)
+    drops the wall forces, the static overlaps, the external forces and the background
+    damping, which are all zero there; :class:`GeneralLayout` keeps them. Two variants of the one source, not four:
+    each variant compiles every loop once more.
+    """
+    return GeneralLayout(0) if (walls or loaded) else PlainLayout(0)
+
+
+def _general(spec):
+    raise NotImplementedError("kernel: _general runs only inside compiled code")
+
+
+@overload(_general, jit_options={"nogil": True})
+def _general_impl(spec):
+    value = bool(spec.instance_class.general)
+    return lambda spec: value
+
+
+def _dissipative(kinds):
+    raise NotImplementedError("kernel: _dissipative runs only inside compiled code")
+
+
+@overload(_dissipative, jit_options={"nogil": True})
+def _dissipative_impl(kinds):
+    value = any(bool(getattr(t.instance_class.law, "dissipative", False)) for t in kinds.types)
+    return lambda kinds: value
+
+
+def generalise(P: KernelParams) -> KernelParams:
+    """``P`` with the general compiled variants: every law's general formulas and the general layout.
+
+    What the specialised variants are tested against: the same numbers, slower code.
+
+    Examples
+    --------
+    >>> import chainode as cn
+    >>> from chainode import kernel
+    >>> P = cn.Chain.container(4, 6, 4).kernel_params()
+    >>> type(P.spec).__name__, type(kernel.generalise(P).spec).__name__
+    ('PlainLayout', 'GeneralLayout')
+    """
+    general = [type(kd).law.general or type(kd).law for kd in P.kinds]
+    classes = list(dict.fromkeys(general))
+    remap = np.array([classes.index(cl) for cl in general], dtype=np.int64)
+    return P._replace(law=remap[P.law], kinds=tuple(cl.Kind(i) for i, cl in enumerate(classes)),
+                      spec=GeneralLayout(0))
+
+
+@_jit
+def wall_row(P, s):
+    """Row of the wall contact ``s`` (0 left, 1 right) in ``P.law`` and ``P.par``: ``M − 1 + s``."""
+    return P.inv_mass.shape[0] - 1 + s
+
+
+@_jit
+def _overlap(P, c, y):
+    """Overlap (m) of bead–bead contact ``c`` in the state ``y``; no static part in the plain layout."""
+    if _general(P.spec):
+        return P.delta0[c] + y[2 * c] - y[2 * c + 2]
+    return y[2 * c] - y[2 * c + 2]
+
+
 @_jit
 def contact_force(P, c, d, dd):
-    """Force (N) of bead–bead contact ``c`` at overlap ``d`` (m) and overlap rate ``dd`` (m s-1)."""
+    """Force (N) of contact row ``c`` (a bead–bead contact, or :func:`wall_row`) at overlap ``d`` (m)
+    and overlap rate ``dd`` (m s-1)."""
     return contacts.force(P.kinds, P.law[c], P.par, c, d, dd)
-
-
-@_jit
-def wall_force(P, s, d, dd):
-    """Force (N) of wall contact ``s`` (0 left, 1 right) at overlap ``d`` (m) and rate ``dd`` (m s-1)."""
-    return contacts.force(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
-
-
-@_jit
-def contact_stiffness(P, c, d, dd):
-    """``∂f/∂δ`` (N m-1) of bead–bead contact ``c``."""
-    return contacts.stiffness(P.kinds, P.law[c], P.par, c, d, dd)
-
-
-@_jit
-def wall_stiffness(P, s, d, dd):
-    """``∂f/∂δ`` (N m-1) of wall contact ``s``."""
-    return contacts.stiffness(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
-
-
-@_jit
-def _contact_damping(P, c, d, dd):
-    return contacts.damping(P.kinds, P.law[c], P.par, c, d, dd)
-
-
-@_jit
-def _wall_damping(P, s, d, dd):
-    return contacts.damping(P.kinds, P.wall_law[s], P.wall_par, s, d, dd)
 
 
 @_jit
@@ -157,48 +231,43 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
     reaching outside the window (``c_lo = lo − 1`` or ``c_hi = hi``) reads the
     neighbour's state from ``y`` and acts on the bead inside only. A contact
     left out (``c_lo = lo``: the window's left end free) exerts no force. The walls and
-    external forces act when bead 1 or bead M is in the window. :func:`rhs` is this
-    function over the whole chain (``0, M, 0, M − 1``): the equations are written once.
+    external forces act when bead 1 or bead M is in the window. ``c_lo`` is ``lo − 1`` or
+    ``lo``, ``c_hi`` is ``hi − 1`` or ``hi``. :func:`rhs` is this function over the whole
+    chain (``0, M, 0, M − 1``): the equations are written once.
+
+    One pass over the beads: each contact force is evaluated once, applied to the bead on
+    its left and carried to the bead on its right, and the sum scaled by ``1/m`` at once.
 
     A state one longer than ``2M`` carries the dissipated work: its rate, the power
     dissipated by the contacts ``c_lo .. c_hi−1`` and the background damping of the beads
     ``lo .. hi−1`` (:func:`window_power`), is written to ``dydt[2M]``.
     """
     M = P.inv_mass.shape[0]
+    f_left = 0.0
+    if c_lo < lo and c_lo < c_hi:            # contact lo−1: acts on bead lo only
+        f_left = contact_force(P, c_lo, _overlap(P, c_lo, y), y[2 * c_lo + 1] - y[2 * c_lo + 3])
     for i in range(lo, hi):
+        f_right = 0.0
+        if i < c_hi:                         # contact i: on bead i now, on bead i+1 next
+            f_right = contact_force(P, i, _overlap(P, i, y), y[2 * i + 1] - y[2 * i + 3])
+        acc = f_left - f_right
+        if _general(P.spec):
+            if i == 0 and P.wall[0] != 0:
+                acc += contact_force(P, M - 1, P.wall_delta0[0] - y[0], -y[1])
+            if i == M - 1 and P.wall[1] != 0:
+                acc -= contact_force(P, M, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
+            if i == 0:
+                acc += P.external[0]
+            if i == M - 1:
+                acc += P.external[1]
         dydt[2 * i] = y[2 * i + 1]
-        dydt[2 * i + 1] = 0.0
-    # bead–bead contacts: +f on the left bead is −x direction
-    c0, c1 = c_lo, c_hi
-    if c0 < c1 and c0 < lo:                  # contact lo−1: acts on bead lo only
-        d = P.delta0[c0] + y[2 * c0] - y[2 * c0 + 2]
-        dydt[2 * c0 + 3] += contact_force(P, c0, d, y[2 * c0 + 1] - y[2 * c0 + 3])
-        c0 += 1
-    right_edge = c0 < c1 and c1 >= hi       # contact hi−1: acts on bead hi−1 only
-    if right_edge:
-        c1 -= 1
-    for c in range(c0, c1):
-        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        f = contact_force(P, c, d, y[2 * c + 1] - y[2 * c + 3])
-        dydt[2 * c + 1] -= f
-        dydt[2 * c + 3] += f
-    if right_edge:
-        d = P.delta0[c1] + y[2 * c1] - y[2 * c1 + 2]
-        dydt[2 * c1 + 1] -= contact_force(P, c1, d, y[2 * c1 + 1] - y[2 * c1 + 3])
-    if lo == 0 and hi > 0:
-        if P.wall[0] != 0:
-            dydt[1] += wall_force(P, 0, P.wall_delta0[0] - y[0], -y[1])
-    if hi == M and lo < M:
-        if P.wall[1] != 0:
-            dydt[2 * M - 1] -= wall_force(P, 1, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
-    if lo == 0 and hi > 0:
-        dydt[1] += P.external[0]
-    if hi == M and lo < M:
-        dydt[2 * M - 1] += P.external[1]
-    for i in range(lo, hi):
-        dydt[2 * i + 1] = (dydt[2 * i + 1] - P.drag[i] * y[2 * i + 1]) * P.inv_mass[i]
-    if dydt.shape[0] > 2 * M:                 # the dissipated work is a state
-        dydt[2 * M] = window_power(y, P, lo, hi, c_lo, c_hi)
+        if _general(P.spec):
+            acc -= P.drag[i] * y[2 * i + 1]
+        dydt[2 * i + 1] = acc * P.inv_mass[i]
+        f_left = f_right
+    if _dissipative(P.kinds) or _general(P.spec):    # (compiled out for free, undamped elastic chains)
+        if dydt.shape[0] > 2 * M:                     # the dissipated work is a state
+            dydt[2 * M] = window_power(y, P, lo, hi, c_lo, c_hi)
 
 
 @_jit
@@ -210,6 +279,12 @@ def rhs(y, dydt, P):
     """
     M = P.inv_mass.shape[0]
     rhs_window(y, dydt, P, 0, M, 0, M - 1)
+
+
+@_jit
+def contact_stiffness(P, c, d, dd):
+    """``∂f/∂δ`` (N m-1) of contact row ``c`` (a bead–bead contact, or :func:`wall_row`)."""
+    return contacts.stiffness(P.kinds, P.law[c], P.par, c, d, dd)
 
 
 @_jit
@@ -238,7 +313,7 @@ def jacobian_banded(y, ab, P):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
         dd = y[2 * c + 1] - y[2 * c + 3]
         s = contact_stiffness(P, c, d, dd)
-        g = _contact_damping(P, c, d, dd)
+        g = contacts.damping(P.kinds, P.law[c], P.par, c, d, dd)
         if s == 0.0 and g == 0.0:
             continue
         a, b = 2 * c + 1, 2 * c + 3          # rows: dv_c, dv_{c+1}
@@ -259,12 +334,12 @@ def jacobian_banded(y, ab, P):
         ab[ub, 2 * i + 1] -= P.drag[i] * P.inv_mass[i]   # background damping: dv_i/dv_i
     if P.wall[0] != 0:
         d, dd = P.wall_delta0[0] - y[0], -y[1]
-        ab[ub + 1, 0] -= wall_stiffness(P, 0, d, dd) * P.inv_mass[0]
-        ab[ub, 1] -= _wall_damping(P, 0, d, dd) * P.inv_mass[0]
+        ab[ub + 1, 0] -= contact_stiffness(P, M - 1, d, dd) * P.inv_mass[0]
+        ab[ub, 1] -= contacts.damping(P.kinds, P.law[M - 1], P.par, M - 1, d, dd) * P.inv_mass[0]
     if P.wall[1] != 0:
         d, dd = P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1]
-        ab[ub + 1, 2 * M - 2] -= wall_stiffness(P, 1, d, dd) * P.inv_mass[M - 1]
-        ab[ub, 2 * M - 1] -= _wall_damping(P, 1, d, dd) * P.inv_mass[M - 1]
+        ab[ub + 1, 2 * M - 2] -= contact_stiffness(P, M, d, dd) * P.inv_mass[M - 1]
+        ab[ub, 2 * M - 1] -= contacts.damping(P.kinds, P.law[M], P.par, M, d, dd) * P.inv_mass[M - 1]
 
 
 @_jit
@@ -293,7 +368,7 @@ def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
     off_left = 0.0        # its off-diagonal entry s / sqrt(m_(i-1) m_i)
     if i0 == 0:
         if P.wall[0] != 0:
-            s_left = wall_stiffness(P, 0, d_left, 0.0)
+            s_left = contact_stiffness(P, M - 1, d_left, 0.0)
     elif i0 < i1:
         s_left = contact_stiffness(P, i0 - 1, d[i0 - 1], 0.0)
         off_left = s_left * math.sqrt(P.inv_mass[i0 - 1] * P.inv_mass[i0])
@@ -303,7 +378,7 @@ def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
             s_right = contact_stiffness(P, i, d[i], 0.0)
             off_right = s_right * math.sqrt(P.inv_mass[i] * P.inv_mass[i + 1])
         else:
-            s_right = wall_stiffness(P, 1, d_right, 0.0) if P.wall[1] != 0 else 0.0
+            s_right = contact_stiffness(P, M, d_right, 0.0) if P.wall[1] != 0 else 0.0
             off_right = 0.0
         row = (s_left + s_right) * P.inv_mass[i] + off_left + off_right
         if row > best:
@@ -393,14 +468,9 @@ def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
 
 @_jit
 def contact_potential(P, c, d):
-    """Elastic energy (J) stored in bead–bead contact ``c`` at overlap ``d`` (m)."""
+    """Elastic energy (J) stored in contact row ``c`` (a bead–bead contact, or :func:`wall_row`) at
+    overlap ``d`` (m)."""
     return contacts.potential(P.kinds, P.law[c], P.par, c, d)
-
-
-@_jit
-def wall_potential(P, s, d):
-    """Elastic energy (J) stored in wall contact ``s`` at overlap ``d`` (m)."""
-    return contacts.potential(P.kinds, P.wall_law[s], P.wall_par, s, d)
 
 
 @_jit
@@ -419,9 +489,9 @@ def energy(y, P):
         d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
         e += contact_potential(P, c, d) - contact_potential(P, c, P.delta0[c])
     if P.wall[0] != 0:
-        e += wall_potential(P, 0, P.wall_delta0[0] - y[0]) - wall_potential(P, 0, P.wall_delta0[0])
+        e += contact_potential(P, M - 1, P.wall_delta0[0] - y[0]) - contact_potential(P, M - 1, P.wall_delta0[0])
     if P.wall[1] != 0:
-        e += wall_potential(P, 1, P.wall_delta0[1] + y[2 * M - 2]) - wall_potential(P, 1, P.wall_delta0[1])
+        e += contact_potential(P, M, P.wall_delta0[1] + y[2 * M - 2]) - contact_potential(P, M, P.wall_delta0[1])
     e -= P.external[0] * y[0] + P.external[1] * y[2 * M - 2]
     return e
 
@@ -453,9 +523,9 @@ def window_power(y, P, lo, hi, c_lo, c_hi):
         v = y[2 * i + 1]
         w += P.drag[i] * v * v
     if lo == 0 and hi > 0 and P.wall[0] != 0:
-        w += contacts.power(P.kinds, P.wall_law[0], P.wall_par, 0, P.wall_delta0[0] - y[0], -y[1])
+        w += contacts.power(P.kinds, P.law[M - 1], P.par, M - 1, P.wall_delta0[0] - y[0], -y[1])
     if hi == M and lo < M and P.wall[1] != 0:
-        w += contacts.power(P.kinds, P.wall_law[1], P.wall_par, 1, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
+        w += contacts.power(P.kinds, P.law[M], P.par, M, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
     return w
 
 

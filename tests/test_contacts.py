@@ -86,7 +86,7 @@ def test_hertz_chains_use_the_hertz_variant_and_mixed_ones_dispatch():
     mixed = cn.Chain.uniform(5, right_wall=cn.Wall(1e14, 2.5))          # Hertz contacts, p = 2.5 wall
     P = mixed.kernel_params()
     assert [type(kd).law for kd in P.kinds] == [contacts.HertzCompiled, contacts.PowerCompiled]
-    assert P.wall_law[1] == 1 and np.all(P.law == 0)
+    assert P.law[kernel.wall_row(P, 1)] == 1 and np.all(P.law[:-1] == 0)     # the wall's row: the last
     y = np.zeros(10)
     y[8] = 1e-6                                                           # last bead pressed into the wall
     out = np.empty(10)
@@ -114,7 +114,7 @@ def test_per_contact_laws_round_trip_and_reach_the_kernel():
     assert cn.Chain.from_dict(chain.to_dict()).to_dict() == chain.to_dict()
     P = chain.kernel_params()
     assert P.dissipative and kernel.bands(P) == (3, 2)
-    assert [int(c) for c in P.law] == [0, 1, 0]
+    assert [int(c) for c in P.law[:-2]] == [0, 1, 0]              # then the two wall rows
     # the static solve (precompression) goes through the law too: equilibrium to roundoff
     loaded = cn.Chain.uniform(4, law=laws, right_wall="same", static_force=2.0)
     assert loaded.check_static_equilibrium() < 1e-12

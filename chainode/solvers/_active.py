@@ -454,15 +454,23 @@ def _stage(w, st):
 
 @_jit
 def _work_attempt(w, h, n):
-    """The 5th-order update and the error estimate of the dissipated work (state ``n``) over a window.
+    """The 5th-order update of the dissipated work (state ``n``) over a window (its error is
+    measured with the states', :func:`chainode.solvers._dopri._error_norm`).
 
     Its stage rates are the window's dissipated power (:func:`chainode.kernel.rhs_window`).
     """
     k1, k = w.k1, w.k
     w.y_new[n] = w.y[n] + h * (_dopri.B1 * k1[n] + _dopri.B3 * k[1][n] + _dopri.B4 * k[2][n]
                                + _dopri.B5 * k[3][n] + _dopri.B6 * k[4][n])
-    w.y_stage[n] = h * (_dopri.E1 * k1[n] + _dopri.E3 * k[1][n] + _dopri.E4 * k[2][n] + _dopri.E5 * k[3][n]
-                        + _dopri.E6 * k[4][n] + _dopri.E7 * k[5][n])
+
+
+@_jit
+def _move(w, s0, s1):
+    """``y ← y_new`` and ``k1 ← k7`` (FSAL) for the window's states ``s0 .. s1−1`` only."""
+    y, yn, k1, k7 = w.y, w.y_new, w.k1, w.k[5]
+    for i in range(s0, s1):
+        y[i] = yn[i]
+        k1[i] = k7[i]
 
 
 @_jit
@@ -491,7 +499,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         _adjust(aw, w.y, w.k1, P, s[_dopri.T], h, t_end)
         lo, hi = aw.iw[LO], aw.iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
-        _dopri._attempt_window(w, h, P, lo, hi, c_lo, c_hi)
+        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, lo, hi, c_lo, c_hi)
         whole = lo == 0 and hi == M            # the attempt then advanced the work itself
         if work and not whole:
             _work_attempt(w, h, n)
@@ -505,17 +513,23 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
                 _grow_front(aw, w.y, w.k1, P)
             continue
         scale, count = _atol_scale(aw, M)
+        y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
         if work:                                # the work counts in the norm as in a full integration
-            e_states = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
-            e_work = _dopri._error_norm_range(w, rtol, atol, n, n + 1, scale, count + 1)
+            e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
+            e_work = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, n, n + 1, scale, count + 1)
             err = math.sqrt(e_states * e_states + e_work * e_work)
         else:
-            err = _dopri._error_norm_range(w, rtol, atol, 2 * lo, 2 * hi, scale, count)
+            err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
         if _dopri._control(w, h, err):
-            _dopri._accept_range(w, h, 2 * lo, 2 * hi)
+            t_new = t_end if last else s[_dopri.T] + h
+            if _dopri._holds_output(t_out, j, t_new):   # dense output only for steps holding an output time
+                _dopri._dense_coefficients(y, k1, yn, k7, w, h, 2 * lo, 2 * hi)
+                if work:
+                    _dopri._dense_coefficients(y, k1, yn, k7, w, h, n, n + 1)
+            _move(w, 2 * lo, 2 * hi)
             if work:
-                _dopri._accept_range(w, h, n, n + 1)
-            s[_dopri.T] = t_end if last else s[_dopri.T_OLD] + h
+                _move(w, n, n + 1)
+            _dopri._accepted(w, h, t_new)
             _record_step(aw)
             j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
 

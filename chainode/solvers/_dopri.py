@@ -19,7 +19,10 @@ The whole integration loop runs in numba and evaluates the chain through
   at any time inside a step;
 - Hairer's starting-step guess (``hinit``).
 
-The loop is resumable: :func:`advance` integrates until it has written every
+The loop does the least work per step that gives these numbers: it computes the error
+vector and its norm in one pass (nothing stored), the dense-output coefficients only on
+steps that hold an output time, and moves to the next step by swapping the state and
+FSAL buffers instead of copying them. The loop is resumable: :func:`advance` integrates until it has written every
 requested output or its output buffer is full, keeping everything it needs to go
 on (state, FSAL stage, dense-output coefficients, step size, controller memory)
 in a :class:`DP5Work`. That keeps the memory of a long run to one buffer of
@@ -84,7 +87,8 @@ class DP5Work(NamedTuple):
 
     ``y`` the state at ``s[T]``; ``k1`` its derivative (FSAL); ``k`` the stages 2..7;
     ``y_stage``, ``y_new`` scratch states; ``rcont`` the 5 dense-output coefficient
-    vectors of the last accepted step ``[s[T_OLD], s[T]]``; ``s`` floats (time, last
+    vectors of the last accepted step ``[s[T_OLD], s[T]]`` (computed only when an output
+    time lies inside it); ``s`` floats (time, last
     time, next step, last step, previous error, end time, largest step, all in s
     except the error); ``n`` integers (accepted steps, rejected attempts, RHS calls,
     whether the last attempt was rejected, whether a step was taken); ``edge`` the
@@ -189,10 +193,16 @@ def _emit(w, t_out, j, Yout, n_filled):
     Returns the new ``(j, n_filled)``. An output time equal to ``t`` gets the state
     itself; one at the start gets the initial state.
     """
+    return _emit_state(w, w.y, t_out, j, Yout, n_filled)
+
+
+@_jit
+def _emit_state(w, y, t_out, j, Yout, n_filled):
+    """:func:`_emit` with the state at ``s[T]`` in ``y``."""
     t = w.s[T]
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
         if t_out[j] == t or w.n[STARTED] == 0:
-            Yout[n_filled, :] = w.y
+            Yout[n_filled, :] = y
         else:
             _dense(w, t_out[j], Yout[n_filled])
         j += 1
@@ -201,23 +211,17 @@ def _emit(w, t_out, j, Yout, n_filled):
 
 
 @_jit
-def _attempt(w, h, P):
-    """One Dormand–Prince step of size ``h`` from ``(t, y)``: the 5th-order solution
-    into ``w.y_new``, its derivative (stage 7) into ``w.k[5]``, the error vector
-    (4th minus 5th order, times h) into ``w.y_stage``. 6 RHS calls.
-    """
-    M = w.y.shape[0] // 2
-    _attempt_window(w, h, P, 0, M, 0, M - 1)
+def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
+    """One Dormand–Prince step of size ``h`` from ``y`` (derivative ``k1``) on the beads
+    ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1`` (:func:`chainode.kernel.rhs_window`).
 
-
-@_jit
-def _attempt_window(w, h, P, lo, hi, c_lo, c_hi):
-    """:func:`_attempt` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``
-    (:func:`chainode.kernel.rhs_window`); states outside the window are not touched.
-    The displacements of beads ``lo`` and ``hi − 1`` at the 7 stages go to ``w.edge``.
+    The 5th-order solution goes into ``yn``, its derivative (stage 7) into ``k7``, stages
+    2..6 into ``w.k[0..4]``; the displacements of beads ``lo`` and ``hi − 1`` at the 7
+    stages go to ``w.edge``. States outside the window are not touched; over the whole
+    chain the dissipated work (a state after the beads') is stepped too. 6 RHS calls.
     """
-    y, k1, ys, yn, edge = w.y, w.k1, w.y_stage, w.y_new, w.edge
-    k2, k3, k4, k5, k6, k7 = w.k[0], w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
+    ys, edge = w.y_stage, w.edge
+    k2, k3, k4, k5, k6 = w.k[0], w.k[1], w.k[2], w.k[3], w.k[4]
     s0, s1 = 2 * lo, 2 * hi
     a, b = s0, s1 - 2
     if lo == 0 and hi == P.inv_mass.shape[0]:
@@ -247,40 +251,30 @@ def _attempt_window(w, h, P, lo, hi, c_lo, c_hi):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
     kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
-    for i in range(s0, s1):
-        ys[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
     w.n[NRHS] += 6
 
 
 @_jit
-def _error_norm(w, rtol, atol):
-    """``sqrt(mean((e_i / sk_i)²))``, ``sk_i = atol_i + rtol max(|y_i|, |y_new,i|)``."""
-    n = w.y.shape[0]
-    return _error_norm_range(w, rtol, atol, 0, n, 1.0, n)
+def _error_norm(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
+    """The error of the step just attempted, in one pass over the states ``s0 .. s1−1`` (nothing stored).
 
-
-@_jit
-def _error_norm_range(w, rtol, atol, s0, s1, atol_scale, count):
-    """``sqrt(Σ_(s0 ≤ i < s1) (e_i / sk_i)² / count)``, ``sk_i = atol_scale atol_i + rtol max(|y_i|, |y_new,i|)``."""
-    y, yn, e = w.y, w.y_new, w.y_stage
+    ``sqrt(Σ (e_i / sk_i)² / count)`` with the error vector ``e = h Σ E_j k_j`` (4th minus 5th
+    order) and ``sk_i = atol_scale atol_i + rtol max(|y_i|, |yn_i|)``.
+    """
+    k3, k4, k5, k6 = w.k[1], w.k[2], w.k[3], w.k[4]
     acc = 0.0
     for i in range(s0, s1):
+        e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
         sk = atol[i] * atol_scale + rtol * max(abs(y[i]), abs(yn[i]))
-        acc += (e[i] / sk) ** 2
+        acc += (e / sk) ** 2
     return math.sqrt(acc / count)
 
 
 @_jit
-def _accept(w, h):
-    """Store the dense-output coefficients of the step just taken and move to its end."""
-    _accept_range(w, h, 0, w.y.shape[0])
-
-
-@_jit
-def _accept_range(w, h, s0, s1):
-    """:func:`_accept` for the states ``s0 .. s1−1``."""
-    y, yn, k1, r = w.y, w.y_new, w.k1, w.rcont
-    k3, k4, k5, k6, k7 = w.k[1], w.k[2], w.k[3], w.k[4], w.k[5]
+def _dense_coefficients(y, k1, yn, k7, w, h, s0, s1):
+    """The continuous extension of the step ``y → yn`` of size ``h`` into ``w.rcont`` (states ``s0 .. s1−1``)."""
+    r = w.rcont
+    k3, k4, k5, k6 = w.k[1], w.k[2], w.k[3], w.k[4]
     for i in range(s0, s1):
         dy = yn[i] - y[i]
         bspl = h * k1[i] - dy
@@ -289,10 +283,21 @@ def _accept_range(w, h, s0, s1):
         r[2, i] = bspl
         r[3, i] = dy - h * k7[i] - bspl
         r[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
-        y[i] = yn[i]
-        k1[i] = k7[i]                       # FSAL
+
+
+@_jit
+def _holds_output(t_out, j, t_new):
+    """Whether the next output ``t_out[j]`` lies before the end ``t_new`` of the step just accepted
+    (then the step needs its dense output)."""
+    return j < t_out.shape[0] and t_out[j] < t_new
+
+
+@_jit
+def _accepted(w, h, t_new):
+    """Record the step ``[s[T], t_new]`` of size ``h`` as taken."""
     w.s[T_OLD] = w.s[T]
     w.s[H_OLD] = h
+    w.s[T] = t_new
 
 
 @_jit
@@ -301,7 +306,7 @@ def _control(w, h, err):
 
     Returns True if the step is accepted (``err <= 1``): ``s[H]`` is then the next step
     (PI controller; no growth right after a rejection), the step counts are updated and
-    the caller must still call :func:`_accept`. Otherwise ``s[H]`` shrinks (by the I part
+    the caller must still move to the step's end. Otherwise ``s[H]`` shrinks (by the I part
     only; by ``FACMIN`` after an overflow) and the rejection is counted.
     """
     s, cnt = w.s, w.n
@@ -360,24 +365,43 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
     """
     s, cnt = w.s, w.n
     t_end = s[T_END]
+    n = w.y.shape[0]
+    M = P.inv_mass.shape[0]
+    # the state and its derivative, and where the next step writes them: swapped after each
+    # accepted step (FSAL by swap) and put back into w.y, w.k1 on return
+    y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
+    swapped = False
     n_filled = 0
-    j, n_filled = _emit(w, t_out, j, Yout, n_filled)
+    j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
+    status = SUCCESS
     while True:
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
-            return BUFFER_FULL, n_filled
+            status = BUFFER_FULL
+            break
         if s[T] >= t_end:
-            return SUCCESS, n_filled
+            break
         if cnt[NSTEPS] >= max_num_steps:
-            return TOO_MANY_STEPS, n_filled
+            status = TOO_MANY_STEPS
+            break
         h = min(s[H], s[H_MAX])
         if 0.1 * h <= abs(s[T]) * UROUND:
-            return STEP_UNDERFLOW, n_filled
+            status = STEP_UNDERFLOW
+            break
         last = s[T] + 1.01 * h >= t_end
         if last:
             h = t_end - s[T]
-        _attempt(w, h, P)
-        err = _error_norm(w, rtol, atol)
+        _stages(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1)
+        err = _error_norm(y, k1, yn, k7, w, h, rtol, atol, 0, n, 1.0, n)
         if _control(w, h, err):
-            _accept(w, h)
-            s[T] = t_end if last else s[T_OLD] + h
-            j, n_filled = _emit(w, t_out, j, Yout, n_filled)
+            t_new = t_end if last else s[T] + h
+            if _holds_output(t_out, j, t_new):       # dense output only for steps holding an output time
+                _dense_coefficients(y, k1, yn, k7, w, h, 0, n)
+            _accepted(w, h, t_new)
+            y, yn = yn, y
+            k1, k7 = k7, k1
+            swapped = not swapped
+            j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
+    if swapped:                                      # the caller finds the state in w.y, w.k1
+        w.y[:] = y
+        w.k1[:] = k1
+    return status, n_filled

@@ -21,12 +21,12 @@ Parameter block ("user data") handed to the callbacks, float64::
     [6] time of the first non-finite RHS result   [7] total length of the block
     [8] upper bandwidth the Jacobian is written with (:func:`chainode.kernel.bands`)
     [9] states beyond 2M (1: the dissipated work of a dissipative chain, :func:`chainode.kernel.state_size`)
-    [HEADER:] inv_mass (M), delta0 (M-1), law (M-1, int64 bits), par ((M-1) x NPAR),
-              wall (2, int64 bits), wall_law (2, int64 bits), wall_par (2 x NPAR),
-              wall_delta0 (2), external (2), drag (M)
+    [HEADER:] inv_mass (M), delta0 (M-1), law (M+1, int64 bits), par ((M+1) x NPAR),
+              wall (2, int64 bits), wall_delta0 (2), external (2), drag (M)
 
-The contact laws' compiled code is chosen by the *type* of ``KernelParams.kinds``;
-:func:`callbacks` builds one pair of callbacks per law set (cached).
+The compiled code is chosen by the *types* of ``KernelParams.kinds`` (the contact laws) and
+``KernelParams.spec`` (the layout); :func:`callbacks` builds one pair of callbacks per
+combination (cached).
 """
 
 from __future__ import annotations
@@ -301,8 +301,7 @@ def pack_params(P: kernel.KernelParams) -> np.ndarray:
     def bits(a):
         return np.ascontiguousarray(a, dtype=np.int64).view(np.float64)
 
-    parts = [P.inv_mass, P.delta0, bits(P.law), P.par, bits(P.wall), bits(P.wall_law), P.wall_par,
-             P.wall_delta0, P.external, P.drag]
+    parts = [P.inv_mass, P.delta0, bits(P.law), P.par, bits(P.wall), P.wall_delta0, P.external, P.drag]
     body = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])
     pack = np.zeros(HEADER + body.size)
     pack[0] = M
@@ -314,43 +313,45 @@ def pack_params(P: kernel.KernelParams) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- compiled callbacks
-def _kinds_maker(kinds: tuple):
-    """A compiled function returning the tuple ``kinds`` of law markers (1 to 4 laws)."""
+def _tags_maker(classes: tuple, S: type):
+    """A compiled function returning ``(kinds, spec)``: the law markers (1 to 4 laws) and the layout."""
     import numba
 
-    classes = [type(kd) for kd in kinds]
     if len(classes) == 1:
         (K0,) = classes
-        return numba.njit(lambda: (K0(0),))
+        return numba.njit(lambda: ((K0(0),), S(0)))
     if len(classes) == 2:
         K0, K1 = classes
-        return numba.njit(lambda: (K0(0), K1(1)))
+        return numba.njit(lambda: ((K0(0), K1(1)), S(0)))
     if len(classes) == 3:
         K0, K1, K2 = classes
-        return numba.njit(lambda: (K0(0), K1(1), K2(2)))
+        return numba.njit(lambda: ((K0(0), K1(1), K2(2)), S(0)))
     if len(classes) == 4:
         K0, K1, K2, K3 = classes
-        return numba.njit(lambda: (K0(0), K1(1), K2(2), K3(3)))
+        return numba.njit(lambda: ((K0(0), K1(1), K2(2), K3(3)), S(0)))
     raise SundialsUnavailable(f"the direct CVODE path supports chains of up to 4 compiled contact laws, "
                               f"this one has {len(classes)}")
 
 
-def callbacks(kinds: tuple | None = None):
+def callbacks(kinds: tuple | None = None, spec: tuple | None = None):
     """``(rhs, jac)``: numba ``cfunc`` objects with CVODE's CVRhsFn and CVLsJacFn signatures.
 
-    ``kinds`` is :attr:`chainode.kernel.KernelParams.kinds` of the chain (default: the Hertz
-    law); compiled on first use for each law set (and cached on disk by numba).
+    ``kinds`` and ``spec`` are those of the chain's :class:`chainode.kernel.KernelParams`
+    (default: the Hertz law, free ends, nothing loaded); compiled on first use for each
+    combination (and cached on disk by numba).
     """
     from .. import contacts
 
     if kinds is None:
         kinds = (contacts.HertzCompiled.Kind(0),)
+    if spec is None:
+        spec = kernel.layout(False, False)
     # keyed by the marker *classes*: the markers themselves compare equal as tuples
-    return _callbacks(tuple(type(kd) for kd in kinds))
+    return _callbacks(tuple(type(kd) for kd in kinds), type(spec))
 
 
 @functools.lru_cache(maxsize=16)
-def _callbacks(kind_classes: tuple):
+def _callbacks(kind_classes: tuple, spec_class: type):
     import numba
     from llvmlite import ir
     from numba import types
@@ -358,7 +359,7 @@ def _callbacks(kind_classes: tuple):
 
     from .. import contacts
 
-    make_kinds = _kinds_maker(tuple(cl(i) for i, cl in enumerate(kind_classes)))
+    make_tags = _tags_maker(kind_classes, spec_class)
 
     @intrinsic
     def load_pointer(typingctx, base, offset):
@@ -388,16 +389,15 @@ def _callbacks(kind_classes: tuple):
         o += M
         c = M - 1
         delta0 = pack[o:o + c]
-        law = pack[o + c:o + 2 * c].view(i8)
-        o += 2 * c
-        par = pack[o:o + c * npar].reshape((c, npar))
-        o += c * npar
-        wall, wall_law = pack[o:o + 2].view(i8), pack[o + 2:o + 4].view(i8)
-        o += 4
-        wall_par = pack[o:o + 2 * npar].reshape((2, npar))
-        o += 2 * npar
-        return KP(inv_mass, delta0, law, par, wall, wall_law, wall_par, pack[o:o + 2], pack[o + 2:o + 4],
-                  pack[o + 4:o + 4 + M], make_kinds())
+        o += c
+        law = pack[o:o + M + 1].view(i8)
+        o += M + 1
+        par = pack[o:o + (M + 1) * npar].reshape((M + 1, npar))
+        o += (M + 1) * npar
+        wall = pack[o:o + 2].view(i8)
+        kinds, spec = make_tags()
+        return KP(inv_mass, delta0, law, par, wall, pack[o + 2:o + 4], pack[o + 4:o + 6], pack[o + 6:o + 6 + M],
+                  kinds, spec)
 
     @numba.njit(cache=True)
     def vector(v, n):

@@ -224,7 +224,7 @@ def integrate(P: kernel.KernelParams, y0: np.ndarray, t_start: float, times: np.
 # --------------------------------------------------------------------------------- ctypes path
 def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) -> CvodeOutcome:
     lib = _sundials.load()
-    rhs_cb, jac_cb = _sundials.callbacks(P.kinds)
+    rhs_cb, jac_cb = _sundials.callbacks(P.kinds, P.spec)
     n = int(y0.size)
     pack = _sundials.pack_params(P)
     y = np.array(y0, dtype=np.float64)            # CVODE returns each output in this buffer
