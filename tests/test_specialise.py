@@ -42,6 +42,7 @@ FAMILIES = {
             + [cn.HuntCrossley(chi=0.3)] * 3,
         )
     ),
+    "damped": _scene(cn.Chain.uniform(24, radius=2e-3, background_damping=2e-3)),
     "dissipative walls": _scene(cn.Chain.uniform(12, radius=2e-3, right_wall="rigid", law=cn.HuntCrossley(chi=0.3))),
 }
 # what each family compiles to: (compiled laws, layout)
@@ -55,6 +56,7 @@ EXPECTED = {
     "mixed laws": ([contacts.HertzCompiled, contacts.PowerCompiled], kernel.GeneralLayout),
     "gaps": ([contacts.HertzCompiled], kernel.GeneralLayout),
     "dissipative": ([RateCompiled, contacts.HertzCompiled], kernel.PlainLayout),
+    "damped": ([contacts.HertzCompiled], kernel.GeneralLayout),
     "dissipative walls": ([RateCompiled], kernel.GeneralLayout),
 }
 
@@ -126,7 +128,9 @@ def test_specialised_kernel_equals_the_general_one(family):
         c = np.full(n, np.nan)
         kernel.rhs_window(y, c, P, lo, hi, lo - 1, hi)
         _assert_ulps(c[2 * lo : 2 * hi], a[2 * lo : 2 * hi])
-        assert np.all(np.isnan(c[: 2 * lo])) and np.all(np.isnan(c[2 * hi :]))
+        assert np.all(np.isnan(c[: 2 * lo])) and np.all(np.isnan(c[2 * hi : 2 * M]))
+        if n > 2 * M:  # the work's rate: the power of the window's own contacts and beads
+            assert c[2 * M] == pytest.approx(kernel.window_power(y, P, lo, hi, lo - 1, hi), rel=1e-15, abs=0)
 
 
 def test_the_plain_layout_leaves_out_walls_and_loads_only_where_they_are_zero():
@@ -154,7 +158,7 @@ def test_specialised_dp5_runs_equal_the_general_path(family, monkeypatch):
     assert np.max(np.abs(fast.velocity - slow.velocity)) <= 1e-12 * np.max(np.abs(slow.velocity))
 
 
-@pytest.mark.parametrize("family", ["container", "walls"])
+@pytest.mark.parametrize("family", ["container", "walls", "damped"])
 def test_specialised_active_window_equals_the_general_path(family, monkeypatch):
     scene = FAMILIES[family]
     fast = cn.solve(scene, method="dp5", rtol=1e-8, active=True)
