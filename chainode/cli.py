@@ -198,7 +198,8 @@ def _sweep(args: argparse.Namespace) -> int:
                          "folder of the sweep to resume)")
 
     return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
-                             workers=args.workers, progress=args.progress)
+                             workers=args.workers, progress=args.progress, use_symmetry=args.symmetry,
+                             verify=args.verify)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -392,6 +393,16 @@ def build_parser() -> argparse.ArgumentParser:
                             "on standard error otherwise, e.g. in a batch job's log (default: a bar on a "
                             "terminal only)")
     shown.add_argument("--quiet", dest="progress", action="store_false", help="no progress report")
+    sym = w.add_mutually_exclusive_group()
+    sym.add_argument("--no-symmetry", dest="symmetry", action="store_false", default=None,
+                     help="solve every point directly (default: the configuration's use_symmetry, true unless "
+                          "it says otherwise: points that are images of one another under the scaling group are "
+                          "rescaled from one solve)")
+    sym.add_argument("--symmetry", dest="symmetry", action="store_true", help="use symmetry even if the "
+                     "configuration says use_symmetry = false")
+    w.add_argument("--verify", type=float, default=None, metavar="FRACTION",
+                   help="fraction of the rescaled points also solved directly as a check (default: the "
+                        "configuration's verify, 0.005; at least one per group)")
     w.set_defaults(func=_sweep)
     r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
                        description="Build the chain and scene of CONFIG, solve it, write the result with "

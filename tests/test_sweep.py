@@ -18,7 +18,9 @@ BASE = {"chain": "uniform", "n_beads": 5, "radius": 4e-3, "t_end": 1.5e-4, "n_ou
 
 
 def tiny_spec(**changes):
-    kw = {"base": BASE, "grid": {"lam": [1.0, 2.0, 3.0, 4.0], "rtol": [1e-6, 1e-8]}, "block_size": 3}
+    """Every point solved directly (test_sweep_symmetry covers the rescaled points)."""
+    kw = {"base": BASE, "grid": {"lam": [1.0, 2.0, 3.0, 4.0], "rtol": [1e-6, 1e-8]}, "block_size": 3,
+          "use_symmetry": False}
     kw.update(changes)
     return SweepSpec(**kw)
 

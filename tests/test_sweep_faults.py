@@ -20,7 +20,7 @@ BASE = {"chain": "uniform", "n_beads": 4, "radius": 2e-3, "t_end": 4e-5, "n_out"
 
 
 def spec(lams=(1.0, 2.0, 3.0, 4.0), block_size=2, **base):
-    return cn.SweepSpec(base={**BASE, **base}, grid={"lam": list(lams)}, block_size=block_size)
+    return cn.SweepSpec(base={**BASE, **base}, grid={"lam": list(lams)}, block_size=block_size, use_symmetry=False)
 
 
 @pytest.fixture(scope="module")

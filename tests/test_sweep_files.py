@@ -58,7 +58,7 @@ def lam_sweep_dir(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("sweeps") / "lam"
     spec = cn.SweepSpec(base={**BASE, "scale_time": True, "rtol": 1e-11}, grid={"lam": [4.0, 1.0, 8.0]},
-                        block_size=2)
+                        block_size=2, use_symmetry=False)
     sweep(spec, out, workers=1, progress=False)
     return out
 

@@ -12,7 +12,7 @@ from .run import sweep
 from .spec import load_sweep_config
 from .store import CONFIG_FILE
 
-__all__ = ["describe_sweep", "run_sweep_command"]
+__all__ = ["describe_sweep", "run_sweep_command", "symmetry_line"]
 
 
 def describe_sweep(ds, name: str = "sweep") -> str:
@@ -33,6 +33,15 @@ def describe_sweep(ds, name: str = "sweep") -> str:
              f"({ds.attrs.get('n_blocks_present', '?')} of {ds.attrs.get('n_blocks', '?')} blocks)",
              f"  title      {ds.attrs.get('title', '')}",
              f"  outcome    {ok} succeeded, {n - ok} failed, {suspect} flagged suspect"]
+    if "rescaled_from" in ds:
+        rescaled = int((ds["rescaled_from"] >= 0).sum())
+        checked = np.isfinite(ds["verify_residual"].values)
+        mode = str(ds.attrs.get("symmetry", "?")).split(":")[0]
+        line = f"  symmetry   {mode}: {n - rescaled} solved, {rescaled} rescaled"
+        if checked.any():
+            line += (f", {int(checked.sum())} checked (largest disagreement "
+                     f"{float(np.max(ds['verify_residual'].values[checked])):.2g})")
+        lines.append(line)
     swept = str(ds.attrs.get("swept", "")).split()
     for key in swept:
         if key not in ds.coords:
@@ -50,8 +59,21 @@ def describe_sweep(ds, name: str = "sweep") -> str:
     return "\n".join(lines)
 
 
+def symmetry_line(r) -> str:
+    """What symmetry did in one call of :func:`sweep` (one line)."""
+    if not r.symmetry:
+        return "off: every point solved directly"
+    text = f"on: {r.solved} solved, {r.rescaled} rescaled from an image's solve"
+    if r.verified:
+        text += f"; {r.verified} checked by a direct solve, largest disagreement {r.verify_residual:.2g}"
+    if r.flagged:
+        text += f"; {r.flagged} FLAGGED (a check disagreed beyond the solver's error)"
+    return text
+
+
 def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, scheduler: str | None = None,
-                      local_dask: bool = False, workers: int | None = None, progress: bool | None = None) -> int:
+                      local_dask: bool = False, workers: int | None = None, progress: bool | None = None,
+                      use_symmetry: bool | None = None, verify: float | None = None) -> int:
     """``chainode sweep CONFIG.toml --out DIR``: run or resume a sweep and print a summary.
 
     Returns the exit status: 0 when every block is written (failed points are
@@ -62,9 +84,11 @@ def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, sche
              else "this process" if workers == 1 else f"{workers or cpu_count()} worker processes")
     print(f"chainode sweep: {spec.n_points} points in {spec.n_blocks} blocks of {spec.block_size}, "
           f"swept {', '.join(spec.swept) or 'nothing'}; on {where}")
-    r = sweep(spec, out, workers=workers, scheduler=scheduler, local_dask=local_dask, progress=progress)
+    r = sweep(spec, out, workers=workers, scheduler=scheduler, local_dask=local_dask, progress=progress,
+              use_symmetry=use_symmetry, verify=verify)
     print(f"  computed {r.computed} points ({r.failed} failed), {r.resumed} already done, "
           f"in {r.elapsed:.2f} s")
+    print(f"  symmetry  {symmetry_line(r)}")
     print(f"  output    {r.path}{os.sep} ({CONFIG_FILE} and {r.n_blocks} block files); "
           "open it with chainode.open_sweep")
     return 0 if r.complete else 1

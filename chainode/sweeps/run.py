@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,8 @@ from .executors import executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
-from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, scale_of, warm_up_all
+from .symmetry import Group, member_record, plan_groups, verification, verify_bound
+from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
 
 __all__ = ["SweepResult", "sweep"]
 
@@ -54,6 +55,17 @@ class SweepResult:
         Block files found that did not hold what the configuration assigns them
         (unreadable, corrupt, of another sweep or another block): set aside as
         ``<name>.rejected`` and recomputed.
+    solved, rescaled : int
+        Of the points computed, those solved directly and those produced by rescaling
+        the solve of an image (:mod:`chainode.sweeps.symmetry`).
+    verified : int
+        Rescaled points also solved directly as a check.
+    flagged : int
+        Points flagged suspect because a check disagreed beyond the solver's error.
+    verify_residual : float
+        The largest disagreement of a check (relative; NaN if none ran).
+    symmetry : bool
+        Whether the sweep used symmetry.
     """
 
     path: Path
@@ -65,6 +77,12 @@ class SweepResult:
     complete: bool
     elapsed: float
     rejected: tuple[str, ...] = ()
+    solved: int = 0
+    rescaled: int = 0
+    verified: int = 0
+    flagged: int = 0
+    verify_residual: float = float("nan")
+    symmetry: bool = True
 
 
 def _coerce_spec(config) -> SweepSpec:
@@ -104,7 +122,8 @@ def _template_layout(spec: SweepSpec) -> Layout:
 def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLike, *,
           workers: int | None = None, executor: Executor | None = None, scheduler: str | None = None,
           local_dask: bool = False, progress: bool | None = None, max_blocks: int | None = None,
-          on_block: Callable[[int], None] | None = None) -> SweepResult:
+          on_block: Callable[[int], None] | None = None, use_symmetry: bool | None = None,
+          verify: float | None = None) -> SweepResult:
     """Run (or resume) a parameter sweep into the directory ``out``.
 
     Parameters
@@ -136,6 +155,13 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
         Compute at most this many blocks, then return; the rest waits for a later call.
     on_block : callable, optional
         Called with each block index after that block is written.
+    use_symmetry : bool, optional
+        Override the configuration's ``use_symmetry`` (default True: points that are images
+        of one another under the scaling group are rescaled from one solve; see
+        :mod:`chainode.sweeps.symmetry`). It is part of the sweep: a folder resumes only
+        with the setting it was started with.
+    verify : float, optional
+        Override the configuration's ``verify`` fraction.
 
     Returns
     -------
@@ -161,6 +187,9 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     """
     t0 = time.perf_counter()
     spec = _coerce_spec(config)
+    if use_symmetry is not None or verify is not None:
+        spec = replace(spec, **({} if use_symmetry is None else {"use_symmetry": use_symmetry}),
+                       **({} if verify is None else {"verify": verify}))
     if max_blocks is not None and (isinstance(max_blocks, bool) or not isinstance(max_blocks, int)
                                    or max_blocks < 0):
         raise InputError(f"max_blocks: expected a whole number >= 0 or None, got {max_blocks!r}")
@@ -213,6 +242,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 have[i] = record
     resumed = sum(len(spec.block_points(b)) for b in done) + len(have)
     computed = failed = 0
+    tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan")}
     if todo:
         layout = _template_layout(spec)
 
@@ -233,7 +263,35 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         queue = [i for b in todo if b not in done for i in spec.block_points(b) if i not in have]
         block_of = {i: b for b in todo for i in spec.block_points(b)}
         methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in queue})
-        if queue:
+        groups = plan_groups(spec, layout, fraction=spec.verify)[0] if spec.use_symmetry and queue else []
+        jobs = _jobs(queue, groups)
+        pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
+
+        def finish_point(i: int, record: dict) -> None:
+            nonlocal computed, failed
+            journal.write(i, record)          # on disk as soon as it is back
+            have[i] = record
+            computed += 1
+            failed += not record["stats"]["success"]
+            tally[record_kind(record)] += 1
+            bar.update(1)
+            b = block_of[i]
+            if all(j in have for j in spec.block_points(b)):
+                finish_block(b)
+
+        def finish_group(g: Group) -> None:
+            state = pending[g.rep]
+            if state["solution"] is None or any(r is None for r in state["checks"].values()):
+                return
+            del pending[g.rep]
+            records = {m: member_record(g, k, state["solution"]) for k, m in enumerate(g.members)
+                       if m in state["wanted"]}
+            flagged = _check_group(g, records, state["checks"], spec, tally)
+            for m in sorted(records):
+                finish_point(m, records[m])
+            tally["flagged"] += flagged
+
+        if jobs:
             with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
                 # Start the workers and load the compiled code in them before anything else runs here
                 # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
@@ -241,30 +299,100 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                     fut.result()
                 bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
                                                        progress=progress))
-                window = max(2 * n_workers, 2)    # at most one point per worker computing, one waiting
-                queue.reverse()
-                running: dict[Future, int] = {}
+                window = max(2 * n_workers, 2)    # at most one task per worker computing, one waiting
+                jobs.reverse()
+                running: dict[Future, tuple] = {}
+                order = 0
                 try:
-                    while queue or running:
-                        while queue and len(running) < window:
-                            i = queue.pop()
-                            running[ex.submit(run_block, spec.builder, [(i, spec.point_params(i))], layout)] = i
+                    while jobs or running:
+                        while jobs and len(running) < window:
+                            job = jobs.pop()
+                            kind, i = job[0], job[1]
+                            if kind == "group":
+                                g = job[2]
+                                pending[g.rep] = {"solution": None, "wanted": set(job[3]),
+                                                  "checks": {j: None for j in g.verify if j in job[3]}}
+                                fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep), g.union, layout)
+                            else:
+                                fut = ex.submit(run_block, spec.builder, [(i, spec.point_params(i))], layout)
+                            running[fut] = (order, job)
+                            order += 1
                         finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
-                        for fut in sorted(finished, key=running.__getitem__):
-                            i = running.pop(fut)
-                            (record,) = fut.result()
-                            journal.write(i, record)          # on disk as soon as it is back
-                            have[i] = record
-                            computed += 1
-                            failed += not record["stats"]["success"]
-                            bar.update(1)
-                            b = block_of[i]
-                            if all(j in have for j in spec.block_points(b)):
-                                finish_block(b)
+                        for fut in sorted(finished, key=lambda f: running[f][0]):
+                            _, job = running.pop(fut)
+                            kind, i = job[0], job[1]
+                            if kind == "point":
+                                (record,) = fut.result()
+                                finish_point(i, record)
+                            elif kind == "group":
+                                pending[job[2].rep]["solution"] = fut.result()
+                                finish_group(job[2])
+                            else:                         # a direct solve that checks a rescaled point
+                                (record,) = fut.result()
+                                pending[job[2].rep]["checks"][i] = record
+                                finish_group(job[2])
                 finally:
                     for fut in running:
                         fut.cancel()
     journal.tidy()
     return SweepResult(path=out, n_points=spec.n_points, n_blocks=spec.n_blocks, computed=computed,
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
-                       elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected))
+                       elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected),
+                       solved=tally["solved"], rescaled=tally["rescaled"], verified=tally["verified"],
+                       flagged=tally["flagged"], verify_residual=tally["residual"], symmetry=spec.use_symmetry)
+
+
+def record_kind(record: dict) -> str:
+    """``'rescaled'`` for a point produced by rescaling, else ``'solved'``."""
+    return "rescaled" if int(record["stats"].get("rescaled_from", -1)) >= 0 else "solved"
+
+
+def _jobs(queue: list[int], groups: list[Group]) -> list[tuple]:
+    """The tasks for the points of ``queue``: one per group of images (and its checks), one per other point."""
+    group_of = {i: g for g in groups for i in g.members}
+    wanted = set(queue)
+    jobs: list[tuple] = []
+    seen: set[int] = set()
+    for i in queue:
+        g = group_of.get(i)
+        if g is None:
+            jobs.append(("point", i))
+        elif g.rep not in seen:
+            seen.add(g.rep)
+            missing = [m for m in g.members if m in wanted]
+            jobs.append(("group", g.rep, g, missing))
+            jobs.extend(("verify", j, g) for j in g.verify if j in wanted)
+    return jobs
+
+
+def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], spec: SweepSpec,
+                 tally: dict) -> int:
+    """Compare the verified members with their direct solves; flag the group beyond the solver's error.
+
+    Returns the number of points flagged. A verified point that disagrees keeps its direct solve.
+    """
+    bad = []
+    for j, direct in checks.items():
+        r = verification(records[j], direct)
+        records[j]["stats"]["verify_residual"] = r
+        tally["verified"] += 1
+        if r == r:
+            tally["residual"] = max(tally["residual"], r) if tally["residual"] == tally["residual"] else r
+        bound = verify_bound(spec.point_params(j), spec.verify_bound)
+        if not r <= bound:
+            bad.append((j, r, bound, direct))
+    if not bad:
+        return 0
+    j0, r0, bound0, _ = bad[0]
+    why = (f"rescaled point {j0} of this group (from point {g.rep}) disagrees with its direct solve by {r0:.3g} "
+           f"> {bound0:.3g}, beyond the solver's error: the points are not images of one another")
+    print(f"chainode sweep: {why}; its {len(records)} points are flagged suspect (run with use_symmetry = false "
+          "to solve every point directly)", file=sys.stderr, flush=True)
+    for rec in records.values():
+        rec["stats"]["suspect"] = True
+        rec["stats"]["message"] = f"symmetry check failed: {why}. {rec['stats']['message']}"
+    for j, r, _, direct in bad:        # a verified point that disagrees keeps its direct solve
+        stats = {**direct["stats"], "suspect": True, "verify_residual": r,
+                 "message": f"solved directly: {why}. {direct['stats']['message']}"}
+        records[j] = {**direct, "stats": stats}
+    return len(records)

@@ -30,8 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import finite_scalar
 from ..errors import InputError
 from ..params import PARAMETERS, SOLVER_KEYS, Parameter, check_params, check_value, prefixed, resolve_params
+from .symmetry import DEFAULT_VERIFY
 
 __all__ = ["DEFAULT_BLOCK_SIZE", "SweepSpec", "load_sweep_config"]
 
@@ -96,6 +98,18 @@ class SweepSpec:
         every parameter; only the solver keys (:data:`~chainode.params.SOLVER_KEYS`) are checked here.
     title : str
         A title for the output files.
+    use_symmetry : bool
+        Solve one representative per group of points that are images of one another under
+        the scaling group and rescale it for the others (:mod:`chainode.sweeps.symmetry`).
+        Default True; points that are no image of another are solved directly either way.
+    verify : float
+        Fraction of each group's rescaled points also solved directly, their disagreement
+        recorded (``verify_residual``) and flagged beyond the solver's error (default
+        :data:`~chainode.sweeps.symmetry.DEFAULT_VERIFY`, at least one per group; 0: none).
+    verify_bound : float, optional
+        Disagreement (relative to the largest displacement or velocity) beyond which a
+        verified point flags its group; default the solver's own error bar
+        (:func:`~chainode.sweeps.symmetry.verify_bound`).
     """
 
     base: Mapping = field(default_factory=dict)
@@ -104,6 +118,9 @@ class SweepSpec:
     block_size: int = DEFAULT_BLOCK_SIZE
     builder: str | None = None
     title: str = "chainode parameter sweep"
+    use_symmetry: bool = True
+    verify: float = DEFAULT_VERIFY
+    verify_bound: float | None = None
 
     def __post_init__(self) -> None:
         if self.builder is not None:
@@ -145,6 +162,17 @@ class SweepSpec:
             raise InputError(f"block_size: expected a whole number >= 1, got {bs!r}")
         if not isinstance(self.title, str):
             raise InputError(f"title: expected a string, got {self.title!r}")
+        if not isinstance(self.use_symmetry, (bool, np.bool_)):
+            raise InputError(f"use_symmetry: expected true or false, got {self.use_symmetry!r}")
+        object.__setattr__(self, "use_symmetry", bool(self.use_symmetry))
+        v = self.verify
+        if (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v)
+                or not 0 <= v <= 1):
+            raise InputError(f"verify: expected the fraction (0 to 1) of rescaled points to solve directly as "
+                             f"a check, got {v!r}")
+        object.__setattr__(self, "verify", float(v))
+        if self.verify_bound is not None:
+            object.__setattr__(self, "verify_bound", finite_scalar("verify_bound", self.verify_bound, positive=True))
         object.__setattr__(self, "base", base)
         object.__setattr__(self, "grid", grid)
         object.__setattr__(self, "points", tuple(points))
@@ -204,31 +232,34 @@ class SweepSpec:
         """A JSON-ready description (grid ranges expanded to lists)."""
         return {"base": dict(self.base), "grid": {k: list(v) for k, v in self.grid.items()},
                 "points": [dict(p) for p in self.points], "block_size": self.block_size,
-                "builder": self.builder, "title": self.title}
+                "builder": self.builder, "title": self.title, "use_symmetry": self.use_symmetry,
+                "verify": self.verify, "verify_bound": self.verify_bound}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "SweepSpec":
         """Inverse of :meth:`to_dict`; also reads a parsed TOML configuration.
 
-        Top-level keys: ``sweep`` (a table with ``block_size``, ``builder``, ``title``),
+        Top-level keys: ``sweep`` (a table with ``block_size``, ``builder``, ``title``,
+        ``use_symmetry``, ``verify``, ``verify_bound``),
         ``base``, ``grid``, ``points``; or those of :meth:`to_dict`. Unknown keys are
         an :class:`InputError` naming them.
         """
         if not isinstance(d, Mapping):
             raise InputError(f"config: expected a table, got {d!r}")
-        top = ("sweep", "base", "grid", "points", "block_size", "builder", "title")
+        settings_keys = ("block_size", "builder", "title", "use_symmetry", "verify", "verify_bound")
+        top = ("sweep", "base", "grid", "points", *settings_keys)
         for key in d:
             if key not in top:
                 raise InputError(f"{key}: unknown top-level key of a sweep configuration; allowed: "
                                  f"{list(top[:4])}")
         settings = d.get("sweep", {})
         if not isinstance(settings, Mapping):
-            raise InputError(f"sweep: expected a table [sweep] (block_size, builder, title), got {settings!r}")
+            raise InputError(f"sweep: expected a table [sweep] ({', '.join(settings_keys)}), got {settings!r}")
         settings = dict(settings)
         for key in settings:
-            if key not in ("block_size", "builder", "title"):
-                raise InputError(f"sweep.{key}: unknown key; allowed: ['block_size', 'builder', 'title']")
-        for key in ("block_size", "builder", "title"):
+            if key not in settings_keys:
+                raise InputError(f"sweep.{key}: unknown key; allowed: {list(settings_keys)}")
+        for key in settings_keys:
             if key in d:
                 settings[key] = d[key]
         return cls(base=d.get("base", {}), grid=d.get("grid", {}), points=d.get("points", ()), **settings)

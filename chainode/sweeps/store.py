@@ -25,7 +25,7 @@ from ..files import write_json
 from ..params import PARAMETERS, SOLVER_KEYS, scene_from_params, solver_settings
 from ..solvers.base import Result
 from .spec import SweepSpec
-from .worker import STATUS_EXCEPTION, Layout
+from .worker import SOLVED, STATUS_EXCEPTION, Layout
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -45,6 +45,15 @@ _STATS = {
     "wall_time": ("float64", None), "success": ("int8", None), "suspect": ("int8", None),
     "status": ("int32", None), "message": ("object", None), "t_reached": ("float64", None),
     "energy_error": ("float64", None), "solver_extra": ("object", None),
+    "rescaled_from": ("int64", -1), "rescale_factor": ("float64", None), "verify_residual": ("float64", None),
+}
+
+#: Long names of the provenance of a point in a symmetry-aware sweep (:mod:`chainode.sweeps.symmetry`).
+_PROVENANCE = {
+    "rescaled_from": "the point whose solve this point was rescaled from; -1: solved directly",
+    "rescale_factor": "lam of this point relative to the point it was rescaled from (1: solved directly)",
+    "verify_residual": "max |rescaled - direct| / max |direct| of a rescaled point also solved directly "
+                       "(displacement and velocity, the larger); NaN: not checked",
 }
 
 _BULK = {
@@ -79,6 +88,8 @@ def _attrs(name: str) -> dict:
         a["long_name"] += f"; {STATUS_EXCEPTION}: the point raised (see message)"
     if name == "message":
         a["long_name"] = "the solver's message, or the error of a point that raised"
+    if name in _PROVENANCE:
+        a = {"long_name": _PROVENANCE[name], "units": "1"}
     return a
 
 
@@ -127,7 +138,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     data["result"] = ("point", np.array([Result.from_status(r["stats"]["status"]).name for r in results],
                                         dtype=object), _attrs("result"))
     for name, (dtype, missing) in _STATS.items():
-        vals = [r["stats"][name] for r in results]
+        vals = [r["stats"].get(name, SOLVED.get(name)) for r in results]
         if missing is not None:
             vals = [missing if v is None else v for v in vals]
         data[name] = ("point", np.array(vals, dtype=dtype), _attrs(name))
@@ -148,6 +159,9 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
         "n_points": spec.n_points,
         "swept": " ".join(spec.swept),
         "sweep_json": json.dumps(spec.to_dict(), sort_keys=True),
+        "symmetry": ("on: points that are images of one another under the scaling group are rescaled from one "
+                     "solve (rescaled_from, rescale_factor; checked: verify_residual)" if spec.use_symmetry
+                     else "off: every point solved directly"),
     }
     return ds
 

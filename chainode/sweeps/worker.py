@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -21,11 +21,15 @@ from ..errors import ChainodeError, InputError
 from ..params import resolve_params, scene_from_params, solver_settings, time_scale
 from ..solvers.base import Result
 
-__all__ = ["STATUS_EXCEPTION", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
-           "reference_times", "run_block"]
+__all__ = ["STATUS_EXCEPTION", "SOLVED", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
+           "reference_times", "run_block",
+           "run_group"]
 
 #: Status code of a point whose scene could not be built or whose solve raised.
 STATUS_EXCEPTION = int(Result.POINT_RAISED)
+
+#: The provenance of a point solved directly: not rescaled (``rescaled_from = -1``), not verified.
+SOLVED = {"rescaled_from": -1, "rescale_factor": 1.0, "verify_residual": float("nan")}
 
 _WARM: set[str] = set()
 
@@ -120,13 +124,13 @@ def _record(traj, scene) -> dict:
                   "suspect": bool(getattr(s, "suspect", False)), "status": int(s.status),
                   "t_reached": float(s.t_reached), "message": str(s.message),
                   "energy_error": float(traj.energy_error),
-                  "solver_extra": json_text(s.extra)},
+                  "solver_extra": json_text(s.extra), **SOLVED},
     }
 
 
-def _failed_point(layout: Layout, method: str, error: BaseException) -> dict:
+def _failed_point(layout: Layout, method: str, error: BaseException, n_times: int | None = None) -> dict:
     """The record of a point whose scene could not be built or whose solve raised."""
-    nt, nb, nc = layout.times.size, layout.bead.size, layout.contact.size
+    nt, nb, nc = layout.times.size if n_times is None else n_times, layout.bead.size, layout.contact.size
     q = set(layout.quantities)
     shape = {"displacement": (nt, nb), "velocity": (nt, nb), "force": (nt, nc), "overlap": (nt, nc)}
     out = {name: (np.full(sh, np.nan) if name in q else None) for name, sh in shape.items()}
@@ -136,7 +140,7 @@ def _failed_point(layout: Layout, method: str, error: BaseException) -> dict:
     out["stats"] = {"method": method, "backend": "none", "nrhs": 0, "njac": 0, "nsteps": None, "nreject": None,
                     "wall_time": 0.0, "success": False, "suspect": False, "status": STATUS_EXCEPTION,
                     "t_reached": float("nan"), "message": f"{type(error).__name__}: {error}",
-                    "energy_error": float("nan"), "solver_extra": "{}"}
+                    "energy_error": float("nan"), "solver_extra": "{}", **SOLVED}
     return out
 
 
@@ -162,3 +166,27 @@ def run_block(builder: str | None, items: list[tuple[int, dict]], layout: Layout
     for method in dict.fromkeys(str(solver_settings(p)["method"]) for _, p in items):
         warm_up(method)
     return [_solve_point(builder, params, layout) for _, params in items]
+
+
+def run_group(builder: str | None, params: dict, union: np.ndarray, layout: Layout) -> dict:
+    """The task of a group of images: solve its representative at the ``union`` of the mapped output times.
+
+    Returns the representative's record at every time of ``union`` (the parent rescales it
+    for each member, :func:`chainode.sweeps.symmetry.member_record`); a failure is recorded.
+    """
+    from ..solvers import solve
+    from ..solvers.api import SuspectResultWarning
+
+    settings = solver_settings(params)
+    warm_up(str(settings["method"]))
+    union = np.asarray(union, dtype=float)
+    try:
+        scene = load_builder(builder)(params)
+        _check_layout(scene, layout, scale_of(builder, params))
+        scene = replace(scene, t_end=max(float(scene.t_end), float(union[-1])), t_out=tuple(union.tolist()))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SuspectResultWarning)
+            traj = solve(scene, raise_on_failure=False, **settings)
+    except Exception as e:  # noqa: BLE001 - recorded for every member of the group
+        return _failed_point(layout, str(settings["method"]), e, n_times=union.size)
+    return _record(traj, scene)

@@ -1,0 +1,523 @@
+"""Symmetry-aware sweeps: solve once what the scaling law gives, rescale the rest.
+
+A chain of one contact exponent ``p`` struck at ``λ v0`` moves as the chain struck at ``v0``,
+stretched: ``X(t; λ v0) = λ^(2/(p+1)) X(t0 + λ^((p−1)/(p+1)) (t − t0); v0)``, provided that
+everything else that carries a scale is scaled with ``λ`` too (:data:`SCALED_PARAMETERS`):
+static forces by ``λ^(2p/(p+1))`` (static overlaps by ``λ^(2/(p+1))``), the constant of every
+damping law by its own exponent (:meth:`chainode.ScalingExponents.damping`), gaps as lengths.
+Points of a sweep whose parameters agree once so reduced are *images* of one another: they
+form a :class:`Group`. One member, the *representative* (the group's first point), is
+solved, at the union of every member's output times mapped onto its clock (so that no
+point is interpolated, whatever window each records); every other member is the
+representative's solution rescaled (:func:`member_record`), with its provenance in its
+record: ``rescaled_from`` (the representative's index) and ``rescale_factor`` (``λ``).
+
+A fraction ``verify`` of each group's rescaled members is also solved directly
+(:func:`verification`): the relative disagreement is recorded as ``verify_residual``, and a
+disagreement beyond the solver's own error (:func:`verify_bound`) flags the whole group.
+
+What is not an image of anything is solved directly: a point of a sweep with its own
+builder, a parameter this module does not class (:data:`NEUTRAL_PARAMETERS`,
+:data:`WINDOW_PARAMETERS`, :data:`SCALED_PARAMETERS`), a contact law it cannot scale, a
+precompressed chain whose static force is not on the point's similarity line.
+
+Examples
+--------
+>>> from chainode.sweeps.symmetry import SCALED_PARAMETERS
+>>> e = SCALED_PARAMETERS["static_force"]
+>>> e.quantity, e.exponent_text, round(e.exponent(1.5), 12)
+('force', '2p/(p+1)', 1.2)
+>>> names = ("law.damping_time", "law.c", "law.chi", "background_damping")
+>>> [round(SCALED_PARAMETERS[k].exponent(1.5), 12) for k in names]
+[-0.2, 0.2, -1.0, 0.2]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..encoding import json_text
+from ..errors import ChainodeError
+
+__all__ = [
+    "ScaledParameter",
+    "SCALED_PARAMETERS",
+    "NEUTRAL_PARAMETERS",
+    "WINDOW_PARAMETERS",
+    "DEFAULT_VERIFY",
+    "MAX_UNION_TIMES",
+    "Group",
+    "symmetry_key",
+    "plan_groups",
+    "member_record",
+    "verify_bound",
+    "verification",
+]
+
+#: Fraction of each group's rescaled points that a symmetric sweep also solves directly (at least one).
+DEFAULT_VERIFY = 0.005
+
+#: Most output times one representative is solved at; a larger group is split.
+MAX_UNION_TIMES = 20000
+
+#: Relative agreement of two static forces, overlaps or damping constants reduced to one velocity.
+_MATCH_RTOL = 1e-12
+
+
+@dataclass(frozen=True)
+class ScaledParameter:
+    """How a parameter of the parameter language follows the scaling group.
+
+    Attributes
+    ----------
+    name : str
+        The parameter (``law.<constant>`` for the constant of a contact law).
+    quantity : str
+        What it is: ``'velocity'``, ``'force'``, ``'length'``, ``'time'``, ``'damping'``.
+    exponent_text : str
+        The exponent ``σ`` of ``x → λ^σ x``, as text.
+    exponent : callable
+        ``σ(p)``.
+    description : str
+    """
+
+    name: str
+    quantity: str
+    exponent_text: str
+    exponent: Callable[[float], float] = field(repr=False)
+    description: str = ""
+
+
+def _law_exponent(cls) -> Callable[[float], float]:
+    """The exponent of a rate law's constant, from the law itself (no second formula here)."""
+
+    def sigma(p: float) -> float:
+        return cls(**{cls.constant: 1.0}).scaling_exponent(p)
+
+    return sigma
+
+
+def _damping_exponent(q: float) -> Callable[[float], float]:
+    def sigma(p: float) -> float:
+        from ..similarity import scaling_exponents
+
+        return scaling_exponents(p).damping(q)
+
+    return sigma
+
+
+def _scaled_parameters() -> dict[str, ScaledParameter]:
+    from .. import dissipation  # noqa: F401 - registers the dissipative laws
+    from ..contacts import LAWS
+
+    rows = [
+        ScaledParameter("lam", "velocity", "1", lambda p: 1.0, "the impact-velocity factor: the group's coordinate"),
+        ScaledParameter("v0", "velocity", "1", lambda p: 1.0, "the reference impact velocity"),
+        ScaledParameter(
+            "static_force",
+            "force",
+            "2p/(p+1)",
+            lambda p: 2.0 * p / (p + 1.0),
+            "precompression: static overlaps then scale as lengths",
+        ),
+        ScaledParameter("l0", "length", "2/(p+1)", lambda p: 2.0 / (p + 1.0), "static overlap of contact 1"),
+        ScaledParameter("gap", "length", "2/(p+1)", lambda p: 2.0 / (p + 1.0), "initial gap of a loose contact"),
+        ScaledParameter(
+            "t_end",
+            "time",
+            "-(p-1)/(p+1)",
+            lambda p: -(p - 1.0) / (p + 1.0),
+            "the window: need not follow (the representative is solved at the union of its "
+            "members' mapped output times)",
+        ),
+        ScaledParameter(
+            "background_damping",
+            "damping",
+            "(p-1)/(p+1)",
+            _damping_exponent(0.0),
+            "a damping rate on each bead against a fixed frame (q = 0)",
+        ),
+    ]
+    for name, cls in sorted(LAWS.items()):
+        if getattr(cls, "dissipative", False) and getattr(cls, "constant", ""):
+            sigma = _law_exponent(cls)
+            rows.append(
+                ScaledParameter(
+                    f"law.{cls.constant}",
+                    "damping",
+                    f"{sigma(1.5):+.4g} at p = 1.5",
+                    sigma,
+                    f"the damping constant of the {name!r} law",
+                )
+            )
+    return {r.name: r for r in rows}
+
+
+#: Which parameter scales with which exponent under ``v → λ v`` (see the module docstring).
+SCALED_PARAMETERS: dict[str, ScaledParameter] = _scaled_parameters()
+
+#: Parameters that are the same at every image (the chain, its contacts, what is recorded, the solver).
+NEUTRAL_PARAMETERS = frozenset(
+    {
+        "chain",
+        "n_left",
+        "n_middle",
+        "n_right",
+        "r_large",
+        "r_small",
+        "radius_ratio",
+        "n_beads",
+        "radius",
+        "material",
+        "p",
+        "k",
+        "left_wall",
+        "right_wall",
+        "t_start",
+        "beads",
+        "quantities",
+        "method",
+        "rtol",
+        "atol",
+        "energy_bound",
+        "options",
+    }
+)
+
+#: Parameters of the time window: every member may record its own (see :data:`MAX_UNION_TIMES`).
+WINDOW_PARAMETERS = frozenset({"t_end", "n_out", "scale_time"})
+
+
+@dataclass(frozen=True)
+class _Key:
+    exact: tuple
+    p: float
+    velocity: float
+    invariants: tuple[float, ...]
+
+
+def symmetry_key(params: Mapping) -> _Key | str:
+    """What a point's images share (exact part, ``p``, invariants), or why the point has none.
+
+    The invariants are the scaled parameters reduced to unit impact velocity (``F0 / v^(2p/(p+1))``,
+    a damping constant ``c / v^σ``); two points are images when their exact parts are equal and
+    their invariants agree to 1e-12.
+    """
+    from ..contacts import law_from_spec
+    from ..params import resolve_params
+
+    try:
+        q = resolve_params(params)
+    except ChainodeError as e:
+        return f"its parameters do not resolve ({e})"
+    known = NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | set(SCALED_PARAMETERS) | {"law"}
+    unclassed = sorted(k for k in q if k not in known)
+    if unclassed:
+        return f"parameter(s) {unclassed} are not classed for the scaling group"
+    v = q["lam"] * q["v0"]
+    if not (isinstance(v, float) and math.isfinite(v) and v > 0):
+        return "its impact velocity is not > 0"
+    p = float(q["p"])
+    try:
+        law = law_from_spec(q["law"], "law")
+    except ChainodeError as e:
+        return f"its law does not build ({e})"
+    invariants = []
+    law_part: tuple = (type(law).__name__,)
+    if getattr(law, "dissipative", False):
+        name = f"law.{getattr(law, 'constant', '')}"
+        if name not in SCALED_PARAMETERS:
+            return f"its contact law {getattr(law, 'name', law)!r} has no scaling exponent"
+        invariants.append(float(getattr(law, law.constant)) / v ** SCALED_PARAMETERS[name].exponent(p))
+    elif dataclasses.is_dataclass(law) and dataclasses.fields(law):
+        return f"its contact law {getattr(law, 'name', law)!r} has constants the scaling group does not class"
+    exact = tuple((k, json_text(q[k])) for k in sorted(NEUTRAL_PARAMETERS) if k in q) + (("law", law_part),)
+    for name in sorted(SCALED_PARAMETERS):
+        if name in ("lam", "v0", "t_end") or name.startswith("law.") or name not in q:
+            continue
+        value = q[name]
+        if value is None:
+            exact += ((name, None),)
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{name} = {value!r} is not a number"
+        invariants.append(float(value) / v ** SCALED_PARAMETERS[name].exponent(p))
+    return _Key(exact, p, float(v), tuple(invariants))
+
+
+def _same_invariants(a: Sequence[float], b: Sequence[float]) -> bool:
+    return len(a) == len(b) and all(x == y or abs(x - y) <= _MATCH_RTOL * max(abs(x), abs(y)) for x, y in zip(a, b))
+
+
+@dataclass(frozen=True, eq=False)
+class Group:
+    """Points that are images of one another, and how the representative is solved for them.
+
+    Attributes
+    ----------
+    members : tuple of int
+        Point indices, the representative first.
+    factors : tuple of float
+        ``λ`` of each member relative to the representative (its impact velocity over the
+        representative's; 1 for the representative).
+    p : float
+        Contact exponent of the chain.
+    union : ndarray
+        Output times at which the representative is solved, in s (its own clock).
+    samples : tuple of ndarray
+        For each member, the indices in ``union`` of its output times mapped onto that clock.
+    times : tuple of ndarray
+        Each member's own (physical) output times, in s.
+    verify : tuple of int
+        Rescaled members that are also solved directly.
+    """
+
+    members: tuple[int, ...]
+    factors: tuple[float, ...]
+    p: float
+    union: np.ndarray
+    samples: tuple[np.ndarray, ...]
+    times: tuple[np.ndarray, ...]
+    verify: tuple[int, ...]
+
+    @property
+    def rep(self) -> int:
+        return self.members[0]
+
+
+def _member_times(params: Mapping, layout, builder) -> np.ndarray | None:
+    """A point's physical output times as its scene would have them, or None if they miss the layout."""
+    from ..params import resolve_params, time_scale
+
+    q = resolve_params(params)
+    t0 = float(q["t_start"])
+    try:
+        s = time_scale(q)
+    except ChainodeError:
+        return None
+    t1 = t0 + (q["t_end"] - t0) * s
+    if not t1 > t0 or q["n_out"] != layout.times.size or t0 != layout.t_start:
+        return None
+    t = np.linspace(t0, t1, int(q["n_out"]))
+    ref = t0 + (t - t0) / s
+    span = float(np.max(np.abs(layout.times))) or 1.0
+    if not np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span):
+        return None
+    return t
+
+
+def _union(mapped: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The sorted union of the mapped times (values closer than 1e-13 of the span merged), and each one's samples."""
+    allt = np.sort(np.concatenate(mapped))
+    span = max(float(allt[-1] - allt[0]), float(np.max(np.abs(allt))), 1e-300)
+    keep = np.concatenate([[True], np.diff(allt) > 1e-13 * span])
+    union = allt[keep]
+    samples = []
+    for tau in mapped:
+        j = np.clip(np.searchsorted(union, tau), 1, max(union.size - 1, 1))
+        left = np.maximum(j - 1, 0)
+        pick = np.where(
+            np.abs(union[left] - tau) <= np.abs(union[np.minimum(j, union.size - 1)] - tau),
+            left,
+            np.minimum(j, union.size - 1),
+        )
+        samples.append(pick.astype(np.int64))
+    return union, samples
+
+
+def _verify_choice(members: Sequence[int], factors: Sequence[float], fraction: float) -> tuple[int, ...]:
+    rest = sorted(range(1, len(members)), key=lambda k: factors[k])
+    if not rest or fraction <= 0:
+        return ()
+    n = min(len(rest), math.ceil(fraction * len(rest)))
+    if n == 1:  # the farthest image: the most demanding check
+        return (members[max(rest, key=lambda k: abs(math.log(factors[k])))],)
+    picks = sorted({int(round(x)) for x in np.linspace(0, len(rest) - 1, n)})
+    return tuple(members[rest[k]] for k in picks)
+
+
+def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], t0: float, fraction: float) -> list[Group]:
+    """The groups of one set of images (split where one union would exceed :data:`MAX_UNION_TIMES`)."""
+    out: list[Group] = []
+    start = 0
+    while start < len(members):
+        stop = len(members)
+        while True:
+            v_rep = keys[start].velocity
+            f = [keys[k].velocity / v_rep for k in range(start, stop)]
+            b = (keys[start].p - 1.0) / (keys[start].p + 1.0)
+            mapped = [t0 + fk**b * (times[k] - t0) for fk, k in zip(f, range(start, stop))]
+            union, samples = _union(mapped)
+            if union.size <= MAX_UNION_TIMES or stop - start == 1:
+                break
+            stop = start + max(1, (stop - start) // 2)
+        mem = tuple(members[start:stop])
+        out.append(
+            Group(
+                members=mem,
+                factors=tuple(f),
+                p=keys[start].p,
+                union=union,
+                samples=tuple(samples),
+                times=tuple(times[start:stop]),
+                verify=_verify_choice(mem, f, fraction),
+            )
+        )
+        start = stop
+    return out
+
+
+def plan_groups(spec, layout, *, fraction: float) -> tuple[list[Group], dict[int, str]]:
+    """The groups of images of a sweep, and why each other point is solved directly.
+
+    Deterministic in the configuration alone (a resumed sweep plans the same groups).
+    Groups of one point are not returned: that point is solved directly.
+    """
+    if spec.builder is not None:
+        return [], {i: "the sweep has its own builder" for i in range(spec.n_points)}
+    buckets: dict[tuple, list[tuple[list[int], list[_Key], list[np.ndarray]]]] = {}
+    alone: dict[int, str] = {}
+    for i in range(spec.n_points):
+        params = spec.point_params(i)
+        key = symmetry_key(params)
+        if isinstance(key, str):
+            alone[i] = key
+            continue
+        t = _member_times(params, layout, spec.builder)
+        if t is None:
+            alone[i] = "its output times do not fit the sweep's"
+            continue
+        for mem, ks, ts in buckets.setdefault((key.exact, key.p), []):
+            if _same_invariants(ks[0].invariants, key.invariants):
+                mem.append(i), ks.append(key), ts.append(t)
+                break
+        else:
+            buckets[(key.exact, key.p)].append(([i], [key], [t]))
+    groups: list[Group] = []
+    for sets in buckets.values():
+        for mem, ks, ts in sets:
+            for g in _close(mem, ks, ts, float(layout.t_start), fraction):
+                if len(g.members) == 1:
+                    alone[g.rep] = "no other point of the sweep is its image"
+                else:
+                    groups.append(g)
+    groups.sort(key=lambda g: g.rep)
+    return groups, alone
+
+
+def member_record(group: Group, k: int, solution: Mapping) -> dict:
+    """The record of ``group.members[k]``: the representative's ``solution`` rescaled by its factor.
+
+    Displacements and overlaps are multiplied by ``λ^(2/(p+1))``, velocities by ``λ``, forces
+    by ``λ^(2p/(p+1))``, energies by ``λ²``, at the member's samples of the union.
+    """
+    lam = group.factors[k]
+    p = group.p
+    amp, force = lam ** (2.0 / (p + 1.0)), lam ** (2.0 * p / (p + 1.0))
+    idx = group.samples[k]
+
+    def sc(name, factor):
+        a = solution[name]
+        return None if a is None else np.asarray(a)[idx] * factor
+
+    s = dict(solution["stats"])
+    rep = group.rep
+    extra = {
+        "symmetry": "representative" if k == 0 else "rescaled",
+        "rescaled_from": rep,
+        "rescale_factor": lam,
+        "group_size": len(group.members),
+        "union_times": int(group.union.size),
+    }
+    if k == 0:
+        stats = {
+            **s,
+            "solver_extra": _merge_extra(s.get("solver_extra", "{}"), extra),
+            "rescaled_from": -1,
+            "rescale_factor": 1.0,
+        }
+    else:
+        t0 = float(group.times[k][0])
+        b = (p - 1.0) / (p + 1.0)
+        stats = {
+            **s,
+            "nrhs": 0,
+            "njac": 0,
+            "nsteps": 0,
+            "nreject": 0,
+            "wall_time": 0.0,
+            "t_reached": t0 + (float(s["t_reached"]) - t0) / lam**b,
+            "message": f"rescaled from point {rep} by lam = {lam:.12g} (exact: X(t; lam v) = "
+            f"lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v)); its solver said: {s['message']}",
+            "solver_extra": _merge_extra(s.get("solver_extra", "{}"), {**extra, "source_nrhs": s["nrhs"]}),
+            "rescaled_from": rep,
+            "rescale_factor": lam,
+        }
+    stats["verify_residual"] = float("nan")
+    return {
+        "displacement": sc("displacement", amp),
+        "velocity": sc("velocity", lam),
+        "force": sc("force", force),
+        "overlap": sc("overlap", amp),
+        "energy": np.asarray(solution["energy"])[idx] * lam**2,
+        "time_phys": np.asarray(group.times[k], dtype=float),
+        "radius": solution["radius"],
+        "mass": solution["mass"],
+        "impact_velocity": float(solution["impact_velocity"]) * lam,
+        "stats": stats,
+    }
+
+
+def _merge_extra(text: str, more: dict) -> str:
+    import json
+
+    try:
+        d = json.loads(text) if text else {}
+    except ValueError:
+        d = {}
+    if not isinstance(d, dict):
+        d = {"solver": d}
+    d.update(more)
+    return json_text(d)
+
+
+def verify_bound(params: Mapping, bound: float | None = None) -> float:
+    """The disagreement beyond which a rescaled point is flagged: ``bound``, else the solver's own error bar.
+
+    The solver's bar is that of :mod:`chainode.benchmark`: ``WRONG_FACTOR · rtol`` (the global
+    error of an adaptive method on the container is honestly up to ~6e4 × rtol), at most
+    ``ERROR_BOUND`` (1 %).
+    """
+    if bound is not None:
+        return float(bound)
+    from ..benchmark import ERROR_BOUND, WRONG_FACTOR
+    from ..params import solver_settings
+
+    rtol = solver_settings(params).get("rtol")
+    if not isinstance(rtol, (int, float)) or isinstance(rtol, bool) or not rtol > 0:
+        return ERROR_BOUND
+    return min(WRONG_FACTOR * float(rtol), ERROR_BOUND)
+
+
+def verification(rescaled: Mapping, direct: Mapping) -> float:
+    """The relative disagreement of a rescaled record and a direct solve of the same point.
+
+    ``max |x_r − x_d| / max |x_d|`` over displacements, and the same for velocities; the larger.
+    NaN if the direct solve failed or recorded neither.
+    """
+    if not direct["stats"]["success"]:
+        return float("nan")
+    worst = float("nan")
+    for name in ("displacement", "velocity"):
+        a, b = rescaled.get(name), direct.get(name)
+        if a is None or b is None:
+            continue
+        scale = float(np.max(np.abs(b)))
+        r = float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / (scale or 1.0)
+        worst = r if not worst >= r else worst
+    return worst

@@ -1,0 +1,184 @@
+"""Symmetry-aware sweeps: images are rescaled from one solve, checked, and only where the law is exact."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import chainode as cn
+from chainode.cli import main
+from chainode.params import PARAMETERS
+from chainode.sweeps import SweepSpec, open_sweep, sweep
+from chainode.sweeps import symmetry as sym
+
+#: Six small steel beads; a physical window (the same for every lam): the representative is solved at the
+#: union of the members' mapped output times.
+BASE = {"chain": "uniform", "n_beads": 6, "radius": 2e-3, "t_end": 5e-5, "n_out": 11, "method": "dp5", "rtol": 1e-11}
+LAMS = [1.0, 2.5, 4.0, 8.0]
+
+
+def relative(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def direct_twin(spec, path):
+    sweep(spec, path, workers=1, progress=False, use_symmetry=False)
+    return open_sweep(path)
+
+
+def test_images_are_rescaled_from_one_solve_and_agree_with_direct_solves(tmp_path):
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=3, verify=1.0)
+    r = sweep(spec, tmp_path / "sym", workers=1, progress=False)
+    assert (r.computed, r.solved, r.rescaled, r.verified, r.flagged, r.symmetry) == (4, 1, 3, 3, 0, True)
+    ds = open_sweep(tmp_path / "sym")
+    direct = direct_twin(spec, tmp_path / "direct")
+    # provenance: which point, by which factor, and that it was rescaled (no solver work of its own)
+    np.testing.assert_array_equal(ds.rescaled_from, [-1, 0, 0, 0])
+    np.testing.assert_allclose(ds.rescale_factor, LAMS, rtol=1e-15)
+    assert list(ds.nrhs.values[1:]) == [0, 0, 0] and int(ds.nrhs[0]) > 0
+    assert all(str(m).startswith("rescaled from point 0 by lam = ") for m in ds.message.values[1:])
+    assert ds.attrs["symmetry"].startswith("on:")
+    assert (direct.rescaled_from == -1).all() and direct.attrs["symmetry"].startswith("off:")
+    # every point records its own window and times; the rescaled data are the direct solves to the solver's error
+    xr.testing.assert_equal(ds.time_phys, direct.time_phys)
+    for q in ("displacement", "velocity", "energy"):
+        assert relative(ds[q].values, direct[q].values) < 1e-9, q
+    np.testing.assert_allclose(ds.impact_velocity, direct.impact_velocity, rtol=1e-15)
+    res = ds.verify_residual.values
+    assert np.isnan(res[0]) and np.all(res[1:] < 1e-9) and r.verify_residual == pytest.approx(np.max(res[1:]))
+    # the rescaled points are physical runs too: their energy is the direct runs' energy
+    assert (ds.success == 1).all() and (ds.suspect == 0).all()
+
+
+def test_a_loaded_chain_off_the_similarity_line_is_solved_point_by_point(tmp_path):
+    base = {**BASE, "static_force": 2.0, "right_wall": "same"}
+    r = sweep(SweepSpec(base=base, grid={"lam": LAMS}, block_size=4), tmp_path / "off", workers=1, progress=False)
+    assert (r.solved, r.rescaled) == (4, 0)
+    assert (open_sweep(tmp_path / "off").rescaled_from == -1).all()
+    # on the line (F0 scaled with lam^(2p/(p+1)), static overlaps with lam^(2/(p+1))) the points are images
+    p = 1.5
+    points = [{"lam": lm, "static_force": 2.0 * lm ** (2 * p / (p + 1))} for lm in LAMS]
+    spec = SweepSpec(base={**BASE, "right_wall": "same"}, points=points, block_size=4, verify=0.0)
+    r = sweep(spec, tmp_path / "on", workers=1, progress=False)
+    assert (r.solved, r.rescaled, r.verified) == (1, 3, 0)
+    on, direct = open_sweep(tmp_path / "on"), direct_twin(spec, tmp_path / "on_direct")
+    assert relative(on.displacement.values, direct.displacement.values) < 1e-9
+    assert relative(on.velocity.values, direct.velocity.values) < 1e-9
+
+
+def test_damping_groups_only_when_its_constant_follows_its_exponent(tmp_path):
+    sigma = cn.ViscoelasticHertz(damping_time=1e-6).scaling_exponent(1.5)  # -1/5: a time constant
+    assert sym.SCALED_PARAMETERS["law.damping_time"].exponent(1.5) == pytest.approx(sigma)
+    fixed = SweepSpec(base={**BASE, "law": {"name": "viscoelastic", "damping_time": 2e-6}}, grid={"lam": [1.0, 8.0]})
+    assert sweep(fixed, tmp_path / "fixed", workers=1, progress=False).rescaled == 0
+    points = [{"lam": lm, "law": {"name": "viscoelastic", "damping_time": 2e-6 * lm**sigma}} for lm in (1.0, 8.0)]
+    spec = SweepSpec(base=BASE, points=points, verify=0.0)
+    assert sweep(spec, tmp_path / "scaled", workers=1, progress=False).rescaled == 1
+    a, b = open_sweep(tmp_path / "scaled"), direct_twin(spec, tmp_path / "scaled_direct")
+    assert relative(a.velocity.values, b.velocity.values) < 1e-9
+    # the energy lost is not small here: the check compares a dissipative run, not a free one
+    assert float(a.energy.isel(point=1, time=-1) / a.energy.isel(point=1, time=0)) < 0.99
+
+
+def test_a_wrong_grouping_is_caught_by_the_check(tmp_path, monkeypatch):
+    """Class the static force as neutral (a bug): the fixed-F0 points are grouped, and the check must fire."""
+    monkeypatch.setattr(sym, "NEUTRAL_PARAMETERS", sym.NEUTRAL_PARAMETERS | {"static_force"})
+    monkeypatch.delitem(sym.SCALED_PARAMETERS, "static_force")
+    base = {**BASE, "static_force": 5.0, "right_wall": "same", "rtol": 1e-10}
+    spec = SweepSpec(base=base, grid={"lam": [1.0, 4.0, 8.0]}, block_size=3, verify=0.5)
+    r = sweep(spec, tmp_path / "bad", workers=1, progress=False)
+    assert (r.rescaled, r.verified, r.flagged) == (1, 1, 3)
+    ds = open_sweep(tmp_path / "bad")
+    assert (ds.suspect == 1).all()
+    checked = int(np.flatnonzero(np.isfinite(ds.verify_residual.values))[0])
+    assert checked == 2  # the farthest image (lam = 8) is the one checked
+    assert float(ds.verify_residual[checked]) > sym.verify_bound(spec.point_params(2))
+    assert int(ds.rescaled_from[checked]) == -1  # it keeps its direct solve
+    assert str(ds.message.values[checked]).startswith("solved directly: rescaled point 2")
+    assert str(ds.message.values[1]).startswith("symmetry check failed:")
+    direct = direct_twin(spec, tmp_path / "direct")
+    assert relative(ds.displacement.isel(point=checked).values, direct.displacement.isel(point=checked).values) == 0
+
+
+def test_an_interrupted_symmetric_sweep_resumes_to_the_same_data(tmp_path):
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS + [3.0, 5.0]}, block_size=2, verify=0.0)
+    out = tmp_path / "s"
+
+    def interrupt(block):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # stopped once the first block is on disk: the rest is in flight
+        sweep(spec, out, workers=1, on_block=interrupt, progress=False)
+    assert len(list(out.glob("block_*.nc"))) == 1
+    r = sweep(spec, out, workers=1, progress=False)
+    assert r.complete and r.resumed >= 2 and r.rescaled == r.computed
+    whole = tmp_path / "whole"
+    sweep(spec, whole, workers=1, progress=False)
+    xr.testing.assert_identical(open_sweep(out).drop_vars("wall_time"), open_sweep(whole).drop_vars("wall_time"))
+    # a second run into the finished folder checks every block (rescaled points included) and does nothing
+    assert sweep(spec, out, workers=1, progress=False).resumed == spec.n_points
+
+
+def test_every_parameter_is_classed_for_the_scaling_group():
+    classed = sym.NEUTRAL_PARAMETERS | sym.WINDOW_PARAMETERS | set(sym.SCALED_PARAMETERS) | {"law"}
+    missing = sorted(set(PARAMETERS) - classed)
+    assert not missing, (
+        f"class the new parameter(s) {missing} in chainode.sweeps.symmetry (NEUTRAL_PARAMETERS if "
+        "they are the same at every image, SCALED_PARAMETERS with their exponent otherwise)"
+    )
+    e = cn.scaling_exponents(1.5)
+    assert sym.SCALED_PARAMETERS["static_force"].exponent(1.5) == pytest.approx(e.force)
+    assert sym.SCALED_PARAMETERS["l0"].exponent(1.5) == pytest.approx(e.amplitude)
+    assert sym.SCALED_PARAMETERS["background_damping"].exponent(3.0) == pytest.approx(0.5)  # (p-1)/(p+1)
+    assert sym.SCALED_PARAMETERS["law.chi"].exponent(1.5) == pytest.approx(-1.0)
+    assert sym.SCALED_PARAMETERS["law.c"].exponent(1.5) == pytest.approx(e.damping(0.0))
+
+
+def test_a_custom_parameter_or_builder_is_never_grouped():
+    assert isinstance(sym.symmetry_key({**BASE, "lam": 2.0}), sym._Key)
+    assert "impact velocity" in sym.symmetry_key({**BASE, "lam": 0.0})
+    spec = SweepSpec(base={**BASE, "tag": "x"}, grid={"lam": [1.0, 2.0]}, builder="chainode.params:scene_from_params")
+    groups, alone = sym.plan_groups(spec, None, fraction=0.0)
+    assert groups == [] and set(alone) == {0, 1}
+
+
+def test_symmetry_settings_in_the_config_and_on_the_command_line(tmp_path, capsys):
+    cfg = tmp_path / "s.toml"
+    body = (
+        '[base]\nchain = "uniform"\nn_beads = 4\nradius = 2e-3\nt_end = 3e-5\nn_out = 5\nmethod = "dp5"\n'
+        "[grid]\nlam = [1.0, 2.0, 4.0]\n"
+    )
+    cfg.write_text("[sweep]\nuse_symmetry = false\nverify = 0.5\n" + body)
+    spec = cn.load_sweep_config(cfg)
+    assert (spec.use_symmetry, spec.verify) == (False, 0.5)
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "off"), "--workers", "1", "--quiet"]) == 0
+    assert "symmetry  off: every point solved directly" in capsys.readouterr().out
+    assert (
+        main(
+            [
+                "sweep",
+                str(cfg),
+                "--out",
+                str(tmp_path / "on"),
+                "--workers",
+                "1",
+                "--quiet",
+                "--symmetry",
+                "--verify",
+                "1",
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "symmetry  on: 1 solved, 2 rescaled from an image's solve; 2 checked by a direct solve" in out
+    main(["info", str(tmp_path / "on")])
+    assert "symmetry   on: 1 solved, 2 rescaled, 2 checked" in capsys.readouterr().out
+    for line, name in (
+        ("use_symmetry = 1", "use_symmetry"),
+        ("verify = 2.0", "verify"),
+        ("verify_bound = -1.0", "verify_bound"),
+        ("symmetry = true", "sweep.symmetry"),
+    ):
+        cfg.write_text(f"[sweep]\n{line}\n" + body)
+        with pytest.raises(cn.InputError, match=rf"^{name}: "):
+            cn.load_sweep_config(cfg)
