@@ -32,10 +32,11 @@ def test_images_are_rescaled_from_one_solve_and_agree_with_direct_solves(tmp_pat
     ds = open_sweep(tmp_path / "sym")
     direct = direct_twin(spec, tmp_path / "direct")
     # provenance: which point, by which factor, and that it was rescaled (no solver work of its own)
-    np.testing.assert_array_equal(ds.rescaled_from, [-1, 0, 0, 0])
-    np.testing.assert_allclose(ds.rescale_factor, LAMS, rtol=1e-15)
-    assert list(ds.nrhs.values[1:]) == [0, 0, 0] and int(ds.nrhs[0]) > 0
-    assert all(str(m).startswith("rescaled from point 0 by lam = ") for m in ds.message.values[1:])
+    # (the fastest point is the representative: every other window maps inside its own)
+    np.testing.assert_array_equal(ds.rescaled_from, [3, 3, 3, -1])
+    np.testing.assert_allclose(ds.rescale_factor, np.array(LAMS) / 8.0, rtol=1e-15)
+    assert list(ds.nrhs.values[:3]) == [0, 0, 0] and int(ds.nrhs[3]) > 0
+    assert all(str(m).startswith("rescaled from point 3 by lam = ") for m in ds.message.values[:3])
     assert ds.attrs["symmetry"].startswith("on:")
     assert (direct.rescaled_from == -1).all() and direct.attrs["symmetry"].startswith("off:")
     # every point records its own window and times; the rescaled data are the direct solves to the solver's error
@@ -44,9 +45,20 @@ def test_images_are_rescaled_from_one_solve_and_agree_with_direct_solves(tmp_pat
         assert relative(ds[q].values, direct[q].values) < 1e-9, q
     np.testing.assert_allclose(ds.impact_velocity, direct.impact_velocity, rtol=1e-15)
     res = ds.verify_residual.values
-    assert np.isnan(res[0]) and np.all(res[1:] < 1e-9) and r.verify_residual == pytest.approx(np.max(res[1:]))
+    assert np.isnan(res[3]) and np.all(res[:3] < 1e-9) and r.verify_residual == pytest.approx(np.max(res[:3]))
     # the rescaled points are physical runs too: their energy is the direct runs' energy
     assert (ds.success == 1).all() and (ds.suspect == 0).all()
+
+
+def test_a_group_too_big_for_one_recording_is_split(tmp_path, monkeypatch):
+    # room for 25 output times of the recording: each representative serves two points of the physical window
+    monkeypatch.setattr(sym, "MAX_UNION_BYTES", 25 * 8 * (2 * 6 + 2))
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=4, verify=0.0)
+    r = sweep(spec, tmp_path / "split", workers=1, progress=False)
+    assert (r.solved, r.rescaled) == (2, 2)
+    ds, direct = open_sweep(tmp_path / "split"), direct_twin(spec, tmp_path / "direct")
+    np.testing.assert_array_equal(ds.rescaled_from, [1, -1, 3, -1])
+    assert relative(ds.displacement.values, direct.displacement.values) < 1e-9
 
 
 def test_a_loaded_chain_off_the_similarity_line_is_solved_point_by_point(tmp_path):
@@ -90,10 +102,10 @@ def test_a_wrong_grouping_is_caught_by_the_check(tmp_path, monkeypatch):
     ds = open_sweep(tmp_path / "bad")
     assert (ds.suspect == 1).all()
     checked = int(np.flatnonzero(np.isfinite(ds.verify_residual.values))[0])
-    assert checked == 2  # the farthest image (lam = 8) is the one checked
-    assert float(ds.verify_residual[checked]) > sym.verify_bound(spec.point_params(2))
+    assert checked == 0  # the farthest image of the representative (lam = 8) is the one checked
+    assert float(ds.verify_residual[checked]) > sym.verify_bound(spec.point_params(0))
     assert int(ds.rescaled_from[checked]) == -1  # it keeps its direct solve
-    assert str(ds.message.values[checked]).startswith("solved directly: rescaled point 2")
+    assert str(ds.message.values[checked]).startswith("solved directly: rescaled point 0")
     assert str(ds.message.values[1]).startswith("symmetry check failed:")
     direct = direct_twin(spec, tmp_path / "direct")
     assert relative(ds.displacement.isel(point=checked).values, direct.displacement.isel(point=checked).values) == 0

@@ -11,7 +11,9 @@ Three guarantees, each in one place:
   parent to ``DIR/.points/point_<index>.npz`` (atomically, zip CRC-checked, no pickles)
   as soon as its worker returns it, within the time of one point; a block file is
   assembled when its last point is in and its point files are then removed. A kill
-  loses only the points being computed at that moment (one per worker).
+  loses only the points being computed at that moment (one per worker). The points of a
+  group of images (:mod:`chainode.sweeps.symmetry`) are written together, as one
+  ``DIR/.points/bundle_<first index>.npz``, removed once all of them are in block files.
 - **Resume trusts contents, not names.** Every block file is read in full (its Fletcher-32
   checksums are verified by the read) and must hold exactly the points the configuration
   assigns it: same sweep, same block number, the same point indices and swept values. A
@@ -117,6 +119,7 @@ class PointJournal:
     def __init__(self, folder: Path, digest: str) -> None:
         self.dir = Path(folder) / POINTS_DIR
         self.digest = digest
+        self._bundles: dict[Path, set[int]] = {}   # bundle file -> its points not yet in a block file
 
     def path(self, index: int) -> Path:
         return self.dir / f"point_{index:09d}.npz"
@@ -153,6 +156,68 @@ class PointJournal:
         for i in indices:
             with contextlib.suppress(FileNotFoundError):
                 self.path(i).unlink()
+        self._release(indices)
+
+    # ------------------------------------------------------------------ bundles
+    # The points of a group of images (chainode.sweeps.symmetry) reach disk together, as one file:
+    # writing (and later deleting) one small file per rescaled point would cost more than computing it.
+    def bundle_path(self, first: int) -> Path:
+        return self.dir / f"bundle_{first:09d}.npz"
+
+    def write_bundle(self, records: dict[int, dict]) -> None:
+        """Write the records of several points (the members of a group) atomically, as one file."""
+        indices = sorted(records)
+        rows = [records[i] for i in indices]
+        arrays = {}
+        for name in _ARRAYS:
+            present = [r.get(name) is not None for r in rows]
+            if any(present) and not all(present):
+                raise AssertionError(name)  # pragma: no cover - every point of a sweep records the same
+            if all(present):
+                arrays[name] = np.stack([np.asarray(r[name]) for r in rows])
+        meta = {"indices": indices, "digest": self.digest,
+                "impact_velocity": [float(r["impact_velocity"]) for r in rows], "stats": [r["stats"] for r in rows]}
+        self.dir.mkdir(exist_ok=True)
+        with atomic_path(self.bundle_path(indices[0])) as tmp, open(tmp, "wb") as f:
+            np.savez(f, __meta__=np.array(json.dumps(meta, allow_nan=True)), **arrays)
+        self._bundles[self.bundle_path(indices[0])] = set(indices)
+
+    def read_bundles(self) -> dict[int, dict]:
+        """The records of every whole bundle of this sweep on disk (a damaged or foreign one is set aside)."""
+        out: dict[int, dict] = {}
+        if not self.dir.is_dir():
+            return out
+        for path in sorted(self.dir.glob("bundle_*.npz")):
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    meta = json.loads(str(z["__meta__"]))
+                    arrays = {name: np.array(z[name]) for name in _ARRAYS if name in z.files}
+                if meta.get("digest") != self.digest:
+                    raise DataError("it belongs to another sweep")
+                indices = [int(i) for i in meta["indices"]]
+                got = {}
+                for k, i in enumerate(indices):
+                    rec = {name: (arrays[name][k] if name in arrays else None) for name in _ARRAYS}
+                    rec["impact_velocity"] = float(meta["impact_velocity"][k])
+                    rec["stats"] = dict(meta["stats"][k])
+                    got[i] = rec
+            except Exception:  # noqa: BLE001 - a damaged bundle is recomputed, whatever is wrong with it
+                with contextlib.suppress(OSError):
+                    set_aside(path)
+                continue
+            self._bundles[path] = set(indices)
+            out.update(got)
+        return out
+
+    def _release(self, indices) -> None:
+        """Delete the bundles whose every point is now in a block file."""
+        gone = set(indices)
+        for path, left in list(self._bundles.items()):
+            left -= gone
+            if not left:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                del self._bundles[path]
 
     def tidy(self) -> None:
         """Remove the journal's folder once no point is left in it (a finished sweep holds only its files)."""

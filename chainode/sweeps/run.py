@@ -235,11 +235,15 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         todo = todo[:max_blocks]
     journal = PointJournal(out, spec_digest(spec.to_dict()))
     have: dict[int, dict] = {}                     # finished points of unfinished blocks (on disk)
+    bundled = journal.read_bundles()
     for b in todo:
         for i in spec.block_points(b):
             record = journal.read(i)
+            if record is None:
+                record = bundled.get(i)
             if record is not None:
                 have[i] = record
+    journal.remove([i for b in done for i in spec.block_points(b)])   # bundles whose points are all in blocks
     resumed = sum(len(spec.block_points(b)) for b in done) + len(have)
     computed = failed = 0
     tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan")}
@@ -267,9 +271,10 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         jobs = _jobs(queue, groups)
         pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
 
-        def finish_point(i: int, record: dict) -> None:
+        def finish_point(i: int, record: dict, journaled: bool = False) -> None:
             nonlocal computed, failed
-            journal.write(i, record)          # on disk as soon as it is back
+            if not journaled:
+                journal.write(i, record)      # on disk as soon as it is back
             have[i] = record
             computed += 1
             failed += not record["stats"]["success"]
@@ -287,10 +292,13 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             records = {m: member_record(g, k, state["solution"]) for k, m in enumerate(g.members)
                        if m in state["wanted"]}
             flagged = _check_group(g, records, state["checks"], spec, tally)
+            journal.write_bundle(records)     # the group's points on disk together, as they are back
             for m in sorted(records):
-                finish_point(m, records[m])
+                finish_point(m, records[m], journaled=True)
             tally["flagged"] += flagged
 
+        if len(jobs) == 1 and executor is None and scheduler is None and not local_dask:
+            workers = 1                       # one task (a single group): no pool to start for it
         if jobs:
             with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
                 # Start the workers and load the compiled code in them before anything else runs here

@@ -52,8 +52,8 @@ _STATS = {
 _PROVENANCE = {
     "rescaled_from": "the point whose solve this point was rescaled from; -1: solved directly",
     "rescale_factor": "lam of this point relative to the point it was rescaled from (1: solved directly)",
-    "verify_residual": "max |rescaled - direct| / max |direct| of a rescaled point also solved directly "
-                       "(displacement and velocity, the larger); NaN: not checked",
+    "verify_residual": "max |rescaled - direct| / max |direct| of the displacements of a rescaled point also "
+                       "solved directly; NaN: not checked",
 }
 
 _BULK = {

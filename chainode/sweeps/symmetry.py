@@ -6,7 +6,7 @@ everything else that carries a scale is scaled with ``λ`` too (:data:`SCALED_PA
 static forces by ``λ^(2p/(p+1))`` (static overlaps by ``λ^(2/(p+1))``), the constant of every
 damping law by its own exponent (:meth:`chainode.ScalingExponents.damping`), gaps as lengths.
 Points of a sweep whose parameters agree once so reduced are *images* of one another: they
-form a :class:`Group`. One member, the *representative* (the group's first point), is
+form a :class:`Group`. One member, the *representative* (the fastest point), is
 solved, at the union of every member's output times mapped onto its clock (so that no
 point is interpolated, whatever window each records); every other member is the
 representative's solution rescaled (:func:`member_record`), with its provenance in its
@@ -49,8 +49,8 @@ __all__ = [
     "SCALED_PARAMETERS",
     "NEUTRAL_PARAMETERS",
     "WINDOW_PARAMETERS",
-    "DEFAULT_VERIFY",
-    "MAX_UNION_TIMES",
+    "DEFAULT_VERIFY", "VERIFY_FLOOR",
+    "MAX_UNION_BYTES",
     "Group",
     "symmetry_key",
     "plan_groups",
@@ -62,8 +62,14 @@ __all__ = [
 #: Fraction of each group's rescaled points that a symmetric sweep also solves directly (at least one).
 DEFAULT_VERIFY = 0.005
 
-#: Most output times one representative is solved at; a larger group is split.
-MAX_UNION_TIMES = 20000
+#: The least disagreement a check flags: below it two direct solves of the same point by two good
+#: methods already differ (dp5 and DOP853 at rtol 1e-12 on the container over 2 program time units:
+#: 3e-7 of max |x|; the dynamics amplify every error after t ≈ 1.5).
+VERIFY_FLOOR = 1e-6
+
+#: Most memory (bytes) the recording of one representative may take at the union of its members'
+#: output times; a group whose union needs more is split.
+MAX_UNION_BYTES = 64 * 2**20
 
 #: Relative agreement of two static forces, overlaps or damping constants reduced to one velocity.
 _MATCH_RTOL = 1e-12
@@ -189,7 +195,7 @@ NEUTRAL_PARAMETERS = frozenset(
     }
 )
 
-#: Parameters of the time window: every member may record its own (see :data:`MAX_UNION_TIMES`).
+#: Parameters of the time window: every member may record its own (see :data:`MAX_UNION_BYTES`).
 WINDOW_PARAMETERS = frozenset({"t_end", "n_out", "scale_time"})
 
 
@@ -261,7 +267,8 @@ class Group:
     Attributes
     ----------
     members : tuple of int
-        Point indices, the representative first.
+        Point indices, the representative (the fastest point) first, then by decreasing
+        impact velocity.
     factors : tuple of float
         ``λ`` of each member relative to the representative (its impact velocity over the
         representative's; 1 for the representative).
@@ -341,8 +348,18 @@ def _verify_choice(members: Sequence[int], factors: Sequence[float], fraction: f
     return tuple(members[rest[k]] for k in picks)
 
 
-def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], t0: float, fraction: float) -> list[Group]:
-    """The groups of one set of images (split where one union would exceed :data:`MAX_UNION_TIMES`)."""
+def _bytes_per_time(layout) -> int:
+    """Bytes the recording of one output time takes (every recorded array, and the time)."""
+    q = set(layout.quantities)
+    per_bead = sum(name in q for name in ("displacement", "velocity"))
+    per_contact = sum(name in q for name in ("force", "overlap"))
+    return 8 * (per_bead * layout.bead.size + per_contact * layout.contact.size + 2)
+
+
+def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], layout, fraction: float) -> list[Group]:
+    """The groups of one set of images (split where one union would exceed :data:`MAX_UNION_BYTES`)."""
+    t0 = float(layout.t_start)
+    most = max(2, MAX_UNION_BYTES // _bytes_per_time(layout))
     out: list[Group] = []
     start = 0
     while start < len(members):
@@ -353,7 +370,7 @@ def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], t0: fl
             b = (keys[start].p - 1.0) / (keys[start].p + 1.0)
             mapped = [t0 + fk**b * (times[k] - t0) for fk, k in zip(f, range(start, stop))]
             union, samples = _union(mapped)
-            if union.size <= MAX_UNION_TIMES or stop - start == 1:
+            if union.size <= most or stop - start == 1:
                 break
             stop = start + max(1, (stop - start) // 2)
         mem = tuple(members[start:stop])
@@ -401,7 +418,11 @@ def plan_groups(spec, layout, *, fraction: float) -> tuple[list[Group], dict[int
     groups: list[Group] = []
     for sets in buckets.values():
         for mem, ks, ts in sets:
-            for g in _close(mem, ks, ts, float(layout.t_start), fraction):
+            # the fastest point first: it is the representative, and with one physical window for every
+            # point the others' windows map inside its own (no solve past the window any point asks for)
+            order = sorted(range(len(mem)), key=lambda k: (-ks[k].velocity, mem[k]))
+            mem, ks, ts = [mem[k] for k in order], [ks[k] for k in order], [ts[k] for k in order]
+            for g in _close(mem, ks, ts, layout, fraction):
                 if len(g.members) == 1:
                     alone[g.rep] = "no other point of the sweep is its image"
                 else:
@@ -490,8 +511,8 @@ def verify_bound(params: Mapping, bound: float | None = None) -> float:
     """The disagreement beyond which a rescaled point is flagged: ``bound``, else the solver's own error bar.
 
     The solver's bar is that of :mod:`chainode.benchmark`: ``WRONG_FACTOR · rtol`` (the global
-    error of an adaptive method on the container is honestly up to ~6e4 × rtol), at most
-    ``ERROR_BOUND`` (1 %).
+    error of an adaptive method on the container is honestly up to ~6e4 × rtol), at least
+    :data:`VERIFY_FLOOR` and at most ``ERROR_BOUND`` (1 %).
     """
     if bound is not None:
         return float(bound)
@@ -501,23 +522,23 @@ def verify_bound(params: Mapping, bound: float | None = None) -> float:
     rtol = solver_settings(params).get("rtol")
     if not isinstance(rtol, (int, float)) or isinstance(rtol, bool) or not rtol > 0:
         return ERROR_BOUND
-    return min(WRONG_FACTOR * float(rtol), ERROR_BOUND)
+    return min(max(WRONG_FACTOR * float(rtol), VERIFY_FLOOR), ERROR_BOUND)
 
 
 def verification(rescaled: Mapping, direct: Mapping) -> float:
     """The relative disagreement of a rescaled record and a direct solve of the same point.
 
-    ``max |x_r − x_d| / max |x_d|`` over displacements, and the same for velocities; the larger.
-    NaN if the direct solve failed or recorded neither.
+    ``max |x_r − x_d| / max |x_d|`` over the displacements (the velocities if only they are
+    recorded; NaN if neither is, or the direct solve failed). Displacements are what the
+    self-similarity law and the solver's tolerance speak of; the velocities of the light beads
+    late in a window carry more of the solver's own error.
     """
     if not direct["stats"]["success"]:
         return float("nan")
-    worst = float("nan")
     for name in ("displacement", "velocity"):
         a, b = rescaled.get(name), direct.get(name)
         if a is None or b is None:
             continue
         scale = float(np.max(np.abs(b)))
-        r = float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / (scale or 1.0)
-        worst = r if not worst >= r else worst
-    return worst
+        return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / (scale or 1.0)
+    return float("nan")
