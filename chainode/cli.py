@@ -402,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "configuration says use_symmetry = false")
     w.add_argument("--verify", type=float, default=None, metavar="FRACTION",
                    help="fraction of the rescaled points also solved directly as a check (default: the "
-                        "configuration's verify, 0.005; at least one per group)")
+                        "configuration's verify, 0.001; at least one per group)")
     w.set_defaults(func=_sweep)
     r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
                        description="Build the chain and scene of CONFIG, solve it, write the result with "

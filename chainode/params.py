@@ -44,7 +44,7 @@ from .solvers.base import DEFAULT_METHOD
 
 __all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "CONTACT_TYPES", "DEFAULT_METHOD", "check_value",
            "check_params", "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed",
-           "contact_types", "check_law"]
+           "contact_types", "check_law", "BUILDER_PARAMETERS"]
 
 
 #: A function from a parameter's key to the name an error message shows.
@@ -103,7 +103,8 @@ def _p(name, default, kind, unit, description, chains=(), bound=""):
 
 #: Every parameter :func:`scene_from_params` understands, with its default.
 PARAMETERS: dict[str, Parameter] = dict([
-    _p("chain", "container", "str", "", "chain builder: 'container' or 'uniform'"),
+    _p("chain", "container", "str", "", "chain builder: 'container', 'uniform', 'tapered', 'dimer', 'decorated', "
+       "'impurity' or 'random'"),
     _p("n_left", 20, "int", "", "large beads before the small ones", ("container",), "0"),
     _p("n_middle", 100, "int", "", "small beads in the middle", ("container",), "0"),
     _p("n_right", 20, "int", "", "large beads after the small ones", ("container",), "0"),
@@ -111,8 +112,9 @@ PARAMETERS: dict[str, Parameter] = dict([
     _p("r_small", None, "float", "m", "radius of the small beads (default 2e-3 m, or radius_ratio * r_large)",
        ("container",), "positive"),
     _p("radius_ratio", None, "float", "", "r_small / r_large (instead of r_small)", ("container",), "positive"),
-    _p("n_beads", 10, "int", "", "number of beads", ("uniform",), "1"),
-    _p("radius", 4e-3, "float", "m", "bead radius", ("uniform",), "positive"),
+    _p("n_beads", 10, "int", "", "number of beads", ("uniform", "tapered", "impurity", "random"), "1"),
+    _p("radius", 4e-3, "float", "m", "bead radius (tapered: of bead 1, forward; random: the mean)",
+       ("uniform", "tapered", "impurity", "random"), "positive"),
     _p("material", "steel", "material", "", "'steel' or a table {youngs_modulus, poisson_ratio, density}"),
     _p("p", 1.5, "float", "", "contact exponent of every contact (> 1)"),
     _p("k", None, "float", "N m-p", "contact constant of every contact (default: Hertz theory, p = 1.5 only)",
@@ -145,19 +147,49 @@ PARAMETERS: dict[str, Parameter] = dict([
     _p("strain_bound", "law", "strain", "", "largest strain overlap/R* accepted before a result is flagged "
        "suspect: 'law' (each contact law's own, 0.1), a number, or 'none' (no check)"),
     _p("options", {}, "table", "", "method-specific options passed to chainode.solve"),
+    # the chains of the literature (chainode.chain_builders), one parameter per builder argument
+    _p("taper", 0.05, "float", "", "radius ratio step q: R_i = R_1 (1 - q)^(i-1)", ("tapered",), "nonnegative"),
+    _p("direction", "forward", "str", "", "'forward' (struck at the large end) or 'backward' (the small end)",
+       ("tapered",)),
+    _p("n_pairs", 10, "int", "", "number of a-b pairs", ("dimer",), "1"),
+    _p("radius_a", 4e-3, "float", "m", "radius of bead a", ("dimer",), "positive"),
+    _p("radius_b", 2e-3, "float", "m", "radius of bead b", ("dimer",), "positive"),
+    _p("material_b", None, "material", "", "material of bead b (default: material)", ("dimer",)),
+    _p("odd", False, "bool", "", "end with one more bead a", ("dimer",)),
+    _p("n_cells", 10, "int", "", "number of cells (one large bead, n_small small ones)", ("decorated",), "1"),
+    _p("radius_large", 4e-3, "float", "m", "radius of the large beads", ("decorated",), "positive"),
+    _p("radius_small", 2e-3, "float", "m", "radius of the small beads", ("decorated",), "positive"),
+    _p("n_small", 1, "int", "", "small beads between two large ones", ("decorated",), "1"),
+    _p("material_small", None, "material", "", "material of the small beads (default: material)", ("decorated",)),
+    _p("closed", True, "bool", "", "end with a large bead", ("decorated",)),
+    _p("impurities", [], "labels", "", "1-based labels of the impurity beads", ("impurity",)),
+    _p("impurity_radius", None, "float", "m", "radius of the impurities (default: radius)", ("impurity",),
+       "positive"),
+    _p("impurity_material", None, "material", "", "material of the impurities (default: material)", ("impurity",)),
+    _p("spread", 0.1, "float", "", "uniform: radii in radius (1 +- spread); lognormal: sd of ln R", ("random",),
+       "nonnegative"),
+    _p("seed", None, "int", "", "seed of the random radii (required: the same seed gives the same chain)",
+       ("random",), "0"),
+    _p("distribution", "uniform", "str", "", "'uniform' or 'lognormal'", ("random",)),
 ])
+
+#: The parameters of the chain builders of :mod:`chainode.chain_builders` (chain = 'tapered', ...).
+BUILDER_PARAMETERS = ("taper", "direction", "n_pairs", "radius_a", "radius_b", "material_b", "odd", "n_cells",
+                      "radius_large", "radius_small", "n_small", "material_small", "closed", "impurities",
+                      "impurity_radius", "impurity_material", "spread", "seed", "distribution")
 
 #: Parameters that go to :func:`chainode.solve`, whatever the builder.
 SOLVER_KEYS = ("method", "rtol", "atol", "energy_bound", "strain_bound", "options")
 
-#: The chain builders of the ``chain`` parameter.
-CHAINS = ("container", "uniform")
+#: The chain builders of the ``chain`` parameter (the last five: :mod:`chainode.chain_builders`).
+CHAINS = ("container", "uniform", "tapered", "dimer", "decorated", "impurity", "random")
 
 _WALLS = ("none", "same", "rigid")
 
 #: The contact types of each chain builder (keys of ``contact_laws``).
 CONTACT_TYPES: dict[str, tuple[str, ...]] = {"container": ("large-large", "large-small", "small-small", "wall"),
                                             "uniform": ("bead-bead", "wall")}
+CONTACT_TYPES.update({name: ("bead-bead", "wall") for name in CHAINS[2:]})   # the chains of the literature
 _MATERIAL_KEYS = ("youngs_modulus", "poisson_ratio", "density", "name")
 
 
@@ -336,6 +368,7 @@ def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
 
 #: Arguments of the builders (Chain, Scene) that carry another parameter's value.
 _BUILT_FROM = {"impact_velocity": "v0", "overlap": "l0", "contact": "l0"}
+_BUILT_FROM.update(material_a="material")     # dimer_chain's first material is the chain's material
 
 
 def _parameter_name(argument: str, name: Namer) -> str | None:
@@ -397,15 +430,19 @@ def _build(q: Mapping):
             r_small = 2e-3 if q["radius_ratio"] is None else q["radius_ratio"] * q["r_large"]
         radii = Chain.container(q["n_left"], q["n_middle"], q["n_right"], r_large=q["r_large"],
                                 r_small=r_small, material=mat).radius
-    else:
+    elif q["chain"] == "uniform":
         radii = Chain.uniform(q["n_beads"], radius=q["radius"], material=mat).radius
     laws = q["law"]
     by_type = q["contact_laws"]
-    if by_type:
-        types = contact_types(q)
-        laws = [by_type.get(t, q["law"]) for t in types] if types else q["law"]
-    chain = Chain.from_beads(radii, mat, p=q["p"], k=q["k"], static_force=q["static_force"], law=laws,
-                             gap=q["gap"], background_damping=q["background_damping"], **walls)
+    options = {"p": q["p"], "k": q["k"], "static_force": q["static_force"], "gap": q["gap"],
+               "background_damping": q["background_damping"], **walls}
+    if q["chain"] in ("container", "uniform"):
+        if by_type:
+            types = contact_types(q)
+            laws = [by_type.get(t, q["law"]) for t in types] if types else q["law"]
+        chain = Chain.from_beads(radii, mat, law=laws, **options)
+    else:                                   # the chains of the literature: one bead-bead type
+        chain = _literature_chain(q, mat, law=by_type.get("bead-bead", q["law"]), **options)
     if "wall" in by_type:
         from dataclasses import replace
 
@@ -442,6 +479,40 @@ def contact_types(q: Mapping) -> list[str]:
     section = [0] * q["n_left"] + [1] * q["n_middle"] + [0] * q["n_right"]
     names = {(0, 0): "large-large", (1, 1): "small-small"}
     return [names.get((a, b), "large-small") for a, b in zip(section[:-1], section[1:])]
+
+
+def _material(value):
+    from .materials import STEEL, Material
+
+    return None if value is None else STEEL if value == "steel" else Material(**value)
+
+
+def _literature_chain(q: Mapping, mat, **options):
+    """A chain of :mod:`chainode.chain_builders` from the resolved parameters ``q``."""
+    from .chain_builders import BUILDERS
+
+    kind = q["chain"]
+    if kind == "tapered":
+        args = {"n_beads": q["n_beads"], "radius": q["radius"], "taper": q["taper"], "direction": q["direction"]}
+    elif kind == "dimer":
+        args = {"n_pairs": q["n_pairs"], "radius_a": q["radius_a"], "radius_b": q["radius_b"], "material_a": mat,
+                "material_b": _material(q["material_b"]), "odd": q["odd"]}
+        mat = None
+    elif kind == "decorated":
+        args = {"n_cells": q["n_cells"], "radius_large": q["radius_large"], "radius_small": q["radius_small"],
+                "n_small": q["n_small"], "material_small": _material(q["material_small"]), "closed": q["closed"]}
+    elif kind == "impurity":
+        args = {"n_beads": q["n_beads"], "radius": q["radius"], "impurities": list(q["impurities"]),
+                "impurity_radius": q["impurity_radius"], "impurity_material": _material(q["impurity_material"])}
+    else:
+        if q["seed"] is None:
+            raise InputError("seed: a random chain needs a seed (a whole number >= 0: the same seed gives the "
+                             "same chain)")
+        args = {"n_beads": q["n_beads"], "radius": q["radius"], "spread": q["spread"], "seed": q["seed"],
+                "distribution": q["distribution"]}
+    if mat is not None:
+        args["material"] = mat
+    return BUILDERS[kind](**args, **options)
 
 
 def time_scale(q: Mapping) -> float:

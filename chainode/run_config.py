@@ -7,7 +7,9 @@ m s-1, N); the defaults are those of the sweep parameters
 point with the same values build the same scene.
 
 ``[chain]``
-    ``builder`` (``"container"`` or ``"uniform"``; default ``"container"``); for the
+    ``builder`` (``"container"``, ``"uniform"``, or a chain of the literature:
+    ``"tapered"``, ``"dimer"``, ``"decorated"``, ``"impurity"``, ``"random"`` with the
+    parameters of ``chainode.chain_builders`` listed in the sweep guide; default ``"container"``); for the
     container ``n_left``, ``n_middle``, ``n_right``, ``r_large`` (m), ``r_small`` (m)
     or ``radius_ratio``; for a uniform chain ``n_beads``, ``radius`` (m); for both
     ``material`` (``"steel"`` or a table ``{youngs_modulus, poisson_ratio, density}``
@@ -53,7 +55,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
-from .params import resolve_params, scene_from_params, solver_settings
+from .params import BUILDER_PARAMETERS, resolve_params, scene_from_params, solver_settings
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -72,6 +74,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "solver": ("method", "rtol", "atol", "energy_bound", "strain_bound", "options"),
     "output": ("path", "overwrite", "title", "dtype"),
 }
+
+SECTIONS["chain"] += BUILDER_PARAMETERS     # the chains of the literature (chainode.chain_builders)
 
 _RENAMED = {"builder": "chain", "impact_velocity": "v0"}
 

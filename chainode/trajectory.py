@@ -164,9 +164,34 @@ class Recorder:
         self.n_recorded = max(self.n_recorded, j + 1)
 
     def record_many(self, j0: int, Y: np.ndarray) -> None:
-        """Store rows of ``Y`` (shape ``(n, 2M)``) as outputs ``j0, j0+1, ...``."""
-        for r in range(Y.shape[0]):
-            self.record(j0 + r, Y[r])
+        """Store rows of ``Y`` (shape ``(n, 2M)``) as outputs ``j0, j0+1, ...``.
+
+        The same numbers as :meth:`record` row by row, in array operations (one compiled
+        call for the energies): a solve at many output times is not bound by recording them.
+        """
+        Y = np.asarray(Y, dtype=float)
+        k = Y.shape[0]
+        if k == 0:
+            return
+        rows = slice(j0, j0 + k)
+        n = 2 * self.params.inv_mass.shape[0]
+        if Y.shape[1] > n:
+            self.dissipated[rows] = Y[:, n]
+            Y = Y[:, :n]
+        X = Y[:, 0::2]
+        if self.displacement is not None:
+            self.displacement[rows] = X[:, self.idx]
+        if self.velocity is not None:
+            self.velocity[rows] = Y[:, 1::2][:, self.idx]
+        if self.overlap is not None:
+            self.overlap[rows] = kernel.overlaps(X, self.params)[:, self.cidx]
+        if self.force is not None:
+            self.force[rows] = kernel.forces(X, self.params, self.cidx)
+        if self.sensor is not None:
+            for r in range(k):
+                self.sensor[j0 + r] = sensor_force(Y[r], self.params)[self.idx]
+        self.energy[rows] = kernel.energy_series(np.ascontiguousarray(Y), self.params)
+        self.n_recorded = max(self.n_recorded, j0 + k)
 
     def trajectory(self, stats: SolverStats) -> "Trajectory":
         scene = self.scene

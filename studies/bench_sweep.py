@@ -36,7 +36,8 @@ def container_lambda_sweep(n_points: int, method: str, rtol: float, block_size: 
         base={"chain": "container", "v0": 0.2, "t_end": 2.0204e-3, "scale_time": True, "n_out": 201,
               "beads": [28, 140], "method": method, "rtol": rtol},
         grid={"lam": {"start": 1.0, "stop": 8.0, "num": n_points, "spacing": "log"}},
-        block_size=block_size, title="benchmark: container lambda sweep")
+        block_size=block_size, title="benchmark: container lambda sweep",
+        use_symmetry=False)   # the throughput of solves (studies/symmetric_sweeps.py: what symmetry saves)
 
 
 def cpu_seconds() -> float:

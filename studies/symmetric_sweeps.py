@@ -1,16 +1,19 @@
 """What symmetry saves a sweep: the same sweep with and without it, side by side in one run.
 
-Two sweeps of the granular container (``Chain.container()``: 20 x 4 mm, 100 x 2 mm, 20 x 4 mm
+Three sweeps of the granular container (``Chain.container()``: 20 x 4 mm, 100 x 2 mm, 20 x 4 mm
 steel beads), ``dp5`` at rtol 1e-12, 201 output times of beads 1, 20, 28, 120 and 140:
 
 - **unloaded**: bead 1 struck at ``lam * 0.2 m/s`` for ``lam`` log-spaced in [1, 8], the
   window of 2 program time units shrunk by ``lam^(-1/5)`` (``studies/sweep_container_lambda.toml``
   with more points and a tighter tolerance);
-- **loaded** (``right_wall = 'same'``): a sweep over ``(v0, F0)`` along the similarity line of the
-  precompressed chain, ``v0 = 0.2 lam`` m/s, ``F0 = 1 N · lam^(2p/(p+1))`` (static overlaps then
-  scale as ``lam^(2/(p+1))``), one physical window of 2 program time units for every point
-  (so the representative, the fastest point, is solved at the union of the others' output
-  times mapped onto its clock: up to 201 per point).
+- **loaded** (``right_wall = 'same'``): a sweep over the impact velocity and the static force
+  along the similarity line of the precompressed chain, ``lam * 0.2`` m/s and
+  ``F0 = 1 N · lam^(2p/(p+1))`` (static overlaps then scale as ``lam^(2/(p+1))``), the window
+  shrunk as above;
+- **loaded_v0**: the same line as a sweep over ``(v0, F0)`` with one physical window of 2
+  program time units for every point, so the representative (the fastest point) is solved
+  at the union of the others' output times mapped onto its clock: ~201 per point, each one
+  recorded (and its energy computed), which is what this row costs.
 
 Each sweep runs with symmetry (one representative solved, the other points rescaled;
 ``verify = 0``, and once more with the default ``verify`` fraction) a few times, median wall
@@ -69,9 +72,15 @@ def unloaded(lam_values, block_size: int, **kw) -> SweepSpec:
 
 
 def loaded(lam_values, block_size: int, **kw) -> SweepSpec:
+    points = [{"lam": float(x), "static_force": F0 * float(x) ** (2 * P / (P + 1))} for x in lam_values]
+    return SweepSpec(base=base(right_wall="same", scale_time=True), points=points, block_size=block_size,
+                     title="symmetric sweeps: loaded container along its similarity line", **kw)
+
+
+def loaded_v0(lam_values, block_size: int, **kw) -> SweepSpec:
     points = [{"v0": V0 * float(x), "static_force": F0 * float(x) ** (2 * P / (P + 1))} for x in lam_values]
     return SweepSpec(base=base(right_wall="same"), points=points, block_size=block_size,
-                     title="symmetric sweeps: loaded container along its similarity line", **kw)
+                     title="symmetric sweeps: loaded container along its similarity line, one window", **kw)
 
 
 def timed(spec: SweepSpec, folder: Path, workers: int):
@@ -147,7 +156,7 @@ def tighter(make, values) -> float:
     worst = 0.0
     for i in (0, len(values) // 3, 2 * len(values) // 3):
         b = cn.solve(scene_from_params(spec.point_params(i)), method="dp5", rtol=1e-13)
-        if spec.point_params(i).get("scale_time"):
+        if spec.point_params(i).get("scale_time") or "lam" in spec.point_params(i):
             a = cn.rescale(rep, values[i] / values[fastest]).displacement
         else:   # one physical window: the fastest run at the times the slower one maps onto
             f = values[i] / values[fastest]
@@ -208,8 +217,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="symmetric_sweeps_") as d:
         tmp = Path(d)
         timed(unloaded(lams(4), args.block_size, verify=0.0), tmp / "warm", args.workers)   # imports, compiled code
-        rows = [measure("unloaded", unloaded, n, n_direct, repeats, args.workers, args.block_size, tmp),
-                measure("loaded", loaded, n, n_direct, repeats, args.workers, args.block_size, tmp)]
+        rows = [measure(name, make, n, n_direct, repeats, args.workers, args.block_size, tmp)
+                for name, make in (("unloaded", unloaded), ("loaded", loaded), ("loaded_v0", loaded_v0))]
     text = report(rows, args.workers, args.block_size)
     ds = xr.Dataset({k: ("sweep", np.array([w[k] for w in rows])) for k in rows[0] if k != "sweep"},
                     coords={"sweep": ("sweep", np.array([w["sweep"] for w in rows], dtype=object))})

@@ -72,3 +72,76 @@ def test_plot_chain_draws_every_bead_to_scale(tmp_path):
     plt.close(fig)
     with pytest.raises(cn.InputError, match="^chain"):
         cn.plot_chain("not a chain")
+
+
+# ----------------------------------------------------------------------------- in configuration files
+GLASS = {"youngs_modulus": 63e9, "poisson_ratio": 0.23, "density": 2500.0, "name": "glass"}
+
+
+@pytest.mark.parametrize(
+    "params, chain",
+    [
+        ({"chain": "tapered", "n_beads": 6, "taper": 0.1, "direction": "backward"},
+         lambda: cn.tapered_chain(6, taper=0.1, direction="backward")),
+        ({"chain": "dimer", "n_pairs": 3, "radius_a": 3e-3, "radius_b": 3e-3, "material_b": GLASS, "odd": True},
+         lambda: cn.dimer_chain(3, 3e-3, 3e-3, material_b=cn.Material(**GLASS), odd=True)),
+        ({"chain": "decorated", "n_cells": 3, "radius_small": 1e-3, "n_small": 2, "closed": False},
+         lambda: cn.decorated_chain(3, 4e-3, 1e-3, n_small=2, closed=False)),
+        ({"chain": "impurity", "n_beads": 8, "impurities": [3, 6], "impurity_radius": 2e-3,
+          "impurity_material": GLASS, "right_wall": "rigid"},
+         lambda: cn.impurity_chain(8, impurities=[3, 6], impurity_radius=2e-3,
+                                   impurity_material=cn.Material(**GLASS), right_wall="rigid")),
+        ({"chain": "random", "n_beads": 7, "spread": 0.3, "seed": 11, "distribution": "lognormal"},
+         lambda: cn.random_chain(7, spread=0.3, seed=11, distribution="lognormal")),
+    ],
+)
+def test_a_config_names_the_chains_of_the_literature(params, chain):
+    from chainode.params import scene_from_params
+
+    built, want = scene_from_params(params).chain, chain()
+    np.testing.assert_array_equal(built.radius, want.radius)
+    np.testing.assert_array_equal(built.mass, want.mass)
+    np.testing.assert_array_equal(built.k, want.k)
+    assert (built.right_wall is None) == (want.right_wall is None)
+
+
+def test_chain_builders_run_from_toml_and_sweep(tmp_path):
+    from chainode.cli import main
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[chain]\nbuilder = "random"\nn_beads = 6\nradius = 2e-3\nspread = 0.2\nseed = 4\n'
+                   '[scene]\nimpact_velocity = 0.1\nt_end = 4e-5\nn_out = 9\n[solver]\nmethod = "dp5"\n')
+    assert main(["run", str(cfg), "--out", str(tmp_path / "r.nc")]) == 0
+    ds = cn.load_dataset(tmp_path / "r.nc")
+    np.testing.assert_array_equal(ds.radius.values, cn.random_chain(6, radius=2e-3, spread=0.2, seed=4).radius)
+    assert float(ds.energy_error.max()) < 1e-6            # a physical run: energy kept
+    # a sweep over the taper ratio: the beads change from point to point, recorded per point
+    spec = cn.SweepSpec(base={"chain": "tapered", "n_beads": 5, "radius": 2e-3, "t_end": 3e-5, "n_out": 5},
+                        grid={"taper": [0.0, 0.2]})
+    cn.sweep(spec, tmp_path / "s", workers=1, progress=False)
+    sw = cn.open_sweep(tmp_path / "s")
+    assert sw.radius.dims == ("point", "bead")
+    np.testing.assert_allclose(sw.radius.isel(point=1), 2e-3 * 0.8 ** np.arange(5), rtol=1e-15)
+    assert (sw.rescaled_from == -1).all()                 # two chains: no point is an image of the other
+
+
+@pytest.mark.parametrize(
+    "toml, name",
+    [
+        ('[chain]\nbuilder = "random"\n', "chain.seed"),                     # a random chain needs its seed
+        ('[chain]\nbuilder = "tapered"\ntaper = 1.2\n', "chain.taper"),
+        ('[chain]\nbuilder = "tapered"\ndirection = "up"\n', "chain.direction"),
+        ('[chain]\nbuilder = "dimer"\ntaper = 0.1\n', "chain.taper"),       # applies to another chain
+        ('[chain]\nbuilder = "dimer"\nmaterial_b = "glass"\n', "chain.material_b"),
+        ('[chain]\nbuilder = "impurity"\nn_beads = 5\nimpurities = [9]\n', "chain.impurities"),
+        ('[chain]\nbuilder = "random"\nseed = 1\ndistribution = "normal"\n', "chain.distribution"),
+        ('[chain]\nbuilder = "spiral"\n', "chain.builder"),
+    ],
+)
+def test_bad_chain_keys_in_a_config_are_named(tmp_path, toml, name):
+    from chainode.run_config import load_run_config
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(toml)
+    with pytest.raises(cn.InputError, match=rf"^{name}: "):
+        load_run_config(cfg).scene()

@@ -43,13 +43,15 @@ import numpy as np
 
 from ..encoding import json_text
 from ..errors import ChainodeError
+from ..params import BUILDER_PARAMETERS
 
 __all__ = [
     "ScaledParameter",
     "SCALED_PARAMETERS",
     "NEUTRAL_PARAMETERS",
     "WINDOW_PARAMETERS",
-    "DEFAULT_VERIFY", "VERIFY_FLOOR",
+    "DEFAULT_VERIFY",
+    "VERIFY_FLOOR",
     "MAX_UNION_BYTES",
     "Group",
     "symmetry_key",
@@ -59,12 +61,13 @@ __all__ = [
     "verification",
 ]
 
-#: Fraction of each group's rescaled points that a symmetric sweep also solves directly (at least one).
-DEFAULT_VERIFY = 0.005
+#: Fraction of each group's rescaled points a symmetric sweep also solves directly: at least one, the farthest
+#: image first (a wrong grouping shows most there: its error grows with ``|log λ|``).
+DEFAULT_VERIFY = 0.001
 
 #: The least disagreement a check flags: below it two direct solves of the same point by two good
 #: methods already differ (dp5 and DOP853 at rtol 1e-12 on the container over 2 program time units:
-#: 3e-7 of max |x|; the dynamics amplify every error after t ≈ 1.5).
+#: 3e-7 of ``max |x|``; the dynamics amplify every error after t ≈ 1.5).
 VERIFY_FLOOR = 1e-6
 
 #: Most memory (bytes) the recording of one representative may take at the union of its members'
@@ -156,7 +159,7 @@ def _scaled_parameters() -> dict[str, ScaledParameter]:
                 ScaledParameter(
                     f"law.{cls.constant}",
                     "damping",
-                    f"{sigma(1.5):+.4g} at p = 1.5",
+                    f"(p-1-2q)/(p+1), q = {cls.__name__}.overlap_power(p) ({sigma(1.5):+.4g} at p = 1.5)",
                     sigma,
                     f"the damping constant of the {name!r} law",
                 )
@@ -169,31 +172,11 @@ SCALED_PARAMETERS: dict[str, ScaledParameter] = _scaled_parameters()
 
 #: Parameters that are the same at every image (the chain, its contacts, what is recorded, the solver).
 NEUTRAL_PARAMETERS = frozenset(
-    {
-        "chain",
-        "n_left",
-        "n_middle",
-        "n_right",
-        "r_large",
-        "r_small",
-        "radius_ratio",
-        "n_beads",
-        "radius",
-        "material",
-        "p",
-        "k",
-        "left_wall",
-        "right_wall",
-        "t_start",
-        "beads",
-        "quantities",
-        "method",
-        "rtol",
-        "atol",
-        "energy_bound",
-        "options",
-    }
-)
+    (
+        "chain n_left n_middle n_right r_large r_small radius_ratio n_beads radius material p k left_wall right_wall "
+        "t_start beads quantities method rtol atol energy_bound options"
+    ).split()
+) | frozenset(BUILDER_PARAMETERS)  # the chains of the literature: their geometry and materials
 
 #: Parameters of the time window: every member may record its own (see :data:`MAX_UNION_BYTES`).
 WINDOW_PARAMETERS = frozenset({"t_end", "n_out", "scale_time"})
@@ -242,7 +225,7 @@ def symmetry_key(params: Mapping) -> _Key | str:
         invariants.append(float(getattr(law, law.constant)) / v ** SCALED_PARAMETERS[name].exponent(p))
     elif dataclasses.is_dataclass(law) and dataclasses.fields(law):
         return f"its contact law {getattr(law, 'name', law)!r} has constants the scaling group does not class"
-    exact = tuple((k, json_text(q[k])) for k in sorted(NEUTRAL_PARAMETERS) if k in q) + (("law", law_part),)
+    exact = tuple((k, repr(q[k])) for k in sorted(NEUTRAL_PARAMETERS) if k in q) + (("law", law_part),)
     for name in sorted(SCALED_PARAMETERS):
         if name in ("lam", "v0", "t_end") or name.startswith("law.") or name not in q:
             continue
@@ -297,7 +280,7 @@ class Group:
         return self.members[0]
 
 
-def _member_times(params: Mapping, layout, builder) -> np.ndarray | None:
+def _member_times(params: Mapping, layout, memo: dict) -> np.ndarray | None:
     """A point's physical output times as its scene would have them, or None if they miss the layout."""
     from ..params import resolve_params, time_scale
 
@@ -307,14 +290,18 @@ def _member_times(params: Mapping, layout, builder) -> np.ndarray | None:
         s = time_scale(q)
     except ChainodeError:
         return None
+    key = (t0, float(q["t_end"]), s, int(q["n_out"]))
+    if key in memo:
+        return memo[key]
     t1 = t0 + (q["t_end"] - t0) * s
-    if not t1 > t0 or q["n_out"] != layout.times.size or t0 != layout.t_start:
-        return None
-    t = np.linspace(t0, t1, int(q["n_out"]))
-    ref = t0 + (t - t0) / s
-    span = float(np.max(np.abs(layout.times))) or 1.0
-    if not np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span):
-        return None
+    t = None
+    if t1 > t0 and q["n_out"] == layout.times.size and t0 == layout.t_start:
+        t = np.linspace(t0, t1, int(q["n_out"]))
+        ref = t0 + (t - t0) / s
+        span = float(np.max(np.abs(layout.times))) or 1.0
+        if not np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span):
+            t = None
+    memo[key] = t
     return t
 
 
@@ -399,13 +386,14 @@ def plan_groups(spec, layout, *, fraction: float) -> tuple[list[Group], dict[int
         return [], {i: "the sweep has its own builder" for i in range(spec.n_points)}
     buckets: dict[tuple, list[tuple[list[int], list[_Key], list[np.ndarray]]]] = {}
     alone: dict[int, str] = {}
+    memo: dict = {}
     for i in range(spec.n_points):
         params = spec.point_params(i)
         key = symmetry_key(params)
         if isinstance(key, str):
             alone[i] = key
             continue
-        t = _member_times(params, layout, spec.builder)
+        t = _member_times(params, layout, memo)
         if t is None:
             alone[i] = "its output times do not fit the sweep's"
             continue

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..encoding import json_text
 from ..errors import ChainodeError, InputError
-from ..params import resolve_params, scene_from_params, solver_settings, time_scale
+from ..params import BUILDER_PARAMETERS, resolve_params, scene_from_params, solver_settings, time_scale
 from ..solvers.base import Result
 
 __all__ = ["STATUS_EXCEPTION", "SOLVED", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
@@ -77,7 +77,7 @@ class Layout:
 
 #: Sweep parameters that change the beads (their number, radii or masses).
 BEAD_KEYS = frozenset({"chain", "n_left", "n_middle", "n_right", "r_large", "r_small", "radius_ratio", "n_beads",
-                       "radius", "material"})
+                       "radius", "material"}) | frozenset(BUILDER_PARAMETERS)
 
 
 def load_builder(ref: str | None) -> Callable:
