@@ -406,7 +406,8 @@ def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) ->
     -------
     Trajectory or xarray.Dataset
         Of the same kind as ``run``. A trajectory's scene is
-        :func:`scaled_scene` ``(scene, lam, scale_precompression=True)``; its statistics say
+        :func:`scaled_scene` ``(scene, lam, scale_precompression=True, scale_damping=True,
+        scale_gaps=True)`` (the only scene the law holds for); its statistics say
         it was rescaled (``stats.extra['rescaled_by']``; no RHS calls, the wall time of the
         rescaling).
 
@@ -434,7 +435,7 @@ def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) ->
     lam = _lam("lam", lam)
     e = ScalingExponents(chain_exponent(run.scene) if p is None else p)
     f = e.factors(lam)
-    scene = scaled_scene(run.scene, lam, scale_precompression=True)
+    scene = scaled_scene(run.scene, lam, scale_precompression=True, scale_damping=True, scale_gaps=True)
 
     def sc(a, factor):
         return None if a is None else a * factor
@@ -464,6 +465,8 @@ def rescale(run: Trajectory | xr.Dataset, lam: float, p: float | None = None) ->
         overlap=sc(run.overlap, f["amplitude"]),
         energy=run.energy * f["energy"],
         stats=stats,
+        sensor=sc(run.sensor, f["force"]),
+        dissipated=sc(run.dissipated, f["energy"]),
     )
 
 
@@ -811,6 +814,8 @@ def _rescale_dataset_by(ds, lam: float, p: float | None = None):
         "force": e.force,
         "energy": e.energy,
         "impact_velocity": e.velocity,
+        "sensor": e.force,
+        "dissipated": e.energy,
     }
     for name, ex in law.items():
         if name in ds.data_vars:
@@ -826,7 +831,8 @@ def _rescale_dataset_by(ds, lam: float, p: float | None = None):
         tt = float(scenes[0].t_start) + (ds["time"].values - float(scenes[0].t_start)) / f["time"]
         out = out.assign_coords(time=("time", tt, dict(ds["time"].attrs)))
     out = out.assign_coords(lam=("lam", lams * lam, dict(ds["lam"].attrs)))
-    new_scenes = [scaled_scene(sc, lam, scale_precompression=True) for sc in scenes]
+    new_scenes = [scaled_scene(sc, lam, scale_precompression=True, scale_damping=True, scale_gaps=True)
+                  for sc in scenes]
     out.attrs = dict(ds.attrs)
     out.attrs.update(scene_record(new_scenes, lam=lams * lam)[1])
     out.attrs["history"] = f"{ds.attrs.get('history', '')}; rescaled by lam = {lam:.12g} (chainode.rescale)"

@@ -67,3 +67,20 @@ def test_rescale_names_its_bad_arguments(pair):
     mixed = cn.Scene(cn.Chain.from_beads([2e-3] * 3, p=[1.5, 2.0], k=1e10), impact_velocity=0.1, t_end=1e-5)
     with pytest.raises(cn.InputError, match="^chain: self-similarity needs one contact exponent"):
         cn.rescale(cn.solve(mixed, method="DOP853"), 2.0)
+
+
+def test_rescale_of_a_damped_chain_scales_its_damping_and_dissipated_work():
+    """A damping law keeps the scaling only with its constant scaled: rescale predicts that run."""
+    law = cn.ViscoelasticHertz(damping_time=2e-6)
+    scene = cn.Scene(cn.Chain.uniform(5, radius=2e-3, law=law, background_damping=0.01), impact_velocity=0.1,
+                     t_end=5e-5, n_out=11)
+    one = cn.solve(scene, method="dp5", rtol=1e-11)
+    four = cn.rescale(one, 4.0)
+    sigma = law.scaling_exponent(1.5)
+    assert four.scene.chain.law.damping_time == pytest.approx(2e-6 * 4.0**sigma, rel=1e-14)
+    assert four.scene.chain.background_damping[0] == pytest.approx(0.01 * 4.0**0.2, rel=1e-14)
+    direct = cn.solve(four.scene, method="dp5", rtol=1e-11)
+    scale = abs(direct.displacement).max()
+    assert abs(four.displacement - direct.displacement).max() < 1e-8 * scale
+    assert float(one.dissipated[-1]) > 1e-3 * float(one.energy[0])       # the damping matters here
+    np.testing.assert_allclose(four.dissipated, direct.dissipated, rtol=1e-6, atol=1e-9 * float(direct.energy[0]))
