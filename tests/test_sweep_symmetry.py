@@ -131,7 +131,7 @@ def test_an_interrupted_symmetric_sweep_resumes_to_the_same_data(tmp_path):
 
 
 def test_every_parameter_is_classed_for_the_scaling_group():
-    classed = sym.NEUTRAL_PARAMETERS | sym.WINDOW_PARAMETERS | set(sym.SCALED_PARAMETERS) | {"law"}
+    classed = sym.NEUTRAL_PARAMETERS | sym.WINDOW_PARAMETERS | set(sym.SCALED_PARAMETERS) | sym.LAW_PARAMETERS
     missing = sorted(set(PARAMETERS) - classed)
     assert not missing, (
         f"class the new parameter(s) {missing} in chainode.sweeps.symmetry (NEUTRAL_PARAMETERS if "
@@ -194,3 +194,22 @@ def test_symmetry_settings_in_the_config_and_on_the_command_line(tmp_path, capsy
         cfg.write_text(f"[sweep]\n{line}\n" + body)
         with pytest.raises(cn.InputError, match=rf"^{name}: "):
             cn.load_sweep_config(cfg)
+
+
+def test_laws_by_contact_type_and_background_damping_follow_their_exponents():
+    sigma = cn.ViscoelasticHertz(damping_time=1e-6).scaling_exponent(1.5)
+    on = {
+        **BASE,
+        "background_damping": 0.01 * 2.0**0.2,
+        "lam": 2.0,
+        "contact_laws": {"bead-bead": {"name": "viscoelastic", "damping_time": 1e-6 * 2.0**sigma}},
+    }
+    ref = {
+        **BASE,
+        "background_damping": 0.01,
+        "contact_laws": {"bead-bead": {"name": "viscoelastic", "damping_time": 1e-6}},
+    }
+    a, b = sym.symmetry_key(ref), sym.symmetry_key(on)
+    assert a.exact == b.exact and sym._same_invariants(a.invariants, b.invariants)
+    off = {**on, "background_damping": 0.01}  # the damping rate not scaled: no image
+    assert not sym._same_invariants(a.invariants, sym.symmetry_key(off).invariants)

@@ -49,6 +49,7 @@ __all__ = [
     "ScaledParameter",
     "SCALED_PARAMETERS",
     "NEUTRAL_PARAMETERS",
+    "LAW_PARAMETERS",
     "WINDOW_PARAMETERS",
     "DEFAULT_VERIFY",
     "VERIFY_FLOOR",
@@ -174,9 +175,13 @@ SCALED_PARAMETERS: dict[str, ScaledParameter] = _scaled_parameters()
 NEUTRAL_PARAMETERS = frozenset(
     (
         "chain n_left n_middle n_right r_large r_small radius_ratio n_beads radius material p k left_wall right_wall "
-        "t_start beads quantities method rtol atol energy_bound options"
+        "t_start beads quantities method rtol atol energy_bound strain_bound options"
     ).split()
 ) | frozenset(BUILDER_PARAMETERS)  # the chains of the literature: their geometry and materials
+
+#: Parameters that hold contact laws: each law's damping constant scales with its own exponent
+#: (``law.<constant>`` in :data:`SCALED_PARAMETERS`); a law with other constants is not scaled.
+LAW_PARAMETERS = frozenset({"law", "contact_laws"})
 
 #: Parameters of the time window: every member may record its own (see :data:`MAX_UNION_BYTES`).
 WINDOW_PARAMETERS = frozenset({"t_end", "n_out", "scale_time"})
@@ -197,14 +202,13 @@ def symmetry_key(params: Mapping) -> _Key | str:
     a damping constant ``c / v^σ``); two points are images when their exact parts are equal and
     their invariants agree to 1e-12.
     """
-    from ..contacts import law_from_spec
     from ..params import resolve_params
 
     try:
         q = resolve_params(params)
     except ChainodeError as e:
         return f"its parameters do not resolve ({e})"
-    known = NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | set(SCALED_PARAMETERS) | {"law"}
+    known = NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | set(SCALED_PARAMETERS) | LAW_PARAMETERS
     unclassed = sorted(k for k in q if k not in known)
     if unclassed:
         return f"parameter(s) {unclassed} are not classed for the scaling group"
@@ -212,19 +216,17 @@ def symmetry_key(params: Mapping) -> _Key | str:
     if not (isinstance(v, float) and math.isfinite(v) and v > 0):
         return "its impact velocity is not > 0"
     p = float(q["p"])
-    try:
-        law = law_from_spec(q["law"], "law")
-    except ChainodeError as e:
-        return f"its law does not build ({e})"
-    invariants = []
-    law_part: tuple = (type(law).__name__,)
-    if getattr(law, "dissipative", False):
-        name = f"law.{getattr(law, 'constant', '')}"
-        if name not in SCALED_PARAMETERS:
-            return f"its contact law {getattr(law, 'name', law)!r} has no scaling exponent"
-        invariants.append(float(getattr(law, law.constant)) / v ** SCALED_PARAMETERS[name].exponent(p))
-    elif dataclasses.is_dataclass(law) and dataclasses.fields(law):
-        return f"its contact law {getattr(law, 'name', law)!r} has constants the scaling group does not class"
+    invariants: list[float] = []
+    laws = [("law", q["law"])] + sorted(
+        (f"contact_laws.{t}", spec) for t, spec in (q.get("contact_laws") or {}).items()
+    )
+    law_part: tuple = ()
+    for where, spec in laws:
+        part = _law_invariant(where, spec, v, p)
+        if isinstance(part, str):
+            return part
+        law_part += (where, part[0])
+        invariants.extend(part[1])
     exact = tuple((k, repr(q[k])) for k in sorted(NEUTRAL_PARAMETERS) if k in q) + (("law", law_part),)
     for name in sorted(SCALED_PARAMETERS):
         if name in ("lam", "v0", "t_end") or name.startswith("law.") or name not in q:
@@ -237,6 +239,24 @@ def symmetry_key(params: Mapping) -> _Key | str:
             return f"{name} = {value!r} is not a number"
         invariants.append(float(value) / v ** SCALED_PARAMETERS[name].exponent(p))
     return _Key(exact, p, float(v), tuple(invariants))
+
+
+def _law_invariant(where: str, spec, v: float, p: float) -> tuple[str, list[float]] | str:
+    """A contact law's class and its damping constant reduced to unit velocity, or why it cannot be scaled."""
+    from ..contacts import law_from_spec
+
+    try:
+        law = law_from_spec(spec, where)
+    except ChainodeError as e:
+        return f"its {where} does not build ({e})"
+    if getattr(law, "dissipative", False):
+        name = f"law.{getattr(law, 'constant', '')}"
+        if name not in SCALED_PARAMETERS:
+            return f"its contact law {getattr(law, 'name', law)!r} has no scaling exponent"
+        return type(law).__name__, [float(getattr(law, law.constant)) / v ** SCALED_PARAMETERS[name].exponent(p)]
+    if dataclasses.is_dataclass(law) and dataclasses.fields(law):
+        return f"its contact law {getattr(law, 'name', law)!r} has constants the scaling group does not class"
+    return type(law).__name__, []
 
 
 def _same_invariants(a: Sequence[float], b: Sequence[float]) -> bool:
@@ -423,7 +443,8 @@ def member_record(group: Group, k: int, solution: Mapping) -> dict:
     """The record of ``group.members[k]``: the representative's ``solution`` rescaled by its factor.
 
     Displacements and overlaps are multiplied by ``λ^(2/(p+1))``, velocities by ``λ``, forces
-    by ``λ^(2p/(p+1))``, energies by ``λ²``, at the member's samples of the union.
+    by ``λ^(2p/(p+1))``, energies and the dissipated work by ``λ²``, at the member's samples of
+    the union.
     """
     lam = group.factors[k]
     p = group.p
@@ -474,6 +495,7 @@ def member_record(group: Group, k: int, solution: Mapping) -> dict:
         "force": sc("force", force),
         "overlap": sc("overlap", amp),
         "energy": np.asarray(solution["energy"])[idx] * lam**2,
+        "dissipated": sc("dissipated", lam**2),
         "time_phys": np.asarray(group.times[k], dtype=float),
         "radius": solution["radius"],
         "mass": solution["mass"],
