@@ -179,6 +179,8 @@ class Recorder:
             self.dissipated[rows] = Y[:, n]
             Y = Y[:, :n]
         X = Y[:, 0::2]
+        if self.max_overlap is not None:
+            self._track(X)
         if self.displacement is not None:
             self.displacement[rows] = X[:, self.idx]
         if self.velocity is not None:
