@@ -233,12 +233,54 @@ def _chain_arrays(chain: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, A
             arrays[known[key]] = value
         elif key == "materials" and isinstance(value, list) and all(isinstance(v, Mapping) for v in value):
             arrays["materials"] = value
+        elif (key == "law" and isinstance(value, list) and len(value) == m - 1 and m > 2
+              and all(isinstance(v, Mapping) and isinstance(v.get("name"), str) for v in value)):
+            arrays.update(_law_arrays(value))       # one law per contact: its name and constants on the contact
         elif (isinstance(value, list) and len(value) in (m, m - 1) and m > 2
               and all(isinstance(v, (str, int, float)) and not isinstance(v, bool) for v in value)):
             arrays[("chain_" if len(value) == m else "contact_") + str(key)] = value
         else:
             rest[key] = value
     return arrays, rest
+
+
+#: Prefix of the per-contact variables of a chain's contact laws: ``contact_law`` (the name) and
+#: ``contact_law_<constant>`` (NaN where the contact's law has no such constant).
+LAW_VARIABLE = "contact_law"
+
+
+def _law_arrays(laws: list) -> dict[str, list]:
+    """Per-contact law dicts ``[{"name": ..., <constant>: value}, ...]`` as per-contact columns."""
+    constants = list(dict.fromkeys(k for d in laws for k in d if k != "name"))
+    out: dict[str, list] = {LAW_VARIABLE: [d["name"] for d in laws]}
+    for k in constants:
+        out[f"{LAW_VARIABLE}_{k}"] = [float(d[k]) if k in d else float("nan") for d in laws]
+    return out
+
+
+def _law_attrs(name: str) -> dict[str, str]:
+    """``long_name`` and ``units`` of a per-contact law variable, from the laws' parameters."""
+    from .contacts import LAWS
+
+    if name == LAW_VARIABLE:
+        return {"long_name": "contact law of each contact (chainode.contacts)"}
+    const = name[len(LAW_VARIABLE) + 1:]
+    for cls in LAWS.values():
+        for par in cls.parameters:
+            if par.name == const:
+                return {"long_name": f"{par.description} of each contact's law (NaN: its law has none)",
+                        "units": par.unit}
+    return {"long_name": f"{const} of each contact's law (NaN: its law has none)"}
+
+
+def _laws_from_columns(chain: dict) -> None:
+    """Undo :func:`_law_arrays` in a chain dict read back from the variables (in place)."""
+    prefix = "law_"
+    cols = {k[len(prefix):]: chain.pop(k) for k in [k for k in chain if k.startswith(prefix)]}
+    names = chain.get("law")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        return
+    chain["law"] = [{"name": n, **{k: v[i] for k, v in cols.items() if v[i] == v[i]}} for i, n in enumerate(names)]
 
 
 def scene_record(scenes: Sequence[Any], lam: Sequence[float] | None = None) -> tuple[dict, dict[str, Any]]:
@@ -284,6 +326,9 @@ def scene_record(scenes: Sequence[Any], lam: Sequence[float] | None = None) -> t
         return {}, {SCENE_RECORD_ATTR: json_text(record)}
     m = lengths.pop()
     split = [_chain_arrays(c) for c in (chains[:1] if shared else chains)]
+    if len({tuple(sorted(a)) for a, _ in split}) > 1:   # runs with other per-contact data (other laws): kept whole
+        record["scenes"] = dicts
+        return {}, {SCENE_RECORD_ATTR: json_text(record)}
     materials: list[str] = []
     for arrays, _ in split:
         for mat in arrays.get("materials") or []:
@@ -306,8 +351,9 @@ def scene_record(scenes: Sequence[Any], lam: Sequence[float] | None = None) -> t
     names = [n for n in split[0][0] if n != "materials"]
     for name in names:
         dim = "chain_bead" if name.startswith("chain_") else "chain_contact"
-        attrs = dict(SCENE_VARIABLES[name][2]) if name in SCENE_VARIABLES else {
-            "long_name": f"{name.split('_', 1)[1].replace('_', ' ')} of each {dim.split('_')[1]}"}
+        attrs = dict(SCENE_VARIABLES[name][2]) if name in SCENE_VARIABLES else (
+            _law_attrs(name) if name.startswith(LAW_VARIABLE) else {
+                "long_name": f"{name.split('_', 1)[1].replace('_', ' ')} of each {dim.split('_')[1]}"})
         values = stack([a[name] for a, _ in split])
         if values.dtype.kind in "if" and "units" not in attrs:
             attrs["units"] = "1"
@@ -409,6 +455,7 @@ def read_scene_record(ds) -> dict[str, list]:
                     chain[key] = _row(ds, var, lam).tolist()
             except _NotHere:           # a subset of the runs (ds.isel(lam=...)) lacks this one
                 continue
+            _laws_from_columns(chain)
             if d.get("materials"):
                 index = _row(ds, "chain_material", lam)
                 table = [{"youngs_modulus": float(ds["youngs_modulus"].values[j]),

@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import chainode as cn
 from chainode.cli import main
@@ -184,3 +185,21 @@ def test_a_sweep_over_background_damping(tmp_path):
     lost = ds.dissipated.isel(time=-1).values.ravel() / ds.energy.isel(time=0).values.ravel()
     assert lost[1] > lost[0] > 0  # background damping adds to the contacts' loss
     assert np.all(ds.energy_error.values < 1e-6)
+
+
+def test_per_contact_laws_are_variables_on_the_contact(tmp_path):
+    """One law per contact: its name and constants are per-contact variables (units from the laws), not JSON."""
+    laws = [cn.ViscoelasticHertz(damping_time=1e-7)] * 3 + [cn.Dashpot(c=2.0)] * 2 + [cn.PowerLaw()]
+    chain = cn.Chain.uniform(7, law=laws, right_wall="same", background_damping=0.01)
+    scene = cn.Scene(chain, impact_velocity=0.2, t_end=5e-5, n_out=5)
+    ds = cn.to_dataset([cn.solve(scene, method="dp5", rtol=1e-8)])
+    assert ds.contact_law.values.tolist() == ["viscoelastic"] * 3 + ["dashpot"] * 2 + ["power"]
+    assert ds.contact_law_damping_time.attrs["units"] == "s" and ds.contact_law_c.attrs["units"] == "N s m-1"
+    np.testing.assert_array_equal(ds.contact_law_c.values, [np.nan] * 3 + [2.0, 2.0, np.nan])
+    assert "viscoelastic" not in ds.attrs["scenes_json"]
+    cn.save_dataset(ds, tmp_path / "laws.nc")
+    back = cn.load_dataset(tmp_path / "laws.nc")
+    xr.testing.assert_identical(ds, back)
+    cn.validate_dataset(tmp_path / "laws.nc")
+    again = cn.Scene.from_dict(cn.encoding.read_scene_record(back)["scenes"][0])
+    assert again.chain.law == chain.law and again.chain.right_wall.law == chain.right_wall.law

@@ -295,8 +295,8 @@ def _closing(vg, rg, vi, ri, span):
 
 
 @_jit
-def _adjust(aw, y, deriv, P, t, h, t_end):
-    """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze."""
+def _adjust(aw, y, deriv, P, t, h, t_end, allow_freeze=True):
+    """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze (unless ``allow_freeze`` is False)."""
     M = P.inv_mass.shape[0]
     # front: keep REST_BUFFER beads exactly at rest
     while aw.iw[HI] < M:
@@ -321,7 +321,7 @@ def _adjust(aw, y, deriv, P, t, h, t_end):
             break
         _thaw(aw, y, deriv, P, t)
     # back: freeze what no longer moves
-    while _can_freeze(aw, y, P, t, h, t_end):
+    while allow_freeze and _can_freeze(aw, y, P, t, h, t_end):
         _freeze(aw, y, deriv, P, t)
     lo = aw.iw[LO]
     if lo > 0:                       # the frozen neighbour at its exact state (read by checks)
@@ -483,6 +483,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     n = 2 * M
     work = w.y.shape[0] > n
     j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
+    allow_freeze = True          # off after a thaw forced by the back check, until the next accepted step
     while True:
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
             return _dopri.BUFFER_FULL, n_filled
@@ -496,7 +497,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         last = s[_dopri.T] + 1.01 * h >= t_end
         if last:
             h = t_end - s[_dopri.T]
-        _adjust(aw, w.y, w.k1, P, s[_dopri.T], h, t_end)
+        _adjust(aw, w.y, w.k1, P, s[_dopri.T], h, t_end, allow_freeze)
         lo, hi = aw.iw[LO], aw.iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
         _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, lo, hi, c_lo, c_hi)
@@ -509,6 +510,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             aw.iw[N_RETRY] += 1
             if bad == 1:
                 _thaw(aw, w.y, w.k1, P, s[_dopri.T])
+                allow_freeze = False             # else the bead may be frozen again and the step never taken
             else:
                 _grow_front(aw, w.y, w.k1, P)
             continue
@@ -521,6 +523,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         else:
             err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
         if _dopri._control(w, h, err):
+            allow_freeze = True
             t_new = t_end if last else s[_dopri.T] + h
             if _dopri._holds_output(t_out, j, t_new):   # dense output only for steps holding an output time
                 _dopri._dense_coefficients(y, k1, yn, k7, w, h, 2 * lo, 2 * hi)
