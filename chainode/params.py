@@ -72,7 +72,8 @@ class Parameter:
     kind : str
         ``'float'``, ``'int'``, ``'str'``, ``'bool'``, ``'labels'`` (list of ints or
         ``'all'``), ``'names'`` (list of str), ``'wall'``, ``'material'``, ``'law'``,
-        ``'laws'`` (a table of laws by contact type), ``'table'``.
+        ``'laws'`` (a table of laws by contact type), ``'floats'`` (a number or a list of
+        numbers: one for all contacts or beads, or one each), ``'table'``.
     unit : str
         SI unit (``''`` for dimensionless).
     description : str
@@ -94,7 +95,7 @@ class Parameter:
     @property
     def sweepable(self) -> bool:
         """Whether the parameter may vary from point to point (scalars only)."""
-        return self.kind in ("float", "int", "str", "bool", "wall")
+        return self.kind in ("float", "int", "str", "bool", "wall", "floats")
 
 
 def _p(name, default, kind, unit, description, chains=(), bound=""):
@@ -123,10 +124,10 @@ PARAMETERS: dict[str, Parameter] = dict([
        "{name = ..., <constant> = ...}"),
     _p("contact_laws", {}, "laws", "", "contact laws by contact type, overriding law: a table {<type> = <law>}; "
        "types 'large-large', 'large-small', 'small-small' (container), 'bead-bead' (uniform), 'wall'"),
-    _p("gap", 0.0, "float", "m", "gap of every bead-bead contact at rest (a loose chain; not with static_force "
-       "or l0)", bound="nonnegative"),
-    _p("background_damping", 0.0, "float", "kg s-1", "damping of every bead against the fixed frame (a force "
-       "-eta v)", bound="nonnegative"),
+    _p("gap", 0.0, "floats", "m", "gap of the bead-bead contacts at rest, one for all or a list of one per "
+       "contact (a loose chain; not with static_force or l0)", bound="nonnegative"),
+    _p("background_damping", 0.0, "floats", "kg s-1", "damping of the beads against the fixed frame (a force "
+       "-eta v), one for all or a list of one per bead", bound="nonnegative"),
     _p("left_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("right_wall", "none", "wall", "N m-p", "'none', 'same', 'rigid' or a wall contact constant"),
     _p("static_force", 0.0, "float", "N", "precompression F0 carried by every contact", bound="nonnegative"),
@@ -210,6 +211,15 @@ def check_value(name: str, par: Parameter, value: Any, *, bounds: bool = True) -
     if k == "float":
         return finite_scalar(name, value, positive=par.bound == "positive",
                              nonnegative=par.bound == "nonnegative", unit=par.unit)
+    if k == "floats":
+        if isinstance(value, (list, tuple)):
+            if not value:
+                raise InputError(f"{name}: expected a number{' in ' + par.unit if par.unit else ''} or a "
+                                 "non-empty list of them")
+            return [check_value(f"{name}[{i}]", Parameter(par.name, par.default, "float", par.unit, "", par.chains,
+                                                           par.bound), v, bounds=bounds) for i, v in enumerate(value)]
+        return finite_scalar(name, value, positive=bounds and par.bound == "positive",
+                             nonnegative=bounds and par.bound == "nonnegative", unit=par.unit)
     if k == "int":
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
             raise InputError(f"{name}: expected a whole number, got {value!r}")
@@ -352,7 +362,9 @@ def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
         raise InputError(f"{name('radius_ratio')}: give r_small or radius_ratio, not both")
     if given.get("l0") is not None and given.get("static_force", 0.0) != 0.0:
         raise InputError(f"{name('l0')}: give static_force or l0, not both")
-    if given.get("gap", 0.0) > 0.0 and (given.get("static_force", 0.0) > 0.0 or given.get("l0") is not None):
+    gap = given.get("gap", 0.0)
+    if max(gap if isinstance(gap, list) else [gap]) > 0.0 and (given.get("static_force", 0.0) > 0.0
+                                                               or given.get("l0") is not None):
         other = "static_force" if given.get("static_force", 0.0) > 0.0 else "l0"
         raise InputError(f"{name('gap')}: a contact cannot be open (a gap) and preloaded ({name(other)}) at once; "
                          "give gap (a loose chain) or the preload, not both")

@@ -89,6 +89,14 @@ def test_contact_types_and_gaps_from_parameters():
         }
     )
     assert s.chain.gap.tolist() == [1e-7] * 3 and s.chain.law == cn.Dashpot()
+    # one value per contact (gap) and per bead (background damping), as lists
+    s = scene_from_params({"chain": "uniform", "n_beads": 4, "gap": [0.0, 1e-7, 0.0],
+                           "background_damping": [0.0, 0.1, 0.2, 0.3]})
+    assert s.chain.gap.tolist() == [0.0, 1e-7, 0.0] and s.chain.background_damping.tolist() == [0.0, 0.1, 0.2, 0.3]
+    with pytest.raises(cn.InputError, match=r"^chain\.gap: expected 3 values, got 2"):
+        RunConfig(params={"chain": "uniform", "n_beads": 4, "gap": [0.0, 1e-7]}).scene()
+    with pytest.raises(cn.InputError, match=r"^chain\.background_damping\[1\]: must be >= 0"):
+        RunConfig(params={"background_damping": [0.0, -0.1]})
 
 
 BAD_TOML = [
