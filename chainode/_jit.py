@@ -7,17 +7,26 @@ function it calls: a cached DOPRI5 loop would keep an old contact law after
 ``contacts.py`` changed. So the functions of this package are cached under a stamp
 of *all* the package's compiled sources (:data:`COMPILED_SOURCES`): changing any of
 them recompiles everything that may depend on it.
+
+The compiled integrators run with subnormal numbers flushed to zero
+(:func:`subnormals_flushed`): the precursor of a solitary wave decays super-exponentially
+ahead of it, so each step meets a few displacements and forces below 2.2e-308, and on
+x86 every operation on such a number costs about a hundred ordinary ones (most of the
+active window's time per step, before). Flushing changes only numbers below 2.2e-308
+(m, N, ...), which no result can resolve.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import platform
 
 import numba
 from numba.core import caching
 
-__all__ = ["njit", "COMPILED_SOURCES"]
+__all__ = ["njit", "COMPILED_SOURCES", "subnormals_flushed"]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -67,3 +76,75 @@ if not any(c.__name__.startswith("Chainode") for c in _locators):
 
 #: ``numba.njit`` with the package's options: cached on disk, GIL released, no fast-math.
 njit = numba.njit(cache=True, nogil=True, fastmath=False)
+
+
+# ------------------------------------------------------------ subnormal numbers
+#: MXCSR bits: flush results to zero (FTZ, 0x8000) and read inputs as zero (DAZ, 0x0040).
+_FTZ_DAZ = 0x8040
+
+
+def _mxcsr_functions():
+    """Compiled ``(get, set)`` of the x86 SSE control register, or ``None`` on other machines."""
+    if platform.machine().lower() not in ("x86_64", "amd64", "i386", "i686", "x86"):
+        return None
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    def _call(builder, name, ptr):
+        fnty = ir.FunctionType(ir.VoidType(), [ir.IntType(8).as_pointer()])
+        fn = builder.module.declare_intrinsic(name, fnty=fnty)
+        builder.call(fn, [builder.bitcast(ptr, ir.IntType(8).as_pointer())])
+
+    @intrinsic
+    def _stmxcsr(typingctx):
+        def codegen(context, builder, signature, args):
+            ptr = builder.alloca(ir.IntType(32))
+            _call(builder, "llvm.x86.sse.stmxcsr", ptr)
+            return builder.load(ptr)
+
+        return types.uint32(), codegen
+
+    @intrinsic
+    def _ldmxcsr(typingctx, value):
+        def codegen(context, builder, signature, args):
+            ptr = builder.alloca(ir.IntType(32))
+            builder.store(args[0], ptr)
+            _call(builder, "llvm.x86.sse.ldmxcsr", ptr)
+            return context.get_dummy_value()
+
+        return types.void(types.uint32), codegen
+
+    @numba.njit(nogil=True)
+    def get():
+        return _stmxcsr()
+
+    @numba.njit(nogil=True)
+    def put(value):
+        _ldmxcsr(value)
+
+    return get, put
+
+
+_MXCSR = None
+
+
+@contextlib.contextmanager
+def subnormals_flushed():
+    """Run the block with subnormal floats flushed to zero in this thread (x86; elsewhere a no-op).
+
+    The control register is per thread and restored on leaving, exceptions included.
+    """
+    global _MXCSR
+    if _MXCSR is None:
+        _MXCSR = _mxcsr_functions() or ()
+    if not _MXCSR:
+        yield
+        return
+    get, put = _MXCSR
+    old = get()
+    put(numba.uint32(old | _FTZ_DAZ))
+    try:
+        yield
+    finally:
+        put(old)

@@ -7,6 +7,7 @@ entry of its import path).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import pyplot
 
 __all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs",
-           "study_main", "save_whole_window_runs"]
+           "study_main", "save_whole_window_runs", "load_average"]
 
 PU = cn.PROGRAM_UNITS
 #: The reference impact velocity of the paper's container, m s-1.
@@ -27,6 +28,15 @@ BEAD = 28
 #: End of the window, in program time units: one traverse and the first reflection
 #: (the container's dynamics amplify perturbations strongly after t ≈ 1.5).
 T_END = 2.0
+
+
+def load_average() -> str:
+    """The machine's load average, for the benchmarks' printed reports (timings on a shared machine)."""
+    try:
+        a, b, c = os.getloadavg()
+    except OSError:
+        return "load average unavailable"
+    return f"load average {a:.2f} {b:.2f} {c:.2f} (1, 5, 15 min) on {os.cpu_count()} cores"
 
 
 def write_summary(ds, path: Path) -> Path:

@@ -30,6 +30,7 @@ import time
 import warnings
 
 import numpy as np
+from _shared import load_average
 
 import chainode as cn
 
@@ -89,6 +90,7 @@ def main() -> None:
     ap.add_argument("--skip-full", action="store_true", help="do not run the full integration at M = 10 000")
     args = ap.parse_args()
     warnings.simplefilter("ignore", cn.SuspectResultWarning)
+    print(f"{load_average()} (start)")
 
     v_m, vs_formula, vs_measured = calibrate()
     print(f"wave: v_m = {v_m:.4f} m/s ({v_m / V0:.3f} v0); V_s formula {vs_formula:.1f} m/s, "
@@ -138,6 +140,7 @@ def main() -> None:
             a = cn.solve(scene, method="dp5", rtol=rtol, active=True)
             print(f"{M:>6} {rtol:>7.0e} {rel(f.displacement, ref):>9.2e} {rel(a.displacement, ref):>10.2e} "
                   f"{f.energy_error:>10.2e} {a.energy_error:>12.2e}")
+    print(f"{load_average()} (end)")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import time
 import warnings
 
 import numpy as np
-from _shared import check_numpy_rhs, numpy_rhs_factory
+from _shared import check_numpy_rhs, load_average, numpy_rhs_factory
 from scipy.integrate import solve_ivp
 
 import chainode as cn
@@ -151,6 +151,7 @@ def main(argv=None) -> dict:
         builtins.print(text, flush=True)
 
     scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201)
+    print(f"{load_average()} (start)")
     print(f"scene: container, M = {scene.chain.n_beads}, v0 = 0.2 m/s, T = {T2:.5g} s, "
           f"{scene.times.size} output times")
     diff = check_numpy_rhs(scene.chain, numpy_rhs_factory(scene.chain))
@@ -187,6 +188,7 @@ def main(argv=None) -> dict:
     print("\nratios of medians:")
     for k, v in ratios.items():
         print(f"  {k:22s} {v:7.1f}x")
+    print(f"{load_average()} (end)")
     if args.save:
         write_text(args.save, "\n".join(lines) + "\n")
     return {"agreement": agreement, "chosen": chosen, "timing": timing, "ratios": ratios}

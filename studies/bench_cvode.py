@@ -34,7 +34,7 @@ import warnings
 
 import numpy as np
 from _shared import check_numpy_rhs as check_baseline  # the one numpy baseline
-from _shared import numpy_rhs_factory
+from _shared import load_average, numpy_rhs_factory
 
 import chainode as cn
 from chainode.solvers import resolve_atol
@@ -147,6 +147,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per contestant (default 5)")
     args = ap.parse_args(argv)
 
+    print(f"{load_average()} (start)")
     scene = cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201)
     check_numpy_rhs(scene)
     ok, why = cn.solvers.cvode.fast_path_status()
@@ -203,6 +204,7 @@ def main(argv=None) -> int:
         print(f"\nratio baseline / cvode-adams [ctypes] = {ratio:.1f} (target >= 4): {verdict}")
         fb = statistics.median(times["cvode-adams [sksundae]"])
         print(f"ratio cvode-adams [sksundae] / cvode-adams [ctypes] = {fb / fast:.1f}")
+    print(f"{load_average()} (end)")
     return 0
 
 

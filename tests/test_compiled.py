@@ -244,3 +244,28 @@ def test_compiled_loops_are_loaded_from_the_cache_in_a_new_process():
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     hits, misses, vhits = (int(v) for v in out.stdout.split())
     assert hits >= 1 and misses == 0 and vhits >= 1
+
+
+def test_the_compiled_loops_flush_subnormal_numbers_and_restore_the_thread_state():
+    """Subnormal floats (the super-exponential precursor of a wave) cost ~100 ordinary operations on
+    x86: the compiled loops run with them flushed to zero, and the thread's state comes back after."""
+    import platform
+
+    from chainode._jit import subnormals_flushed
+
+    tiny = np.array([1e-310])
+    x86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686", "x86")
+    with subnormals_flushed():
+        inside = float((tiny * 0.5)[0])
+    assert float((tiny * 0.5)[0]) == 5e-311                  # restored
+    assert inside == (0.0 if x86 else 5e-311)
+    with pytest.raises(RuntimeError), subnormals_flushed():
+        raise RuntimeError("boom")
+    assert float((tiny * 0.5)[0]) == 5e-311                  # restored on an exception too
+    # a solve leaves the caller's arithmetic alone, and its precursor holds no subnormal value
+    scene = cn.Scene(cn.Chain.uniform(40, radius=2e-3), impact_velocity=0.2, t_end=4e-5, n_out=5)
+    tr = cn.solve(scene, method="dp5", rtol=1e-10)
+    assert float((tiny * 0.5)[0]) == 5e-311
+    x = np.abs(tr.displacement[-1])
+    assert np.all((x == 0.0) | (x >= np.finfo(float).tiny)) if x86 else True
+    assert np.count_nonzero(x) < x.size                       # the wave has not reached the far end

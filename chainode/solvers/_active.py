@@ -423,7 +423,7 @@ def _dp5_ends_ok(w, aw, P, h):
         vg = aw.vf[g]
         rg = aw.rate[g]
         for st in range(7):
-            v_lo = _stage(w, st)[2 * lo]           # the stage derivative of x is the stage velocity
+            v_lo = _stage(w, st, 2 * lo)           # the stage derivative of x is the stage velocity
             if rg == 0.0:
                 d, rate = base + vg * (aw.c[st] * h) - edge[st, 0], vg - v_lo
             else:
@@ -438,18 +438,18 @@ def _dp5_ends_ok(w, aw, P, h):
         f_static = kernel.contact_force(P, b, d_static, 0.0)
         for st in range(7):
             x = edge[st, 1]
-            v = _stage(w, st)[2 * b] - w.y[2 * b + 3]
+            v = _stage(w, st, 2 * b) - w.y[2 * b + 3]
             if (x != 0.0 or v != 0.0) and kernel.contact_force(P, b, d_static + x, v) != f_static:
                 return 2
     return 0
 
 
 @_jit
-def _stage(w, st):
-    """The derivative at DOPRI5 stage ``st`` (0 .. 6) of the last attempt."""
+def _stage(w, st, i):
+    """Entry ``i`` of the derivative at DOPRI5 stage ``st`` (0 .. 6) of the last attempt (no array view made)."""
     if st == 0:
-        return w.k1
-    return w.k[st - 1]
+        return w.k1[i]
+    return w.k[st - 1, i]
 
 
 @_jit

@@ -408,6 +408,21 @@ def _callbacks(kind_classes: tuple, spec_class: type):
         head = numba.carray(ud, (HEADER,), f8)
         return numba.carray(ud, (int(head[7]),), f8)
 
+    @numba.njit(cache=True)
+    def _finite(a, n):
+        """Whether ``a[:n]`` is finite: four independent sums (a single running sum is one serial
+        chain of additions, which cost more than the right-hand side itself)."""
+        s0 = s1 = s2 = s3 = 0.0
+        m = n - n % 4
+        for i in range(0, m, 4):
+            s0 += a[i]
+            s1 += a[i + 1]
+            s2 += a[i + 2]
+            s3 += a[i + 3]
+        for i in range(m, n):
+            s0 += a[i]
+        return math.isfinite(s0 + s1 + s2 + s3)
+
     @numba.cfunc(types.int32(types.float64, types.voidptr, types.voidptr, types.voidptr), cache=True)
     def rhs_cb(t, y, ydot, ud):
         pack = block(ud)
@@ -416,10 +431,7 @@ def _callbacks(kind_classes: tuple, spec_class: type):
         da = vector(ydot, n)
         rhs(ya, da, params(pack))
         pack[3] += 1.0
-        s = 0.0
-        for i in range(n):
-            s += da[i]
-        if not math.isfinite(s):
+        if not _finite(da, n):
             if pack[5] == 0.0:
                 pack[6] = t
             pack[5] += 1.0

@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from .. import kernel
+from .._jit import subnormals_flushed
 from .._validate import finite_scalar
 from ..errors import InputError
 from ..scene import Scene
@@ -100,17 +101,18 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     y0 = kernel.work_state(scene.initial_state(), P)
     w = _dopri.new_work(y0, scene.t_start, scene.t_end, 0.0, h_max)
     aw = _active.new_active_work(y0, P, atol, norm) if active else None
-    h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
-    h0 = h_guess if first_step is None else min(first_step, h_max)
-    w.s[_dopri.H] = h0
-    j, status = 0, _dopri.BUFFER_FULL
-    while status == _dopri.BUFFER_FULL:
-        if active:
-            status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P)
-        else:
-            status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
-        rec.record_many(j, Yout[:n_filled])
-        j += n_filled
+    with subnormals_flushed():   # see chainode._jit: the precursor's subnormal tail
+        h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
+        h0 = h_guess if first_step is None else min(first_step, h_max)
+        w.s[_dopri.H] = h0
+        j, status = 0, _dopri.BUFFER_FULL
+        while status == _dopri.BUFFER_FULL:
+            if active:
+                status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P)
+            else:
+                status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
+            rec.record_many(j, Yout[:n_filled])
+            j += n_filled
     wall = time.perf_counter() - t0
 
     t_reached = float(w.s[_dopri.T])
@@ -177,14 +179,15 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     y0 = kernel.work_state(scene.initial_state(), P)
     w = _verlet.new_work(y0, scene.t_start)
     aw = _active.new_active_work(y0, P, np.ascontiguousarray(atol, dtype=float)) if active else None
-    j, status = 0, _verlet.BUFFER_FULL
-    while status == _verlet.BUFFER_FULL:
-        if active:
-            status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P)
-        else:
-            status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
-        rec.record_many(j, Yout[:n_filled])
-        j += n_filled
+    with subnormals_flushed():
+        j, status = 0, _verlet.BUFFER_FULL
+        while status == _verlet.BUFFER_FULL:
+            if active:
+                status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+            else:
+                status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+            rec.record_many(j, Yout[:n_filled])
+            j += n_filled
     wall = time.perf_counter() - t0
 
     t_reached = float(w.s[_verlet.T])

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import kernel
+from .. import _jit, kernel
 from ..errors import InputError
 from ..trajectory import Recorder
 from . import _sundials
@@ -289,19 +289,20 @@ def _integrate_ctypes(P, y0, t_start, times, t_end, rtol, atol, opts, record) ->
         while j < times.size and times[j] <= t_start:
             record(j, y)
             j += 1
-        flag = 0
-        while j < times.size:
-            lib.CVodeGetNumSteps(mem, ctypes.byref(nst))
-            remaining = opts.max_num_steps - nst.value
-            if remaining <= 0:
-                flag = -1
-                break
-            lib.CVodeSetMaxNumSteps(mem, remaining)
-            flag = lib.CVode(mem, float(times[j]), yv, ctypes.byref(tret), _sundials.CV_NORMAL)
-            if flag < 0:
-                break
-            record(j, y)
-            j += 1
+        with _jit.subnormals_flushed():   # CVODE's vector operations meet the precursor's too
+            flag = 0
+            while j < times.size:
+                lib.CVodeGetNumSteps(mem, ctypes.byref(nst))
+                remaining = opts.max_num_steps - nst.value
+                if remaining <= 0:
+                    flag = -1
+                    break
+                lib.CVodeSetMaxNumSteps(mem, remaining)
+                flag = lib.CVode(mem, float(times[j]), yv, ctypes.byref(tret), _sundials.CV_NORMAL)
+                if flag < 0:
+                    break
+                record(j, y)
+                j += 1
         out.wall_time = time.perf_counter() - t0
         out.flag, out.n_recorded = int(flag), j
         out.extra.update(_ctypes_stats(lib, mem, newton))

@@ -1,0 +1,381 @@
+"""The kernel's performance targets, measured side by side in one run.
+
+Printed, with the machine's load average before and after (the numbers are medians of
+whole :func:`chainode.solve` calls timed round-robin; compare the ratios, which share
+the machine's state, more than the absolute times):
+
+P1 (reference container, M = 140, T = 2 program time units, 201 outputs, error 1e-4)
+    ``dp5`` against a user's scipy ``DOP853`` script on a vectorised numpy RHS, at the
+    *best* grid tolerance (the cheapest run meeting the error) and at the *safe* one (the
+    loosest tolerance at which that run and every tighter one meet it); target >= 40x.
+    And ``dp5`` against its own RHS-only limit: its RHS calls times the cost of one
+    ``kernel.rhs`` call in a compiled loop (median over states of the run); target <= 1.5x.
+P3 (traverse of a uniform steel chain, beads 1, M/2, M recorded, dp5 rtol 1e-8, active window)
+    M = 1e4, 1e5, 1e6, each in its own process: wall time (target <= 1.5 s at 1e5, <= 20 s
+    at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS.
+CVODE Adams, direct path
+    At equal error 1e-4: its time against ``dp5`` (best and safe tolerance); its time split
+    into ours (RHS calls times the cost of one compiled callback, measured by calling the
+    callback itself in a compiled loop) and SUNDIALS' own (the rest).
+
+Run: ``python studies/bench_targets.py [--quick] [--repeats 5] [--out results]`` (the report is
+also written to ``<out>/bench_targets.txt``).
+``--quick`` uses a coarse tolerance grid, fewer repeats and P3 up to M = 1e5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+from _shared import check_numpy_rhs, load_average, numpy_rhs_factory
+from scipy.integrate import solve_ivp
+
+import chainode as cn
+from chainode import kernel
+from chainode._jit import subnormals_flushed
+from chainode.benchmark import make_reference, safe_index
+from chainode.files import write_text
+from chainode.solvers import resolve_atol
+
+T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
+TARGET = 1e-4
+LINES: list[str] = []
+
+
+def say(text: str = "") -> None:
+    print(text, flush=True)
+    LINES.append(text)
+
+
+def median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def round_robin(fns: dict, repeats: int) -> dict:
+    """Median wall time of each callable, timed in turns (one warm-up each)."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+# ------------------------------------------------------------------------ P1
+def reference_scene() -> cn.Scene:
+    return cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=T2, n_out=201)
+
+
+def error(x, ref) -> float:
+    return float(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
+
+
+def dop853_script(scene: cn.Scene):
+    chain = scene.chain
+    M = chain.n_beads
+    f = numpy_rhs_factory(chain)
+    check_numpy_rhs(chain, f)
+    y0 = scene.initial_state()
+    y0 = np.concatenate([y0[0::2], y0[1::2]])
+
+    def run(rtol):
+        a = resolve_atol(scene, rtol, None)
+        sol = solve_ivp(f, (scene.t_start, scene.t_end), y0, method="DOP853", t_eval=scene.times, rtol=rtol,
+                        atol=np.concatenate([a[0::2], a[1::2]]))
+        if not sol.success:
+            raise RuntimeError(sol.message)
+        return sol.y[:M].T
+
+    return run
+
+
+def solve_quiet(scene, method, rtol):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return cn.solve(scene, method, rtol=rtol, raise_on_failure=False)
+
+
+def grid_points(runner, grid, ref) -> list[tuple[float, float, object]]:
+    """``(rtol, error, result)`` loosest first."""
+    out = []
+    for rtol in grid:
+        res = runner(rtol)
+        x = res.displacement if hasattr(res, "displacement") else res
+        out.append((rtol, error(x, ref) if np.all(np.isfinite(x)) else math.inf, res))
+    return out
+
+
+def describe(points, i) -> str:
+    return "not met" if i is None else f"rtol {points[i][0]:.3g} (error {points[i][1]:.2e})"
+
+
+def best_and_safe(points) -> tuple[int | None, int | None]:
+    errs = [e for _, e, _ in points]
+    meets = [i for i, e in enumerate(errs) if e <= TARGET]
+    best = meets[0] if meets else None          # the loosest passing point is the cheapest one
+    return best, safe_index(errs, TARGET)
+
+
+def rhs_cost(P, states, repeats: int) -> float:
+    """Median cost (s) of one ``kernel.rhs`` call in a compiled loop, averaged over ``states``."""
+    import numba
+
+    @numba.njit
+    def loop(Y, out, P, n):
+        for _ in range(n):
+            for j in range(Y.shape[0]):
+                kernel.rhs(Y[j], out, P)
+
+    Y = np.ascontiguousarray(states)
+    out = np.empty(Y.shape[1])
+    loop(Y, out, P, 1)
+    n = max(1, 20000 // Y.shape[0])
+    return median_time(lambda: loop(Y, out, P, n), repeats) / (n * Y.shape[0])
+
+
+def callback_cost(P, states, repeats: int) -> float:
+    """Median cost (s) of one call of the direct CVODE path's compiled RHS callback (fake N_Vectors)."""
+    import numba
+
+    from chainode.solvers import _sundials
+
+    rhs_cb, _ = _sundials.callbacks(P.kinds, P.spec)
+    pack = _sundials.pack_params(P)
+    n = states.shape[1]
+    y, yd = np.zeros(n), np.zeros(n)
+    keep = []
+
+    def nvec(a):                    # N_Vector -> content -> data, as the callback reads it
+        content = np.zeros(2, dtype=np.int64)
+        content[1] = a.ctypes.data
+        vec = np.zeros(3, dtype=np.int64)
+        vec[0] = content.ctypes.data
+        keep.extend([content, vec])
+        return vec.ctypes.data
+
+    vy, vd = nvec(y), nvec(yd)
+    cfn = rhs_cb.ctypes
+
+    @numba.njit
+    def loop(f, Y, y, vy, vd, ud, n):
+        for _ in range(n):
+            for j in range(Y.shape[0]):
+                y[:] = Y[j]
+                f(0.0, vy, vd, ud)
+
+    @numba.njit
+    def copies(Y, y, n):
+        for _ in range(n):
+            for j in range(Y.shape[0]):
+                y[:] = Y[j]
+
+    Y = np.ascontiguousarray(states)
+    loop(cfn, Y, y, vy, vd, pack.ctypes.data, 1)
+    copies(Y, y, 1)
+    reps = max(1, 20000 // Y.shape[0])
+    t_all = median_time(lambda: loop(cfn, Y, y, vy, vd, pack.ctypes.data, reps), repeats)
+    t_copy = median_time(lambda: copies(Y, y, reps), repeats)
+    return (t_all - t_copy) / (reps * Y.shape[0])
+
+
+def p1_and_cvode(quick: bool, repeats: int) -> None:
+    scene = reference_scene()
+    say("P1 and CVODE: reference container (M = 140, T = 2, 201 outputs), error target 1e-4")
+    t0 = time.perf_counter()
+    ref = make_reference(scene)
+    say(f"  reference: {' and '.join(ref.methods)} at rtol {ref.rtol:g}, disagreement {ref.uncertainty:.1e} "
+        f"({time.perf_counter() - t0:.0f} s)")
+    step = 0.5 if quick else 0.125
+    grid = [10.0 ** -e for e in np.arange(5.0, 11.0 + 1e-9, step)]
+    script = dop853_script(scene)
+    contenders = {
+        "dp5": grid_points(lambda r: solve_quiet(scene, "dp5", r), grid, ref.displacement),
+        "DOP853 script": grid_points(script, [g for g in grid if g <= 1e-6], ref.displacement),
+        "cvode-adams": grid_points(lambda r: solve_quiet(scene, "cvode-adams", r), grid, ref.displacement),
+    }
+    chosen = {}
+    for name, pts in contenders.items():
+        b, s = best_and_safe(pts)
+        chosen[name] = (pts, b, s)
+        say(f"  {name:14s} best {describe(pts, b)}; safe {describe(pts, s)}")
+    if contenders["cvode-adams"][0][2].stats.extra.get("path") != "ctypes":
+        say("  (cvode-adams ran the scikit-sundae fallback, not the direct path)")
+
+    fns, labels, same = {}, {}, {}
+    for name, (pts, b, s) in chosen.items():
+        for tag, i in (("best", b), ("safe", s)):
+            if i is None:
+                continue
+            r = pts[i][0]
+            key = f"{name} {tag}"
+            labels[key] = (name, r, pts[i])
+            if tag == "safe" and i == b:            # the same run: timed once
+                same[key] = f"{name} best"
+                continue
+            if name == "DOP853 script":
+                fns[key] = (lambda r=r: script(r))
+            else:
+                fns[key] = (lambda r=r, m=name: solve_quiet(scene, m, r))
+    with subnormals_flushed():                      # as inside the compiled loops (numpy unaffected)
+        med = round_robin(fns, repeats)
+    med.update({k: med[v] for k, v in same.items()})
+    say(f"\n  {'run':20s} {'rtol':>9s} {'error':>9s} {'RHS calls':>10s} {'median s':>9s}")
+    for key, t in med.items():
+        name, r, (_, e, res) = labels[key]
+        nrhs = res.stats.nrhs if hasattr(res, "stats") else "-"
+        say(f"  {key:20s} {r:9.3g} {e:9.2e} {nrhs!s:>10s} {t:9.4f}")
+
+    P = scene.kernel_params()
+    dp = chosen["dp5"][0][chosen["dp5"][2] if chosen["dp5"][2] is not None else 0][2]
+    states = np.empty((dp.time.size, 2 * scene.chain.n_beads))
+    states[:, 0::2], states[:, 1::2] = dp.displacement, dp.velocity
+    with subnormals_flushed():                      # the compiled loops run so
+        c_rhs = rhs_cost(P, states, repeats)
+    say(f"\n  one kernel.rhs call in a compiled loop: {1e9 * c_rhs:.0f} ns (median over the run's output states)")
+    for tag in ("best", "safe"):
+        k_dp, k_sc = f"dp5 {tag}", f"DOP853 script {tag}"
+        if k_dp in med and k_sc in med:
+            ratio = med[k_sc] / med[k_dp]
+            verdict = "met" if ratio >= 40 else "NOT met"
+            say(f"  P1 {tag}: DOP853 script / dp5 = {ratio:.1f}x (target >= 40x: {verdict})")
+        if k_dp in med:
+            nrhs = labels[k_dp][2][2].stats.nrhs
+            lim = nrhs * c_rhs
+            ratio = med[k_dp] / lim
+            say(f"  P1 {tag}: dp5 / RHS-only limit ({nrhs} calls x {1e9 * c_rhs:.0f} ns = {lim:.4f} s) = {ratio:.2f}x "
+                f"(target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
+    if "cvode-adams safe" in med or "cvode-adams best" in med:
+        with subnormals_flushed():
+            c_cb = callback_cost(P, states, repeats)
+        for tag in ("best", "safe"):
+            k = f"cvode-adams {tag}"
+            if k not in med:
+                continue
+            nrhs = labels[k][2][2].stats.nrhs
+            ours, own = nrhs * c_cb, med[k] - nrhs * c_cb
+            vs_dp5 = f"; {med[k] / med[f'dp5 {tag}']:.1f}x the time of dp5 {tag}" if f"dp5 {tag}" in med else ""
+            say(f"  CVODE Adams {tag}: {med[k]:.4f} s = ours {ours:.4f} s ({nrhs} RHS callbacks x {1e9 * c_cb:.0f} ns)"
+                f" + SUNDIALS' own {own:.4f} s ({1e6 * own / nrhs:.2f} us per RHS call){vs_dp5}")
+
+
+# ------------------------------------------------------------------------ P3
+R, D, V0 = 4e-3, 8e-3, 0.2
+
+
+def traverse_scene(M: int) -> cn.Scene:
+    ch2 = cn.Chain.uniform(2, radius=R)
+    c = math.sqrt(ch2.k[0] * D**2.5 / ch2.mass[0])
+    vs = (16 / 25) ** 0.2 * c**0.8 * (0.68 * V0) ** 0.2          # Nesterenko, peak bead velocity ~0.68 v0
+    return cn.Scene(cn.Chain.uniform(M, radius=R), impact_velocity=V0, t_end=1.03 * (M - 1) * D / vs, n_out=101,
+                    beads=[1, max(1, M // 2), M])
+
+
+def _rss_mb() -> float:
+    """Resident memory now (MB; NaN where /proc is missing)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def p3_child(M: int, repeats: int) -> None:
+    """Run in a fresh process: one traverse, warm-up included; prints a JSON line."""
+    import resource
+    import tracemalloc
+
+    warnings.simplefilter("ignore")
+    scene = traverse_scene(M)
+    small = traverse_scene(200)
+    kw = {"rtol": 1e-8, "active": True, "max_num_steps": 10**9}    # ~15 steps per bead
+    cn.solve(small, "dp5", **kw)                                    # compile / load the cache outside the timing
+    rss_before = _rss_mb()
+    tracemalloc.start()                                             # numpy's arrays are traced too
+    cn.solve(scene, "dp5", **kw)
+    traced_peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        tr = cn.solve(scene, "dp5", **kw)
+        times.append(time.perf_counter() - t0)
+    ex = tr.stats.extra
+    reached = bool(np.nanmax(np.abs(tr.velocity[:, -1])) > 0.1 * V0)
+    print(json.dumps({"M": M, "wall": statistics.median(times), "walls": times, "steps": tr.stats.nsteps,
+                      "attempts": tr.stats.nsteps + tr.stats.nreject, "mean": ex["active_mean"],
+                      "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "rss_before": rss_before,
+                      "traced_mb": traced_peak,
+                      "reached": reached, "energy_error": float(tr.energy_error)}))
+
+
+def p3(sizes, repeats: int) -> None:
+    say("\nP3: traverse of a uniform steel chain (dp5 rtol 1e-8, active window; beads 1, M/2, M recorded)")
+    say("  each M in a fresh process; 'solve MB' is the peak of the arrays one solve allocates (tracemalloc),")
+    say("  'peak RSS' the process's, numba's compiler and loaded code included")
+    say(f"  {'M':>8s} {'wall s':>8s} {'us/bead':>8s} {'us/attempt':>10s} {'steps':>9s} {'mean window':>11s} "
+        f"{'solve MB':>8s} {'peak RSS MB':>11s} {'reached':>7s}")
+    rows = {}
+    for M in sizes:
+        reps = repeats if M <= 100_000 else 1
+        out = subprocess.run([sys.executable, __file__, "--p3-child", str(M), "--repeats", str(reps)],
+                             capture_output=True, text=True)
+        if out.returncode != 0:
+            say(f"  {M:8d} failed: {out.stderr.strip().splitlines()[-1] if out.stderr.strip() else out.returncode}")
+            continue
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        rows[M] = r
+        say(f"  {M:8d} {r['wall']:8.3f} {1e6 * r['wall'] / M:8.2f} {1e6 * r['wall'] / r['attempts']:10.2f} "
+            f"{r['steps']:9d} {r['mean']:11.1f} {r['traced_mb']:8.1f} {r['rss_mb']:11.0f} {r['reached']!s:>7s}")
+    for M, limit in ((100_000, 1.5), (1_000_000, 20.0)):
+        if M in rows:
+            w = rows[M]["wall"]
+            say(f"  P3 M = {M}: {w:.2f} s (target <= {limit:g} s: {'met' if w <= limit else 'NOT met'})")
+    ms = sorted(rows)
+    if len(ms) > 1:
+        per = [rows[m]["wall"] / m for m in ms]
+        say(f"  cost per bead from M = {ms[0]} to {ms[-1]}: x{per[-1] / per[0]:.2f} (linear in M: x1)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=None, help="folder to write the printed report to (bench_targets.txt)")
+    ap.add_argument("--p3-child", type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.p3_child is not None:
+        p3_child(args.p3_child, args.repeats)
+        return 0
+    warnings.simplefilter("ignore", cn.SuspectResultWarning)
+    repeats = min(args.repeats, 3) if args.quick else args.repeats
+    say(f"chainode {cn.__version__}; {load_average()} (start)")
+    p1_and_cvode(args.quick, repeats)
+    p3((10_000, 100_000) if args.quick else (10_000, 100_000, 1_000_000), repeats)
+    say(f"\n{load_average()} (end); ratios are within this run; a loaded machine inflates the absolute times")
+    if args.out:
+        write_text(os.path.join(args.out, "bench_targets.txt"), "\n".join(LINES) + "\n", make_folder=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
