@@ -130,12 +130,17 @@ _MXCSR = None
 
 
 @contextlib.contextmanager
-def subnormals_flushed():
+def subnormals_flushed(enabled: bool = True):
     """Run the block with subnormal floats flushed to zero in this thread (x86; elsewhere a no-op).
 
     The control register is per thread and restored on leaving, exceptions included.
+    ``enabled=False`` leaves it alone (a run whose own parameters are subnormal, e.g. a
+    step of 5e-324 s, must not see them as zero).
     """
     global _MXCSR
+    if not enabled:
+        yield
+        return
     if _MXCSR is None:
         _MXCSR = _mxcsr_functions() or ()
     if not _MXCSR:

@@ -179,7 +179,7 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     y0 = kernel.work_state(scene.initial_state(), P)
     w = _verlet.new_work(y0, scene.t_start)
     aw = _active.new_active_work(y0, P, np.ascontiguousarray(atol, dtype=float)) if active else None
-    with subnormals_flushed():
+    with subnormals_flushed(enabled=dt >= np.finfo(float).tiny):   # a subnormal dt must stay a step
         j, status = 0, _verlet.BUFFER_FULL
         while status == _verlet.BUFFER_FULL:
             if active:
