@@ -179,6 +179,8 @@ def _uniform_exponent(scene: Scene) -> float | None:
 def _as_list(trajectories: Any) -> list[Trajectory]:
     if isinstance(trajectories, Trajectory):
         return [trajectories]
+    if isinstance(getattr(trajectories, "runs", None), tuple):     # a LambdaSweep: its runs, in order of lam
+        trajectories = trajectories.runs
     if isinstance(trajectories, (str, bytes)) or not isinstance(trajectories, Sequence):
         raise InputError("trajectories: expected a Trajectory or a sequence of them, got "
                          f"{type(trajectories).__name__}")

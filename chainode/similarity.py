@@ -734,6 +734,12 @@ def _dataset_exponent(ds) -> tuple[np.ndarray, list[Scene], float]:
     return lams, scenes, ps.pop()
 
 
+def _quantity_exponents(e: ScalingExponents) -> dict[str, float]:
+    """The power of ``λ`` by which each recorded dataset variable scales (``q(λ v0) = λ^a q(v0)``)."""
+    return {"displacement": e.amplitude, "overlap": e.amplitude, "velocity": e.velocity, "force": e.force,
+            "sensor": e.force, "energy": e.energy, "dissipated": e.energy}
+
+
 def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
     """Every run of a dataset mapped onto the reference (``λ = 1``) frame.
 
@@ -748,8 +754,8 @@ def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
     -------
     xarray.Dataset
         A copy in which ``displacement`` and ``overlap`` are divided by
-        ``λ^(2/(p+1))``, ``velocity`` by ``λ``, ``force`` by ``λ^(2p/(p+1))``,
-        ``energy`` by ``λ²``, and ``time_phys`` (s) is replaced by the scaled time
+        ``λ^(2/(p+1))``, ``velocity`` by ``λ``, ``force`` and ``sensor`` by
+        ``λ^(2p/(p+1))``, ``energy`` and ``dissipated`` by ``λ²``, and ``time_phys`` (s) is replaced by the scaled time
         ``t0 + λ^((p−1)/(p+1)) (t − t0)``; the global attribute ``rescaled`` is 1 and
         ``scaling_p`` records ``p``.
 
@@ -771,14 +777,7 @@ def rescale_dataset(ds: xr.Dataset, p: float | None = None) -> xr.Dataset:
 
     lam = xr.DataArray(lams, dims=("lam",), coords={"lam": ds["lam"].values})
     out = ds.copy()
-    law = {
-        "displacement": e.amplitude,
-        "overlap": e.amplitude,
-        "velocity": e.velocity,
-        "force": e.force,
-        "energy": e.energy,
-    }
-    for name, ex in law.items():
+    for name, ex in _quantity_exponents(e).items():
         if name in ds.data_vars:
             v = ds[name] / lam**ex
             v.attrs = dict(ds[name].attrs)
@@ -807,17 +806,7 @@ def _rescale_dataset_by(ds, lam: float, p: float | None = None):
     e = ScalingExponents(p_ds if p is None else p)
     f = e.factors(lam)
     out = ds.copy()
-    law = {
-        "displacement": e.amplitude,
-        "overlap": e.amplitude,
-        "velocity": e.velocity,
-        "force": e.force,
-        "energy": e.energy,
-        "impact_velocity": e.velocity,
-        "sensor": e.force,
-        "dissipated": e.energy,
-    }
-    for name, ex in law.items():
+    for name, ex in {**_quantity_exponents(e), "impact_velocity": e.velocity}.items():
         if name in ds.data_vars:
             v = ds[name] * lam**ex
             v.attrs = dict(ds[name].attrs)

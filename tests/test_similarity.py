@@ -300,3 +300,15 @@ def test_force_residual_and_an_explicit_split():
     assert res.max < 1e-6 and res.data["force_residual"].dims[-1] == "contact"
     assert math.isnan(res.measure("force", window="later"))             # an empty window is NaN, not 0
     assert res.measure("force", window="first_traverse") == res.measure("force", window="all")
+
+
+def test_rescale_dataset_maps_the_sensor_force_and_the_dissipated_work_too():
+    """Every recorded quantity collapses, not only x, v, force and energy (sensor was left unscaled)."""
+    chain = cn.Chain.uniform(5, radius=2e-3, law=cn.Dashpot(c=0.5))
+    scene = cn.Scene(chain, impact_velocity=0.1, t_end=4e-5, n_out=41,
+                     quantities=("displacement", "velocity", "sensor"))
+    runs = cn.lambda_sweep(scene, (1.0, 4.0), method="dp5", rtol=1e-11, scale_damping=True)
+    rs = cn.rescale_dataset(cn.to_dataset(runs))
+    for name in ("sensor", "dissipated", "displacement"):
+        a, b = rs[name].isel(lam=0).values, rs[name].isel(lam=1).values
+        assert np.nanmax(np.abs(b - a)) <= 1e-6 * np.nanmax(np.abs(a)), name
