@@ -190,8 +190,7 @@ class Recorder:
         if self.force is not None:
             self.force[rows] = kernel.forces(X, self.params, self.cidx)
         if self.sensor is not None:
-            for r in range(k):
-                self.sensor[j0 + r] = sensor_force(Y[r], self.params)[self.idx]
+            self.sensor[rows] = sensor_force(Y, self.params)[:, self.idx]
         self.energy[rows] = kernel.energy_series(np.ascontiguousarray(Y), self.params)
         self.n_recorded = max(self.n_recorded, j0 + k)
 
