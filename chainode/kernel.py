@@ -49,6 +49,7 @@ from numba.extending import overload
 
 from . import contacts
 from ._jit import njit as _jit
+from .errors import InputError
 
 __all__ = [
     "KernelParams", "LBAND", "UBAND", "bands", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
@@ -446,7 +447,11 @@ def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None,
     """
     x = np.asarray(x, dtype=float)
     d = overlaps(x, P)
-    dd = np.zeros_like(d) if v is None else np.asarray(v, dtype=float)[..., :-1] - np.asarray(v, dtype=float)[..., 1:]
+    if v is not None:
+        v = np.asarray(v, dtype=float)
+        if v.shape != x.shape:
+            raise InputError(f"v: expected velocities of the shape of x {x.shape}, got {v.shape}")
+    dd = np.zeros_like(d) if v is None else v[..., :-1] - v[..., 1:]
     idx = np.arange(d.shape[-1]) if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1)
     D = np.ascontiguousarray(d.reshape(-1, d.shape[-1])[:, idx])
     DD = np.ascontiguousarray(dd.reshape(-1, dd.shape[-1])[:, idx])

@@ -104,3 +104,11 @@ def test_vectorised_forces_match_the_compiled_contact_law():
     scene = cn.Scene(chain, impact_velocity=0.1, t_end=2e-6, n_out=5, quantities=("displacement", "force"))
     traj = cn.solve(scene, method="DOP853", rtol=1e-10, energy_bound=None)
     np.testing.assert_allclose(traj.force, kernel.forces(traj.displacement, P), rtol=1e-14, atol=0)
+
+
+def test_forces_names_velocities_of_the_wrong_shape():
+    import chainode as cn
+
+    P = cn.Chain.uniform(4, radius=2e-3).kernel_params()
+    with pytest.raises(cn.InputError, match=r"^v: expected velocities of the shape of x \(4,\), got \(3,\)"):
+        kernel.forces(np.zeros(4), P, v=np.zeros(3))
