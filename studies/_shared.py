@@ -53,11 +53,29 @@ def write_summary(ds, path: Path) -> Path:
     return write_netcdf(ds, path)
 
 
+DOCS_STATIC = Path(__file__).resolve().parent.parent / "docs" / "_static"
+
+
+def copy_to_docs(paths, prefix: str) -> list[Path]:
+    """Copy a study's figures to ``docs/_static/<prefix><name>``: the docs show the figures of this run."""
+    import shutil
+
+    DOCS_STATIC.mkdir(parents=True, exist_ok=True)
+    out = []
+    for p in paths:
+        target = DOCS_STATIC / f"{prefix}{Path(p).name}"
+        shutil.copyfile(p, target)
+        out.append(target)
+    return out
+
+
 def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: dict, argv=None, *,
-               quick_help: str = "a fast, looser run") -> int:
+               quick_help: str = "a fast, looser run", docs_prefix: str | None = None) -> int:
     """The command line of a study: ``--out``, ``--quick``, ``--method``, ``--rtol``; run, then draw from the file.
 
     ``run(out, **config)`` returns the netCDF path; ``make_figures(path, out)`` the figures drawn from it.
+    With ``docs_prefix``, ``--docs`` also copies the figures of a full run to the documentation
+    (:func:`copy_to_docs`).
     """
     import argparse
 
@@ -66,14 +84,23 @@ def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: di
     ap.add_argument("--quick", action="store_true", help=quick_help)
     ap.add_argument("--method", default=None, help=f"integration method (default {defaults['method']})")
     ap.add_argument("--rtol", type=float, default=None, help=f"relative tolerance (default {defaults['rtol']:g})")
+    if docs_prefix is not None:
+        ap.add_argument("--docs", action="store_true",
+                        help=f"copy the figures of a full run to docs/_static/{docs_prefix}*.png")
     args = ap.parse_args(argv)
+    if getattr(args, "docs", False) and args.quick:
+        ap.error("--docs: the documentation shows the full run; drop --quick")
     cfg = dict(quick if args.quick else defaults)
     for k in ("method", "rtol"):
         if getattr(args, k) is not None:
             cfg[k] = getattr(args, k)
     path = run(args.out, **cfg)
-    for p in make_figures(path, args.out):
+    figures = list(make_figures(path, args.out))
+    for p in figures:
         print(f"  wrote {p}")
+    if getattr(args, "docs", False):
+        for p in copy_to_docs(figures, docs_prefix):
+            print(f"  copied to {p}")
     return 0
 
 

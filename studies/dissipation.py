@@ -632,6 +632,7 @@ def main(argv: list[str] | None = None) -> int:
         QUICK,
         argv,
         quick_help="fewer points, shorter chains (about a minute)",
+        docs_prefix="dissipation_",
     )
 
 

@@ -164,3 +164,11 @@ def test_dissipation_quick(tmp_path):
     assert np.all(ds.section_lost.sel(section="middle") > ds.section_lost.sel(section="left"))
     for name in ("restitution.png", "decay.png", "similarity.png", "sections.png"):
         assert_png(out / name)
+
+
+def test_the_docs_take_figures_of_a_full_run_only(tmp_path):
+    argv = [sys.executable, str(STUDIES / "dissipation.py"), "--quick", "--docs", "--out", str(tmp_path)]
+    proc = subprocess.run(argv, env=dict(os.environ, MPLBACKEND="Agg"), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2 and "--docs: the documentation shows the full run" in proc.stderr
+    assert not list(tmp_path.iterdir())                      # refused before anything ran
