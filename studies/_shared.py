@@ -18,7 +18,8 @@ from chainode.encoding import global_attrs, write_netcdf
 from chainode.plotting import pyplot
 
 __all__ = ["PU", "V0", "BEAD", "T_END", "write_summary", "pyplot", "numpy_rhs_factory", "check_numpy_rhs",
-           "study_main", "save_whole_window_runs", "load_average"]
+           "study_main", "save_whole_window_runs", "load_average", "copy_to_docs", "add_docs_option",
+           "check_docs_option", "docs_copy"]
 
 PU = cn.PROGRAM_UNITS
 #: The reference impact velocity of the paper's container, m s-1.
@@ -69,6 +70,28 @@ def copy_to_docs(paths, prefix: str) -> list[Path]:
     return out
 
 
+def add_docs_option(ap, prefix: str) -> None:
+    """The ``--docs`` option of a study whose figures the documentation shows (as ``docs/_static/<prefix>*``)."""
+    ap.add_argument("--docs", action="store_true",
+                    help=f"copy the figures of a full run to docs/_static/{prefix}*")
+
+
+def check_docs_option(ap, args) -> None:
+    """Refuse ``--docs`` with ``--quick``: the documentation shows the full run."""
+    if getattr(args, "docs", False) and getattr(args, "quick", False):
+        ap.error("--docs: the documentation shows the full run; drop --quick")
+
+
+def docs_copy(args, paths, prefix: str) -> list[Path]:
+    """With ``--docs``, copy ``paths`` to the documentation (:func:`copy_to_docs`) and say where."""
+    if not getattr(args, "docs", False):
+        return []
+    copied = copy_to_docs(paths, prefix)
+    for p in copied:
+        print(f"  copied to {p}")
+    return copied
+
+
 def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: dict, argv=None, *,
                quick_help: str = "a fast, looser run", docs_prefix: str | None = None) -> int:
     """The command line of a study: ``--out``, ``--quick``, ``--method``, ``--rtol``; run, then draw from the file.
@@ -85,11 +108,9 @@ def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: di
     ap.add_argument("--method", default=None, help=f"integration method (default {defaults['method']})")
     ap.add_argument("--rtol", type=float, default=None, help=f"relative tolerance (default {defaults['rtol']:g})")
     if docs_prefix is not None:
-        ap.add_argument("--docs", action="store_true",
-                        help=f"copy the figures of a full run to docs/_static/{docs_prefix}*.png")
+        add_docs_option(ap, docs_prefix)
     args = ap.parse_args(argv)
-    if getattr(args, "docs", False) and args.quick:
-        ap.error("--docs: the documentation shows the full run; drop --quick")
+    check_docs_option(ap, args)
     cfg = dict(quick if args.quick else defaults)
     for k in ("method", "rtol"):
         if getattr(args, k) is not None:
@@ -98,9 +119,7 @@ def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: di
     figures = list(make_figures(path, args.out))
     for p in figures:
         print(f"  wrote {p}")
-    if getattr(args, "docs", False):
-        for p in copy_to_docs(figures, docs_prefix):
-            print(f"  copied to {p}")
+    docs_copy(args, figures, docs_prefix or "")
     return 0
 
 

@@ -16,6 +16,8 @@ import argparse
 import json
 from pathlib import Path
 
+from _shared import add_docs_option, check_docs_option, docs_copy
+
 import chainode as cn
 from chainode.files import write_json
 from chainode.plotting import save_figure
@@ -43,17 +45,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the same chains (drawing them is quick anyway)")
     ap.add_argument("--out", default="out/chains", help="output folder (default out/chains)")
+    add_docs_option(ap, "")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     data = {name: {"caption": cap, "chain": chain.to_dict()} for name, (chain, cap) in examples().items()}
     write_json(out / "chains.json", data)
+    figures = []
     for name, entry in json.loads((out / "chains.json").read_text()).items():
         chain = cn.Chain.from_dict(entry["chain"])
         fig = cn.plot_chain(chain, title=entry["caption"])
-        save_figure(fig, out / f"chain_{name}.png", dpi=110)
+        figures.append(save_figure(fig, out / f"chain_{name}.png", dpi=110))
         print(f"{name:18s} {chain!r}")
     print(f"wrote {out / 'chains.json'} and {len(data)} figures")
+    docs_copy(args, figures, "")
     return 0
 
 

@@ -190,7 +190,7 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     return study_main(__doc__, "container_energy", run, make_figures, DEFAULTS, QUICK, argv,
-                      quick_help="small chains, a few points (under a minute)")
+                      quick_help="small chains, a few points (under a minute)", docs_prefix="")
 
 
 if __name__ == "__main__":

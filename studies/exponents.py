@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _shared import pyplot, write_summary
+from _shared import add_docs_option, check_docs_option, docs_copy, pyplot, write_summary
 
 import chainode as cn
 from chainode.files import write_text
@@ -218,14 +218,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
     ap.add_argument("--method", default=None, help="integration method (default RK45)")
     ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-12)")
+    add_docs_option(ap, "similarity_")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     cfg = dict(QUICK if args.quick else DEFAULTS)
     for k in ("method", "rtol"):
         if getattr(args, k) is not None:
             cfg[k] = getattr(args, k)
     run(args.out, **cfg)
-    for p in make_figures(args.out / "exponents.nc", args.out):
+    figures = make_figures(args.out / "exponents.nc", args.out)
+    for p in figures:
         print(f"  wrote {p}")
+    docs_copy(args, figures, "similarity_")
     return 0
 
 

@@ -37,7 +37,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, write_summary
+from _shared import (
+    BEAD,
+    PU,
+    T_END,
+    V0,
+    add_docs_option,
+    check_docs_option,
+    docs_copy,
+    pyplot,
+    save_whole_window_runs,
+    write_summary,
+)
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_collapse_along_chain, positive_part, save_figure
@@ -525,7 +536,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default=None, help="integration method (default dp5)")
     ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-10)")
     ap.add_argument("--workers", type=int, default=1, help="processes for the solves (default 1)")
+    add_docs_option(ap, "similarity_")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     cfg = dict(QUICK if args.quick else DEFAULTS)
     for k in ("method", "rtol"):
         if getattr(args, k) is not None:
@@ -537,8 +550,10 @@ def main(argv: list[str] | None = None) -> int:
             run(args.out, executor=ex, **cfg)
     else:
         run(args.out, **cfg)
-    for p in make_figures(args.out):
+    figures = make_figures(args.out)
+    for p in figures:
         print(f"  wrote {p}")
+    docs_copy(args, figures, "similarity_")
     return 0
 
 

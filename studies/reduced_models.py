@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from _shared import pyplot, write_summary
+from _shared import add_docs_option, check_docs_option, docs_copy, pyplot, write_summary
 
 import chainode as cn
 from chainode.files import write_text
@@ -98,13 +98,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a coarse map in seconds")
     ap.add_argument("--out", default="out/reduced_models", help="output folder (default out/reduced_models)")
+    add_docs_option(ap, "reduced_")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     paths = run(out, **(QUICK if args.quick else DEFAULTS))
     print(report(paths, out))
-    draw(paths, out)
+    figure = draw(paths, out)
     print(f"wrote {', '.join(p.name for p in paths)}, validity.png and reduced_models.txt to {out}")
+    docs_copy(args, [figure], "reduced_")            # docs/_static/reduced_validity.png
+    docs_copy(args, [out / "reduced_models.txt"], "")  # the table the page includes
     return 0
 
 

@@ -39,7 +39,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, write_summary  # noqa: F401  (re-exported for other studies)
+from _shared import (  # noqa: F401  (re-exported for other studies)
+    BEAD,
+    PU,
+    T_END,
+    V0,
+    add_docs_option,
+    check_docs_option,
+    docs_copy,
+    pyplot,
+    save_whole_window_runs,
+    write_summary,
+)
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_chain, plot_collapse_along_chain, positive_part, save_figure
@@ -354,14 +365,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--n-out", type=int, default=None, help=f"output samples (default {DEFAULTS['n_out']}, quick {QUICK['n_out']})"
     )
+    add_docs_option(ap, "similarity_")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     cfg = dict(QUICK if args.quick else DEFAULTS)
     for k in ("method", "rtol", "n_out"):
         if getattr(args, k) is not None:
             cfg[k] = getattr(args, k)
     run(args.out, **cfg)
-    for p in make_figures(args.out / NC_NAME, args.out):
+    figures = make_figures(args.out / NC_NAME, args.out)
+    for p in figures:
         print(f"  wrote {p}")
+    docs_copy(args, figures, "similarity_")
     return 0
 
 

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _shared import pyplot, write_summary
+from _shared import add_docs_option, check_docs_option, docs_copy, pyplot, write_summary
 
 import chainode as cn
 from chainode.plotting import save_figure
@@ -114,10 +114,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/solitary_wave"),
                     help="output folder (default out/solitary_wave)")
     ap.add_argument("--quick", action="store_true", help="a shorter chain, two velocities (seconds)")
+    add_docs_option(ap, "")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     path = run(args.out, **(QUICK if args.quick else DEFAULTS))
-    for p in make_figures(path, args.out):
+    figures = make_figures(path, args.out)
+    for p in figures:
         print(f"  wrote {p}")
+    docs_copy(args, figures, "")
     return 0
 
 

@@ -34,6 +34,7 @@ import time
 import warnings
 
 import numpy as np
+from _shared import add_docs_option, check_docs_option, docs_copy
 
 import chainode as cn
 from chainode import benchmark as B
@@ -332,8 +333,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="results/stability")
     ap.add_argument("--budget", type=int, default=1000, help="step budget of the stiff case")
-    ap.add_argument("--docs", action="store_true", help="copy the charts to docs/_static/wp_stability_*.png")
+    add_docs_option(ap, "wp_stability_")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     res = {}
@@ -350,11 +352,7 @@ def main(argv=None) -> dict:
     fm = failure_map(res)
     write_text(os.path.join(args.out, "stability.md"), fm)
     write_json(os.path.join(args.out, "stability.json"), res, default=float, indent=None, sort_keys=False)
-    if args.docs:
-        import shutil
-
-        for p in paths:
-            shutil.copy(p, os.path.join("docs/_static", "wp_" + os.path.basename(p)))
+    docs_copy(args, paths, "wp_")
     print(fm)
     print(f"Verlet: largest stable step {res['verlet']['largest_stable_factor']:.3g} × the 2/ω estimate")
     for label, r in res["damping"]["runs"].items():

@@ -31,13 +31,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import shutil
 import statistics
 import time
 import warnings
 
 import numpy as np
-from _shared import check_numpy_rhs, numpy_rhs_factory  # the baseline user RHS
+from _shared import add_docs_option, check_docs_option, check_numpy_rhs, docs_copy, numpy_rhs_factory
 from scipy.integrate import solve_ivp
 
 import chainode as cn
@@ -181,9 +180,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--scenes", nargs="+", default=list(B.BENCHMARK_SCENES), choices=B.BENCHMARK_SCENES)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="results/work_precision")
-    ap.add_argument("--docs", action="store_true", help="copy the container's charts to docs/_static/wp_*.png")
+    add_docs_option(ap, "wp_container_")
     ap.add_argument("--no-baselines", action="store_true")
     args = ap.parse_args(argv)
+    check_docs_option(ap, args)
     os.makedirs(args.out, exist_ok=True)
     summary: dict = {"target_error": TARGET, "scenes": {}}
     t_all = time.perf_counter()
@@ -233,9 +233,7 @@ def main(argv=None) -> dict:
         )
         print("  compile/first-call overhead (s): " + ", ".join(f"{m} {t:.2g}" for m, t in comp.items()))
         if args.docs and name == "container" and not args.quick:
-            os.makedirs("docs/_static", exist_ok=True)
-            for p in paths:
-                shutil.copy(p, os.path.join("docs/_static", os.path.basename(p)))
+            docs_copy(args, paths, "")
         if name == "container" and not args.no_baselines:
             base = baseline_curves(scene, ref, FULL[1:] if not args.quick else (1e-3, 1e-5, 1e-7, 1e-9), args.repeats)
             summary["baselines"] = base

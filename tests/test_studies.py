@@ -172,3 +172,48 @@ def test_the_docs_take_figures_of_a_full_run_only(tmp_path):
                           timeout=300)
     assert proc.returncode == 2 and "--docs: the documentation shows the full run" in proc.stderr
     assert not list(tmp_path.iterdir())                      # refused before anything ran
+
+
+def test_every_figure_the_docs_show_is_written_by_a_study():
+    """Each ``_static/*.png`` a page shows is ``<prefix><name>`` for a study whose ``--docs`` copies
+    with that prefix and whose source names the figure (its name's first word)."""
+    import re
+
+    docs = STUDIES.parent / "docs"
+    shown = set()
+    for page in docs.glob("*.rst"):
+        shown |= set(re.findall(r"_static/([\w.-]+\.png)", page.read_text()))
+    studies = []
+    for study in STUDIES.glob("*.py"):
+        src = study.read_text()
+        for mod in re.findall(r"from chainode import (\w+)|import chainode\.(\w+)", src):  # what draws for it
+            path = STUDIES.parent / "chainode" / f"{mod[0] or mod[1]}.py"
+            src += path.read_text() if path.exists() else ""
+        for a, b in re.findall(r'add_docs_option\(ap, "([\w-]*)"\)|docs_prefix="([\w-]*)"', src):
+            studies.append((a or b, src))
+
+    def written(f):
+        for prefix, src in studies:
+            if not f.startswith(prefix):
+                continue
+            rest = f[len(prefix):]
+            if prefix and rest[:-len(".png")] in src:                  # e.g. similarity_ + fig3.png
+                return True
+            names = re.findall(r"[\"']([\w{}-]+\.png)[\"']", src)          # the names the study writes
+            if any(re.fullmatch(re.sub(r"\{\w*\}", r"[\\w-]+", n), rest) for n in names):
+                return True
+        return False
+
+    assert len(shown) > 20 and len(studies) >= 9, "the patterns no longer find the docs' figures or the studies"
+    assert not written("similarity_no_such_figure.png")
+    orphans = sorted(f for f in shown if not written(f))
+    assert not orphans, f"figures no study's --docs writes: {orphans}"
+    for f in shown:                                     # and they exist
+        assert (docs / "_static" / f).exists(), f
+
+
+def test_docs_option_refused_with_quick_in_a_hand_written_command_line(tmp_path):
+    argv = [sys.executable, str(STUDIES / "chains.py"), "--quick", "--docs", "--out", str(tmp_path / "c")]
+    proc = subprocess.run(argv, env=dict(os.environ, MPLBACKEND="Agg"), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "--docs: the documentation shows the full run" in proc.stderr
+    assert not (tmp_path / "c").exists()
