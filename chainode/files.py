@@ -46,7 +46,7 @@ from typing import Any
 from .errors import InputError
 
 __all__ = ["TEMP_SUFFIX", "atomic_path", "write_text", "write_json", "file_path", "new_file_mode", "current_umask",
-           "remove_stale_temps"]
+           "remove_stale_temps", "DURABLE_ENV"]
 
 #: Suffix of the temporary files :func:`atomic_path` writes beside their target.
 TEMP_SUFFIX = ".tmp"
@@ -107,6 +107,10 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
     -----
     The file gets mode ``0o666 & ~umask``, like a file created by ``open``. If the
     body raises, the temporary file is removed and the target is left as it was.
+    The content is flushed to disk (``fsync``) before the rename and the folder after it,
+    so a power cut too leaves the old file or the complete new one; a flush costs a few
+    milliseconds per file. ``CHAINODE_DURABLE=0`` in the environment turns the flushes off
+    (a kill of the process is still safe then; a power cut may lose the newest files).
     """
     if not isinstance(overwrite, bool):
         raise InputError(f"overwrite: expected True or False, got {overwrite!r}")
@@ -126,14 +130,51 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
     try:
         yield tmp
         os.chmod(tmp, new_file_mode())
+        durable = _durable()
+        if durable:
+            _fsync_file(tmp)
         if overwrite:
             os.replace(tmp, target)
         else:
             _rename_no_clobber(tmp, target)
+        if durable:
+            _fsync_folder(folder)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+#: Environment variable that turns the flushes to disk off (``0``): see :func:`atomic_path`.
+DURABLE_ENV = "CHAINODE_DURABLE"
+
+
+def _durable() -> bool:
+    """Whether writes are flushed to disk before and after the rename (default yes)."""
+    return os.environ.get(DURABLE_ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def _fsync_file(path: Path) -> None:
+    """Flush the content of ``path`` to disk (before it is renamed into place)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Flush the folder's entry table, so that a rename survives a power cut (where the OS allows it)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:                      # e.g. a platform that cannot open folders
+        return
+    try:
+        os.fsync(fd)
+    except OSError:                      # file systems that do not sync folders
+        pass
+    finally:
+        os.close(fd)
 
 
 _HOST = socket.gethostname().replace(os.sep, "_") or "localhost"

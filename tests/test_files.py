@@ -112,3 +112,30 @@ def test_every_netcdf_file_has_the_same_timestamp_format(tmp_path):
     scene = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.1, t_end=1e-5, n_out=3)
     ds = cn.to_dataset(cn.solve(scene, method="RK45", rtol=1e-6))
     assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ created by chainode.to_dataset", ds.attrs["history"])
+
+
+def test_a_write_is_flushed_to_disk_before_and_after_the_rename(tmp_path, monkeypatch):
+    """The content is fsync'ed before the rename and the folder after it; CHAINODE_DURABLE=0 skips both."""
+    import os
+
+    from chainode import files
+
+    calls = []
+    real = os.fsync
+
+    def spy(fd):
+        calls.append(os.path.realpath(f"/proc/self/fd/{fd}") if os.path.exists("/proc/self/fd") else fd)
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", spy)
+    monkeypatch.delenv(files.DURABLE_ENV, raising=False)
+    target = tmp_path / "run.txt"
+    files.write_text(target, "complete\n")
+    assert len(calls) == 2
+    if os.path.exists("/proc/self/fd"):
+        assert calls[0].endswith(".tmp") and os.path.basename(calls[0]).startswith(".run.txt.")
+        assert calls[1] == os.path.realpath(tmp_path)
+    calls.clear()
+    monkeypatch.setenv(files.DURABLE_ENV, "0")
+    files.write_text(target, "again\n")
+    assert calls == [] and target.read_text() == "again\n"
