@@ -38,15 +38,17 @@ def _container(args: argparse.Namespace) -> int:
         raise InputError(f"--t-end: expected an end time in s (SI, as t_end in TOML files) in (0, "
                          f"{MAX_CONTAINER_T_END:g}], got {args.t_end:g}; 2 program time units are "
                          f"{PU.to_si(2.0, 'time'):.5g} s, i.e. --t-end {PU.to_si(2.0, 'time'):.5g}")
+    options = {"background_damping": "--background-damping", "gap": "--gap", "impact_velocity": "--impact-velocity",
+               "t_end": "--t-end", "n_out": "--n-out", "method": "--method", "rtol": "--rtol"}
     try:
         chain = Chain.container(law=_law_option(args.law), background_damping=args.background_damping, gap=args.gap)
+        scene = Scene(chain, impact_velocity=args.impact_velocity, t_end=args.t_end, n_out=args.n_out)
+        traj = solve(scene, method=args.method, rtol=args.rtol)
     except InputError as e:                      # name the option, as the command line calls it
-        option = {"background_damping": "--background-damping", "gap": "--gap"}.get(e.argument)
+        option = options.get(e.argument)
         if option is None:
             raise
         raise e.about(option) from None
-    scene = Scene(chain, impact_velocity=args.impact_velocity, t_end=args.t_end, n_out=args.n_out)
-    traj = solve(scene, method=args.method, rtol=args.rtol)
     s = traj.stats
     t28 = PU.from_si(traj.arrival_time(28), "time")
     t140 = PU.from_si(traj.arrival_time(140), "time")

@@ -44,6 +44,17 @@ def test_container_t_end_is_in_seconds(capsys):
     assert "--t-end" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv, option", [
+    (["--n-out", "-5"], "--n-out"), (["--rtol", "2"], "--rtol"), (["--impact-velocity", "nan"], "--impact-velocity"),
+    (["--method", "foo"], "--method"), (["--gap", "-1"], "--gap"), (["--background-damping", "-2"],
+                                                                    "--background-damping")])
+def test_container_refusals_name_the_option_as_typed(argv, option, capsys):
+    """A bad value of ``chainode container`` is refused naming the option, not the Python argument behind it."""
+    assert main(["container", *argv]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"chainode: error: {option}: "), err
+
+
 def test_run_refusal_names_the_option_and_comes_before_the_solve(tmp_path, capsys, monkeypatch):
     cfg = tmp_path / "run.toml"
     cfg.write_text(RUN_TOML)
