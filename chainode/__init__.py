@@ -18,105 +18,156 @@ Examples
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import sys
+import types
 from importlib.metadata import PackageNotFoundError, version
-
-from .benchmark import (
-    BenchmarkPoint,
-    Reference,
-    benchmark_point,
-    benchmark_scene,
-    make_reference,
-    plot_work_precision,
-    save_benchmark,
-    time_to_error,
-    work_precision,
-)
-from .chain import Chain, Wall, hertz_constant, two_body_collision
-from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
-from .contact_validity import ContactValidityWarning, OverlapValidity, overlap_validity
-from .contacts import ContactLaw, PowerLaw
-from .dataset import scene_from_dataset, to_dataset
-from .dissipation import Dashpot, HuntCrossley, ViscoelasticHertz
-from .energy_transfer import interface_transfer, section_energy, trapped_energy
-from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
-from .events import SolveSpec, arrival_times, locate_events, solve_spec, states_at
-from .kernel import KernelParams
-from .materials import STEEL, Material
-from .netcdf import load_dataset, save_dataset, validate_dataset
-from .plotting import plot_bead, plot_chain, plot_dataset, plot_spacetime
-from .reduced import bca_validity, linear_validity
-from .restitution import (
-    RESTITUTION_C1,
-    RESTITUTION_C2,
-    clipping_gain,
-    damping_for_restitution,
-    damping_ratio,
-    dashpot_restitution,
-    dimensionless_damping,
-    dimensionless_restitution,
-    restitution_series,
-    viscoelastic_epsilon,
-)
-from .run_config import RunConfig, load_run_config, run_from_config
-from .scene import QUANTITIES, Scene, Striker
-from .sensitivity import PerturbationGrowth, perturbation_growth
-from .similarity import (
-    CollapseResidual,
-    ExponentFit,
-    LambdaSweep,
-    ScaledRun,
-    ScalingExponents,
-    chain_exponent,
-    collapse_residual,
-    fit_exponents,
-    lambda_sweep,
-    loading_ratio,
-    rescale,
-    rescale_dataset,
-    scaled_scene,
-    scaling_exponents,
-)
-from .similarity import Sweep as Sweep  # the former name of LambdaSweep, kept for old code
-from .solvers import MethodInfo, available_methods, solve
-from .solvers.api import SuspectResultWarning
-from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
-from .trajectory import SolverStats, Trajectory
-from .units import PROGRAM_UNITS, SI, UnitSystem
-from .verify import ErrorEstimate, verify
-from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report
+from typing import TYPE_CHECKING, Any
 
 try:
     __version__ = version("chainode")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
-__all__ = [
-    "__version__",
-    "Chain", "Wall", "hertz_constant", "two_body_collision", "ContactLaw", "PowerLaw",
-    "tapered_chain", "dimer_chain", "decorated_chain", "impurity_chain", "random_chain", "plot_chain",
-    "Reference", "BenchmarkPoint", "make_reference", "benchmark_point", "work_precision", "time_to_error",
-    "save_benchmark", "plot_work_precision", "benchmark_scene",
-    "to_dataset", "scene_from_dataset", "save_dataset", "load_dataset", "validate_dataset",
-    "ChainodeError", "DataError", "InputError", "SolverError", "WriteError",
-    "SolveSpec", "solve_spec", "states_at", "locate_events", "arrival_times",
-    "NesterenkoWave", "nesterenko_wave", "wave_diagnostics", "pulse_train", "speed_force_law", "wave_report",
-    "section_energy", "interface_transfer", "trapped_energy",
-    "KernelParams",
-    "Material", "STEEL",
-    "QUANTITIES", "Scene", "Striker",
-    "RunConfig", "load_run_config", "run_from_config", "plot_dataset", "plot_bead", "plot_spacetime",
-    "ScalingExponents", "scaling_exponents", "chain_exponent", "scaled_scene", "ScaledRun", "rescale",
-    "rescale_dataset",
-    "LambdaSweep", "lambda_sweep", "CollapseResidual", "collapse_residual", "ExponentFit", "fit_exponents",
-    "loading_ratio",
-    "bca_validity", "linear_validity",
-    "MethodInfo", "available_methods", "solve", "SuspectResultWarning",
-    "overlap_validity", "OverlapValidity", "ContactValidityWarning",
-    "sweep", "open_sweep", "unstack_grid", "SweepSpec", "SweepResult", "load_sweep_config",
-    "SolverStats", "Trajectory",
-    "PROGRAM_UNITS", "SI", "UnitSystem",
-    "ViscoelasticHertz", "Dashpot", "HuntCrossley",
-    "RESTITUTION_C1", "RESTITUTION_C2", "viscoelastic_epsilon", "restitution_series", "dimensionless_damping",
-    "damping_ratio", "dashpot_restitution", "dimensionless_restitution", "clipping_gain", "damping_for_restitution",
-    "ErrorEstimate", "verify", "PerturbationGrowth", "perturbation_growth",
-]
+#: The public API: each name and the module that defines it. ``import chainode`` is quick
+#: (no numba, scipy, xarray yet); a name is imported from its module when first used
+#: (PEP 562), so a command such as ``chainode --help`` or a worker process pays only for what
+#: it uses.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "benchmark": ("BenchmarkPoint", "Reference", "benchmark_point", "benchmark_scene", "make_reference",
+                 "plot_work_precision", "save_benchmark", "time_to_error", "work_precision"),
+    "chain": ("Chain", "Wall", "hertz_constant", "two_body_collision"),
+    "chain_builders": ("decorated_chain", "dimer_chain", "impurity_chain", "random_chain", "tapered_chain"),
+    "contact_validity": ("ContactValidityWarning", "OverlapValidity", "overlap_validity"),
+    "contacts": ("ContactLaw", "PowerLaw"),
+    "dataset": ("scene_from_dataset", "to_dataset"),
+    "dissipation": ("Dashpot", "HuntCrossley", "ViscoelasticHertz"),
+    "energy_transfer": ("interface_transfer", "section_energy", "trapped_energy"),
+    "errors": ("ChainodeError", "DataError", "InputError", "SolverError", "WriteError"),
+    "events": ("SolveSpec", "arrival_times", "locate_events", "solve_spec", "states_at"),
+    "kernel": ("KernelParams",),
+    "materials": ("STEEL", "Material"),
+    "netcdf": ("load_dataset", "save_dataset", "validate_dataset"),
+    "plotting": ("plot_bead", "plot_chain", "plot_dataset", "plot_spacetime"),
+    "reduced": ("bca_validity", "linear_validity"),
+    "restitution": ("RESTITUTION_C1", "RESTITUTION_C2", "clipping_gain", "damping_for_restitution",
+                 "damping_ratio", "dashpot_restitution", "dimensionless_damping", "dimensionless_restitution",
+                 "restitution_series", "viscoelastic_epsilon"),
+    "run_config": ("RunConfig", "load_run_config", "run_from_config"),
+    "scene": ("QUANTITIES", "Scene", "Striker"),
+    "sensitivity": ("PerturbationGrowth", "perturbation_growth"),
+    "similarity": ("CollapseResidual", "ExponentFit", "LambdaSweep", "ScaledRun", "ScalingExponents",
+                 "chain_exponent", "collapse_residual", "fit_exponents", "lambda_sweep", "loading_ratio", "rescale",
+                 "rescale_dataset", "scaled_scene", "scaling_exponents"),
+    "solvers": ("MethodInfo", "available_methods", "solve"),
+    "solvers.api": ("SuspectResultWarning",),
+    "sweeps": ("SweepResult", "SweepSpec", "load_sweep_config", "open_sweep", "sweep", "unstack_grid"),
+    "trajectory": ("SolverStats", "Trajectory"),
+    "units": ("PROGRAM_UNITS", "SI", "UnitSystem"),
+    "verify": ("ErrorEstimate", "verify"),
+    "waves": ("NesterenkoWave", "nesterenko_wave", "pulse_train", "speed_force_law", "wave_diagnostics",
+                 "wave_report"),
+}
+#: Former names, kept for old code: ``Sweep`` is :class:`LambdaSweep`.
+_ALIASES = {"Sweep": ("similarity", "Sweep")}
+
+_WHERE = {name: (module, name) for module, names in _EXPORTS.items() for name in names} | _ALIASES
+
+__all__ = ["__version__", *(name for names in _EXPORTS.values() for name in names)]
+
+
+def __getattr__(name: str) -> Any:
+    """A public name, imported from its module on first use; or a submodule (``chainode.kernel``)."""
+    where = _WHERE.get(name)
+    if where is not None:
+        value = getattr(importlib.import_module(f".{where[0]}", __name__), where[1])
+        globals()[name] = value
+        return value
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """The package's module type: a public name shared with a submodule (``verify``) stays the public
+    object when the submodule is imported (which would otherwise bind the module over it)."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _WHERE and isinstance(value, types.ModuleType):
+            return                           # the submodule stays in sys.modules, the name keeps its object
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+
+if TYPE_CHECKING:  # the same names for type checkers and editors (tests/test_layout.py holds them to _EXPORTS)
+    from .benchmark import (
+        BenchmarkPoint,
+        Reference,
+        benchmark_point,
+        benchmark_scene,
+        make_reference,
+        plot_work_precision,
+        save_benchmark,
+        time_to_error,
+        work_precision,
+    )
+    from .chain import Chain, Wall, hertz_constant, two_body_collision
+    from .chain_builders import decorated_chain, dimer_chain, impurity_chain, random_chain, tapered_chain
+    from .contact_validity import ContactValidityWarning, OverlapValidity, overlap_validity
+    from .contacts import ContactLaw, PowerLaw
+    from .dataset import scene_from_dataset, to_dataset
+    from .dissipation import Dashpot, HuntCrossley, ViscoelasticHertz
+    from .energy_transfer import interface_transfer, section_energy, trapped_energy
+    from .errors import ChainodeError, DataError, InputError, SolverError, WriteError
+    from .events import SolveSpec, arrival_times, locate_events, solve_spec, states_at
+    from .kernel import KernelParams
+    from .materials import STEEL, Material
+    from .netcdf import load_dataset, save_dataset, validate_dataset
+    from .plotting import plot_bead, plot_chain, plot_dataset, plot_spacetime
+    from .reduced import bca_validity, linear_validity
+    from .restitution import (
+        RESTITUTION_C1,
+        RESTITUTION_C2,
+        clipping_gain,
+        damping_for_restitution,
+        damping_ratio,
+        dashpot_restitution,
+        dimensionless_damping,
+        dimensionless_restitution,
+        restitution_series,
+        viscoelastic_epsilon,
+    )
+    from .run_config import RunConfig, load_run_config, run_from_config
+    from .scene import QUANTITIES, Scene, Striker
+    from .sensitivity import PerturbationGrowth, perturbation_growth
+    from .similarity import (
+        CollapseResidual,
+        ExponentFit,
+        LambdaSweep,
+        ScaledRun,
+        ScalingExponents,
+        Sweep,
+        chain_exponent,
+        collapse_residual,
+        fit_exponents,
+        lambda_sweep,
+        loading_ratio,
+        rescale,
+        rescale_dataset,
+        scaled_scene,
+        scaling_exponents,
+    )
+    from .solvers import MethodInfo, available_methods, solve
+    from .solvers.api import SuspectResultWarning
+    from .sweeps import SweepResult, SweepSpec, load_sweep_config, open_sweep, sweep, unstack_grid
+    from .trajectory import SolverStats, Trajectory
+    from .units import PROGRAM_UNITS, SI, UnitSystem
+    from .verify import ErrorEstimate, verify
+    from .waves import NesterenkoWave, nesterenko_wave, pulse_train, speed_force_law, wave_diagnostics, wave_report

@@ -4,6 +4,8 @@ import ast
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "chainode"
 PAGE = ROOT / "docs" / "developer.rst"
@@ -85,3 +87,32 @@ def test_the_files_the_page_names_exist():
     named = set(re.findall(r"``((?:chainode|studies|tests|docs)/[\w/]+\.(?:py|rst))``", text))
     assert len(named) >= 10
     assert not [p for p in named if not (ROOT / p).is_file()]
+
+
+def test_the_public_names_are_lazy_and_listed_once_for_type_checkers():
+    """``import chainode`` loads no numerical library; every public name resolves from the module the
+    table names; the type checkers' imports list exactly the same names."""
+    import ast
+    import subprocess
+    import sys
+
+    import chainode
+
+    probe = ("import sys, chainode; heavy = [m for m in ('numba', 'scipy', 'xarray', 'pandas', 'matplotlib') "
+             "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
+    for name in chainode.__all__:
+        assert getattr(chainode, name) is not None, name
+    assert chainode.Sweep is chainode.LambdaSweep
+    import chainode.verify  # noqa: F401  (a submodule named like a public function ...)
+
+    assert callable(chainode.verify) and chainode.verify.__name__ == "verify"   # ... leaves the function
+    assert chainode.kernel.KernelParams is chainode.KernelParams          # submodules resolve too
+    with pytest.raises(AttributeError, match="no_such_name"):
+        _ = chainode.no_such_name
+    tree = ast.parse(Path(chainode.__file__).read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    typed = {(imp.module, a.asname or a.name) for imp in block.body for a in imp.names}
+    table = {(mod, n) for mod, names in chainode._EXPORTS.items() for n in names}
+    assert typed - {("similarity", "Sweep")} == table
