@@ -93,11 +93,16 @@ def docs_copy(args, paths, prefix: str) -> list[Path]:
 
 
 def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: dict, argv=None, *,
-               quick_help: str = "a fast, looser run", docs_prefix: str | None = None) -> int:
+               quick_help: str = "a fast, looser run", docs_prefix: str | None = None,
+               options: tuple = (), workers: bool = False, figures_from=None) -> int:
     """The command line of a study: ``--out``, ``--quick``, ``--method``, ``--rtol``; run, then draw from the file.
 
-    ``run(out, **config)`` returns the netCDF path; ``make_figures(path, out)`` the figures drawn from it.
-    With ``docs_prefix``, ``--docs`` also copies the figures of a full run to the documentation
+    ``run(out, **config)`` returns the netCDF path; ``make_figures(path, out)`` the figures drawn from it
+    (``figures_from(out, result)`` gives other arguments for ``make_figures`` when ``run`` returns
+    something else). ``options`` adds settings of the configuration to the command line, as
+    ``(flag, key, type, help)`` (e.g. ``("--n-out", "n_out", int, "output samples")``); ``workers``
+    adds ``--workers N``, which passes ``executor=`` a pool of ``N`` processes to ``run``. With
+    ``docs_prefix``, ``--docs`` also copies the figures of a full run to the documentation
     (:func:`copy_to_docs`).
     """
     import argparse
@@ -105,18 +110,32 @@ def study_main(doc: str, name: str, run, make_figures, defaults: dict, quick: di
     ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path(f"out/{name}"), help=f"output folder (default out/{name})")
     ap.add_argument("--quick", action="store_true", help=quick_help)
-    ap.add_argument("--method", default=None, help=f"integration method (default {defaults['method']})")
-    ap.add_argument("--rtol", type=float, default=None, help=f"relative tolerance (default {defaults['rtol']:g})")
+    ap.add_argument("--method", default=None, help=f"integration method (default {defaults['method']}; "
+                    f"available: {', '.join(cn.available_methods())})")
+    settings = [("--rtol", "rtol", float, "relative tolerance"), *options]
+    for flag, key, kind, text in settings:
+        ap.add_argument(flag, dest=key, type=kind, default=None,
+                        help=f"{text} (default {defaults[key]:g}, quick {quick[key]:g})")
+    if workers:
+        ap.add_argument("--workers", type=int, default=1, help="processes for the solves (default 1)")
     if docs_prefix is not None:
         add_docs_option(ap, docs_prefix)
     args = ap.parse_args(argv)
     check_docs_option(ap, args)
+    if workers and args.workers < 1:
+        ap.error(f"--workers: expected a whole number >= 1, got {args.workers}")
     cfg = dict(quick if args.quick else defaults)
-    for k in ("method", "rtol"):
-        if getattr(args, k) is not None:
-            cfg[k] = getattr(args, k)
-    path = run(args.out, **cfg)
-    figures = list(make_figures(path, args.out))
+    for key in ("method", *(key for _, key, _, _ in settings)):
+        if getattr(args, key) is not None:
+            cfg[key] = getattr(args, key)
+    if workers and args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(args.workers) as ex:
+            result = run(args.out, executor=ex, **cfg)
+    else:
+        result = run(args.out, **cfg)
+    figures = list(make_figures(*(figures_from(args.out, result) if figures_from else (result, args.out))))
     for p in figures:
         print(f"  wrote {p}")
     docs_copy(args, figures, docs_prefix or "")

@@ -20,14 +20,13 @@ Files (``--out``, default ``out/exponents``): ``exponents_p<p>.nc`` (the runs),
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _shared import add_docs_option, check_docs_option, docs_copy, pyplot, write_summary
+from _shared import pyplot, study_main, write_summary
 
 import chainode as cn
 from chainode.files import write_text
@@ -213,24 +212,9 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("out/exponents"), help="output folder (default out/exponents)")
-    ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
-    ap.add_argument("--method", default=None, help="integration method (default RK45)")
-    ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-12)")
-    add_docs_option(ap, "similarity_")
-    args = ap.parse_args(argv)
-    check_docs_option(ap, args)
-    cfg = dict(QUICK if args.quick else DEFAULTS)
-    for k in ("method", "rtol"):
-        if getattr(args, k) is not None:
-            cfg[k] = getattr(args, k)
-    run(args.out, **cfg)
-    figures = make_figures(args.out / "exponents.nc", args.out)
-    for p in figures:
-        print(f"  wrote {p}")
-    docs_copy(args, figures, "similarity_")
-    return 0
+    return study_main(__doc__, "exponents", run, make_figures, DEFAULTS, QUICK, argv,
+                      quick_help="a fast, looser run (seconds)", docs_prefix="similarity_",
+                      figures_from=lambda out, _rows: (out / "exponents.nc", out))
 
 
 if __name__ == "__main__":

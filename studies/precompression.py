@@ -30,25 +30,13 @@ drawn from them. Axes are in the paper's program units (1 = 10 µm, 1.0102 ms,
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _shared import (
-    BEAD,
-    PU,
-    T_END,
-    V0,
-    add_docs_option,
-    check_docs_option,
-    docs_copy,
-    pyplot,
-    save_whole_window_runs,
-    write_summary,
-)
+from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, study_main, write_summary
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_collapse_along_chain, positive_part, save_figure
@@ -528,33 +516,9 @@ def make_figures(out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument(
-        "--out", type=Path, default=Path("out/precompression"), help="output folder (default out/precompression)"
-    )
-    ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
-    ap.add_argument("--method", default=None, help="integration method (default dp5)")
-    ap.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-10)")
-    ap.add_argument("--workers", type=int, default=1, help="processes for the solves (default 1)")
-    add_docs_option(ap, "similarity_")
-    args = ap.parse_args(argv)
-    check_docs_option(ap, args)
-    cfg = dict(QUICK if args.quick else DEFAULTS)
-    for k in ("method", "rtol"):
-        if getattr(args, k) is not None:
-            cfg[k] = getattr(args, k)
-    if args.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(args.workers) as ex:
-            run(args.out, executor=ex, **cfg)
-    else:
-        run(args.out, **cfg)
-    figures = make_figures(args.out)
-    for p in figures:
-        print(f"  wrote {p}")
-    docs_copy(args, figures, "similarity_")
-    return 0
+    return study_main(__doc__, "precompression", run, make_figures, DEFAULTS, QUICK, argv,
+                      quick_help="a fast, looser run (seconds)", docs_prefix="similarity_", workers=True,
+                      figures_from=lambda out, _result: (out,))
 
 
 if __name__ == "__main__":

@@ -32,25 +32,13 @@ Run ``python studies/self_similarity.py`` (about half a minute on two cores) or 
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from _shared import (  # noqa: F401  (re-exported for other studies)
-    BEAD,
-    PU,
-    T_END,
-    V0,
-    add_docs_option,
-    check_docs_option,
-    docs_copy,
-    pyplot,
-    save_whole_window_runs,
-    write_summary,
-)
+from _shared import BEAD, PU, T_END, V0, pyplot, save_whole_window_runs, study_main, write_summary
 
 import chainode as cn
 from chainode.plotting import axis_label, plot_chain, plot_collapse_along_chain, positive_part, save_figure
@@ -346,38 +334,10 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument(
-        "--out", type=Path, default=Path("out/self_similarity"), help="output folder (default out/self_similarity)"
-    )
-    ap.add_argument("--quick", action="store_true", help="a fast, looser run (seconds)")
-    ap.add_argument(
-        "--method",
-        default=None,
-        help=f"integration method (default {DEFAULTS['method']}; available: {', '.join(cn.available_methods())})",
-    )
-    ap.add_argument(
-        "--rtol",
-        type=float,
-        default=None,
-        help=f"relative tolerance (default {DEFAULTS['rtol']:g}, quick {QUICK['rtol']:g})",
-    )
-    ap.add_argument(
-        "--n-out", type=int, default=None, help=f"output samples (default {DEFAULTS['n_out']}, quick {QUICK['n_out']})"
-    )
-    add_docs_option(ap, "similarity_")
-    args = ap.parse_args(argv)
-    check_docs_option(ap, args)
-    cfg = dict(QUICK if args.quick else DEFAULTS)
-    for k in ("method", "rtol", "n_out"):
-        if getattr(args, k) is not None:
-            cfg[k] = getattr(args, k)
-    run(args.out, **cfg)
-    figures = make_figures(args.out / NC_NAME, args.out)
-    for p in figures:
-        print(f"  wrote {p}")
-    docs_copy(args, figures, "similarity_")
-    return 0
+    return study_main(__doc__, "self_similarity", run, make_figures, DEFAULTS, QUICK, argv,
+                      quick_help="a fast, looser run (seconds)", docs_prefix="similarity_",
+                      options=(("--n-out", "n_out", int, "output samples"),),
+                      figures_from=lambda out, _numbers: (out / NC_NAME, out))
 
 
 if __name__ == "__main__":

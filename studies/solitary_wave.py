@@ -13,13 +13,12 @@ then ``solitary_wave.png`` drawn from it. ``--quick`` runs in seconds.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
-from _shared import add_docs_option, check_docs_option, docs_copy, pyplot, write_summary
+from _shared import pyplot, study_main, write_summary
 
 import chainode as cn
 from chainode.plotting import save_figure
@@ -110,19 +109,8 @@ def make_figures(nc_path: Path, out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("out/solitary_wave"),
-                    help="output folder (default out/solitary_wave)")
-    ap.add_argument("--quick", action="store_true", help="a shorter chain, two velocities (seconds)")
-    add_docs_option(ap, "")
-    args = ap.parse_args(argv)
-    check_docs_option(ap, args)
-    path = run(args.out, **(QUICK if args.quick else DEFAULTS))
-    figures = make_figures(path, args.out)
-    for p in figures:
-        print(f"  wrote {p}")
-    docs_copy(args, figures, "")
-    return 0
+    return study_main(__doc__, "solitary_wave", run, make_figures, DEFAULTS, QUICK, argv,
+                      quick_help="a shorter chain, two velocities (seconds)", docs_prefix="")
 
 
 if __name__ == "__main__":
