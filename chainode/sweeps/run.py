@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from contextlib import ExitStack
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from .executors import executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
-from .symmetry import Group, member_record, plan_groups, verification, verify_bound
+from .symmetry import Group, member_records, plan_groups, verification, verify_bound
 from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
 
 __all__ = ["SweepResult", "sweep"]
@@ -66,6 +66,10 @@ class SweepResult:
         The largest disagreement of a check (relative; NaN if none ran).
     symmetry : bool
         Whether the sweep used symmetry.
+    timings : dict
+        Wall time (s) of this call spent ``'planning'`` the groups of images, ``'solving'``
+        (waiting for the executor's tasks), ``'rescaling'`` (producing the rescaled points and
+        checking them) and ``'writing'`` block files (building their datasets included).
     """
 
     path: Path
@@ -83,6 +87,7 @@ class SweepResult:
     flagged: int = 0
     verify_residual: float = float("nan")
     symmetry: bool = True
+    timings: dict = field(default_factory=dict, compare=False)
 
 
 def _coerce_spec(config) -> SweepSpec:
@@ -247,13 +252,16 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     resumed = sum(len(spec.block_points(b)) for b in done) + len(have)
     computed = failed = 0
     tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan")}
+    timings = dict.fromkeys(("planning", "solving", "rescaling", "writing"), 0.0)
     if todo:
         layout = _template_layout(spec)
 
         def finish_block(b: int) -> None:
             points = list(spec.block_points(b))
+            t_write = time.perf_counter()
             write_block(block_dataset(spec, b, layout, [have[i] for i in points], swept),
                         out / BLOCK_PATTERN.format(b))
+            timings["writing"] += time.perf_counter() - t_write
             journal.remove(points)
             for i in points:
                 del have[i]
@@ -267,7 +275,9 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         queue = [i for b in todo if b not in done for i in spec.block_points(b) if i not in have]
         block_of = {i: b for b in todo for i in spec.block_points(b)}
         methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in queue})
+        t_plan = time.perf_counter()
         groups = plan_groups(spec, layout, fraction=spec.verify)[0] if spec.use_symmetry and queue else []
+        timings["planning"] = time.perf_counter() - t_plan
         jobs = _jobs(queue, groups)
         pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
 
@@ -289,10 +299,12 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             if state["solution"] is None or any(r is None for r in state["checks"].values()):
                 return
             del pending[g.rep]
-            records = {m: member_record(g, k, state["solution"]) for k, m in enumerate(g.members)
-                       if m in state["wanted"]}
+            t_rescale = time.perf_counter()
+            records = member_records(g, state["solution"],
+                                     [k for k, m in enumerate(g.members) if m in state["wanted"]])
             flagged = _check_group(g, records, state["checks"], spec, tally)
             journal.write_bundle(records)     # the group's points on disk together, as they are back
+            timings["rescaling"] += time.perf_counter() - t_rescale
             for m in sorted(records):
                 finish_point(m, records[m], journaled=True)
             tally["flagged"] += flagged
@@ -316,6 +328,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                         while jobs and len(running) < window:
                             job = jobs.pop()
                             kind, i = job[0], job[1]
+                            t_submit = time.perf_counter()      # one worker: the task runs here, now
                             if kind == "group":
                                 g = job[2]
                                 pending[g.rep] = {"solution": None, "wanted": set(job[3]),
@@ -323,9 +336,12 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                                 fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep), g.union, layout)
                             else:
                                 fut = ex.submit(run_block, spec.builder, [(i, spec.point_params(i))], layout)
+                            timings["solving"] += time.perf_counter() - t_submit
                             running[fut] = (order, job)
                             order += 1
+                        t_wait = time.perf_counter()
                         finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
+                        timings["solving"] += time.perf_counter() - t_wait
                         for fut in sorted(finished, key=lambda f: running[f][0]):
                             _, job = running.pop(fut)
                             kind, i = job[0], job[1]
@@ -347,7 +363,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
                        elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected),
                        solved=tally["solved"], rescaled=tally["rescaled"], verified=tally["verified"],
-                       flagged=tally["flagged"], verify_residual=tally["residual"], symmetry=spec.use_symmetry)
+                       flagged=tally["flagged"], verify_residual=tally["residual"], symmetry=spec.use_symmetry,
+                       timings=timings)
 
 
 def record_kind(record: dict) -> str:

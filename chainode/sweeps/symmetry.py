@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..encoding import json_text
+from ..encoding import jsonable
 from ..errors import ChainodeError
 from ..params import BUILDER_PARAMETERS
 
@@ -58,6 +58,7 @@ __all__ = [
     "symmetry_key",
     "plan_groups",
     "member_record",
+    "member_records",
     "verify_bound",
     "verification",
 ]
@@ -208,6 +209,11 @@ def symmetry_key(params: Mapping) -> _Key | str:
         q = resolve_params(params)
     except ChainodeError as e:
         return f"its parameters do not resolve ({e})"
+    return _key_of(q, {})
+
+
+def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
+    """:func:`symmetry_key` of resolved parameters ``q``; ``laws_seen`` caches each law's build by its text."""
     known = NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | set(SCALED_PARAMETERS) | LAW_PARAMETERS
     unclassed = sorted(k for k in q if k not in known)
     if unclassed:
@@ -222,7 +228,10 @@ def symmetry_key(params: Mapping) -> _Key | str:
     )
     law_part: tuple = ()
     for where, spec in laws:
-        part = _law_invariant(where, spec, v, p)
+        text = (where, repr(spec))
+        if text not in laws_seen:
+            laws_seen[text] = _law_of(where, spec)
+        part = _law_invariant(laws_seen[text], v, p)
         if isinstance(part, str):
             return part
         law_part += (where, part[0])
@@ -241,14 +250,20 @@ def symmetry_key(params: Mapping) -> _Key | str:
     return _Key(exact, p, float(v), tuple(invariants))
 
 
-def _law_invariant(where: str, spec, v: float, p: float) -> tuple[str, list[float]] | str:
-    """A contact law's class and its damping constant reduced to unit velocity, or why it cannot be scaled."""
+def _law_of(where: str, spec):
+    """The contact law ``spec`` built, or why it does not build."""
     from ..contacts import law_from_spec
 
     try:
-        law = law_from_spec(spec, where)
+        return law_from_spec(spec, where)
     except ChainodeError as e:
         return f"its {where} does not build ({e})"
+
+
+def _law_invariant(law, v: float, p: float) -> tuple[str, list[float]] | str:
+    """A contact law's class and its damping constant reduced to unit velocity, or why it cannot be scaled."""
+    if isinstance(law, str):
+        return law
     if getattr(law, "dissipative", False):
         name = f"law.{getattr(law, 'constant', '')}"
         if name not in SCALED_PARAMETERS:
@@ -300,11 +315,11 @@ class Group:
         return self.members[0]
 
 
-def _member_times(params: Mapping, layout, memo: dict) -> np.ndarray | None:
-    """A point's physical output times as its scene would have them, or None if they miss the layout."""
-    from ..params import resolve_params, time_scale
+def _member_times(q: Mapping, layout, memo: dict) -> np.ndarray | None:
+    """A point's physical output times as its scene would have them (``q``: its resolved parameters), or None
+    if they miss the layout."""
+    from ..params import time_scale
 
-    q = resolve_params(params)
     t0 = float(q["t_start"])
     try:
         s = time_scale(q)
@@ -318,8 +333,9 @@ def _member_times(params: Mapping, layout, memo: dict) -> np.ndarray | None:
     if t1 > t0 and q["n_out"] == layout.times.size and t0 == layout.t_start:
         t = np.linspace(t0, t1, int(q["n_out"]))
         ref = t0 + (t - t0) / s
-        span = float(np.max(np.abs(layout.times))) or 1.0
-        if not np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span):
+        span = memo.setdefault("span", float(np.max(np.abs(layout.times))) or 1.0)
+        # np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span), without its per-call overhead
+        if not np.all(np.abs(ref - layout.times) <= 1e-12 * span + 1e-12 * np.abs(layout.times)):
             t = None
     memo[key] = t
     return t
@@ -402,18 +418,25 @@ def plan_groups(spec, layout, *, fraction: float) -> tuple[list[Group], dict[int
     Deterministic in the configuration alone (a resumed sweep plans the same groups).
     Groups of one point are not returned: that point is solved directly.
     """
+    from ..params import resolve_params
+
     if spec.builder is not None:
         return [], {i: "the sweep has its own builder" for i in range(spec.n_points)}
     buckets: dict[tuple, list[tuple[list[int], list[_Key], list[np.ndarray]]]] = {}
     alone: dict[int, str] = {}
     memo: dict = {}
+    laws_seen: dict = {}
     for i in range(spec.n_points):
-        params = spec.point_params(i)
-        key = symmetry_key(params)
+        try:
+            q = resolve_params(spec.point_params(i))
+        except ChainodeError as e:
+            alone[i] = f"its parameters do not resolve ({e})"
+            continue
+        key = _key_of(q, laws_seen)
         if isinstance(key, str):
             alone[i] = key
             continue
-        t = _member_times(params, layout, memo)
+        t = _member_times(q, layout, memo)
         if t is None:
             alone[i] = "its output times do not fit the sweep's"
             continue
@@ -444,77 +467,105 @@ def member_record(group: Group, k: int, solution: Mapping) -> dict:
 
     Displacements and overlaps are multiplied by ``λ^(2/(p+1))``, velocities by ``λ``, forces
     by ``λ^(2p/(p+1))``, energies and the dissipated work by ``λ²``, at the member's samples of
-    the union.
+    the union (:func:`member_records` of one member).
     """
-    lam = group.factors[k]
+    return member_records(group, solution, [k])[group.members[k]]
+
+
+def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = None) -> dict[int, dict]:
+    """The records of the members ``group.members[k]`` for ``k`` in ``ks`` (default all), by point index.
+
+    The same numbers as :func:`member_record` member by member, each quantity rescaled for all
+    of them in one array operation: each value is a solved output of the representative
+    (selected, not interpolated) times the member's power of ``λ``.
+    """
+    ks = list(range(len(group.members))) if ks is None else list(ks)
+    if not ks:
+        return {}
     p = group.p
+    lam = np.array([group.factors[k] for k in ks], dtype=float)
     amp, force = lam ** (2.0 / (p + 1.0)), lam ** (2.0 * p / (p + 1.0))
-    idx = group.samples[k]
+    same = len({group.samples[k].size for k in ks}) == 1
+    idx = np.stack([group.samples[k] for k in ks]) if same else None
 
-    def sc(name, factor):
+    def scaled(name, factor):
         a = solution[name]
-        return None if a is None else np.asarray(a)[idx] * factor
+        if a is None:
+            return [None] * len(ks)
+        a = np.asarray(a)
+        if same:
+            sel = a[idx]  # (members, times, ...): one gather
+            return list(sel * factor.reshape((-1,) + (1,) * (sel.ndim - 1)))
+        return [a[group.samples[k]] * f for k, f in zip(ks, factor)]
 
+    columns = {
+        "displacement": scaled("displacement", amp),
+        "velocity": scaled("velocity", lam),
+        "force": scaled("force", force),
+        "overlap": scaled("overlap", amp),
+        "energy": scaled("energy", lam**2),
+        "dissipated": scaled("dissipated", lam**2),
+    }
     s = dict(solution["stats"])
+    base_extra = _parse_extra(s.get("solver_extra", "{}"))
     rep = group.rep
-    extra = {
-        "symmetry": "representative" if k == 0 else "rescaled",
-        "rescaled_from": rep,
-        "rescale_factor": lam,
-        "group_size": len(group.members),
-        "union_times": int(group.union.size),
-    }
-    if k == 0:
-        stats = {
-            **s,
-            "solver_extra": _merge_extra(s.get("solver_extra", "{}"), extra),
-            "rescaled_from": -1,
-            "rescale_factor": 1.0,
-        }
-    else:
-        t0 = float(group.times[k][0])
-        b = (p - 1.0) / (p + 1.0)
-        stats = {
-            **s,
-            "nrhs": 0,
-            "njac": 0,
-            "nsteps": 0,
-            "nreject": 0,
-            "wall_time": 0.0,
-            "t_reached": t0 + (float(s["t_reached"]) - t0) / lam**b,
-            "message": f"rescaled from point {rep} by lam = {lam:.12g} (exact: X(t; lam v) = "
-            f"lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v)); its solver said: {s['message']}",
-            "solver_extra": _merge_extra(s.get("solver_extra", "{}"), {**extra, "source_nrhs": s["nrhs"]}),
+    b = (p - 1.0) / (p + 1.0)
+    out = {}
+    for j, k in enumerate(ks):
+        f = group.factors[k]
+        extra = {
+            "symmetry": "representative" if k == 0 else "rescaled",
             "rescaled_from": rep,
-            "rescale_factor": lam,
+            "rescale_factor": f,
+            "group_size": len(group.members),
+            "union_times": int(group.union.size),
         }
-    stats["verify_residual"] = float("nan")
-    return {
-        "displacement": sc("displacement", amp),
-        "velocity": sc("velocity", lam),
-        "force": sc("force", force),
-        "overlap": sc("overlap", amp),
-        "energy": np.asarray(solution["energy"])[idx] * lam**2,
-        "dissipated": sc("dissipated", lam**2),
-        "time_phys": np.asarray(group.times[k], dtype=float),
-        "radius": solution["radius"],
-        "mass": solution["mass"],
-        "impact_velocity": float(solution["impact_velocity"]) * lam,
-        "stats": stats,
-    }
+        if k == 0:
+            stats = {**s, "solver_extra": _extra_text(base_extra, extra), "rescaled_from": -1, "rescale_factor": 1.0}
+        else:
+            t0 = float(group.times[k][0])
+            stats = {
+                **s,
+                "nrhs": 0,
+                "njac": 0,
+                "nsteps": 0,
+                "nreject": 0,
+                "wall_time": 0.0,
+                "t_reached": t0 + (float(s["t_reached"]) - t0) / f**b,
+                "message": f"rescaled from point {rep} by lam = {f:.12g} (exact: X(t; lam v) = "
+                f"lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v)); its solver said: {s['message']}",
+                "solver_extra": _extra_text(base_extra, {**extra, "source_nrhs": s["nrhs"]}),
+                "rescaled_from": rep,
+                "rescale_factor": f,
+            }
+        stats["verify_residual"] = float("nan")
+        out[group.members[k]] = {
+            **{name: col[j] for name, col in columns.items()},
+            "time_phys": np.asarray(group.times[k], dtype=float),
+            "radius": solution["radius"],
+            "mass": solution["mass"],
+            "impact_velocity": float(solution["impact_velocity"]) * f,
+            "stats": stats,
+        }
+    return out
 
 
-def _merge_extra(text: str, more: dict) -> str:
+def _parse_extra(text: str) -> dict:
+    """The solver's ``solver_extra`` JSON as a dict (non-JSON or a non-dict kept under ``'solver'``)."""
     import json
 
     try:
         d = json.loads(text) if text else {}
     except ValueError:
         d = {}
-    if not isinstance(d, dict):
-        d = {"solver": d}
-    d.update(more)
-    return json_text(d)
+    return d if isinstance(d, dict) else {"solver": d}
+
+
+def _extra_text(base: dict, more: dict) -> str:
+    """``base`` updated with ``more`` (plain Python values) as :func:`chainode.encoding.json_text` writes it."""
+    import json
+
+    return json.dumps({**base, **jsonable(more)}, sort_keys=True, allow_nan=False)
 
 
 def verify_bound(params: Mapping, bound: float | None = None) -> float:
