@@ -1,5 +1,7 @@
 """Symmetry-aware sweeps: images are rescaled from one solve, checked, and only where the law is exact."""
 
+import json
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -109,6 +111,54 @@ def test_a_wrong_grouping_is_caught_by_the_check(tmp_path, monkeypatch):
     assert str(ds.message.values[1]).startswith("symmetry check failed:")
     direct = direct_twin(spec, tmp_path / "direct")
     assert relative(ds.displacement.isel(point=checked).values, direct.displacement.isel(point=checked).values) == 0
+
+
+def test_a_point_of_another_chain_grouped_by_mistake_is_flagged(tmp_path, monkeypatch):
+    """Ignore the contact constant when grouping (a bug): the lam = 8 point, of 2 % stiffer contacts, becomes
+    the others' representative, and every check must fire."""
+    key_of = sym._key_of
+    monkeypatch.setattr(sym, "_key_of", lambda q, seen: key_of({**q, "k": 2.3e9}, seen))
+    points = [{"lam": 1.0, "k": 2.3e9}, {"lam": 4.0, "k": 2.3e9}, {"lam": 8.0, "k": 1.02 * 2.3e9}]
+    spec = SweepSpec(base=BASE, points=points, block_size=3, verify=1.0)
+    r = sweep(spec, tmp_path / "bad", workers=1, progress=False)
+    assert (r.solved, r.rescaled, r.verified, r.flagged) == (3, 0, 2, 3)  # the checked points: solved directly
+    ds = open_sweep(tmp_path / "bad")
+    assert (ds.suspect == 1).all() and (ds.rescaled_from[:2] == -1).all()  # the checked points keep their solves
+    direct = direct_twin(spec, tmp_path / "direct")
+    assert relative(ds.displacement.values, direct.displacement.values) == 0
+    # the disagreement is far beyond the direct solve's own rounding floor, which is measured and recorded
+    assert 0 <= r.verify_floor < 1e-9 < 1e-3 < r.verify_residual
+    extra = json.loads(str(ds.solver_extra.values[0]))
+    assert extra["verify_threshold"] == sym.verify_bound(spec.point_params(0)) and extra["verify_floor"] < 1e-9
+
+
+def test_a_true_image_on_a_chaotic_scene_is_not_flagged(tmp_path):
+    """The container over 2 program time units at dp5 rtol 1e-10: two direct solves of one point one ulp of v0
+    apart differ by ~1e-5 of max|x|, as much as the solver's error bar (1e5 rtol); a rescaled point differs
+    from its direct solve by as much, and the check raises its threshold to the measured floor."""
+    base = {"chain": "container", "v0": 0.2, "t_end": 2.0204e-3, "scale_time": True, "n_out": 201,
+            "beads": [1, 20, 28, 120, 140], "method": "dp5", "rtol": 1e-10}
+    spec = SweepSpec(base=base, grid={"lam": np.geomspace(1.0, 8.0, 12).tolist()}, block_size=12, verify=1.0)
+    r = sweep(spec, tmp_path / "c", workers=2, progress=False)
+    assert (r.solved, r.rescaled, r.verified, r.flagged) == (1, 11, 11, 0)
+    assert 1e-7 < r.verify_floor < 1e-3 and r.verify_residual < sym.FLOOR_FACTOR * r.verify_floor
+    ds = open_sweep(tmp_path / "c")
+    assert (ds.suspect == 0).all() and (ds.rescaled_from[:11] == 11).all()
+    for k in range(11):
+        extra = json.loads(str(ds.solver_extra.values[k]))
+        bound = sym.verify_bound(spec.point_params(k))
+        assert extra["verify_threshold"] == max(bound, sym.FLOOR_FACTOR * extra["verify_floor"])
+        assert float(ds.verify_residual[k]) <= extra["verify_threshold"]
+
+
+def test_the_rounding_floor_of_a_check():
+    q = sym.floor_params({"lam": 2.0, "v0": 0.2})
+    assert q == {"lam": 2.0, "v0": float(np.nextafter(0.2, 1.0))}
+    assert sym.floor_params({"lam": 2.0})["v0"] == np.nextafter(PARAMETERS["v0"].default, np.inf)
+    assert sym.verify_threshold(1e-6, 3e-7) == pytest.approx(3e-6)
+    assert sym.verify_threshold(1e-6, 3e-8) == 1e-6
+    assert sym.verify_threshold(1e-6, float("nan")) == 1e-6
+    assert sym.verify_threshold(1e-6, 3e-7, given=True) == 1e-6  # a bound the sweep gives is kept as it is
 
 
 def test_an_interrupted_symmetric_sweep_resumes_to_the_same_data(tmp_path):

@@ -66,6 +66,8 @@ def symmetry_line(r) -> str:
     text = f"on: {r.solved} solved, {r.rescaled} rescaled from an image's solve"
     if r.verified:
         text += f"; {r.verified} checked by a direct solve, largest disagreement {r.verify_residual:.2g}"
+        if r.verify_floor == r.verify_floor:
+            text += f" (the direct solve's own rounding floor: {r.verify_floor:.2g})"
     if r.flagged:
         text += f"; {r.flagged} FLAGGED (a check disagreed beyond the solver's error)"
     return text

@@ -25,7 +25,7 @@ from .executors import executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
-from .symmetry import Group, member_records, plan_groups, verification, verify_bound
+from .symmetry import Group, floor_params, member_records, plan_groups, verification, verify_bound, verify_threshold
 from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
 
 __all__ = ["SweepResult", "sweep"]
@@ -64,6 +64,10 @@ class SweepResult:
         Points flagged suspect because a check disagreed beyond the solver's error.
     verify_residual : float
         The largest disagreement of a check (relative; NaN if none ran).
+    verify_floor : float
+        The largest rounding floor of a check's direct solve: how much that solve moves when
+        the impact velocity changes by one ulp (relative; NaN if no check ran). A residual at
+        or below it is as good as any comparison with a direct solve can show.
     symmetry : bool
         Whether the sweep used symmetry.
     timings : dict
@@ -86,6 +90,7 @@ class SweepResult:
     verified: int = 0
     flagged: int = 0
     verify_residual: float = float("nan")
+    verify_floor: float = float("nan")
     symmetry: bool = True
     timings: dict = field(default_factory=dict, compare=False)
 
@@ -251,7 +256,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     journal.remove([i for b in done for i in spec.block_points(b)])   # bundles whose points are all in blocks
     resumed = sum(len(spec.block_points(b)) for b in done) + len(have)
     computed = failed = 0
-    tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan")}
+    tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan"),
+             "floor": float("nan")}
     timings = dict.fromkeys(("planning", "solving", "rescaling", "writing"), 0.0)
     if todo:
         layout = _template_layout(spec)
@@ -296,13 +302,14 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
 
         def finish_group(g: Group) -> None:
             state = pending[g.rep]
-            if state["solution"] is None or any(r is None for r in state["checks"].values()):
+            if state["solution"] is None or any(r is None for r in state["checks"].values()) or any(
+                    r is None for r in state["floors"].values()):
                 return
             del pending[g.rep]
             t_rescale = time.perf_counter()
             records = member_records(g, state["solution"],
                                      [k for k, m in enumerate(g.members) if m in state["wanted"]])
-            flagged = _check_group(g, records, state["checks"], spec, tally)
+            flagged = _check_group(g, records, state["checks"], state["floors"], spec, tally)
             journal.write_bundle(records)     # the group's points on disk together, as they are back
             timings["rescaling"] += time.perf_counter() - t_rescale
             for m in sorted(records):
@@ -331,9 +338,13 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                             t_submit = time.perf_counter()      # one worker: the task runs here, now
                             if kind == "group":
                                 g = job[2]
+                                checked = [j for j in g.verify if j in job[3]]
                                 pending[g.rep] = {"solution": None, "wanted": set(job[3]),
-                                                  "checks": {j: None for j in g.verify if j in job[3]}}
+                                                  "checks": dict.fromkeys(checked), "floors": dict.fromkeys(checked)}
                                 fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep), g.union, layout)
+                            elif kind == "floor":
+                                fut = ex.submit(run_block, spec.builder, [(i, floor_params(spec.point_params(i)))],
+                                                layout)
                             else:
                                 fut = ex.submit(run_block, spec.builder, [(i, spec.point_params(i))], layout)
                             timings["solving"] += time.perf_counter() - t_submit
@@ -351,9 +362,9 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                             elif kind == "group":
                                 pending[job[2].rep]["solution"] = fut.result()
                                 finish_group(job[2])
-                            else:                         # a direct solve that checks a rescaled point
+                            else:      # a direct solve that checks a rescaled point, or its twin one ulp away
                                 (record,) = fut.result()
-                                pending[job[2].rep]["checks"][i] = record
+                                pending[job[2].rep]["checks" if kind == "verify" else "floors"][i] = record
                                 finish_group(job[2])
                 finally:
                     for fut in running:
@@ -363,7 +374,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
                        elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected),
                        solved=tally["solved"], rescaled=tally["rescaled"], verified=tally["verified"],
-                       flagged=tally["flagged"], verify_residual=tally["residual"], symmetry=spec.use_symmetry,
+                       flagged=tally["flagged"], verify_residual=tally["residual"], verify_floor=tally["floor"],
+                       symmetry=spec.use_symmetry,
                        timings=timings)
 
 
@@ -386,29 +398,40 @@ def _jobs(queue: list[int], groups: list[Group]) -> list[tuple]:
             seen.add(g.rep)
             missing = [m for m in g.members if m in wanted]
             jobs.append(("group", g.rep, g, missing))
-            jobs.extend(("verify", j, g) for j in g.verify if j in wanted)
+            for j in g.verify:
+                if j in wanted:
+                    jobs.extend((("verify", j, g), ("floor", j, g)))
     return jobs
 
 
-def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], spec: SweepSpec,
-                 tally: dict) -> int:
+def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], floors: dict[int, dict],
+                 spec: SweepSpec, tally: dict) -> int:
     """Compare the verified members with their direct solves; flag the group beyond the solver's error.
 
-    Returns the number of points flagged. A verified point that disagrees keeps its direct solve.
+    The solver's error is the larger of its error bar and :data:`~chainode.sweeps.symmetry.FLOOR_FACTOR`
+    times the rounding floor of the direct solve (its disagreement with ``floors[j]``, the same
+    point one ulp of impact velocity away). Returns the number of points flagged. A verified
+    point that disagrees keeps its direct solve.
     """
     bad = []
     for j, direct in checks.items():
         r = verification(records[j], direct)
-        records[j]["stats"]["verify_residual"] = r
-        tally["verified"] += 1
-        if r == r:
-            tally["residual"] = max(tally["residual"], r) if tally["residual"] == tally["residual"] else r
+        floor = verification(floors[j], direct) if floors.get(j) is not None else float("nan")
         bound = verify_bound(spec.point_params(j), spec.verify_bound)
-        if not r <= bound:
-            bad.append((j, r, bound, direct))
+        limit = verify_threshold(bound, floor, given=spec.verify_bound is not None)
+        stats = records[j]["stats"]
+        stats["verify_residual"] = r
+        stats["solver_extra"] = _with_extra(stats.get("solver_extra", "{}"), verify_floor=floor,
+                                            verify_threshold=limit)
+        tally["verified"] += 1
+        for key, value in (("residual", r), ("floor", floor)):
+            if value == value:
+                tally[key] = max(tally[key], value) if tally[key] == tally[key] else value
+        if not r <= limit:
+            bad.append((j, r, limit, direct, floor))
     if not bad:
         return 0
-    j0, r0, bound0, _ = bad[0]
+    j0, r0, bound0 = bad[0][:3]
     why = (f"rescaled point {j0} of this group (from point {g.rep}) disagrees with its direct solve by {r0:.3g} "
            f"> {bound0:.3g}, beyond the solver's error: the points are not images of one another")
     print(f"chainode sweep: {why}; its {len(records)} points are flagged suspect (run with use_symmetry = false "
@@ -416,8 +439,22 @@ def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], sp
     for rec in records.values():
         rec["stats"]["suspect"] = True
         rec["stats"]["message"] = f"symmetry check failed: {why}. {rec['stats']['message']}"
-    for j, r, _, direct in bad:        # a verified point that disagrees keeps its direct solve
+    for j, r, limit, direct, floor in bad:        # a verified point that disagrees keeps its direct solve
         stats = {**direct["stats"], "suspect": True, "verify_residual": r,
-                 "message": f"solved directly: {why}. {direct['stats']['message']}"}
+                 "message": f"solved directly: {why}. {direct['stats']['message']}",
+                 "solver_extra": _with_extra(direct["stats"].get("solver_extra", "{}"), verify_floor=floor,
+                                             verify_threshold=limit)}
         records[j] = {**direct, "stats": stats}
     return len(records)
+
+
+def _with_extra(text: str, **more: float) -> str:
+    """The ``solver_extra`` JSON ``text`` with ``more`` added (NaN written as null)."""
+    try:
+        d = json.loads(text) if text else {}
+    except ValueError:
+        d = {}
+    if not isinstance(d, dict):
+        d = {"solver": d}
+    d.update({k: (None if v != v else float(v)) for k, v in more.items()})
+    return json.dumps(d, sort_keys=True, allow_nan=False)

@@ -14,7 +14,11 @@ record: ``rescaled_from`` (the representative's index) and ``rescale_factor`` (`
 
 A fraction ``verify`` of each group's rescaled members is also solved directly
 (:func:`verification`): the relative disagreement is recorded as ``verify_residual``, and a
-disagreement beyond the solver's own error (:func:`verify_bound`) flags the whole group.
+disagreement beyond the solver's own error flags the whole group. That error is the larger of
+the solver's error bar (:func:`verify_bound`) and :data:`FLOOR_FACTOR` times the rounding
+floor of the direct solve itself, measured at each check by solving the point once more with
+its impact velocity one ulp higher (:func:`floor_params`): on a chaotic scene two direct
+solves of the same point, one ulp apart, differ by more than the bar (:func:`verify_threshold`).
 
 What is not an image of anything is solved directly: a point of a sweep with its own
 builder, a parameter this module does not class (:data:`NEUTRAL_PARAMETERS`,
@@ -53,6 +57,7 @@ __all__ = [
     "WINDOW_PARAMETERS",
     "DEFAULT_VERIFY",
     "VERIFY_FLOOR",
+    "FLOOR_FACTOR",
     "MAX_UNION_BYTES",
     "Group",
     "symmetry_key",
@@ -60,6 +65,8 @@ __all__ = [
     "member_record",
     "member_records",
     "verify_bound",
+    "floor_params",
+    "verify_threshold",
     "verification",
 ]
 
@@ -71,6 +78,12 @@ DEFAULT_VERIFY = 0.001
 #: methods already differ (dp5 and DOP853 at rtol 1e-12 on the container over 2 program time units:
 #: 3e-7 of ``max |x|``; the dynamics amplify every error after t ≈ 1.5).
 VERIFY_FLOOR = 1e-6
+
+#: How far above the direct solve's own rounding floor (:func:`floor_params`) a check's disagreement
+#: may lie before it flags its group, when that floor exceeds the solver's error bar (:func:`verify_bound`).
+#: Two direct solves one ulp of the impact velocity apart differ by the floor; a rescaled point, exact
+#: but rounded differently, differs from the direct solve by as much (within a factor of a few).
+FLOOR_FACTOR = 10.0
 
 #: Most memory (bytes) the recording of one representative may take at the union of its members'
 #: output times; a group whose union needs more is split.
@@ -584,6 +597,32 @@ def verify_bound(params: Mapping, bound: float | None = None) -> float:
     if not isinstance(rtol, (int, float)) or isinstance(rtol, bool) or not rtol > 0:
         return ERROR_BOUND
     return min(max(WRONG_FACTOR * float(rtol), VERIFY_FLOOR), ERROR_BOUND)
+
+
+def floor_params(params: Mapping) -> dict:
+    """A point's parameters with its reference impact velocity ``v0`` one ulp higher.
+
+    The direct solve of these differs from the point's own by the rounding floor of the
+    direct solve itself: on a chaotic scene (the container after t ≈ 1.5) a one-ulp change
+    of the input moves the output by far more than one ulp (1e-7 of ``max |x|`` at rtol
+    1e-12 over 2 program time units, 5e-6 at rtol 1e-10), and no comparison of a rescaled
+    point with a direct solve can agree better than that.
+    """
+    from ..params import resolve_params
+
+    v0 = float(resolve_params(params)["v0"])
+    return {**params, "v0": float(np.nextafter(v0, np.inf))}
+
+
+def verify_threshold(bound: float, floor: float, given: bool = False) -> float:
+    """The disagreement beyond which a check flags its group.
+
+    ``bound`` (:func:`verify_bound`) raised to :data:`FLOOR_FACTOR` times the direct solve's
+    own rounding floor ``floor`` (NaN: not measured) unless the bound was ``given``.
+    """
+    if given or not floor == floor:
+        return float(bound)
+    return max(float(bound), FLOOR_FACTOR * float(floor))
 
 
 def verification(rescaled: Mapping, direct: Mapping) -> float:
