@@ -17,24 +17,40 @@ steel beads), ``dp5`` at rtol 1e-12, 201 output times of beads 1, 20, 28, 120 an
 
 Each sweep runs with symmetry (one representative solved, the other points rescaled;
 ``verify = 0``, and once more with the default ``verify`` fraction) a few times, median wall
-time; and without symmetry on an evenly spread subset of its points (``--direct`` points,
-default 40), whose wall time per point, times the number of points, is the direct sweep's time
-*extrapolated* (running all 1000 points directly takes minutes on a shared machine; ``--direct
-1000`` runs them all). Both runs use the same executor (a pool of ``--workers`` processes),
-block size and output files; the direct points are compared with their rescaled twins
-(``max |x_sym − x_direct| / max |x_direct|`` over displacements and velocities), and that
-disagreement with the solver's own error (dp5 against DOP853, both at rtol 1e-12, on three of
-them). Writes ``symmetric_sweeps.nc`` and ``symmetric_sweeps.txt`` (the table printed) to ``--out``.
+time, with where it went (planning, solving, rescaling, writing the block files); and without
+symmetry on every point (``--direct N``: on N evenly spread points only, the direct sweep's
+time then *extrapolated* from their time per point, which overstates it: the pool's start is
+spread over fewer points). Both runs use the same executor (a pool of ``--workers``
+processes), block size and output files; their CPU times (this process and its workers) are
+compared too, a ratio that depends less on the machine's load than the wall times.
+
+The direct points are compared with their rescaled twins (``max |x_sym − x_direct| / max
+|x_direct|`` of the displacements), and that disagreement with what the direct solve itself
+can resolve:
+
+- its *rounding floor*: the same point solved with ``v0`` changed by one and two ulps (up and
+  down) moves by this much (the container's dynamics amplify every rounding error after
+  t ≈ 1.5 program units), so no comparison with a direct solve can show agreement below it;
+- its truncation error: dp5 against DOP853, both at rtol 1e-12;
+- the same at rtol 1e-13 (rescaled against direct, and the floor), where 1e-8 of ``max |x|``
+  is above the floor.
+
+Prints 'met' or 'NOT met' for each target with its reason. Writes ``symmetric_sweeps.nc``
+and ``symmetric_sweeps.txt`` (the report printed) to ``--out``.
 
 Usage::
 
-    python studies/symmetric_sweeps.py              # 1000 points per sweep, 40 of them solved directly
-    python studies/symmetric_sweeps.py --quick      # 60 points, 6 direct, one repeat
+    python studies/symmetric_sweeps.py                     # 1000 points per sweep, all of them also solved directly
+    python studies/symmetric_sweeps.py --sweeps unloaded   # one of the three sweeps
+    python studies/symmetric_sweeps.py --direct 40         # the direct time extrapolated from 40 points
+    python studies/symmetric_sweeps.py --quick             # 60 points, all direct, one repeat
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import shutil
 import statistics
 import sys
@@ -44,9 +60,10 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from _shared import T_END, V0, write_summary
+from _shared import T_END, V0, load_average, write_summary
 
 import chainode as cn
+from chainode.params import scene_from_params, solver_settings
 from chainode.sweeps import SweepSpec, open_sweep, sweep
 from chainode.sweeps.symmetry import DEFAULT_VERIFY
 
@@ -83,14 +100,21 @@ def loaded_v0(lam_values, block_size: int, **kw) -> SweepSpec:
                      title="symmetric sweeps: loaded container along its similarity line, one window", **kw)
 
 
+def cpu_seconds() -> float:
+    """CPU time (user + system, s) of this process and of its finished children (the sweeps' pool workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def timed(spec: SweepSpec, folder: Path, workers: int):
+    """Run ``spec`` into ``folder``: (wall time s, CPU time s, SweepResult)."""
     shutil.rmtree(folder, ignore_errors=True)
-    t = time.perf_counter()
+    c, t = cpu_seconds(), time.perf_counter()
     r = sweep(spec, folder, workers=workers, progress=False)
-    elapsed = time.perf_counter() - t
+    elapsed, cpu = time.perf_counter() - t, cpu_seconds() - c
     if not r.complete or r.failed:
         raise RuntimeError(f"symmetric_sweeps: the sweep did not finish cleanly ({r})")
-    return elapsed, r
+    return elapsed, cpu, r
 
 
 def disagreement(a: xr.Dataset, b: xr.Dataset, q: str) -> np.ndarray:
@@ -99,63 +123,103 @@ def disagreement(a: xr.Dataset, b: xr.Dataset, q: str) -> np.ndarray:
     return np.max(np.abs(x - y), axis=(1, 2)) / np.max(np.abs(y), axis=(1, 2))
 
 
+def direct_solve(params: dict, rtol: float, method: str = "dp5"):
+    """A point solved directly, as a sweep's worker solves it (its solver settings, ``rtol`` and ``method``)."""
+    settings = {**solver_settings(params), "rtol": rtol, "method": method}
+    return cn.solve(scene_from_params(params), **settings)
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
 def solver_error(spec: SweepSpec, indices) -> tuple[float, float]:
     """max over the points of |dp5 − DOP853| / max |DOP853| (both at RTOL) of displacements and of velocities."""
-    from chainode.params import scene_from_params
-
     worst = {"displacement": 0.0, "velocity": 0.0}
     for i in indices:
-        scene = scene_from_params(spec.point_params(int(i)))
-        a = cn.solve(scene, method="dp5", rtol=RTOL)
-        b = cn.solve(scene, method="DOP853", rtol=RTOL)
+        params = spec.point_params(int(i))
+        a, b = direct_solve(params, RTOL), direct_solve(params, RTOL, "DOP853")
         for q in worst:
-            x, y = getattr(a, q), getattr(b, q)
-            worst[q] = max(worst[q], float(np.max(np.abs(x - y)) / np.max(np.abs(y))))
+            worst[q] = max(worst[q], relative(getattr(a, q), getattr(b, q)))
     return worst["displacement"], worst["velocity"]
+
+
+#: The perturbations of the impact velocity that measure the direct solve's rounding floor, in ulps.
+ULPS = (1, -1, 2, -2)
+
+
+def with_ulps(params: dict, k: int) -> dict:
+    """``params`` with ``v0`` moved by ``k`` ulps."""
+    v0 = float(params.get("v0", V0))
+    for _ in range(abs(k)):
+        v0 = float(np.nextafter(v0, np.inf if k > 0 else -np.inf))
+    return {**params, "v0": v0}
+
+
+def rounding_floor(spec: SweepSpec, indices, rtol: float) -> tuple[float, float]:
+    """(max, median) over the points and :data:`ULPS` of max |x(v0 + k ulp) − x(v0)| / max |x(v0)| (dp5, ``rtol``)."""
+    gaps = []
+    for i in indices:
+        params = spec.point_params(int(i))
+        ref = direct_solve(params, rtol).displacement
+        gaps += [relative(direct_solve(with_ulps(params, k), rtol).displacement, ref) for k in ULPS]
+    return float(np.max(gaps)), float(np.median(gaps))
+
+
+def phase_times(results) -> dict:
+    """The median over the runs of each phase's wall time (s)."""
+    return {k: statistics.median(r.timings[k] for r in results) for k in results[0].timings}
 
 
 def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, block_size: int, tmp: Path) -> dict:
     values = lams(n)
     spec = make(values, block_size, verify=0.0)
-    sym_times = []
+    sym_times, sym_cpu, sym_results = [], [], []
     for k in range(repeats):
-        t, r = timed(spec, tmp / f"{name}_sym{k}", workers)
-        sym_times.append(t)
+        t, c, r = timed(spec, tmp / f"{name}_sym{k}", workers)
+        sym_times.append(t), sym_cpu.append(c), sym_results.append(r)
         if k:
             shutil.rmtree(tmp / f"{name}_sym{k}")
-    t_verify, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
+    t_verify, _, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n_direct, n))).astype(int))
     direct_spec = make(values[pick], block_size, use_symmetry=False)
-    t_direct, rd = timed(direct_spec, tmp / f"{name}_direct", workers)
+    t_direct, c_direct, rd = timed(direct_spec, tmp / f"{name}_direct", workers)
     sym = open_sweep(tmp / f"{name}_sym0").isel(point=pick)
     direct = open_sweep(tmp / f"{name}_direct")
     gap = disagreement(sym, direct, "displacement")
     early = direct.time.values <= cn.PROGRAM_UNITS.to_si(1.5, "time")
     gap_early = disagreement(sym.isel(time=early), direct.isel(time=early), "displacement")
     gap_v = disagreement(sym, direct, "velocity")
-    err, err_v = solver_error(direct_spec, [0, len(pick) // 2, len(pick) - 1])
-    per_point = t_direct / len(pick)
-    t_sym = statistics.median(sym_times)
+    three = [int(pick[0]), int(pick[len(pick) // 2]), int(pick[-1])]
+    err, err_v = solver_error(spec, three)
+    floor, floor_median = rounding_floor(spec, three, RTOL)
+    floor_tight, _ = rounding_floor(spec, three[:1], 1e-13)
+    scale = n / len(pick)
+    t_sym, c_sym = statistics.median(sym_times), statistics.median(sym_cpu)
+    phases = phase_times(sym_results)
     return {"sweep": name, "n_points": n, "n_direct": len(pick), "t_sym": t_sym, "t_sym_min": min(sym_times),
+            "cpu_sym": c_sym, "t_writing": phases["writing"], "t_planning": phases["planning"],
+            "t_solving": phases["solving"], "t_rescaling": phases["rescaling"],
             "t_verify": t_verify, "n_verified": rv.verified, "verify_residual": rv.verify_residual,
-            "t_direct_subset": t_direct, "t_direct": per_point * n, "extrapolated": len(pick) < n,
-            "speedup": per_point * n / t_sym, "speedup_verify": per_point * n / t_verify,
-            "solved": r.solved, "rescaled": r.rescaled, "gap_max": float(np.max(gap)),
+            "verify_floor": rv.verify_floor, "t_direct_run": t_direct, "t_direct": t_direct * scale,
+            "cpu_direct": c_direct * scale, "extrapolated": len(pick) < n,
+            "speedup": t_direct * scale / t_sym, "speedup_cpu": c_direct * scale / c_sym,
+            "speedup_verify": t_direct * scale / t_verify,
+            "solved": sym_results[0].solved, "rescaled": sym_results[0].rescaled, "gap_max": float(np.max(gap)),
             "gap_median": float(np.median(gap)), "solver_error": err, "gap_velocity": float(np.max(gap_v)),
             "solver_error_velocity": err_v, "flagged": rv.flagged, "gap_early": float(np.max(gap_early)),
+            "floor": floor, "floor_median": floor_median, "floor_tighter": floor_tight,
             "gap_tighter": tighter(make, values)}
 
 
 def tighter(make, values) -> float:
     """The displacement gap of three rescaled points against direct solves, all at rtol 1e-13."""
-    from chainode.params import scene_from_params
-
     spec = make(values, 16)
     fastest = int(np.argmax(values))
-    rep = cn.solve(scene_from_params(spec.point_params(fastest)), method="dp5", rtol=1e-13)
+    rep = direct_solve(spec.point_params(fastest), 1e-13)
     worst = 0.0
     for i in (0, len(values) // 3, 2 * len(values) // 3):
-        b = cn.solve(scene_from_params(spec.point_params(i)), method="dp5", rtol=1e-13)
+        b = direct_solve(spec.point_params(i), 1e-13)
         if spec.point_params(i).get("scale_time") or "lam" in spec.point_params(i):
             a = cn.rescale(rep, values[i] / values[fastest]).displacement
         else:   # one physical window: the fastest run at the times the slower one maps onto
@@ -164,72 +228,104 @@ def tighter(make, values) -> float:
             mapped = rep.scene.t_start + f ** 0.2 * (b.time - b.scene.t_start)
             r2 = cn.solve(scene.with_(t_out=tuple(mapped), t_end=float(mapped[-1])), method="dp5", rtol=1e-13)
             a = r2.displacement * f ** 0.8
-        worst = max(worst, float(np.max(np.abs(a - b.displacement)) / np.max(np.abs(b.displacement))))
+        worst = max(worst, relative(a, b.displacement))
     return worst
 
 
-def report(rows: list[dict], workers: int, block_size: int) -> str:
+def verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
+def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, str]) -> str:
     lines = [f"symmetric sweeps: container, dp5 rtol {RTOL:g}, 201 output times of beads {BEADS}; {workers} workers, "
              f"block_size {block_size}; wall times of whole sweeps (block files written), medians of the repeats",
-             "sweep     points solved rescaled t_sym (s)  t_direct (s)                speed-up   with verify "
-             "(checks, residual, flagged)",
-             ]
+             f"{loads[0]} at the start, {loads[1]} at the end",
+             "sweep     points solved rescaled t_sym (s) [writing planning solving rescaling]  t_direct (s)"
+             "                   speed-up  CPU speed-up  with verify (checks, residual, floor, flagged)"]
     for w in rows:
-        how = (f"{w['t_direct']:8.1f} (extrapolated from {w['n_direct']:3d})" if w["extrapolated"]
-               else f"{w['t_direct']:8.1f} (all points)          ")
-        lines.append(f"{w['sweep']:<9} {w['n_points']:6d} {w['solved']:6d} {w['rescaled']:8d} {w['t_sym']:9.2f}  "
-                     f"{how} {w['speedup']:7.0f}x   {w['speedup_verify']:6.0f}x ({w['n_verified']}, "
-                     f"{w['verify_residual']:.1e}, {w['flagged']})")
-    lines.append("agreement of the rescaled points with direct solves (max over the direct points), beside the "
-                 "solver's own error (dp5 against DOP853, 3 points):")
-    lines.append("sweep     displacement: sym-direct (median)  solver  t<=1.5 pu  at rtol 1e-13   "
-                 "velocity: sym-direct  solver")
+        how = (f"{w['t_direct']:8.1f} (extrapolated from {w['n_direct']:4d})" if w["extrapolated"]
+               else f"{w['t_direct']:8.1f} (measured, all {w['n_points']:4d})")
+        lines.append(f"{w['sweep']:<9} {w['n_points']:6d} {w['solved']:6d} {w['rescaled']:8d} {w['t_sym']:9.2f} "
+                     f"[{w['t_writing']:5.2f} {w['t_planning']:5.2f} {w['t_solving']:5.2f} {w['t_rescaling']:5.2f}]"
+                     f"        {how} {w['speedup']:7.0f}x {w['speedup_cpu']:9.0f}x   {w['speedup_verify']:6.0f}x "
+                     f"({w['n_verified']}, {w['verify_residual']:.1e}, {w['verify_floor']:.1e}, {w['flagged']})")
+    lines.append("agreement of the rescaled points with direct solves (max over the direct points), beside what the "
+                 "direct solve itself resolves: its rounding floor (v0 moved by 1 and 2 ulps, 3 points) and its "
+                 "truncation error (dp5 against DOP853, 3 points)")
+    lines.append("sweep     displacement: sym-direct (median)  floor (median)      dp5-DOP853  t<=1.5 pu   "
+                 "rtol 1e-13: sym-direct  floor   velocity: sym-direct  dp5-DOP853")
     for w in rows:
-        lines.append(f"{w['sweep']:<9} {w['gap_max']:20.1e} ({w['gap_median']:.1e})  {w['solver_error']:7.1e}  "
-                     f"{w['gap_early']:9.1e}  {w['gap_tighter']:13.1e}   {w['gap_velocity']:18.1e}  "
-                     f"{w['solver_error_velocity']:7.1e}")
-    ok = all(w["gap_max"] <= 1e-8 for w in rows)
-    ok_early = all(w["gap_early"] <= 1e-8 for w in rows)
-    ok_tight = all(w["gap_tighter"] <= 1e-8 for w in rows)
-    within = all(w["gap_max"] <= max(w["solver_error"], 1e-15) for w in rows)
-    lines.append(f"rescaled displacements within the solver's own error: {'yes' if within else 'NO'}; within 1e-8 "
-                 f"of max|x| at rtol 1e-12: {'yes' if ok else 'NO'} over the whole window, "
-                 f"{'yes' if ok_early else 'NO'} up to t = 1.5 program units; at rtol 1e-13: "
-                 f"{'yes' if ok_tight else 'NO'}")
+        lines.append(f"{w['sweep']:<9} {w['gap_max']:20.1e} ({w['gap_median']:.1e})  {w['floor']:7.1e} "
+                     f"({w['floor_median']:.1e})  {w['solver_error']:10.1e}  {w['gap_early']:9.1e}   "
+                     f"{w['gap_tighter']:19.1e}  {w['floor_tighter']:6.1e}   {w['gap_velocity']:18.1e}  "
+                     f"{w['solver_error_velocity']:10.1e}")
+    lines.append("targets:")
+    for w in rows:
+        name = w["sweep"]
+        bar = max(w["floor"], w["solver_error"])
+        lines.append(f"  {name}: speed-up >= 100x: {verdict(w['speedup'] >= 100)} ({w['speedup']:.0f}x wall, "
+                     f"{w['speedup_cpu']:.0f}x CPU; of t_sym = {w['t_sym']:.2f} s, {w['t_writing']:.2f} s wrote the "
+                     f"block files, {w['t_solving']:.2f} s solved the representative, {w['t_planning']:.2f} s planned "
+                     f"the groups, {w['t_rescaling']:.2f} s rescaled)")
+        lines.append(f"  {name}: within the solver's own error at rtol {RTOL:g}: {verdict(w['gap_max'] <= bar)} "
+                     f"(max sym-direct {w['gap_max']:.1e} against the larger of the direct solve's rounding floor "
+                     f"{w['floor']:.1e} and its truncation error {w['solver_error']:.1e})")
+        why = (f"the direct solve itself moves by {w['floor']:.1e} of max|x| when v0 changes by one ulp, so no "
+               f"comparison with it can show less" if w["floor"] > 1e-8 else
+               "the direct solve's rounding floor is below 1e-8")
+        lines.append(f"  {name}: <= 1e-8 of max|x| at rtol {RTOL:g}: {verdict(w['gap_max'] <= 1e-8)} ({why})")
+        lines.append(f"  {name}: <= 1e-8 of max|x| at rtol 1e-13: {verdict(w['gap_tighter'] <= 1e-8)} "
+                     f"(sym-direct {w['gap_tighter']:.1e}; the direct solve's rounding floor there "
+                     f"{w['floor_tighter']:.1e})")
     return "\n".join(lines)
+
+
+SWEEPS = {"unloaded": unloaded, "loaded": loaded, "loaded_v0": loaded_v0}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="60 points per sweep, 6 direct, one repeat")
+    ap.add_argument("--quick", action="store_true", help="60 points per sweep, one repeat")
     ap.add_argument("--out", default="results/symmetric_sweeps", help="output folder")
     ap.add_argument("--points", type=int, default=None, help="points per sweep (default 1000; quick 60)")
-    ap.add_argument("--direct", type=int, default=None, help="points solved directly (default 40; quick 6)")
+    ap.add_argument("--direct", type=int, default=None,
+                    help="points solved directly (default: all; fewer: the direct time extrapolated from them)")
+    ap.add_argument("--sweeps", default=",".join(SWEEPS),
+                    help=f"which sweeps, comma-separated (default: all of {', '.join(SWEEPS)})")
     ap.add_argument("--repeats", type=int, default=None, help="repeats of the symmetric sweeps (default 3)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of both runs (default 2)")
     ap.add_argument("--block-size", type=int, default=250, help="points per block file (default 250)")
     args = ap.parse_args(argv)
+    names = [x.strip() for x in args.sweeps.split(",") if x.strip()]
+    unknown = [x for x in names if x not in SWEEPS]
+    if unknown or not names:
+        ap.error(f"--sweeps: expected some of {', '.join(SWEEPS)}, got {args.sweeps!r}")
     n = args.points or (60 if args.quick else 1000)
-    n_direct = args.direct or (6 if args.quick else 40)
+    n_direct = args.direct or n
     repeats = args.repeats or (1 if args.quick else 3)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    load_start = load_average()
     with tempfile.TemporaryDirectory(prefix="symmetric_sweeps_") as d:
         tmp = Path(d)
-        timed(unloaded(lams(4), args.block_size, verify=0.0), tmp / "warm", args.workers)   # imports, compiled code
-        rows = [measure(name, make, n, n_direct, repeats, args.workers, args.block_size, tmp)
-                for name, make in (("unloaded", unloaded), ("loaded", loaded), ("loaded_v0", loaded_v0))]
-    text = report(rows, args.workers, args.block_size)
+        for make in SWEEPS.values():   # imports, compiled code
+            timed(make(lams(4), args.block_size, verify=0.0), tmp / "warm", args.workers)
+        rows = [measure(name, SWEEPS[name], n, n_direct, repeats, args.workers, args.block_size, tmp)
+                for name in names]
+    text = report(rows, args.workers, args.block_size, (load_start, load_average()))
     ds = xr.Dataset({k: ("sweep", np.array([w[k] for w in rows])) for k in rows[0] if k != "sweep"},
                     coords={"sweep": ("sweep", np.array([w["sweep"] for w in rows], dtype=object))})
     for k in ds.data_vars:
         ds[k].attrs["long_name"] = k.replace("_", " ")
-        if k.startswith("t_"):
+        if k.startswith(("t_", "cpu_")):
             ds[k].attrs["units"] = "s"
     ds.attrs.update(title="chainode symmetric sweeps: with and without symmetry", rtol=RTOL, workers=args.workers,
-                    block_size=args.block_size, comment="t_direct is extrapolated from n_direct points when "
-                    "extrapolated = 1; speedup = t_direct / t_sym (verify = 0); speedup_verify with the default "
-                    "verify fraction")
+                    block_size=args.block_size, load_average_start=load_start, load_average_end=load_average(),
+                    cores=os.cpu_count() or 0,
+                    comment="t_direct (and cpu_direct) measured over all points when extrapolated = 0, else "
+                    "extrapolated from n_direct points; speedup = t_direct / t_sym (verify = 0); speedup_cpu the "
+                    "same of CPU times (the process and its workers); speedup_verify with the default verify "
+                    "fraction; floor: the direct solve's own rounding floor (v0 moved by 1 and 2 ulps)")
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
     write_summary(ds, out / "symmetric_sweeps.nc")
     (out / "symmetric_sweeps.txt").write_text(text + "\n", encoding="utf-8")
