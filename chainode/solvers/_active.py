@@ -154,19 +154,32 @@ def _tau(r, dt):
 
 
 @_jit
+def _drift(xf, vf, r, dt):
+    """Displacement (m) of a frozen bead ``dt`` (s) after it was frozen at ``xf`` (m) with ``vf`` (m s-1),
+    its velocity decaying at the rate ``r`` (s-1)."""
+    if r == 0.0:
+        return xf + vf * dt
+    return xf + vf * _tau(r, dt)
+
+
+@_jit
+def _decay(vf, r, dt):
+    """Velocity (m s-1) of a frozen bead ``dt`` (s) after it was frozen with ``vf``, decay rate ``r`` (s-1)."""
+    if r == 0.0:
+        return vf
+    return vf * math.exp(-r * dt)
+
+
+@_jit
 def _ballistic_x(aw, i, t):
     """Displacement (m) of the frozen bead ``i`` at time ``t``."""
-    if aw.rate[i] == 0.0:
-        return aw.xf[i] + aw.vf[i] * (t - aw.tf[i])
-    return aw.xf[i] + aw.vf[i] * _tau(aw.rate[i], t - aw.tf[i])
+    return _drift(aw.xf[i], aw.vf[i], aw.rate[i], t - aw.tf[i])
 
 
 @_jit
 def _ballistic_v(aw, i, t):
     """Velocity (m s-1) of the frozen bead ``i`` at time ``t``."""
-    if aw.rate[i] == 0.0:
-        return aw.vf[i]
-    return aw.vf[i] * math.exp(-aw.rate[i] * (t - aw.tf[i]))
+    return _decay(aw.vf[i], aw.rate[i], t - aw.tf[i])
 
 
 @_jit
@@ -188,9 +201,36 @@ def _refresh_work_rate(aw, y, deriv, P):
 
 
 @_jit
-def _negligible(aw, c, h):
-    """The negligible force (N) of contact ``c`` at step ``h``."""
-    return min(aw.mvtol[c], aw.mvtol[c + 1]) / h
+def _negligible(mvtol, c, h):
+    """The negligible force (N) of contact ``c`` at step ``h`` (s), ``mvtol`` the :attr:`ActiveWork.mvtol`."""
+    return min(mvtol[c], mvtol[c + 1]) / h
+
+
+@_jit
+def _thaw_overlap(delta0_g, xg, vg, x_lo, v_lo, h):
+    """``(overlap (m), rate (m s-1))`` of the contact between the frozen bead (at ``xg``, ``vg``) and bead
+    ``lo`` (at ``x_lo``, ``v_lo``), its closing extrapolated :data:`THAW_LOOKAHEAD` steps of ``h`` (s) ahead."""
+    rate = vg - v_lo
+    return delta0_g + xg - x_lo + max(rate, 0.0) * THAW_LOOKAHEAD * h, rate
+
+
+@_jit
+def _freeze_overlap(delta0_i, x, v, xn, vn, h):
+    """``(overlap (m), rate (m s-1))`` of the contact in front of bead ``lo`` (at ``x``, ``v``; its neighbour
+    at ``xn``, ``vn``), its closing extrapolated :data:`FREEZE_LOOKAHEAD` steps of ``h`` (s) ahead."""
+    return delta0_i + x - xn + max(v - vn, 0.0) * FREEZE_LOOKAHEAD * h, v - vn
+
+
+@_jit
+def _front_rests(y, lo, hi):
+    """Whether the :data:`REST_BUFFER` beads at the window's front (not behind ``lo``) are exactly at rest."""
+    q = 0
+    while q < REST_BUFFER and hi - 1 - q >= lo:
+        i = hi - 1 - q
+        if y[2 * i] != 0.0 or y[2 * i + 1] != 0.0:
+            return False
+        q += 1
+    return q >= REST_BUFFER
 
 
 @_jit
@@ -251,30 +291,31 @@ def _can_freeze(aw, y, P, t, h, t_end):
     if i + KEEP >= aw.iw[HI] or i + 1 >= M:
         return False
     x, v = y[2 * i], y[2 * i + 1]
+    # the contact in front of it becomes the window's back: negligible for a while (tested first: it
+    # is what fails while the wave is near)
+    d, rate = _freeze_overlap(P.delta0[i], x, v, y[2 * i + 2], y[2 * i + 3], h)
+    if not kernel.contact_force(P, i, d, rate) <= FREEZE_FRACTION * _negligible(aw.mvtol, i, h):
+        return False
     if i == 0:
         if P.external[0] != 0.0:
             return False
         if P.wall[0] != 0 and not (P.wall_delta0[0] - x < 0.0 and v >= 0.0):
             return False
-    else:
-        # the contact behind it joins two frozen beads: negligible now, and they approach each
-        # other at a tolerance-level speed at most, or it stays negligible up to the end of the run
-        g = i - 1
-        xg = _ballistic_x(aw, g, t)
-        vg = _ballistic_v(aw, g, t)
-        f_neg = FREEZE_FRACTION * _negligible(aw, g, h)
-        d = P.delta0[g] + xg - x
-        if kernel.contact_force(P, g, d, vg - v) > f_neg:
-            return False
-        u = max(vg - v, 0.0)
-        span = t_end - t
-        closing = _closing(vg, aw.rate[g], v, aw.rate[i], span)
-        if (closing > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i]) * span
-                and kernel.contact_force(P, g, d + closing, u) > f_neg):
-            return False
-    # the contact in front of it becomes the window's back: negligible for a while
-    d = P.delta0[i] + x - y[2 * i + 2] + max(v - y[2 * i + 3], 0.0) * FREEZE_LOOKAHEAD * h
-    return kernel.contact_force(P, i, d, v - y[2 * i + 3]) <= FREEZE_FRACTION * _negligible(aw, i, h)
+        return True
+    # the contact behind it joins two frozen beads: negligible now, and they approach each
+    # other at a tolerance-level speed at most, or it stays negligible up to the end of the run
+    g = i - 1
+    xg = _ballistic_x(aw, g, t)
+    vg = _ballistic_v(aw, g, t)
+    f_neg = FREEZE_FRACTION * _negligible(aw.mvtol, g, h)
+    d = P.delta0[g] + xg - x
+    if kernel.contact_force(P, g, d, vg - v) > f_neg:
+        return False
+    u = max(vg - v, 0.0)
+    span = t_end - t
+    closing = _closing(vg, aw.rate[g], v, aw.rate[i], span)
+    return not (closing > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i]) * span
+                and kernel.contact_force(P, g, d + closing, u) > f_neg)
 
 
 @_jit
@@ -299,25 +340,15 @@ def _adjust(aw, y, deriv, P, t, h, t_end, allow_freeze=True):
     """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze (unless ``allow_freeze`` is False)."""
     M = P.inv_mass.shape[0]
     # front: keep REST_BUFFER beads exactly at rest
-    while aw.iw[HI] < M:
-        hi = aw.iw[HI]
-        q = 0
-        while q < REST_BUFFER and hi - 1 - q >= aw.iw[LO]:
-            i = hi - 1 - q
-            if y[2 * i] != 0.0 or y[2 * i + 1] != 0.0:
-                break
-            q += 1
-        if q >= REST_BUFFER:
-            break
+    while aw.iw[HI] < M and not _front_rests(y, aw.iw[LO], aw.iw[HI]):
         _grow_front(aw, y, deriv, P)
     # back: thaw a frozen neighbour about to touch
     while aw.iw[LO] > 0:
         lo = aw.iw[LO]
         g = lo - 1
-        xg = _ballistic_x(aw, g, t)
-        rate = _ballistic_v(aw, g, t) - y[2 * lo + 1]
-        d = P.delta0[g] + xg - y[2 * lo] + max(rate, 0.0) * THAW_LOOKAHEAD * h
-        if kernel.contact_force(P, g, d, rate) <= _negligible(aw, g, h):
+        d, rate = _thaw_overlap(P.delta0[g], _ballistic_x(aw, g, t), _ballistic_v(aw, g, t), y[2 * lo],
+                                y[2 * lo + 1], h)
+        if kernel.contact_force(P, g, d, rate) <= _negligible(aw.mvtol, g, h):
             break
         _thaw(aw, y, deriv, P, t)
     # back: freeze what no longer moves
@@ -334,7 +365,7 @@ def _back_ok(aw, P, x_lo, v_lo, t_stage, h):
     """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m), ``v_lo`` (m s-1)."""
     g = aw.iw[LO] - 1
     d = P.delta0[g] + _ballistic_x(aw, g, t_stage) - x_lo
-    return kernel.contact_force(P, g, d, _ballistic_v(aw, g, t_stage) - v_lo) <= _negligible(aw, g, h)
+    return kernel.contact_force(P, g, d, _ballistic_v(aw, g, t_stage) - v_lo) <= _negligible(aw.mvtol, g, h)
 
 
 @_jit
@@ -346,12 +377,13 @@ def _front_ok(aw, y, P, x_last, v_last):
 
 
 @_jit
-def _record_step(aw):
-    n = aw.iw[HI] - aw.iw[LO]
-    aw.iw[SUM_ACTIVE] += n
-    aw.iw[N_STEPS] += 1
-    if n > aw.iw[MAX_ACTIVE]:
-        aw.iw[MAX_ACTIVE] = n
+def _record_step(iw):
+    """Count an accepted step and its window size in ``iw`` (:attr:`ActiveWork.iw`)."""
+    n = iw[HI] - iw[LO]
+    iw[SUM_ACTIVE] += n
+    iw[N_STEPS] += 1
+    if n > iw[MAX_ACTIVE]:
+        iw[MAX_ACTIVE] = n
 
 
 @_jit
@@ -371,9 +403,10 @@ def _fill_outside(aw, P, t, row):
 
 # --------------------------------------------------------------------- DP5
 @_jit
-def _atol_scale(aw, M):
-    n_w = 2 * (aw.iw[HI] - aw.iw[LO])
-    if aw.iw[NORM_CHAIN] == 1:
+def _atol_scale(iw, M):
+    """``(atol factor, count)`` of the error norm on the window of ``iw`` (:attr:`ActiveWork.iw`), ``M`` beads."""
+    n_w = 2 * (iw[HI] - iw[LO])
+    if iw[NORM_CHAIN] == 1:
         return 1.0, 2 * M
     return math.sqrt(2.0 * M / n_w), n_w
 
@@ -383,7 +416,7 @@ def dp5_initial_step(w, aw, rtol, atol, P):
     """Hairer's starting step on the first window (:func:`chainode.solvers._dopri.initial_step_window`)."""
     M = P.inv_mass.shape[0]
     lo, hi = aw.iw[LO], aw.iw[HI]
-    scale, _ = _atol_scale(aw, M)
+    scale, _ = _atol_scale(aw.iw, M)
     c_lo, c_hi = _contacts(lo, hi, M)
     aw.iw[BEAD_RHS] += 2 * (hi - lo)
     return _dopri.initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, scale)
@@ -410,49 +443,6 @@ def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled):
 
 
 @_jit
-def _dp5_ends_ok(w, aw, P, h):
-    """0 if both ends of the window held at every stage of the last attempt; 1 back, 2 front failed."""
-    M = P.inv_mass.shape[0]
-    t = w.s[_dopri.T]
-    edge = w.edge
-    lo, hi = aw.iw[LO], aw.iw[HI]
-    if lo > 0:                      # the contact with the frozen bead g stays negligible
-        g = lo - 1
-        f_neg = _negligible(aw, g, h)
-        base = P.delta0[g] + _ballistic_x(aw, g, t)
-        vg = aw.vf[g]
-        rg = aw.rate[g]
-        for st in range(7):
-            v_lo = _stage(w, st, 2 * lo)           # the stage derivative of x is the stage velocity
-            if rg == 0.0:
-                d, rate = base + vg * (aw.c[st] * h) - edge[st, 0], vg - v_lo
-            else:
-                ts = t + aw.c[st] * h
-                d = P.delta0[g] + _ballistic_x(aw, g, ts) - edge[st, 0]
-                rate = _ballistic_v(aw, g, ts) - v_lo
-            if kernel.contact_force(P, g, d, rate) > f_neg:
-                return 1
-    if hi < M:                      # the front contact carries exactly its static force
-        b = hi - 1
-        d_static = P.delta0[b] - w.y[2 * b + 2]
-        f_static = kernel.contact_force(P, b, d_static, 0.0)
-        for st in range(7):
-            x = edge[st, 1]
-            v = _stage(w, st, 2 * b) - w.y[2 * b + 3]
-            if (x != 0.0 or v != 0.0) and kernel.contact_force(P, b, d_static + x, v) != f_static:
-                return 2
-    return 0
-
-
-@_jit
-def _stage(w, st, i):
-    """Entry ``i`` of the derivative at DOPRI5 stage ``st`` (0 .. 6) of the last attempt (no array view made)."""
-    if st == 0:
-        return w.k1[i]
-    return w.k[st - 1, i]
-
-
-@_jit
 def _work_attempt(w, h, n):
     """The 5th-order update of the dissipated work (state ``n``) over a window (its error is
     measured with the states', :func:`chainode.solvers._dopri._error_norm`).
@@ -465,58 +455,111 @@ def _work_attempt(w, h, n):
 
 
 @_jit
-def _move(w, s0, s1):
-    """``y ← y_new`` and ``k1 ← k7`` (FSAL) for the window's states ``s0 .. s1−1`` only."""
-    y, yn, k1, k7 = w.y, w.y_new, w.k1, w.k[5]
-    for i in range(s0, s1):
-        y[i] = yn[i]
-        k1[i] = k7[i]
-
-
-@_jit
 def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
-    """:func:`chainode.solvers._dopri.advance` on the active window (same arguments, plus ``aw``)."""
+    """:func:`chainode.solvers._dopri.advance` on the active window (same arguments, plus ``aw``).
+
+    The checks of every attempt are written into this loop (not called): a compiled call that
+    takes :class:`DP5Work`, :class:`ActiveWork` or :class:`~chainode.kernel.KernelParams` pays a
+    reference-count update of each of their arrays, which on a window of ~20 beads cost more than
+    the step itself. Per attempt the loop tests whether the window must change (front beads at
+    rest, the frozen neighbour's contact, the contact that would become the back): only then does
+    it call :func:`_adjust`, which re-does those tests and acts. After the stages it checks both
+    ends at every stage (the back contact negligible, the front contact exactly static) and
+    widens the window and repeats the attempt if one failed.
+    """
     s, cnt = w.s, w.n
+    y, k1, kk, yn, edge = w.y, w.k1, w.k, w.y_new, w.edge
+    k7 = kk[5]
+    iw, xf, vf, tf, mvtol, rate, c = aw.iw, aw.xf, aw.vf, aw.tf, aw.mvtol, aw.rate, aw.c
+    delta0 = P.delta0
     M = P.inv_mass.shape[0]
     t_end = s[_dopri.T_END]
+    n_out, n_rows = t_out.shape[0], Yout.shape[0]
     n_filled = 0
     n = 2 * M
-    work = w.y.shape[0] > n
+    work = y.shape[0] > n
     j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
     allow_freeze = True          # off after a thaw forced by the back check, until the next accepted step
     while True:
-        if n_filled == Yout.shape[0] and j < t_out.shape[0]:
+        if n_filled == n_rows and j < n_out:
             return _dopri.BUFFER_FULL, n_filled
-        if s[_dopri.T] >= t_end:
+        t = s[_dopri.T]
+        if t >= t_end:
             return _dopri.SUCCESS, n_filled
         if cnt[_dopri.NSTEPS] >= max_num_steps:
             return _dopri.TOO_MANY_STEPS, n_filled
         h = min(s[_dopri.H], s[_dopri.H_MAX])
-        if 0.1 * h <= abs(s[_dopri.T]) * _dopri.UROUND:
+        if 0.1 * h <= abs(t) * _dopri.UROUND:
             return _dopri.STEP_UNDERFLOW, n_filled
-        last = s[_dopri.T] + 1.01 * h >= t_end
+        last = t + 1.01 * h >= t_end
         if last:
-            h = t_end - s[_dopri.T]
-        _adjust(aw, w.y, w.k1, P, s[_dopri.T], h, t_end, allow_freeze)
-        lo, hi = aw.iw[LO], aw.iw[HI]
+            h = t_end - t
+        # ---- the window for this attempt: does it change? (the first test of each loop of _adjust)
+        lo, hi = iw[LO], iw[HI]
+        change = hi < M and not _front_rests(y, lo, hi)
+        xg = vg = 0.0
+        if lo > 0:
+            g = lo - 1
+            xg = _drift(xf[g], vf[g], rate[g], t - tf[g])
+            vg = _decay(vf[g], rate[g], t - tf[g])
+            if not change:
+                d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * lo], y[2 * lo + 1], h)
+                change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, g, h)
+        if not change and allow_freeze and lo + KEEP < hi and lo + 1 < M:
+            d, dd = _freeze_overlap(delta0[lo], y[2 * lo], y[2 * lo + 1], y[2 * lo + 2], y[2 * lo + 3], h)
+            change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, lo, h)
+        if change:
+            _adjust(aw, y, k1, P, t, h, t_end, allow_freeze)
+            lo, hi = iw[LO], iw[HI]
+        elif lo > 0:                 # the frozen neighbour at its exact state (as _adjust leaves it)
+            y[2 * lo - 2] = xg
+            y[2 * lo - 1] = vg
         c_lo, c_hi = _contacts(lo, hi, M)
-        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, lo, hi, c_lo, c_hi)
+        _dopri._stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
         whole = lo == 0 and hi == M            # the attempt then advanced the work itself
         if work and not whole:
             _work_attempt(w, h, n)
-        aw.iw[BEAD_RHS] += 6 * (hi - lo)
-        bad = _dp5_ends_ok(w, aw, P, h)
-        if bad != 0:                            # the window was too small: widen it, same step again
-            aw.iw[N_RETRY] += 1
+        iw[BEAD_RHS] += 6 * (hi - lo)
+        # ---- both ends at every stage
+        bad = 0
+        if lo > 0:                      # the contact with the frozen bead g stays negligible
+            g = lo - 1
+            f_neg = _negligible(mvtol, g, h)
+            base = delta0[g] + _drift(xf[g], vf[g], rate[g], t - tf[g])
+            vf_g, rg = vf[g], rate[g]
+            for st in range(7):
+                v_lo = k1[2 * lo] if st == 0 else kk[st - 1, 2 * lo]   # the stage derivative of x: its velocity
+                if rg == 0.0:
+                    d, dd = base + vf_g * (c[st] * h) - edge[st, 0], vf_g - v_lo
+                else:
+                    ts = t + c[st] * h
+                    d = delta0[g] + _drift(xf[g], vf_g, rg, ts - tf[g]) - edge[st, 0]
+                    dd = _decay(vf_g, rg, ts - tf[g]) - v_lo
+                if kernel.contact_force(P, g, d, dd) > f_neg:
+                    bad = 1
+                    break
+        if bad == 0 and hi < M:         # the front contact carries exactly its static force
+            b = hi - 1
+            d_static = delta0[b] - y[2 * b + 2]
+            v_next = y[2 * b + 3]
+            for st in range(7):
+                x = edge[st, 1]
+                v = (k1[2 * b] if st == 0 else kk[st - 1, 2 * b]) - v_next
+                if ((x != 0.0 or v != 0.0)
+                        and kernel.contact_force(P, b, d_static + x, v) != kernel.contact_force(P, b, d_static, 0.0)):
+                    bad = 2
+                    break
+        if bad != 0:                    # the window was too small: widen it, same step again
+            iw[N_RETRY] += 1
             if bad == 1:
-                _thaw(aw, w.y, w.k1, P, s[_dopri.T])
-                allow_freeze = False             # else the bead may be frozen again and the step never taken
+                _thaw(aw, y, k1, P, t)
+                allow_freeze = False    # else the bead may be frozen again and the step never taken
             else:
-                _grow_front(aw, w.y, w.k1, P)
+                _grow_front(aw, y, k1, P)
             continue
-        scale, count = _atol_scale(aw, M)
-        y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
-        if work:                                # the work counts in the norm as in a full integration
+        # ---- error, step control
+        scale, count = _atol_scale(iw, M)
+        if work:                        # the work counts in the norm as in a full integration
             e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
             e_work = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, n, n + 1, scale, count + 1)
             err = math.sqrt(e_states * e_states + e_work * e_work)
@@ -524,17 +567,21 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
         if _dopri._control(w, h, err):
             allow_freeze = True
-            t_new = t_end if last else s[_dopri.T] + h
+            t_new = t_end if last else t + h
             if _dopri._holds_output(t_out, j, t_new):   # dense output only for steps holding an output time
                 _dopri._dense_coefficients(y, k1, yn, k7, w, h, 2 * lo, 2 * hi)
                 if work:
                     _dopri._dense_coefficients(y, k1, yn, k7, w, h, n, n + 1)
-            _move(w, 2 * lo, 2 * hi)
+            for i in range(2 * lo, 2 * hi):    # y <- y_new, k1 <- k7 (FSAL) on the window only
+                y[i] = yn[i]
+                k1[i] = k7[i]
             if work:
-                _move(w, n, n + 1)
+                y[n] = yn[n]
+                k1[n] = k7[n]
             _dopri._accepted(w, h, t_new)
-            _record_step(aw)
-            j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
+            _record_step(iw)
+            if j < n_out and t_out[j] <= t_new:
+                j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
 
 
 # ------------------------------------------------------------------ Verlet
@@ -622,6 +669,6 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
                 _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
                 aw.iw[BEAD_RHS] += hi - lo
             s[_verlet.T] = target if k == n_sub - 1 else t_from + (k + 1) * h
-            _record_step(aw)
+            _record_step(aw.iw)
         if not _verlet._finite_range(w.y, 2 * aw.iw[LO], 2 * aw.iw[HI]):
             return _verlet.NOT_FINITE, n_filled
