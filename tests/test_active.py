@@ -251,3 +251,21 @@ def test_initial_window_covers_the_moving_beads():
     y0 = np.zeros(2 * 50)
     y0[2 * 3 + 1] = 0.1
     assert _active.initial_window(y0) == (0, 4 + _active.GROW)
+
+
+def test_step_limit_scales_with_the_chain_and_its_message_names_the_value_needed():
+    """A traverse takes steps in proportion to M (~15 a bead at rtol 1e-8): the default limit of an
+    active run follows the chain's length, and a run stopped by the limit says what it would need."""
+    n = 10**6
+    assert compiled._step_limit({}, compiled.MAX_NUM_STEPS, True, n) == compiled.ACTIVE_STEPS_PER_BEAD * n
+    assert compiled._step_limit({}, compiled.MAX_NUM_STEPS, False, n) == compiled.MAX_NUM_STEPS
+    assert compiled._step_limit({"max_num_steps": 50}, 50, True, n) == 50
+    scene = cn.Scene(cn.Chain.uniform(600), impact_velocity=0.2, t_end=_solitary_time(100), n_out=3)
+    for method in ("dp5", "verlet"):
+        tr = cn.solve(scene, method=method, active=True, max_num_steps=500, raise_on_failure=False)
+        assert tr.stats.status == int(cn.solvers.Result.MAX_STEPS_REACHED)
+        msg = tr.stats.message
+        assert msg.startswith("too many steps: max_num_steps = 500 reached at t = ")
+        need = int(msg.split("pass max_num_steps=")[1].split(";")[0])
+        full = cn.solve(scene, method=method, active=True)
+        assert full.stats.success and need > full.stats.nsteps

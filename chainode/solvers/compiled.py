@@ -7,10 +7,11 @@ registered with :func:`chainode.solve`:
 - ``'dp5'``: Hairer's DOPRI5 — the Dormand–Prince 5(4) pair with local
   extrapolation, FSAL, the PI step-size controller (β = 0.04) and 4th-order dense
   output at the scene's times. Options ``first_step`` and ``max_step`` (s),
-  ``max_num_steps`` (accepted steps, default 10 000 000), ``active`` and ``active_norm``.
+  ``max_num_steps`` (accepted steps, default 10 000 000; on the active window at least
+  :data:`ACTIVE_STEPS_PER_BEAD` per bead), ``active`` and ``active_norm``.
 - ``'verlet'``: fixed-step velocity Verlet. Options ``dt`` (s; default
-  :func:`default_verlet_step`), ``max_num_steps`` and ``active``. Steps past the stability limit
-  ``ω_max dt < 2`` are detected during the run and fail the solve.
+  :func:`default_verlet_step`), ``max_num_steps`` (default as for ``'dp5'``) and ``active``.
+  Steps past the stability limit ``ω_max dt < 2`` are detected during the run and fail the solve.
 
 ``active=True`` integrates only the window of beads that move and advances the others
 exactly (at rest, or ballistic once their contact forces are negligible; see
@@ -47,8 +48,8 @@ from . import _active, _dopri, _verlet
 from .base import MAX_NUM_STEPS, Result, make_stats, parse_options
 from .registry import MethodInfo, register
 
-__all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "MAX_NUM_STEPS", "VERLET_SAFETY", "default_verlet_step",
-           "overlap_bound", "run_dp5", "run_verlet"]
+__all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "ACTIVE_STEPS_PER_BEAD", "MAX_NUM_STEPS",
+           "VERLET_SAFETY", "default_verlet_step", "overlap_bound", "run_dp5", "run_verlet"]
 
 DP5_OPTIONS = ("first_step", "max_step", "max_num_steps", "active", "active_norm")
 VERLET_OPTIONS = ("dt", "max_num_steps", "active")
@@ -56,6 +57,11 @@ VERLET_OPTIONS = ("dt", "max_num_steps", "active")
 #: Chains this long (beads, striker included) integrate only the active window by default;
 #: shorter ones have too few beads at rest to gain from it.
 ACTIVE_MIN_BEADS = 500
+
+#: Default step limit of a run on the active window: this many accepted steps per bead, when that
+#: is more than :data:`MAX_NUM_STEPS`. A traverse takes about 15 steps per bead at rtol 1e-8 (the
+#: count grows as rtol^(-1/5)): a traverse of 10^6 beads needs more than 10^7 steps.
+ACTIVE_STEPS_PER_BEAD = 100
 
 #: Default Verlet step as a fraction of the stability limit ``2 / ω_max``.
 VERLET_SAFETY = 0.05
@@ -83,6 +89,26 @@ def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bo
     return bool(active), norm
 
 
+def _step_limit(options: dict, limit: int, active: bool, n_beads: int) -> int:
+    """``max_num_steps`` of a run: the option as given; by default, on the active window, at least
+    :data:`ACTIVE_STEPS_PER_BEAD` per bead (a traverse takes steps in proportion to the chain's length)."""
+    if active and options.get("max_num_steps") is None:
+        return max(limit, ACTIVE_STEPS_PER_BEAD * n_beads)
+    return limit
+
+
+def _too_many_steps(limit: int, t_reached: float, t_start: float, t_end: float) -> str:
+    """The message of a run stopped by ``max_num_steps``: the option, where the run stood, and the
+    limit the whole run would need at the pace so far."""
+    done = (t_reached - t_start) / (t_end - t_start)
+    text = (f"too many steps: max_num_steps = {limit} reached at t = {t_reached:.6g} s, "
+            f"{100 * done:.3g} % of the way to t_end = {t_end:.6g} s")
+    if done > 0:
+        need = limit / done
+        text += f"; at this pace the run needs about {need:.3g} steps: pass max_num_steps={math.ceil(1.2 * need):d}"
+    return text
+
+
 # ------------------------------------------------------------------------ dp5
 def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
     """Integrate ``scene`` with the compiled DOPRI5 loop (the solver contract of :mod:`.registry`)."""
@@ -92,6 +118,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     h_max = span if opts.max_step is None else min(span, opts.max_step)
     P = scene.kernel_params()
     active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
+    max_num_steps = _step_limit(options, max_num_steps, active, scene.model_chain.n_beads)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     atol = np.ascontiguousarray(atol, dtype=float)
@@ -122,7 +149,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
         message = (f"step size underflow: the step {w.s[_dopri.H]:.3g} s is below the roundoff of "
                    f"t = {t_reached:.6g} s")
     elif result is Result.MAX_STEPS_REACHED:
-        message = f"too many steps: max_num_steps = {max_num_steps} reached"
+        message = _too_many_steps(max_num_steps, t_reached, scene.t_start, scene.t_end)
     stats = make_stats(
         method="dp5", backend="compiled", result=result, rtol=rtol, atol=atol,
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
@@ -171,6 +198,7 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
         dt, dt_default = default_verlet_step(scene), True
     P = scene.kernel_params()
     active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads)
+    max_num_steps = _step_limit(options, max_num_steps, active, scene.model_chain.n_beads)
     rec = Recorder(scene, P)
     times = np.ascontiguousarray(scene.times, dtype=float)
     Yout = _buffer(times.size, kernel.state_size(P))
@@ -207,7 +235,7 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     elif result is Result.NOT_FINITE:
         message = f"the state became inf or NaN by t = {t_reached:.6g} s (dt = {dt:.4g} s)"
     elif result is Result.MAX_STEPS_REACHED:
-        message = f"too many steps: max_num_steps = {max_num_steps} reached"
+        message = _too_many_steps(max_num_steps, t_reached, scene.t_start, scene.t_end)
     # The step really taken: dt is cut to land on every output time (h = gap / ceil(gap / dt) per gap)
     edges = np.unique(np.concatenate([[scene.t_start], times[(times > scene.t_start) & (times < t_reached)],
                                       [t_reached]]))
