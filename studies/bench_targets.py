@@ -18,9 +18,9 @@ CVODE Adams, direct path
     into ours (RHS calls times the cost of one compiled callback, measured by calling the
     callback itself in a compiled loop) and SUNDIALS' own (the rest).
 
-Run: ``python studies/bench_targets.py [--quick] [--repeats 5] [--out results]`` (the report is
+Run: ``python studies/bench_targets.py [--quick] [--p3] [--repeats 5] [--out results]`` (the report is
 also written to ``<out>/bench_targets.txt``).
-``--quick`` uses a coarse tolerance grid, fewer repeats and P3 up to M = 1e5.
+``--quick`` uses a coarse tolerance grid, fewer repeats and P3 up to M = 1e5; ``--p3`` runs P3 only.
 """
 
 from __future__ import annotations
@@ -307,7 +307,7 @@ def p3_child(M: int, repeats: int) -> None:
     warnings.simplefilter("ignore")
     scene = traverse_scene(M)
     small = traverse_scene(200)
-    kw = {"rtol": 1e-8, "active": True, "max_num_steps": 10**9}    # ~15 steps per bead
+    kw = {"rtol": 1e-8, "active": True}      # ~15 steps a bead: the default step limit follows M
     cn.solve(small, "dp5", **kw)                                    # compile / load the cache outside the timing
     rss_before = _rss_mb()
     tracemalloc.start()                                             # numpy's arrays are traced too
@@ -361,6 +361,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=None, help="folder to write the printed report to (bench_targets.txt)")
+    ap.add_argument("--p3", action="store_true", help="run P3 only (the traverses)")
     ap.add_argument("--p3-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.p3_child is not None:
@@ -369,7 +370,8 @@ def main(argv=None) -> int:
     warnings.simplefilter("ignore", cn.SuspectResultWarning)
     repeats = min(args.repeats, 3) if args.quick else args.repeats
     say(f"chainode {cn.__version__}; {load_average()} (start)")
-    p1_and_cvode(args.quick, repeats)
+    if not args.p3:
+        p1_and_cvode(args.quick, repeats)
     p3((10_000, 100_000) if args.quick else (10_000, 100_000, 1_000_000), repeats)
     say(f"\n{load_average()} (end); ratios are within this run; a loaded machine inflates the absolute times")
     if args.out:

@@ -5,14 +5,18 @@ the beads rest in their static state, behind it they fly apart or drift. These l
 integrate the beads of one window ``lo .. hi−1`` and advance the others exactly:
 
 - **ahead** (beads ``hi ..``): at rest in the static state, ``x = 0``, ``v = 0``. The
-  window keeps at least :data:`REST_BUFFER` beads exactly at rest at its front and
-  grows by :data:`GROW` beads when the wave eats into them (a DP5 step carries a
-  disturbance at most 3 beads, a Verlet step 1 bead). After each attempt the contact
+  window keeps at least :data:`REST_BUFFER` bead exactly at rest at its front and
+  grows by :data:`GROW` beads when the wave reaches it. After each attempt the contact
   ``hi−1`` is checked at every stage: its force must equal the static force exactly,
   so that bead ``hi`` would not have moved in a full integration either; otherwise
-  the window grows and the step is tried again. With precompression every contact
-  is closed and this test sees any motion of the loaded chain: the window then
-  spreads as fast as the motion does.
+  the window grows and the step is tried again (a Verlet step is checked before it is
+  taken). A DP5 step could carry a disturbance 3 beads on, but the precursor of a
+  solitary wave decays super-exponentially: the force of a bead displaced by 1e-250 m
+  underflows to zero, and the last moving bead advances about one bead in 15 steps.
+  One bead at rest is then enough: a traverse of 10^4 or 10^5 beads repeats 2 attempts in all,
+  and its window is 4 beads shorter than with a buffer of 4 (the steps' work is in proportion).
+  With precompression every contact is closed and this test sees any motion of the loaded
+  chain: the window then spreads as fast as the motion does.
 - **behind** (beads ``.. lo−1``): frozen into ballistic motion ``x(t) = x_f + v_f (t − t_f)``
   (under background damping ``η`` the exact damped motion ``v(t) = v_f e^(−(t − t_f)/τ)``,
   ``x(t) = x_f + v_f τ (1 − e^(−(t − t_f)/τ))``, ``τ = m/η``).
@@ -59,10 +63,11 @@ __all__ = ["ActiveWork", "new_active_work", "initial_window", "dp5_initial_step"
 
 _jit = njit
 
-#: Beads exactly at rest kept at the front of the window.
-REST_BUFFER = 4
+#: Beads exactly at rest kept at the front of the window (the end check makes any number exact;
+#: this one sets how often an attempt is repeated, see the module docstring).
+REST_BUFFER = 1
 #: Beads added to the front at a time.
-GROW = 4
+GROW = 2
 #: Smallest window left when beads are frozen.
 KEEP = 4
 #: A contact force is negligible below ``ETA · m v_tol / h`` (its impulse per step, ``ETA`` of the tolerance).
