@@ -8,7 +8,7 @@ registered with :func:`chainode.solve`:
   extrapolation, FSAL, the PI step-size controller (β = 0.04) and 4th-order dense
   output at the scene's times. Options ``first_step`` and ``max_step`` (s),
   ``max_num_steps`` (accepted steps, default 10 000 000; on the active window at least
-  :data:`ACTIVE_STEPS_PER_BEAD` per bead), ``active`` and ``active_norm``.
+  ``ACTIVE_STEPS_PER_BEAD`` = 100 per bead), ``active`` and ``active_norm``.
 - ``'verlet'``: fixed-step velocity Verlet. Options ``dt`` (s; default
   :func:`default_verlet_step`), ``max_num_steps`` (default as for ``'dp5'``) and ``active``.
   Steps past the stability limit ``ω_max dt < 2`` are detected during the run and fail the solve.
@@ -91,7 +91,7 @@ def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bo
 
 def _step_limit(options: dict, limit: int, active: bool, n_beads: int) -> int:
     """``max_num_steps`` of a run: the option as given; by default, on the active window, at least
-    :data:`ACTIVE_STEPS_PER_BEAD` per bead (a traverse takes steps in proportion to the chain's length)."""
+    ``ACTIVE_STEPS_PER_BEAD`` per bead (a traverse takes steps in proportion to the chain's length)."""
     if active and options.get("max_num_steps") is None:
         return max(limit, ACTIVE_STEPS_PER_BEAD * n_beads)
     return limit
