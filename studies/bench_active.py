@@ -114,6 +114,10 @@ def main() -> None:
     w1, w100 = results[1000, "dp5"][0], results[100000, "dp5"][0]
     print(f"dp5 growth of the traverse cost from M = 1000 to 100 000: x{w100 / w1:.0f} "
           f"(linear: x100, quadratic: x10000)")
+    tr100 = results[100000, "dp5"][1]
+    attempts = tr100.stats.nsteps + tr100.stats.nreject
+    print(f"P3 (studies/bench_targets.py measures it in fresh processes): dp5 traverse of 10^5 beads {w100:.2f} s, "
+          f"{1e6 * w100 / attempts:.2f} us per attempt (target <= 1.5 s: {'met' if w100 <= 1.5 else 'NOT met'})")
 
     if not args.skip_full:
         M = 10000
