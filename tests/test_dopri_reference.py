@@ -1,0 +1,156 @@
+"""The compiled DOPRI5 loop against a plain numpy DOPRI5 written here, operation for operation.
+
+The reference below is Hairer's DOPRI5 as the module docstring of
+``chainode.solvers._dopri`` states it (tableau, RMS error norm, PI controller, starting
+step, continuous extension), in numpy on whole vectors, with its own copy of the
+coefficients. Every floating-point operation is the compiled loop's, in the same order
+(the error norm's sum is a serial left-to-right sum, ``np.add.accumulate``), so the two
+must take the same steps and give the same numbers, not merely close ones: any change
+of the loop that alters a step by rounding shows up here.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import chainode as cn
+from chainode import kernel
+from chainode._jit import subnormals_flushed
+from chainode.solvers import resolve_atol
+
+T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
+
+# Dormand & Prince (1980), with Shampine's continuous extension, as in Hairer's dopri5.f
+A = [
+    [],
+    [1 / 5],
+    [3 / 40, 9 / 40],
+    [44 / 45, -56 / 15, 32 / 9],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+]
+B = [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]
+E = [71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40]
+DC = [-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799, -10690763975 / 1880347072,
+      701980252875 / 199316789632, -1453857185 / 822651844, 69997945 / 29380423]
+SAFE, BETA, FACMIN, FACMAX = 0.9, 0.04, 0.2, 10.0
+ALPHA = 0.2 - 0.75 * BETA
+
+
+def _combination(coef, ks):
+    """``c_0 k_0 + c_1 k_1 + ...`` summed left to right, skipping zero coefficients."""
+    acc = None
+    for c, k in zip(coef, ks):
+        if c == 0.0:
+            continue
+        acc = c * k if acc is None else acc + c * k
+    return acc
+
+
+def _serial_sum(v):
+    return float(np.add.accumulate(v)[-1])
+
+
+def numpy_dopri5(scene, rtol):
+    """``(times, states, nsteps, nreject, nrhs)`` of DOPRI5 on ``scene`` at ``rtol`` (default atol)."""
+    P = scene.kernel_params()
+    atol = resolve_atol(scene, rtol, None)
+    y = kernel.work_state(scene.initial_state(), P)
+    n = y.size
+    nrhs = 0
+
+    def f(state):
+        nonlocal nrhs
+        out = np.empty_like(state)
+        kernel.rhs(state, out, P)
+        nrhs += 1
+        return out
+
+    t, t_end = scene.t_start, scene.t_end
+    h_max = t_end - t
+    # Hairer's starting step, from the beads' states (the dissipated work left out)
+    b = 2 * P.inv_mass.shape[0]
+    k1 = f(y)
+    sk = atol[:b] + rtol * np.abs(y[:b])
+    dnf = _serial_sum((k1[:b] / sk) ** 2)
+    dny = _serial_sum((y[:b] / sk) ** 2)
+    h = 1e-6 * h_max if (dnf <= 1e-10 or dny <= 1e-10) else math.sqrt(dny / dnf) * 0.01
+    h = min(h, h_max)
+    y1 = y.copy()
+    y1[:b] += h * k1[:b]
+    f1 = f(y1)
+    der2 = math.sqrt(_serial_sum(((f1[:b] - k1[:b]) / sk) ** 2)) / h
+    der12 = max(der2, math.sqrt(dnf))
+    h1 = max(1e-6 * h_max, h * 1e-3) if der12 <= 1e-15 else (0.01 / der12) ** 0.2
+    h = min(100.0 * h, h1, h_max)
+
+    times = scene.times
+    rows = [y.copy()] if times[0] == t else []
+    j = len(rows)
+    err_old, rejected = 1e-4, False
+    nsteps = nreject = 0
+    while t < t_end:
+        h = min(h, h_max)
+        last = t + 1.01 * h >= t_end
+        if last:
+            h = t_end - t
+        ks = [k1]
+        for row in A[1:]:
+            ks.append(f(y + (h * row[0] * k1 if len(row) == 1 else h * _combination(row, ks))))
+        yn = y + h * _combination(B, ks)
+        k7 = f(yn)
+        ks.append(k7)
+        e = h * _combination(E, ks)
+        sk = atol * 1.0 + rtol * np.maximum(np.abs(y), np.abs(yn))
+        err = math.sqrt(_serial_sum((e / sk) ** 2) / n)
+        assert math.isfinite(err)
+        fac_err = err ** ALPHA
+        if err > 1.0:
+            h = h / min(1.0 / FACMIN, fac_err / SAFE)
+            nreject += 1
+            rejected = True
+            continue
+        fac = max(1.0 / FACMAX, min(1.0 / FACMIN, (fac_err / err_old ** BETA) / SAFE))
+        h_new = h / fac
+        err_old = max(err, 1e-4)
+        nsteps += 1
+        if rejected:
+            h_new = min(h_new, h)
+        rejected = False
+        t_new = t_end if last else t + h
+        if j < times.size and times[j] < t_new:
+            dy = yn - y
+            bspl = h * k1 - dy
+            r = (y, dy, bspl, dy - h * k7 - bspl, h * _combination(DC, ks))
+        while j < times.size and times[j] <= t_new:
+            if times[j] == t_new:
+                rows.append(yn.copy())
+            else:
+                theta = (times[j] - t) / h
+                theta1 = 1.0 - theta
+                rows.append(r[0] + theta * (r[1] + theta1 * (r[2] + theta * (r[3] + theta1 * r[4]))))
+            j += 1
+        t, y, k1 = t_new, yn, k7
+        h = min(h_new, h_max)
+    return np.array(rows), nsteps, nreject, nrhs
+
+
+def _damped_walled_scene():
+    """General layout: walls, precompression, background damping (the dissipated work is a state)."""
+    chain = cn.Chain.container(6, 12, 6, right_wall="same", static_force=2.0, background_damping=0.05)
+    return cn.Scene(chain, impact_velocity=0.1, t_end=0.5 * T2, n_out=41)
+
+
+@pytest.mark.parametrize("case", ["container", "damped walled chain"])
+def test_dp5_takes_the_steps_of_a_plain_numpy_dopri5(container_scene, case):
+    scene, rtol = (container_scene, 1e-7) if case == "container" else (_damped_walled_scene(), 1e-8)
+    with subnormals_flushed():            # as the compiled loop runs (numpy in this thread too)
+        ref, nsteps, nreject, nrhs = numpy_dopri5(scene, rtol)
+    traj = cn.solve(scene, "dp5", rtol=rtol, active=False)
+    s = traj.stats
+    assert (s.nsteps, s.nreject, s.nrhs) == (nsteps, nreject, nrhs)
+    assert nreject > 0                    # the rejection branch of the controller is exercised
+    M = scene.chain.n_beads
+    np.testing.assert_array_equal(traj.displacement, ref[:, 0:2 * M:2])
+    np.testing.assert_array_equal(traj.velocity, ref[:, 1:2 * M:2])
