@@ -18,9 +18,10 @@ CVODE Adams, direct path
     into ours (RHS calls times the cost of one compiled callback, measured by calling the
     callback itself in a compiled loop) and SUNDIALS' own (the rest).
 
-Run: ``python studies/bench_targets.py [--quick] [--p3] [--repeats 5] [--out results]`` (the report is
-also written to ``<out>/bench_targets.txt``).
-``--quick`` uses a coarse tolerance grid, fewer repeats and P3 up to M = 1e5; ``--p3`` runs P3 only.
+Run: ``python studies/bench_targets.py [--quick] [--p1 | --p3] [--repeats 5] [--out results]`` (the report
+is also written to ``<out>/bench_targets.txt``).
+``--quick`` uses a coarse tolerance grid, fewer repeats and P3 up to M = 1e5; ``--p1`` runs P1 and CVODE
+only, ``--p3`` P3 only.
 """
 
 from __future__ import annotations
@@ -65,16 +66,26 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def round_robin(fns: dict, repeats: int) -> dict:
-    """Median wall time of each callable, timed in turns (one warm-up each)."""
+def round_robin(fns: dict, repeats: int, inner: dict | None = None) -> dict:
+    """Median wall time of each callable, timed in turns (one warm-up each).
+
+    With ``inner``, also the median of ``stats.wall_time`` of the results that have one
+    (a chainode solve's own time, without the call's set-up and result building) goes to
+    ``inner[key]``.
+    """
     for fn in fns.values():
         fn()
     times = {k: [] for k in fns}
+    walls = {k: [] for k in fns}
     for _ in range(repeats):
         for k, fn in fns.items():
             t0 = time.perf_counter()
-            fn()
+            res = fn()
             times[k].append(time.perf_counter() - t0)
+            if hasattr(res, "stats"):
+                walls[k].append(res.stats.wall_time)
+    if inner is not None:
+        inner.update({k: statistics.median(v) for k, v in walls.items() if v})
     return {k: statistics.median(v) for k, v in times.items()}
 
 
@@ -233,9 +244,11 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 fns[key] = (lambda r=r: script(r))
             else:
                 fns[key] = (lambda r=r, m=name: solve_quiet(scene, m, r))
+    inner = {}
     with subnormals_flushed():                      # as inside the compiled loops (numpy unaffected)
-        med = round_robin(fns, repeats)
+        med = round_robin(fns, repeats, inner)
     med.update({k: med[v] for k, v in same.items()})
+    inner.update({k: inner[v] for k, v in same.items() if v in inner})
     say(f"\n  {'run':20s} {'rtol':>9s} {'error':>9s} {'RHS calls':>10s} {'median s':>9s}")
     for key, t in med.items():
         name, r, (_, e, res) = labels[key]
@@ -261,6 +274,10 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
             ratio = med[k_dp] / lim
             say(f"  P1 {tag}: dp5 / RHS-only limit ({nrhs} calls x {1e9 * c_rhs:.0f} ns = {lim:.4f} s) = {ratio:.2f}x "
                 f"(target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
+            if k_dp in inner:                       # the same runs, without solve()'s set-up and result building
+                own = inner[k_dp]
+                say(f"       (its integration alone, stats.wall_time {own:.4f} s: {own / lim:.2f}x the limit; "
+                    "the whole call is what the target counts)")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)
@@ -361,7 +378,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=None, help="folder to write the printed report to (bench_targets.txt)")
-    ap.add_argument("--p3", action="store_true", help="run P3 only (the traverses)")
+    only = ap.add_mutually_exclusive_group()
+    only.add_argument("--p1", action="store_true", help="run P1 and CVODE only")
+    only.add_argument("--p3", action="store_true", help="run P3 only (the traverses)")
     ap.add_argument("--p3-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.p3_child is not None:
@@ -372,7 +391,8 @@ def main(argv=None) -> int:
     say(f"chainode {cn.__version__}; {load_average()} (start)")
     if not args.p3:
         p1_and_cvode(args.quick, repeats)
-    p3((10_000, 100_000) if args.quick else (10_000, 100_000, 1_000_000), repeats)
+    if not args.p1:
+        p3((10_000, 100_000) if args.quick else (10_000, 100_000, 1_000_000), repeats)
     say(f"\n{load_average()} (end); ratios are within this run; a loaded machine inflates the absolute times")
     if args.out:
         write_text(os.path.join(args.out, "bench_targets.txt"), "\n".join(LINES) + "\n", make_folder=True)
