@@ -269,16 +269,16 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"{w['speedup_cpu']:.0f}x CPU; of t_sym = {w['t_sym']:.2f} s, {w['t_writing']:.2f} s wrote the "
                      f"block files, {w['t_solving']:.2f} s solved the representative, {w['t_planning']:.2f} s planned "
                      f"the groups, {w['t_rescaling']:.2f} s rescaled)")
-        # like with like: the median of the gaps against the median of the floor's samples; the largest of
-        # n_direct gaps against the largest floor sample, with the factor the sweep's own check allows
-        within = ((w["gap_median"] <= 2 * w["floor_median"] and w["gap_max"] <= FLOOR_FACTOR * w["floor"])
-                  or w["gap_max"] <= w["solver_error"])
-        lines.append(f"  {name}: within the solver's own error at rtol {RTOL:g}: {verdict(within)} (sym-direct median "
-                     f"{w['gap_median']:.1e}, max {w['gap_max']:.1e} over {w['n_direct']} points; the direct solve's "
-                     f"rounding floor median {w['floor_median']:.1e}, max {w['floor']:.1e} over {w['n_floor']} points "
-                     f"x {len(ULPS)} perturbations; its truncation error {w['solver_error']:.1e}; met if the median "
-                     f"is within 2x the floor's and the max within {FLOOR_FACTOR:g}x the floor's max, as the sweep's "
-                     "own check allows, or within the truncation error)")
+        # the rule of the sweep's own check (the largest gap within FLOOR_FACTOR times the direct solve's rounding
+        # floor), with the solver's measured truncation error in place of the check's 1e-6 bar
+        within = w["gap_max"] <= max(FLOOR_FACTOR * w["floor"], w["solver_error"])
+        lines.append(f"  {name}: within the solver's own error at rtol {RTOL:g}: {verdict(within)} (sym-direct max "
+                     f"{w['gap_max']:.1e}, median {w['gap_median']:.1e} over {w['n_direct']} points; the direct "
+                     f"solve's rounding floor max {w['floor']:.1e}, median {w['floor_median']:.1e} over "
+                     f"{w['n_floor']} points x {len(ULPS)} perturbations; its truncation error "
+                     f"{w['solver_error']:.1e}; "
+                     f"met if the max is within {FLOOR_FACTOR:g}x the floor's max, the sweep check's rule, or within "
+                     "the truncation error)")
         if w["gap_max"] <= 1e-8:
             why = "every rescaled point agrees with its direct solve to 1e-8"
         elif w["floor"] > 1e-8:
