@@ -80,7 +80,7 @@ def _exists_error(path: Path) -> InputError:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder: bool = False,
-                name: str = "path") -> Iterator[Path]:
+                name: str = "path", durable: bool | None = None) -> Iterator[Path]:
     """Write a file atomically: yield a temporary path to write; rename it into place on success.
 
     Parameters
@@ -96,6 +96,10 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
         missing folder is an InputError.
     name : str
         The argument name used in error messages.
+    durable : bool, optional
+        Flush the file and its folder to disk (see Notes). Default: yes, unless
+        ``CHAINODE_DURABLE=0``; False for files whose loss costs only a recomputation and whose
+        reader checks them (a sweep's per-point journal).
 
     Yields
     ------
@@ -130,7 +134,7 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
     try:
         yield tmp
         os.chmod(tmp, new_file_mode())
-        durable = _durable()
+        durable = _durable() if durable is None else bool(durable)
         if durable:
             _fsync_file(tmp)
         if overwrite:

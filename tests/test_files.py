@@ -136,6 +136,9 @@ def test_a_write_is_flushed_to_disk_before_and_after_the_rename(tmp_path, monkey
         assert calls[0].endswith(".tmp") and os.path.basename(calls[0]).startswith(".run.txt.")
         assert calls[1] == os.path.realpath(tmp_path)
     calls.clear()
+    with files.atomic_path(tmp_path / "scratch.npz", durable=False) as tmp:   # a file whose loss is recomputed
+        tmp.write_bytes(b"x")
+    assert calls == []
     monkeypatch.setenv(files.DURABLE_ENV, "0")
     files.write_text(target, "again\n")
     assert calls == [] and target.read_text() == "again\n"

@@ -130,7 +130,8 @@ class PointJournal:
         arrays = {name: np.asarray(record[name]) for name in _ARRAYS if record.get(name) is not None}
         meta = {"index": int(index), "digest": self.digest, "impact_velocity": float(record["impact_velocity"]),
                 "stats": record["stats"]}
-        with atomic_path(self.path(index)) as tmp, open(tmp, "wb") as f:
+        # no flush to disk: a point lost to a power cut is recomputed (read() checks every file)
+        with atomic_path(self.path(index), durable=False) as tmp, open(tmp, "wb") as f:
             np.savez(f, __meta__=np.array(json.dumps(meta, allow_nan=True)), **arrays)
 
     def read(self, index: int) -> dict | None:
@@ -178,7 +179,7 @@ class PointJournal:
         meta = {"indices": indices, "digest": self.digest,
                 "impact_velocity": [float(r["impact_velocity"]) for r in rows], "stats": [r["stats"] for r in rows]}
         self.dir.mkdir(exist_ok=True)
-        with atomic_path(self.bundle_path(indices[0])) as tmp, open(tmp, "wb") as f:
+        with atomic_path(self.bundle_path(indices[0]), durable=False) as tmp, open(tmp, "wb") as f:
             np.savez(f, __meta__=np.array(json.dumps(meta, allow_nan=True)), **arrays)
         self._bundles[self.bundle_path(indices[0])] = set(indices)
 
