@@ -248,3 +248,25 @@ def test_the_example_study_config_builds_its_scenes():
     assert last.chain.n_beads == 140
     assert last.impact_velocity == pytest.approx(8 * 0.2)
     assert last.t_end == pytest.approx(2.0204e-3 * 8 ** -0.2, rel=1e-14)
+
+
+def test_a_sweep_over_the_bead_radius_keeps_both_radii(tmp_path):
+    """Sweeping ``radius`` (also the name of the per-bead radii) writes and reads: the swept value along
+    ``point``, the beads' radii as ``bead_radius`` (point, bead), equal to it on a uniform chain."""
+    spec = SweepSpec(base={**BASE, "method": "dp5"}, grid={"radius": [2e-3, 3e-3, 4e-3]}, block_size=2)
+    res = sweep(spec, tmp_path / "r", workers=1)
+    assert res.complete
+    ds = open_sweep(tmp_path / "r")
+    assert ds["radius"].dims == ("point",) and ds["bead_radius"].dims == ("point", "bead")
+    np.testing.assert_array_equal(ds["bead_radius"].values, np.repeat(ds["radius"].values[:, None], 5, axis=1))
+    m = ds["mass"]                                      # not swept: keeps its name, varies with the radius
+    assert m.dims == ("point", "bead")
+    assert float(m.isel(point=0, bead=0)) == pytest.approx(float(m.isel(point=1, bead=0)) * (2 / 3) ** 3, rel=1e-12)
+    assert ds["displacement"].sizes["point"] == 3
+
+
+def test_a_builder_parameter_named_like_a_file_variable_is_refused_before_solving(tmp_path):
+    with pytest.raises(cn.InputError, match=r"grid\.energy: 'energy' is the name of a dim or variable"):
+        SweepSpec(base={**BASE, "tag": "x"}, grid={"energy": [1.0, 2.0]}, builder="chainode.params:scene_from_params")
+    with pytest.raises(cn.InputError, match=r"points\.status: "):
+        SweepSpec(base={**BASE, "tag": "x"}, points=[{"status": 1}], builder="chainode.params:scene_from_params")

@@ -157,6 +157,14 @@ class SweepSpec:
                 if key in grid:
                     raise InputError(f"points[{i}].{key}: also swept in grid; sweep a parameter in one place")
             points.append(pt)
+        from .store import reserved_names  # the block files' own names (store imports this module)
+
+        taken = reserved_names()
+        for key in [*grid, *(k for pt in points for k in pt)]:
+            if key in taken:
+                where = "grid" if key in grid else "points"
+                raise InputError(f"{where}.{key}: {key!r} is the name of a dim or variable of the sweep's "
+                                 "files; give the builder's parameter another name")
         bs = self.block_size
         if isinstance(bs, bool) or not isinstance(bs, (int, np.integer)) or bs < 1:
             raise InputError(f"block_size: expected a whole number >= 1, got {bs!r}")

@@ -30,7 +30,8 @@ from .worker import SOLVED, STATUS_EXCEPTION, Layout
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["SWEEP_FORMAT", "CONFIG_FILE", "BLOCK_PATTERN", "sweep_coordinates", "block_dataset", "write_block",
+__all__ = ["SWEEP_FORMAT", "CONFIG_FILE", "BLOCK_PATTERN", "PER_BEAD", "bead_variable", "reserved_names",
+           "sweep_coordinates", "block_dataset", "write_block",
            "read_block", "read_config", "prepare_dir", "open_sweep", "unstack_grid", "lam_dataset"]
 
 #: Version of the on-disk layout of a sweep directory.
@@ -47,6 +48,23 @@ _STATS = {
     "energy_error": ("float64", None), "solver_extra": ("object", None),
     "rescaled_from": ("int64", -1), "rescale_factor": ("float64", None), "verify_residual": ("float64", None),
 }
+
+#: Per-bead variables of a block: named ``bead_<name>`` in a sweep of a parameter of the same name
+#: (a sweep over ``radius`` has the swept ``radius`` along ``point`` and ``bead_radius`` per bead).
+PER_BEAD = ("radius", "mass")
+
+
+def bead_variable(name: str, swept) -> str:
+    """The name of the per-bead variable ``name`` (one of :data:`PER_BEAD`) in a sweep of ``swept``."""
+    return f"bead_{name}" if name in swept else name
+
+
+def reserved_names() -> frozenset[str]:
+    """The dims and variables of a block file: no swept parameter may take one of these names
+    (``radius`` and ``mass`` may: the per-bead variable is renamed, :func:`bead_variable`)."""
+    return frozenset({"point", "time", "bead", "contact", "time_phys", *_BULK, "impact_velocity", "solver_method",
+                      "result", *_STATS, *(f"bead_{n}" for n in PER_BEAD)})
+
 
 #: Long names of the provenance of a point in a symmetry-aware sweep (:mod:`chainode.sweeps.symmetry`).
 _PROVENANCE = {
@@ -126,11 +144,12 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     for name, dims in _BULK.items():
         if results[0][name] is not None:
             data[name] = (("point",) + dims, np.stack([r[name] for r in results]), _attrs(name))
-    for name in ("radius", "mass"):
+    for name in PER_BEAD:
+        vname = bead_variable(name, spec.swept)
         if getattr(layout, name) is not None:       # the same beads at every point: one row, on bead
-            coords[name] = ("bead", getattr(layout, name), _attrs(name))
+            coords[vname] = ("bead", getattr(layout, name), _attrs(name))
         else:
-            data[name] = (("point", "bead"), np.stack([r[name] for r in results]), _attrs(name))
+            data[vname] = (("point", "bead"), np.stack([r[name] for r in results]), _attrs(name))
     data["impact_velocity"] = ("point", np.array([r["impact_velocity"] for r in results]),
                                _attrs("impact_velocity"))
     data["solver_method"] = ("point", np.array([r["stats"]["method"] for r in results], dtype=object),
