@@ -371,6 +371,14 @@ def p3(sizes, repeats: int) -> None:
     if len(ms) > 1:
         per = [rows[m]["wall"] / m for m in ms]
         say(f"  cost per bead from M = {ms[0]} to {ms[-1]}: x{per[-1] / per[0]:.2f} (linear in M: x1)")
+    if ms:
+        M = ms[-1]
+        mb = rows[M]["traced_mb"]
+        n_out = traverse_scene(M).times.size
+        rows_mb = n_out * 2 * M * 8 / 2**20
+        say(f"  memory at M = {M}: {mb:.0f} MB of solve arrays, {mb * 2**20 / M:.0f} B a bead. Not O(M x n_out) "
+            f"({n_out} full output rows would be {rows_mb:.0f} MB): met. O(window + recorded): NOT met, the chain's "
+            "parameters and the dp5 work vectors (state, stages, dense output) span the whole chain")
 
 
 def main(argv=None) -> int:

@@ -366,22 +366,6 @@ def _adjust(aw, y, deriv, P, t, h, t_end, allow_freeze=True):
 
 
 @_jit
-def _back_ok(aw, P, x_lo, v_lo, t_stage, h):
-    """The contact with the frozen neighbour is negligible with bead ``lo`` at ``x_lo`` (m), ``v_lo`` (m s-1)."""
-    g = aw.iw[LO] - 1
-    d = P.delta0[g] + _ballistic_x(aw, g, t_stage) - x_lo
-    return kernel.contact_force(P, g, d, _ballistic_v(aw, g, t_stage) - v_lo) <= _negligible(aw.mvtol, g, h)
-
-
-@_jit
-def _front_ok(aw, y, P, x_last, v_last):
-    """The front contact carries exactly its static force with bead ``hi − 1`` at ``x_last`` (m), ``v_last`` (m s-1)."""
-    b = aw.iw[HI] - 1
-    f = kernel.contact_force(P, b, P.delta0[b] + x_last - y[2 * b + 2], v_last - y[2 * b + 3])
-    return f == kernel.contact_force(P, b, P.delta0[b] - y[2 * b + 2], 0.0)
-
-
-@_jit
 def _record_step(iw):
     """Count an accepted step and its window size in ``iw`` (:attr:`ActiveWork.iw`)."""
     n = iw[HI] - iw[LO]
@@ -603,41 +587,27 @@ def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled):
 
 
 @_jit
-def _verlet_ends_ok(w, aw, P, h):
-    """0 if the ends of the window hold at the positions the next step will reach; 1 back, 2 front failed.
-
-    The predicted displacements are computed with the very operations of the step.
-    """
-    M = P.inv_mass.shape[0]
-    y, a = w.y, w.dydt
-    lo, hi = aw.iw[LO], aw.iw[HI]
-    if lo > 0:
-        vh = y[2 * lo + 1] + 0.5 * h * a[2 * lo + 1]
-        xn = y[2 * lo] + h * vh
-        if not _back_ok(aw, P, xn, vh, w.s[_verlet.T] + h, h):
-            return 1
-    if hi < M:
-        b = hi - 1
-        vh = y[2 * b + 1] + 0.5 * h * a[2 * b + 1]
-        xn = y[2 * b] + h * vh
-        if not _front_ok(aw, y, P, xn, vh):
-            return 2
-    return 0
-
-
-@_jit
 def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
-    """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw``)."""
+    """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw``).
+
+    As in :func:`advance_dp5`, the checks of every step are written into the loop: whether the
+    window must change (then :func:`_adjust`), and both ends at the positions the step will reach,
+    predicted with the very operations of the step (the back contact negligible, the front
+    contact exactly static; else the window widens first).
+    """
     s, cnt = w.s, w.n
+    y, a = w.y, w.dydt
+    iw, xf, vf, tf, mvtol, rate = aw.iw, aw.xf, aw.vf, aw.tf, aw.mvtol, aw.rate
+    delta0 = P.delta0
     M = P.inv_mass.shape[0]
     n_filled = 0
     if cnt[_verlet.NRHS] == 0:
-        lo, hi = aw.iw[LO], aw.iw[HI]
+        lo, hi = iw[LO], iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
-        kernel.rhs_window(w.y, w.dydt, P, lo, hi, c_lo, c_hi)
-        aw.iw[BEAD_RHS] += hi - lo
+        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
+        iw[BEAD_RHS] += hi - lo
         cnt[_verlet.NRHS] = 1
-    work = w.y.shape[0] > 2 * M
+    work = y.shape[0] > 2 * M
     while True:
         j, n_filled = _emit_verlet(w, aw, P, t_out, j, Yout, n_filled)
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
@@ -650,30 +620,65 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
         for k in range(n_sub):
             if cnt[_verlet.NSTEPS] >= max_num_steps:
                 return _verlet.TOO_MANY_STEPS, n_filled
-            _adjust(aw, w.y, w.dydt, P, s[_verlet.T], h, t_end)
+            t = s[_verlet.T]
+            # ---- does the window change? (the first test of each loop of _adjust)
+            lo, hi = iw[LO], iw[HI]
+            change = hi < M and not _front_rests(y, lo, hi)
+            xg = vg = 0.0
+            if lo > 0:
+                g = lo - 1
+                xg = _drift(xf[g], vf[g], rate[g], t - tf[g])
+                vg = _decay(vf[g], rate[g], t - tf[g])
+                if not change:
+                    d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * lo], y[2 * lo + 1], h)
+                    change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, g, h)
+            if not change and lo + KEEP < hi and lo + 1 < M:
+                d, dd = _freeze_overlap(delta0[lo], y[2 * lo], y[2 * lo + 1], y[2 * lo + 2], y[2 * lo + 3], h)
+                change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, lo, h)
+            if change:
+                _adjust(aw, y, a, P, t, h, t_end)
+            elif lo > 0:                 # the frozen neighbour at its exact state (as _adjust leaves it)
+                y[2 * lo - 2] = xg
+                y[2 * lo - 1] = vg
+            # ---- both ends at the positions the step will reach: else widen first
             while True:
-                bad = _verlet_ends_ok(w, aw, P, h)
+                lo, hi = iw[LO], iw[HI]
+                bad = 0
+                if lo > 0:               # the contact with the frozen neighbour stays negligible
+                    g = lo - 1
+                    vh = y[2 * lo + 1] + 0.5 * h * a[2 * lo + 1]
+                    xn = y[2 * lo] + h * vh
+                    dts = t + h - tf[g]
+                    d = delta0[g] + _drift(xf[g], vf[g], rate[g], dts) - xn
+                    if not kernel.contact_force(P, g, d, _decay(vf[g], rate[g], dts) - vh) <= _negligible(mvtol, g, h):
+                        bad = 1
+                if bad == 0 and hi < M:  # the front contact carries exactly its static force
+                    b = hi - 1
+                    vh = y[2 * b + 1] + 0.5 * h * a[2 * b + 1]
+                    xn = y[2 * b] + h * vh
+                    f = kernel.contact_force(P, b, delta0[b] + xn - y[2 * b + 2], vh - y[2 * b + 3])
+                    if f != kernel.contact_force(P, b, delta0[b] - y[2 * b + 2], 0.0):
+                        bad = 2
                 if bad == 0:
                     break
-                aw.iw[N_RETRY] += 1
+                iw[N_RETRY] += 1
                 if bad == 1:
-                    _thaw(aw, w.y, w.dydt, P, s[_verlet.T])
-                elif not _grow_front(aw, w.y, w.dydt, P):
+                    _thaw(aw, y, a, P, t)
+                elif not _grow_front(aw, y, a, P):
                     break
-            lo, hi = aw.iw[LO], aw.iw[HI]
             if not _verlet._stable_window(w, h, P, lo, hi):
                 return _verlet.UNSTABLE, n_filled
             c_lo, c_hi = _contacts(lo, hi, M)
             if work:
-                n0 = w.n[_verlet.NRHS]
+                n0 = cnt[_verlet.NRHS]
                 ok = _verlet._step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi)
-                aw.iw[BEAD_RHS] += (w.n[_verlet.NRHS] - n0) * (hi - lo)
+                iw[BEAD_RHS] += (cnt[_verlet.NRHS] - n0) * (hi - lo)
                 if not ok:
                     return _verlet.NOT_CONVERGED, n_filled
             else:
                 _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
-                aw.iw[BEAD_RHS] += hi - lo
+                iw[BEAD_RHS] += hi - lo
             s[_verlet.T] = target if k == n_sub - 1 else t_from + (k + 1) * h
-            _record_step(aw.iw)
-        if not _verlet._finite_range(w.y, 2 * aw.iw[LO], 2 * aw.iw[HI]):
+            _record_step(iw)
+        if not _verlet._finite_range(y, 2 * iw[LO], 2 * iw[HI]):
             return _verlet.NOT_FINITE, n_filled
