@@ -230,6 +230,13 @@ def _rhs(whole, y, dydt, P, lo, hi, c_lo, c_hi):
         kernel.rhs_window(y, dydt, P, lo, hi, c_lo, c_hi)
 
 
+@_jit_inline
+def _unsigned_range(s0, s1):
+    """``s0, s1`` (``0 <= s0 <= s1``) as unsigned integers: array indices from ``range`` of these need no
+    negative-index wrap-around, so the loops over a window's states vectorise without views."""
+    return np.uint64(s0), np.uint64(s1)
+
+
 @_jit
 def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     """One Dormand–Prince step of size ``h`` from ``y`` (derivative ``k1``) on the beads
@@ -256,45 +263,41 @@ def _stages_chain(y, k1, yn, k7, w, h, P):
 def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     """The body of :func:`_stages` (inlined into it and into :func:`_stages_chain`).
 
-    A window starting past the first bead runs its stage updates over views that start
-    at its first state, so that the loop indices start at 0: numba then needs no
-    negative-index wrap-around in the loops and they vectorise (about twice as fast).
+    The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
+    needs no negative-index wrap-around and the loops vectorise, over a window starting past
+    the first bead too (about twice as fast there), without making array views (whose cost
+    would eat the gain on a window of a few tens of beads).
     """
     ys, edge, k = w.y_stage, w.edge, w.k
     s0, s1 = 2 * lo, 2 * hi
     a, b = s0, s1 - 2
     if lo == 0 and hi == P.inv_mass.shape[0]:
         s1 = y.shape[0]                     # the whole chain: the dissipated work too, if it is a state
-    m = s1 - s0
-    if s0 == 0:
-        y_, f1, zs, zn = y, k1, ys, yn
-        f2, f3, f4, f5, f6 = k[0], k[1], k[2], k[3], k[4]
-    else:
-        y_, f1, zs, zn = y[s0:s1], k1[s0:s1], ys[s0:s1], yn[s0:s1]
-        f2, f3, f4, f5, f6 = k[0, s0:s1], k[1, s0:s1], k[2, s0:s1], k[3, s0:s1], k[4, s0:s1]
+    r0, r1 = _unsigned_range(s0, s1)
+    f2, f3, f4, f5, f6 = k[0], k[1], k[2], k[3], k[4]
     edge[0, 0], edge[0, 1] = y[a], y[b]
-    for i in range(m):
-        zs[i] = y_[i] + h * A21 * f1[i]
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * A21 * k1[i]
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
     kernel.rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi)
-    for i in range(m):
-        zs[i] = y_[i] + h * (A31 * f1[i] + A32 * f2[i])
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
     kernel.rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi)
-    for i in range(m):
-        zs[i] = y_[i] + h * (A41 * f1[i] + A42 * f2[i] + A43 * f3[i])
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
     kernel.rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi)
-    for i in range(m):
-        zs[i] = y_[i] + h * (A51 * f1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
     kernel.rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi)
-    for i in range(m):
-        zs[i] = y_[i] + h * (A61 * f1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
     kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi)
-    for i in range(m):
-        zn[i] = y_[i] + h * (B1 * f1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
+    for i in range(r0, r1):
+        yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
     kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
     w.n[NRHS] += 6
@@ -308,21 +311,20 @@ def _error_norm(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
     order) and ``sk_i = atol_scale atol_i + rtol max(|y_i|, |yn_i|)``.
 
     Two passes: the terms ``(e_i / sk_i)²`` into ``w.y_stage[s0:s1]`` (free once the stages
-    are computed), a vectorised loop; then their sum in index order, the one serial chain.
+    are computed), a vectorised loop (unsigned indices, :func:`_unsigned_range`); then their
+    sum in index order, the one serial chain.
     The sum is the same as one fused pass's, bit for bit. Compiled with numpy's division
     semantics (``sk_i = 0`` gives inf or nan, a rejected step, instead of an exception), which is
     what lets the division vectorise.
     """
-    k = w.k
-    m = s1 - s0
-    f1, f3, f4, f5, f6, f7 = k1[s0:s1], k[1, s0:s1], k[2, s0:s1], k[3, s0:s1], k[4, s0:s1], k7[s0:s1]
-    y_, yn_, at, q = y[s0:s1], yn[s0:s1], atol[s0:s1], w.y_stage[s0:s1]
-    for i in range(m):
-        e = h * (E1 * f1[i] + E3 * f3[i] + E4 * f4[i] + E5 * f5[i] + E6 * f6[i] + E7 * f7[i])
-        sk = at[i] * atol_scale + rtol * max(abs(y_[i]), abs(yn_[i]))
+    k3, k4, k5, k6, q = w.k[1], w.k[2], w.k[3], w.k[4], w.y_stage
+    r0, r1 = _unsigned_range(s0, s1)
+    for i in range(r0, r1):
+        e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+        sk = atol[i] * atol_scale + rtol * max(abs(y[i]), abs(yn[i]))
         q[i] = (e / sk) ** 2
     acc = 0.0
-    for i in range(m):
+    for i in range(r0, r1):
         acc += q[i]
     return math.sqrt(acc / count)
 
@@ -330,19 +332,17 @@ def _error_norm(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
 @_jit
 def _dense_coefficients(y, k1, yn, k7, w, h, s0, s1):
     """The continuous extension of the step ``y → yn`` of size ``h`` into ``w.rcont`` (states ``s0 .. s1−1``)."""
-    r, k = w.rcont, w.k
-    m = s1 - s0
-    y_, yn_, f1, f3, f4, f5, f6, f7 = (y[s0:s1], yn[s0:s1], k1[s0:s1], k[1, s0:s1], k[2, s0:s1], k[3, s0:s1],
-                                       k[4, s0:s1], k7[s0:s1])
-    r0, r1, r2, r3, r4 = r[0, s0:s1], r[1, s0:s1], r[2, s0:s1], r[3, s0:s1], r[4, s0:s1]
-    for i in range(m):
-        dy = yn_[i] - y_[i]
-        bspl = h * f1[i] - dy
-        r0[i] = y_[i]
-        r1[i] = dy
-        r2[i] = bspl
-        r3[i] = dy - h * f7[i] - bspl
-        r4[i] = h * (D1 * f1[i] + D3 * f3[i] + D4 * f4[i] + D5 * f5[i] + D6 * f6[i] + D7 * f7[i])
+    r = w.rcont
+    k3, k4, k5, k6 = w.k[1], w.k[2], w.k[3], w.k[4]
+    i0, i1 = _unsigned_range(s0, s1)
+    for i in range(i0, i1):
+        dy = yn[i] - y[i]
+        bspl = h * k1[i] - dy
+        r[0, i] = y[i]
+        r[1, i] = dy
+        r[2, i] = bspl
+        r[3, i] = dy - h * k7[i] - bspl
+        r[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
 
 @_jit
