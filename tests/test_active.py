@@ -269,30 +269,3 @@ def test_step_limit_scales_with_the_chain_and_its_message_names_the_value_needed
         need = int(msg.split("pass max_num_steps=")[1].split(";")[0])
         full = cn.solve(scene, method=method, active=True)
         assert full.stats.success and need > full.stats.nsteps
-
-
-@pytest.mark.parametrize("chain", [cn.Chain.uniform(40), cn.Chain.uniform(40, right_wall="same", static_force=1.0)])
-def test_window_stages_and_error_are_the_dp5_ones(chain):
-    """The active loop's own stage sequence and error norm give dp5's numbers bit for bit."""
-    from chainode.solvers import _dopri
-    P = chain.kernel_params()
-    M = chain.n_beads
-    rng = np.random.default_rng(5)
-    y0 = np.zeros(2 * M)
-    y0[0::2] = rng.normal(scale=1e-6, size=M)
-    y0[1::2] = rng.normal(scale=0.1, size=M)
-    atol = np.full(2 * M, 1e-9)
-    for lo, hi in [(0, 12), (7, 25), (20, M)]:
-        c_lo, c_hi = lo, min(hi, M - 1)
-        out = []
-        for stages, norm in ((_dopri._stages, _dopri._error_norm), (_active._window_stages, _active._window_error)):
-            w = _dopri.new_work(y0, 0.0, 1.0, 1e-6, 1.0)
-            kernel.rhs(w.y, w.k1, P)
-            stages(w.y, w.k1, w.y_new, w.k[5], w, 2e-6, P, lo, hi, c_lo, c_hi)
-            err = norm(w.y, w.k1, w.y_new, w.k[5], w, 2e-6, 1e-8, atol, 2 * lo, 2 * hi, 1.7, 2 * (hi - lo))
-            out.append((w.y_new[2 * lo:2 * hi].copy(), w.k[:, 2 * lo:2 * hi].copy(), w.edge.copy(), err))
-        (yn_a, k_a, e_a, err_a), (yn_b, k_b, e_b, err_b) = out
-        np.testing.assert_array_equal(yn_b, yn_a)
-        np.testing.assert_array_equal(k_b, k_a)
-        np.testing.assert_array_equal(e_b, e_a)
-        assert err_b == err_a and err_a > 0.0

@@ -52,7 +52,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import kernel
@@ -433,67 +432,6 @@ def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled):
 
 
 @_jit
-def _window_stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
-    """:func:`chainode.solvers._dopri._stages` on a window past the first bead: the same
-    operations in the same order (the same numbers, held by a test), for a window of a few
-    beads.
-
-    Its loops index with unsigned integers: numba then needs no negative-index wrap-around
-    and makes no array views (each a reference-count update), which on a window of ~17 beads
-    cost more than the stage updates themselves.
-    """
-    ys, edge, k = w.y_stage, w.edge, w.k
-    s0, s1 = 2 * lo, 2 * hi
-    a, b = s0, s1 - 2
-    u0, u1 = numba.uint64(s0), numba.uint64(s1)
-    A21, A31, A32 = _dopri.A21, _dopri.A31, _dopri.A32
-    A41, A42, A43 = _dopri.A41, _dopri.A42, _dopri.A43
-    A51, A52, A53, A54 = _dopri.A51, _dopri.A52, _dopri.A53, _dopri.A54
-    A61, A62, A63, A64, A65 = _dopri.A61, _dopri.A62, _dopri.A63, _dopri.A64, _dopri.A65
-    B1, B3, B4, B5, B6 = _dopri.B1, _dopri.B3, _dopri.B4, _dopri.B5, _dopri.B6
-    edge[0, 0], edge[0, 1] = y[a], y[b]
-    for i in range(u0, u1):
-        ys[i] = y[i] + h * A21 * k1[i]
-    edge[1, 0], edge[1, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi)
-    for i in range(u0, u1):
-        ys[i] = y[i] + h * (A31 * k1[i] + A32 * k[0, i])
-    edge[2, 0], edge[2, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi)
-    for i in range(u0, u1):
-        ys[i] = y[i] + h * (A41 * k1[i] + A42 * k[0, i] + A43 * k[1, i])
-    edge[3, 0], edge[3, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi)
-    for i in range(u0, u1):
-        ys[i] = y[i] + h * (A51 * k1[i] + A52 * k[0, i] + A53 * k[1, i] + A54 * k[2, i])
-    edge[4, 0], edge[4, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi)
-    for i in range(u0, u1):
-        ys[i] = y[i] + h * (A61 * k1[i] + A62 * k[0, i] + A63 * k[1, i] + A64 * k[2, i] + A65 * k[3, i])
-    edge[5, 0], edge[5, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi)
-    for i in range(u0, u1):
-        yn[i] = y[i] + h * (B1 * k1[i] + B3 * k[1, i] + B4 * k[2, i] + B5 * k[3, i] + B6 * k[4, i])
-    edge[6, 0], edge[6, 1] = yn[a], yn[b]
-    kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
-    w.n[_dopri.NRHS] += 6
-
-
-@_jit
-def _window_error(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
-    """:func:`chainode.solvers._dopri._error_norm` over the states ``s0 .. s1−1`` of a window: the same
-    sum in the same order (the same number, held by a test), indexed as in :func:`_window_stages`."""
-    k = w.k
-    E1, E3, E4, E5, E6, E7 = _dopri.E1, _dopri.E3, _dopri.E4, _dopri.E5, _dopri.E6, _dopri.E7
-    acc = 0.0
-    for i in range(numba.uint64(s0), numba.uint64(s1)):
-        e = h * (E1 * k1[i] + E3 * k[1, i] + E4 * k[2, i] + E5 * k[3, i] + E6 * k[4, i] + E7 * k7[i])
-        sk = atol[i] * atol_scale + rtol * max(abs(y[i]), abs(yn[i]))
-        acc += (e / sk) ** 2
-    return math.sqrt(acc / count)
-
-
-@_jit
 def _work_attempt(w, h, n):
     """The 5th-order update of the dissipated work (state ``n``) over a window (its error is
     measured with the states', :func:`chainode.solvers._dopri._error_norm`).
@@ -566,11 +504,8 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             y[2 * lo - 2] = xg
             y[2 * lo - 1] = vg
         c_lo, c_hi = _contacts(lo, hi, M)
-        whole = lo == 0 and hi == M            # the attempt then advances the work itself
-        if whole:
-            _dopri._stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
-        else:
-            _window_stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
+        _dopri._stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
+        whole = lo == 0 and hi == M            # the attempt then advanced the work itself
         if work and not whole:
             _work_attempt(w, h, n)
         iw[BEAD_RHS] += 6 * (hi - lo)
@@ -614,11 +549,11 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         # ---- error, step control
         scale, count = _atol_scale(iw, M)
         if work:                        # the work counts in the norm as in a full integration
-            e_states = _window_error(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
-            e_work = _window_error(y, k1, yn, k7, w, h, rtol, atol, n, n + 1, scale, count + 1)
+            e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
+            e_work = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, n, n + 1, scale, count + 1)
             err = math.sqrt(e_states * e_states + e_work * e_work)
         else:
-            err = _window_error(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
+            err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
         if _dopri._control(w, h, err):
             allow_freeze = True
             t_new = t_end if last else t + h
