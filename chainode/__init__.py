@@ -18,16 +18,18 @@ Examples
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-import sys
-import types
-from importlib.metadata import PackageNotFoundError, version
-from typing import TYPE_CHECKING, Any
+import importlib as _importlib
+import importlib.util as _importlib_util
+import sys as _sys
+import types as _types
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
+from typing import TYPE_CHECKING
+from typing import Any as _Any
 
 try:
-    __version__ = version("chainode")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = _version("chainode")
+except _PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
 
 #: The public API: each name and the module that defines it. ``import chainode`` is quick
@@ -77,33 +79,33 @@ _WHERE = {name: (module, name) for module, names in _EXPORTS.items() for name in
 __all__ = ["__version__", *(name for names in _EXPORTS.values() for name in names)]
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> _Any:
     """A public name, imported from its module on first use; or a submodule (``chainode.kernel``)."""
     where = _WHERE.get(name)
     if where is not None:
-        value = getattr(importlib.import_module(f".{where[0]}", __name__), where[1])
+        value = getattr(_importlib.import_module(f".{where[0]}", __name__), where[1])
         globals()[name] = value
         return value
-    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        return importlib.import_module(f".{name}", __name__)
+    if not name.startswith("_") and _importlib_util.find_spec(f"{__name__}.{name}") is not None:
+        return _importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    return sorted({n for n in globals() if not n.startswith("_")} | set(__all__) | {"__version__"})
 
 
-class _Package(types.ModuleType):
+class _Package(_types.ModuleType):
     """The package's module type: a public name shared with a submodule (``verify``) stays the public
     object when the submodule is imported (which would otherwise bind the module over it)."""
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name in _WHERE and isinstance(value, types.ModuleType):
+    def __setattr__(self, name: str, value: _Any) -> None:
+        if name in _WHERE and isinstance(value, _types.ModuleType):
             return                           # the submodule stays in sys.modules, the name keeps its object
         super().__setattr__(name, value)
 
 
-sys.modules[__name__].__class__ = _Package
+_sys.modules[__name__].__class__ = _Package
 
 
 if TYPE_CHECKING:  # the same names for type checkers and editors (tests/test_layout.py holds them to _EXPORTS)

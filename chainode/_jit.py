@@ -1,7 +1,8 @@
 """The one numba decorator of chainode, and a disk cache that knows its dependencies.
 
 Every compiled function of the package is built with :data:`njit` (``cache=True``,
-``nogil=True``, strict IEEE arithmetic). numba's disk cache checks only the source
+``nogil=True``, strict IEEE arithmetic), or with one of its two variants here
+(:data:`njit_numpy_errors`, :data:`njit_inline`). numba's disk cache checks only the source
 file of the function it caches, while a compiled function carries the code of every
 function it calls: a cached DOPRI5 loop would keep an old contact law after
 ``contacts.py`` changed. So the functions of this package are cached under a stamp
@@ -26,7 +27,7 @@ import platform
 import numba
 from numba.core import caching
 
-__all__ = ["njit", "COMPILED_SOURCES", "subnormals_flushed"]
+__all__ = ["njit", "njit_numpy_errors", "njit_inline", "COMPILED_SOURCES", "subnormals_flushed"]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -76,6 +77,12 @@ if not any(c.__name__.startswith("Chainode") for c in _locators):
 
 #: ``numba.njit`` with the package's options: cached on disk, GIL released, no fast-math.
 njit = numba.njit(cache=True, nogil=True, fastmath=False)
+#: :data:`njit` with numpy's division semantics (x / 0 gives inf or nan, no exception): the
+#: exception's branch keeps a loop that divides from vectorising.
+njit_numpy_errors = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+#: :data:`njit` for a body compiled into each caller (numba-level inlining, not cached on its
+#: own), so that a caller's constant arguments specialise it.
+njit_inline = numba.njit(nogil=True, fastmath=False, inline="always")
 
 
 # ------------------------------------------------------------ subnormal numbers

@@ -33,6 +33,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import json
 import os
@@ -118,6 +119,8 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
     """
     if not isinstance(overwrite, bool):
         raise InputError(f"overwrite: expected True or False, got {overwrite!r}")
+    if durable is not None and not isinstance(durable, bool):
+        raise InputError(f"durable: expected True, False or None (the environment's default), got {durable!r}")
     target = file_path(path, name)
     folder = target.parent
     if make_folder:
@@ -134,7 +137,7 @@ def atomic_path(path: str | os.PathLike, *, overwrite: bool = True, make_folder:
     try:
         yield tmp
         os.chmod(tmp, new_file_mode())
-        durable = _durable() if durable is None else bool(durable)
+        durable = _durable() if durable is None else durable
         if durable:
             _fsync_file(tmp)
         if overwrite:
@@ -158,11 +161,18 @@ def _durable() -> bool:
     return os.environ.get(DURABLE_ENV, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
+#: errno values of a file system or platform that cannot flush a file (the write goes on without it).
+_NO_SYNC = frozenset(getattr(errno, n) for n in ("EINVAL", "ENOTSUP", "EOPNOTSUPP", "EROFS") if hasattr(errno, n))
+
+
 def _fsync_file(path: Path) -> None:
-    """Flush the content of ``path`` to disk (before it is renamed into place)."""
-    fd = os.open(path, os.O_RDONLY)
+    """Flush the content of ``path`` to disk (before it is renamed into place), where the file system can."""
+    fd = os.open(path, os.O_RDWR)       # some platforms refuse to flush a descriptor opened read-only
     try:
         os.fsync(fd)
+    except OSError as e:
+        if e.errno not in _NO_SYNC:
+            raise
     finally:
         os.close(fd)
 

@@ -139,6 +139,9 @@ def test_a_write_is_flushed_to_disk_before_and_after_the_rename(tmp_path, monkey
     with files.atomic_path(tmp_path / "scratch.npz", durable=False) as tmp:   # a file whose loss is recomputed
         tmp.write_bytes(b"x")
     assert calls == []
+    with pytest.raises(cn.InputError, match="durable: expected True, False or None"):
+        with files.atomic_path(tmp_path / "y", durable="no"):
+            pass
     monkeypatch.setenv(files.DURABLE_ENV, "0")
     files.write_text(target, "again\n")
     assert calls == [] and target.read_text() == "again\n"

@@ -197,7 +197,8 @@ def test_every_figure_the_docs_show_is_written_by_a_study():
             if not f.startswith(prefix):
                 continue
             rest = f[len(prefix):]
-            if prefix and rest[:-len(".png")] in src:                  # e.g. similarity_ + fig3.png
+            stem = re.escape(rest[:-len(".png")])
+            if prefix and re.search(rf"[\"'][\w{{}}/ .-]*{stem}[\w{{}}.-]*[\"']", src):   # a string naming it
                 return True
             names = re.findall(r"[\"']([\w{}-]+\.png)[\"']", src)          # the names the study writes
             if any(re.fullmatch(re.sub(r"\{\w*\}", r"[\\w-]+", n), rest) for n in names):

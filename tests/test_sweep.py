@@ -268,5 +268,5 @@ def test_a_sweep_over_the_bead_radius_keeps_both_radii(tmp_path):
 def test_a_builder_parameter_named_like_a_file_variable_is_refused_before_solving(tmp_path):
     with pytest.raises(cn.InputError, match=r"grid\.energy: 'energy' is the name of a dim or variable"):
         SweepSpec(base={**BASE, "tag": "x"}, grid={"energy": [1.0, 2.0]}, builder="chainode.params:scene_from_params")
-    with pytest.raises(cn.InputError, match=r"points\.status: "):
+    with pytest.raises(cn.InputError, match=r"points\[0\]\.status: "):
         SweepSpec(base={**BASE, "tag": "x"}, points=[{"status": 1}], builder="chainode.params:scene_from_params")

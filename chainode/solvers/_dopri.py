@@ -34,23 +34,18 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import kernel
-from .._jit import njit
+from .._jit import njit, njit_inline, njit_numpy_errors
 
 __all__ = ["DP5Work", "new_work", "initial_step", "advance",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
 _jit = njit
-#: :data:`njit` with numpy's division semantics (x / 0 gives inf or nan, no exception): the
-#: exception's branch keeps a loop that divides from vectorising.
-_jit_numpy_errors = numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-#: :data:`njit` for a body compiled into each caller (numba-level inlining), so that a
-#: caller's constant arguments specialise it.
-_jit_inline = numba.njit(nogil=True, fastmath=False, inline="always")
+_jit_numpy_errors = njit_numpy_errors
+_jit_inline = njit_inline
 
 # ---------------------------------------------------------------- status codes
 SUCCESS = 0            #: reached t_end with every output written
@@ -93,7 +88,9 @@ class DP5Work(NamedTuple):
     """Everything the loop carries from one step (and one :func:`advance` call) to the next.
 
     ``y`` the state at ``s[T]``; ``k1`` its derivative (FSAL); ``k`` the stages 2..7;
-    ``y_stage``, ``y_new`` scratch states; ``rcont`` the 5 dense-output coefficient
+    ``y_stage``, ``y_new`` scratch states (``y_stage`` also holds the error norm's terms after
+    the stages: over a window ``lo .. hi−1`` only those entries are overwritten, and the
+    next attempt's stages write them again before any RHS reads them); ``rcont`` the 5 dense-output coefficient
     vectors of the last accepted step ``[s[T_OLD], s[T]]`` (computed only when an output
     time lies inside it); ``s`` floats (time, last
     time, next step, last step, previous error, end time, largest step, all in s
@@ -215,19 +212,6 @@ def _emit_state(w, y, t_out, j, Yout, n_filled):
         j += 1
         n_filled += 1
     return j, n_filled
-
-
-@_jit
-def _rhs(whole, y, dydt, P, lo, hi, c_lo, c_hi):
-    """:func:`chainode.kernel.rhs_window`; :func:`chainode.kernel.rhs` where the window is the whole chain.
-
-    The same numbers; the whole chain's bounds are then known to the compiler (its loop
-    indices start at 0), which makes the call about a third cheaper.
-    """
-    if whole:
-        kernel.rhs(y, dydt, P)
-    else:
-        kernel.rhs_window(y, dydt, P, lo, hi, c_lo, c_hi)
 
 
 @_jit_inline

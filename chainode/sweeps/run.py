@@ -25,7 +25,16 @@ from .executors import executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
-from .symmetry import Group, floor_params, member_records, plan_groups, verification, verify_bound, verify_threshold
+from .symmetry import (
+    Group,
+    floor_params,
+    member_records,
+    merge_extra,
+    plan_groups,
+    verification,
+    verify_bound,
+    verify_threshold,
+)
 from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
 
 __all__ = ["SweepResult", "sweep"]
@@ -421,7 +430,7 @@ def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], fl
         limit = verify_threshold(bound, floor, given=spec.verify_bound is not None)
         stats = records[j]["stats"]
         stats["verify_residual"] = r
-        stats["solver_extra"] = _with_extra(stats.get("solver_extra", "{}"), verify_floor=floor,
+        stats["solver_extra"] = merge_extra(stats.get("solver_extra", "{}"), verify_floor=floor,
                                             verify_threshold=limit)
         tally["verified"] += 1
         for key, value in (("residual", r), ("floor", floor)):
@@ -442,19 +451,7 @@ def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], fl
     for j, r, limit, direct, floor in bad:        # a verified point that disagrees keeps its direct solve
         stats = {**direct["stats"], "suspect": True, "verify_residual": r,
                  "message": f"solved directly: {why}. {direct['stats']['message']}",
-                 "solver_extra": _with_extra(direct["stats"].get("solver_extra", "{}"), verify_floor=floor,
+                 "solver_extra": merge_extra(direct["stats"].get("solver_extra", "{}"), verify_floor=floor,
                                              verify_threshold=limit)}
         records[j] = {**direct, "stats": stats}
     return len(records)
-
-
-def _with_extra(text: str, **more: float) -> str:
-    """The ``solver_extra`` JSON ``text`` with ``more`` added (NaN written as null)."""
-    try:
-        d = json.loads(text) if text else {}
-    except ValueError:
-        d = {}
-    if not isinstance(d, dict):
-        d = {"solver": d}
-    d.update({k: (None if v != v else float(v)) for k, v in more.items()})
-    return json.dumps(d, sort_keys=True, allow_nan=False)

@@ -160,10 +160,11 @@ class SweepSpec:
         from .store import reserved_names  # the block files' own names (store imports this module)
 
         taken = reserved_names()
-        for key in [*grid, *(k for pt in points for k in pt)]:
+        named = [(f"grid.{key}", key) for key in grid]
+        named += [(f"points[{i}].{key}", key) for i, pt in enumerate(points) for key in pt]
+        for where, key in named:
             if key in taken:
-                where = "grid" if key in grid else "points"
-                raise InputError(f"{where}.{key}: {key!r} is the name of a dim or variable of the sweep's "
+                raise InputError(f"{where}: {key!r} is the name of a dim or variable of the sweep's "
                                  "files; give the builder's parameter another name")
         bs = self.block_size
         if isinstance(bs, bool) or not isinstance(bs, (int, np.integer)) or bs < 1:

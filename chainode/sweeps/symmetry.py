@@ -58,6 +58,7 @@ __all__ = [
     "DEFAULT_VERIFY",
     "VERIFY_FLOOR",
     "FLOOR_FACTOR",
+    "merge_extra",
     "MAX_UNION_BYTES",
     "Group",
     "symmetry_key",
@@ -575,10 +576,16 @@ def _parse_extra(text: str) -> dict:
 
 
 def _extra_text(base: dict, more: dict) -> str:
-    """``base`` updated with ``more`` (plain Python values) as :func:`chainode.encoding.json_text` writes it."""
+    """``base`` updated with ``more`` (plain Python values; a NaN float is written as null) as JSON text."""
     import json
 
+    more = {k: (None if isinstance(v, float) and v != v else v) for k, v in more.items()}
     return json.dumps({**base, **jsonable(more)}, sort_keys=True, allow_nan=False)
+
+
+def merge_extra(text: str, **more) -> str:
+    """The ``solver_extra`` JSON ``text`` of a point with ``more`` added (NaN written as null)."""
+    return _extra_text(_parse_extra(text), {k: float(v) for k, v in more.items()})
 
 
 def verify_bound(params: Mapping, bound: float | None = None) -> float:
@@ -605,7 +612,7 @@ def floor_params(params: Mapping) -> dict:
     The direct solve of these differs from the point's own by the rounding floor of the
     direct solve itself: on a chaotic scene (the container after t ≈ 1.5) a one-ulp change
     of the input moves the output by far more than one ulp (1e-7 of ``max |x|`` at rtol
-    1e-12 over 2 program time units, 5e-6 at rtol 1e-10), and no comparison of a rescaled
+    1e-12 over 2 program time units, 5e-6 to 2e-5 at rtol 1e-10), and no comparison of a rescaled
     point with a direct solve can agree better than that.
     """
     from ..params import resolve_params
