@@ -65,7 +65,7 @@ from _shared import T_END, V0, load_average, write_summary
 import chainode as cn
 from chainode.params import scene_from_params, solver_settings
 from chainode.sweeps import SweepSpec, open_sweep, sweep
-from chainode.sweeps.symmetry import DEFAULT_VERIFY, FLOOR_FACTOR
+from chainode.sweeps.symmetry import DEFAULT_VERIFY, FLOOR_FACTOR, floor_params
 
 P = 1.5
 RTOL = 1e-12
@@ -150,21 +150,13 @@ ULPS = (1, -1)
 FLOOR_POINTS = 8
 
 
-def with_ulps(params: dict, k: int) -> dict:
-    """``params`` with ``v0`` moved by ``k`` ulps."""
-    v0 = float(params.get("v0", V0))
-    for _ in range(abs(k)):
-        v0 = float(np.nextafter(v0, np.inf if k > 0 else -np.inf))
-    return {**params, "v0": v0}
-
-
 def rounding_floor(spec: SweepSpec, indices, rtol: float) -> tuple[float, float]:
     """(max, median) over the points and :data:`ULPS` of max |x(v0 + k ulp) − x(v0)| / max |x(v0)| (dp5, ``rtol``)."""
     gaps = []
     for i in indices:
         params = spec.point_params(int(i))
         ref = direct_solve(params, rtol).displacement
-        gaps += [relative(direct_solve(with_ulps(params, k), rtol).displacement, ref) for k in ULPS]
+        gaps += [relative(direct_solve(floor_params(params, k), rtol).displacement, ref) for k in ULPS]
     return float(np.max(gaps)), float(np.median(gaps))
 
 

@@ -155,6 +155,9 @@ def test_the_rounding_floor_of_a_check():
     q = sym.floor_params({"lam": 2.0, "v0": 0.2})
     assert q == {"lam": 2.0, "v0": float(np.nextafter(0.2, 1.0))}
     assert sym.floor_params({"lam": 2.0})["v0"] == np.nextafter(PARAMETERS["v0"].default, np.inf)
+    assert sym.floor_params({"v0": 0.2}, -2)["v0"] == np.nextafter(np.nextafter(0.2, 0.0), 0.0)
+    with pytest.raises(ValueError, match="ulps"):
+        sym.floor_params({"v0": 0.2}, 0)
     assert sym.verify_threshold(1e-6, 3e-7) == pytest.approx(3e-6)
     assert sym.verify_threshold(1e-6, 3e-8) == 1e-6
     assert sym.verify_threshold(1e-6, float("nan")) == 1e-6
@@ -263,3 +266,15 @@ def test_laws_by_contact_type_and_background_damping_follow_their_exponents():
     assert a.exact == b.exact and sym._same_invariants(a.invariants, b.invariants)
     off = {**on, "background_damping": 0.01}  # the damping rate not scaled: no image
     assert not sym._same_invariants(a.invariants, sym.symmetry_key(off).invariants)
+
+
+def test_a_given_bound_needs_no_floor_solve(tmp_path):
+    """With ``verify_bound`` in the configuration the check uses it as it is: no solve one ulp away is made."""
+    spec = SweepSpec(base=BASE, grid={"lam": [1.0, 2.0, 4.0]}, block_size=3, verify=1.0, verify_bound=1e-4)
+    r = sweep(spec, tmp_path / "b", workers=1, progress=False)
+    assert (r.solved, r.rescaled, r.verified, r.flagged) == (1, 2, 2, 0)
+    assert r.verify_floor != r.verify_floor                        # NaN: not measured
+    ds = open_sweep(tmp_path / "b")
+    for k in range(2):
+        extra = json.loads(str(ds.solver_extra.values[k]))
+        assert extra["verify_floor"] is None and extra["verify_threshold"] == 1e-4

@@ -293,7 +293,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         t_plan = time.perf_counter()
         groups = plan_groups(spec, layout, fraction=spec.verify)[0] if spec.use_symmetry and queue else []
         timings["planning"] = time.perf_counter() - t_plan
-        jobs = _jobs(queue, groups)
+        jobs = _jobs(queue, groups, floors=spec.verify_bound is None)
         pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
 
         def finish_point(i: int, record: dict, journaled: bool = False) -> None:
@@ -349,7 +349,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                                 g = job[2]
                                 checked = [j for j in g.verify if j in job[3]]
                                 pending[g.rep] = {"solution": None, "wanted": set(job[3]),
-                                                  "checks": dict.fromkeys(checked), "floors": dict.fromkeys(checked)}
+                                                  "checks": dict.fromkeys(checked),
+                                                  "floors": dict.fromkeys(checked) if spec.verify_bound is None else {}}
                                 fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep), g.union, layout)
                             elif kind == "floor":
                                 fut = ex.submit(run_block, spec.builder, [(i, floor_params(spec.point_params(i)))],
@@ -393,8 +394,12 @@ def record_kind(record: dict) -> str:
     return "rescaled" if int(record["stats"].get("rescaled_from", -1)) >= 0 else "solved"
 
 
-def _jobs(queue: list[int], groups: list[Group]) -> list[tuple]:
-    """The tasks for the points of ``queue``: one per group of images (and its checks), one per other point."""
+def _jobs(queue: list[int], groups: list[Group], floors: bool = True) -> list[tuple]:
+    """The tasks for the points of ``queue``: one per group of images (and its checks), one per other point.
+
+    Each check comes with the solve of its rounding floor unless ``floors`` is False (a ``verify_bound``
+    given by the configuration is the threshold as it is, so the floor would only cost a solve).
+    """
     group_of = {i: g for g in groups for i in g.members}
     wanted = set(queue)
     jobs: list[tuple] = []
@@ -409,7 +414,7 @@ def _jobs(queue: list[int], groups: list[Group]) -> list[tuple]:
             jobs.append(("group", g.rep, g, missing))
             for j in g.verify:
                 if j in wanted:
-                    jobs.extend((("verify", j, g), ("floor", j, g)))
+                    jobs.extend((("verify", j, g), ("floor", j, g)) if floors else (("verify", j, g),))
     return jobs
 
 

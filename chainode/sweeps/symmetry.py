@@ -606,8 +606,8 @@ def verify_bound(params: Mapping, bound: float | None = None) -> float:
     return min(max(WRONG_FACTOR * float(rtol), VERIFY_FLOOR), ERROR_BOUND)
 
 
-def floor_params(params: Mapping) -> dict:
-    """A point's parameters with its reference impact velocity ``v0`` one ulp higher.
+def floor_params(params: Mapping, ulps: int = 1) -> dict:
+    """A point's parameters with its reference impact velocity ``v0`` ``ulps`` ulps higher (lower if negative).
 
     The direct solve of these differs from the point's own by the rounding floor of the
     direct solve itself: on a chaotic scene (the container after t ≈ 1.5) a one-ulp change
@@ -617,8 +617,12 @@ def floor_params(params: Mapping) -> dict:
     """
     from ..params import resolve_params
 
+    if isinstance(ulps, bool) or not isinstance(ulps, (int, np.integer)) or ulps == 0:
+        raise ValueError(f"ulps: expected a nonzero whole number, got {ulps!r}")
     v0 = float(resolve_params(params)["v0"])
-    return {**params, "v0": float(np.nextafter(v0, np.inf))}
+    for _ in range(abs(int(ulps))):
+        v0 = float(np.nextafter(v0, np.inf if ulps > 0 else -np.inf))
+    return {**params, "v0": v0}
 
 
 def verify_threshold(bound: float, floor: float, given: bool = False) -> float:
