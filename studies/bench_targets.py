@@ -278,6 +278,11 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 own = inner[k_dp]
                 say(f"       (its integration alone, stats.wall_time {own:.4f} s: {own / lim:.2f}x the limit; "
                     "the whole call is what the target counts)")
+                st = labels[k_dp][2][2].stats
+                attempts = st.nsteps + st.nreject
+                say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
+                    f"of the loop {1e6 * (own - lim) / attempts:.2f} us; outside the loop (Python set-up and "
+                    f"results) {1e3 * (med[k_dp] - own):.2f} ms a call")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)
