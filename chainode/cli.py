@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
-from .solvers.base import DEFAULT_METHOD
+from .solvers.registry import DEFAULT_METHOD
 
 __all__ = ["main", "run", "build_parser", "studies_dir", "available_studies", "MAX_CONTAINER_T_END"]
 

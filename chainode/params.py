@@ -40,7 +40,7 @@ import numpy as np
 
 from ._validate import finite_scalar, positive_count
 from .errors import InputError
-from .solvers.base import DEFAULT_METHOD
+from .solvers.registry import DEFAULT_METHOD
 
 __all__ = ["Parameter", "PARAMETERS", "SOLVER_KEYS", "CHAINS", "CONTACT_TYPES", "DEFAULT_METHOD", "check_value",
            "check_params", "resolve_params", "scene_from_params", "solver_settings", "time_scale", "prefixed",

@@ -116,3 +116,20 @@ def test_the_public_names_are_lazy_and_listed_once_for_type_checkers():
     typed = {(imp.module, a.asname or a.name) for imp in block.body for a in imp.names}
     table = {(mod, n) for mod, names in chainode._EXPORTS.items() for n in names}
     assert typed - {("similarity", "Sweep")} == table
+
+
+def test_the_command_line_and_the_registry_load_no_numerical_library_and_every_method_is_found():
+    """``chainode --help`` builds its parser without numba or scipy; a fresh process finds every
+    method, the reduced models' too, without importing their modules first."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, chainode.cli; chainode.cli.build_parser(); "
+             "print([m for m in ('numpy', 'numba', 'scipy', 'xarray') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
+    probe = ("import chainode as cn; names = cn.available_methods(); "
+             "s = cn.Scene(cn.Chain.uniform(6), impact_velocity=0.1, t_end=2e-5, n_out=3); "
+             "print(sorted(names), cn.solve(s, method='bca').stats.method)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert "'bca'" in out and "'linear'" in out and "'dp5'" in out and out.strip().endswith("bca"), out

@@ -2,15 +2,28 @@
 
 See :mod:`chainode.solvers.registry` for the contract every backend follows and
 :mod:`chainode.solvers.base` for what they share (options, result codes, statistics).
+
+The backends (:mod:`~chainode.solvers.compiled`: dp5, verlet; :mod:`~chainode.solvers.cvode`:
+cvode-adams, cvode-bdf; :mod:`~chainode.solvers.scipy_backend`: DOP853, RK45, LSODA, Radau)
+register their methods when imported, which the registry does on its first lookup:
+importing this package (or :mod:`~chainode.solvers.base` through it) loads no
+numerical library.
 """
 
-from . import (
-    compiled,  # noqa: F401  (registers dp5, verlet)
-    cvode,  # noqa: F401  (registers cvode-adams, cvode-bdf)
-    scipy_backend,  # noqa: F401  (registers DOP853, RK45, LSODA, Radau)
-)
-from .api import resolve_atol, solve
-from .base import Result
 from .registry import MethodInfo, available_methods, get_method, register
 
 __all__ = ["solve", "resolve_atol", "MethodInfo", "available_methods", "get_method", "register", "Result"]
+
+
+def __getattr__(name: str):
+    """``solve``, ``resolve_atol`` (:mod:`~chainode.solvers.api`) and ``Result``
+    (:mod:`~chainode.solvers.base`), imported on first use."""
+    if name in ("solve", "resolve_atol"):
+        from . import api
+
+        return getattr(api, name)
+    if name == "Result":
+        from .base import Result
+
+        return Result
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -39,14 +39,11 @@ import numpy as np
 from .._validate import finite_scalar, positive_count
 from ..errors import InputError
 from ..trajectory import SolverStats
+from .registry import DEFAULT_METHOD
 
 __all__ = ["DEFAULT_METHOD", "MAX_NUM_STEPS", "SUCCESS_MESSAGE", "SHARED_OPTIONS", "Result", "StepOptions",
            "parse_options", "make_stats", "scalar_atol"]
 
-#: The method used wherever none is named (solve, run configurations, sweeps, the command line):
-#: the compiled Dormand–Prince 5(4) with PI control, the fastest to a given error on the reference
-#: scene (docs/solvers.rst) and always available (numba is a dependency).
-DEFAULT_METHOD = "dp5"
 
 #: Default limit of accepted steps of one whole solve, for every backend: far above any ordinary run.
 MAX_NUM_STEPS = 10_000_000

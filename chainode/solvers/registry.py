@@ -22,13 +22,18 @@ Every backend evaluates the chain only through :mod:`chainode.kernel`.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..errors import InputError
-from .base import scalar_atol  # noqa: F401  (re-exported: the backends' helper, kept in the base)
 
-__all__ = ["MethodInfo", "register", "get_method", "available_methods", "scalar_atol"]
+__all__ = ["DEFAULT_METHOD", "MethodInfo", "register", "get_method", "available_methods"]
+
+#: The method used wherever none is named (solve, run configurations, sweeps, the command line):
+#: the compiled Dormand–Prince 5(4) with PI control, the fastest to a given error on the reference
+#: scene (docs/solvers.rst) and always available (numba is a dependency).
+DEFAULT_METHOD = "dp5"
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,22 @@ class MethodInfo:
 
 _METHODS: dict[str, MethodInfo] = {}
 
+#: The modules that register chainode's own methods (the reduced models' ``bca`` and ``linear``
+#: too), imported on the first lookup: importing the registry (the command line's help does)
+#: loads no numerical library, and every method is there whatever was imported before.
+BACKENDS = ("chainode.solvers.compiled", "chainode.solvers.cvode", "chainode.solvers.scipy_backend",
+            "chainode.reduced")
+_loaded = False
+
+
+def _load_backends() -> None:
+    """Import :data:`BACKENDS` once: each registers its methods when imported."""
+    global _loaded
+    if not _loaded:
+        for module in BACKENDS:
+            importlib.import_module(module)
+        _loaded = True
+
 
 def register(info: MethodInfo) -> MethodInfo:
     """Add ``info`` to the registry (names are case-insensitive)."""
@@ -69,6 +90,7 @@ def register(info: MethodInfo) -> MethodInfo:
 
 def get_method(name: str) -> MethodInfo:
     """The :class:`MethodInfo` of ``name``; :class:`InputError` if it is unknown."""
+    _load_backends()
     if not isinstance(name, str) or name.lower() not in _METHODS:
         raise InputError(f"method: unknown method {name!r}; available: {available_methods()}")
     return _METHODS[name.lower()]
@@ -83,4 +105,5 @@ def available_methods() -> list[str]:
     >>> {"dp5", "verlet", "cvode-adams", "cvode-bdf", "DOP853", "RK45", "LSODA", "Radau"} <= set(cn.available_methods())
     True
     """
+    _load_backends()
     return [m.name for m in _METHODS.values()]
