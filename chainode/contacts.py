@@ -76,7 +76,8 @@ from ._jit import njit
 from .errors import InputError
 
 __all__ = ["NPAR", "Parameter", "CompiledLaw", "ContactLaw", "PowerLaw", "PowerCompiled", "HertzCompiled",
-           "power_law_force", "power_law_stiffness", "power_law_potential", "LAWS", "law_from_spec",
+           "power_law_force", "power_law_stiffness", "power_law_potential", "LAWS", "LAW_MODULES", "known_laws",
+           "law_from_spec",
            "force", "stiffness", "damping", "potential", "power", "K", "P"]
 
 #: Columns of the compiled per-contact parameter table: ``k``, ``p``, then the law's own.
@@ -273,8 +274,21 @@ power = _dispatcher("power", 4)
 
 
 # ----------------------------------------------------------------------- user layer
-#: Registered laws by name (filled by :class:`ContactLaw` subclasses).
+#: Registered laws by name (filled by :class:`ContactLaw` subclasses; :func:`known_laws` loads them all).
 LAWS: dict[str, type[ContactLaw]] = {}
+
+#: The modules that define chainode's other laws (the dissipative ones), imported when a law is
+#: looked up by name, so that a name is known whatever was imported before.
+LAW_MODULES = ("chainode.dissipation",)
+
+
+def known_laws() -> dict[str, type[ContactLaw]]:
+    """Every registered law by name, chainode's own (:data:`LAW_MODULES`) loaded first."""
+    import importlib
+
+    for module in LAW_MODULES:
+        importlib.import_module(module)
+    return LAWS
 
 
 @dataclass(frozen=True)
@@ -392,14 +406,15 @@ def law_from_spec(spec: Any, name: str = "law") -> ContactLaw:
         return PowerLaw()
     if isinstance(spec, ContactLaw):
         return spec
+    laws = known_laws()
     if isinstance(spec, str):
         spec = {"name": spec}
     if isinstance(spec, dict):
         d = dict(spec)
         law_name = d.pop("name", None)
-        if law_name not in LAWS:
-            raise InputError(f"{name}: unknown contact law {law_name!r}; known laws: {sorted(LAWS)}")
-        cls = LAWS[law_name]
+        if law_name not in laws:
+            raise InputError(f"{name}: unknown contact law {law_name!r}; known laws: {sorted(laws)}")
+        cls = laws[law_name]
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -411,5 +426,5 @@ def law_from_spec(spec: Any, name: str = "law") -> ContactLaw:
             raise
         except (TypeError, ValueError) as exc:
             raise InputError(f"{name}: {exc}") from None
-    raise InputError(f"{name}: expected a contact law (e.g. chainode.PowerLaw()), its name {sorted(LAWS)} or "
+    raise InputError(f"{name}: expected a contact law (e.g. chainode.PowerLaw()), its name {sorted(laws)} or "
                      f"a table {{name = ..., <constant> = ...}}; got {spec!r}")

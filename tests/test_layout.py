@@ -120,7 +120,8 @@ def test_the_public_names_are_lazy_and_listed_once_for_type_checkers():
 
 def test_the_command_line_and_the_registry_load_no_numerical_library_and_every_method_is_found():
     """``chainode --help`` builds its parser without numba or scipy; a fresh process finds every
-    method, the reduced models' too, without importing their modules first."""
+    method (the reduced models' too) and every contact law by name (the dissipative ones too)
+    without importing the modules that define them first."""
     import subprocess
     import sys
 
@@ -133,3 +134,7 @@ def test_the_command_line_and_the_registry_load_no_numerical_library_and_every_m
              "print(sorted(names), cn.solve(s, method='bca').stats.method)")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     assert "'bca'" in out and "'linear'" in out and "'dp5'" in out and out.strip().endswith("bca"), out
+    probe = ("import chainode as cn; laws = [cn.Chain.uniform(4, law={'name': n}).law for n in "
+             "('viscoelastic', 'hunt_crossley', 'dashpot')]; print([type(x).__name__ for x in laws])")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout
+    assert out.strip() == "['ViscoelasticHertz', 'HuntCrossley', 'Dashpot']", out
