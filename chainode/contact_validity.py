@@ -43,6 +43,7 @@ __all__ = [
     "contact_radii",
     "energy_strain_bound",
     "overlap_validity",
+    "scene_strain_limits",
     "strain_limits",
 ]
 
@@ -133,14 +134,47 @@ def strain_limits(chain, strain_bound: Any = "law") -> tuple[np.ndarray, float, 
 
 
 def energy_strain_bound(scene, params=None) -> tuple[np.ndarray, float, float]:
-    """A priori bound of the strain ``δ / R*`` of every contact of ``scene`` from its energy."""
+    """A priori bound of the strain ``δ / R*`` of every contact of ``scene`` from its energy.
+
+    With the scene's own kernel arrays (``params`` None or :meth:`~chainode.Scene.kernel_params`)
+    it is computed once per scene; the array returned is then shared and read-only.
+    """
+    own = scene.kernel_params()
+    if params is None or params is own:
+        return scene._cached("energy_strain_bound", lambda: _read_only(_energy_strain_bound(scene, own)))
+    return _energy_strain_bound(scene, params)
+
+
+def _energy_strain_bound(scene, P) -> tuple[np.ndarray, float, float]:
     from . import kernel
 
     chain = scene.model_chain
-    P = scene.kernel_params() if params is None else params
     d, dl, dr = chain.overlap_bounds(kernel.energy(scene.initial_state(), P))
-    rc, rl, rr = contact_radii(chain)
+    rc, rl, rr = _scene_radii(scene)
     return d / rc, dl / rl, dr / rr
+
+
+def _read_only(bounds: tuple) -> tuple:
+    """``(array, float, float)`` with the array made read-only (a value kept in a scene's memo)."""
+    bounds[0].setflags(write=False)
+    return bounds
+
+
+def _scene_radii(scene) -> tuple[np.ndarray, float, float]:
+    """:func:`contact_radii` of the integrated chain of ``scene``, computed once per scene (read-only)."""
+    return scene._cached("contact_radii", lambda: _read_only(contact_radii(scene.model_chain)))
+
+
+def scene_strain_limits(scene, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
+    """:func:`strain_limits` of the integrated chain of ``scene``, computed once per scene and bound.
+
+    The array returned is shared and read-only. A bound that is not a plain string or number
+    is checked (and refused) by :func:`strain_limits` each time.
+    """
+    if not isinstance(strain_bound, (str, int, float)) or isinstance(strain_bound, bool):
+        return strain_limits(scene.model_chain, strain_bound)
+    key = ("strain_limits", type(strain_bound), strain_bound)
+    return scene._cached(key, lambda: _read_only(strain_limits(scene.model_chain, strain_bound)))
 
 
 def _worst(strain: np.ndarray, sl: float, sr: float, limits) -> tuple[float, float, str]:
@@ -188,9 +222,8 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
     if strain_bound is None:
         return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
     scene = traj.scene
-    chain = scene.model_chain
-    limits = strain_limits(chain, strain_bound)
-    rc, rl, rr = contact_radii(chain)
+    limits = scene_strain_limits(scene, strain_bound)
+    rc, rl, rr = _scene_radii(scene)
     ub = energy_strain_bound(scene)
     s, lm, where = _worst(*ub, limits)
     offset = scene.label_offset

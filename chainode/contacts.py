@@ -123,9 +123,11 @@ def power_law_stiffness(k, p, d):
 
 @njit
 def power_law_potential(k, p, d):
-    """``k max(d, 0)^(p+1) / (p+1)`` (J)."""
+    """``k max(d, 0)^(p+1) / (p+1)`` (J), with the Hertz form ``k d² sqrt(d) / 2.5`` for p = 1.5."""
     if d <= 0.0:
         return 0.0
+    if p == 1.5:
+        return k * d * d * math.sqrt(d) / 2.5
     return k * d ** (p + 1.0) / (p + 1.0)
 
 

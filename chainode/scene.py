@@ -145,6 +145,7 @@ class Scene:
     quantities: Sequence[str] = DEFAULT_QUANTITIES
     striker: Striker | None = None
     _times: np.ndarray = field(init=False, repr=False, compare=False, default=None)
+    _memo: dict = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         if not isinstance(self.chain, Chain):
@@ -222,6 +223,26 @@ class Scene:
         object.__setattr__(self, "t_start", t0)
         object.__setattr__(self, "t_end", t1)
         object.__setattr__(self, "_times", times)
+        object.__setattr__(self, "_memo", {})
+
+    def __getstate__(self) -> dict:
+        """The fields without the memo of derived values (a pickled scene carries only its definition)."""
+        state = self.__dict__.copy()
+        state["_memo"] = {}
+        return state
+
+    def _cached(self, key: Any, compute: Any) -> Any:
+        """``compute()``, computed once per scene and kept under ``key``.
+
+        Only for values that depend on the scene alone: a scene, its chain, walls, laws and
+        their arrays are immutable, so such a value never goes stale. What is kept is shared
+        by every caller and must be treated as read-only. :meth:`with_` (a new scene) and a
+        pickled copy start with no memo.
+        """
+        memo = self._memo
+        if key not in memo:
+            memo[key] = compute()
+        return memo[key]
 
     # ------------------------------------------------------------------ derived
     @property
@@ -238,6 +259,9 @@ class Scene:
         """
         if self.striker is None:
             return self.chain
+        return self._cached("model_chain", self._with_striker)
+
+    def _with_striker(self) -> Chain:
         ch, s = self.chain, self.striker
         p = s.p if s.p is not None else (float(ch.p[0]) if ch.n_contacts else HERTZ_EXPONENT)
         if s.k is not None:
@@ -274,8 +298,12 @@ class Scene:
         return self.bead_labels - self.label_offset
 
     def kernel_params(self) -> KernelParams:
-        """Kernel arrays of the integrated chain (striker included)."""
-        return self.model_chain.kernel_params()
+        """Kernel arrays of the integrated chain (striker included).
+
+        Built once per scene and shared by every solve of it (one solve asks for them several
+        times): do not write into their arrays.
+        """
+        return self._cached("kernel_params", self.model_chain.kernel_params)
 
     def initial_state(self) -> np.ndarray:
         """The interleaved state ``[x1, v1, ...]`` at ``t_start`` (SI)."""
@@ -294,8 +322,11 @@ class Scene:
         The velocity scale is the largest initial speed; the displacement scale the
         maximal overlap of a two-body collision of the first two beads at that speed
         (or, for a chain at rest, its largest static overlap). Default absolute
-        tolerances are ``rtol`` times these.
+        tolerances are ``rtol`` times these. Computed once per scene.
         """
+        return self._cached("characteristic_scales", self._characteristic_scales)
+
+    def _characteristic_scales(self) -> tuple[float, float]:
         ch = self.model_chain
         v = float(np.max(np.abs(self.initial_state()[1::2])))
         if v > 0 and ch.n_beads > 1:

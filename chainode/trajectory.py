@@ -89,6 +89,10 @@ class Recorder:
         self.times = scene.times
         n = self.times.size
         self.idx = scene.bead_index
+        # the recorded beads as a slice when they are consecutive (every bead, by default): the same
+        # values as indexing with idx, copied without a gather
+        run = self.idx.size > 0 and np.array_equal(self.idx, np.arange(self.idx[0], self.idx[0] + self.idx.size))
+        self._sel = slice(int(self.idx[0]), int(self.idx[0]) + self.idx.size) if run else self.idx
         q = set(scene.quantities)
         nb = self.idx.size
         self.cidx = self._contact_index(scene)
@@ -139,7 +143,8 @@ class Recorder:
     def _contact_index(scene: Scene) -> np.ndarray:
         """0-based indices of recorded contacts: those whose left bead is recorded."""
         nc = scene.model_chain.n_contacts
-        return np.array([i for i in scene.bead_index if i < nc], dtype=int)
+        idx = scene.bead_index
+        return np.asarray(idx[idx < nc], dtype=int)
 
     def record(self, j: int, y: np.ndarray) -> None:
         """Store the state ``y`` (interleaved, SI; an entry past ``2M`` is the dissipated work) as output ``j``."""
@@ -182,9 +187,9 @@ class Recorder:
         if self.max_overlap is not None:
             self._track(X)
         if self.displacement is not None:
-            self.displacement[rows] = X[:, self.idx]
+            self.displacement[rows] = X[:, self._sel]
         if self.velocity is not None:
-            self.velocity[rows] = Y[:, 1::2][:, self.idx]
+            self.velocity[rows] = Y[:, 1::2][:, self._sel]
         if self.overlap is not None:
             self.overlap[rows] = kernel.overlaps(X, self.params)[:, self.cidx]
         if self.force is not None:

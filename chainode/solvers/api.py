@@ -153,10 +153,10 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
     from ..verify import VERIFY_FACTOR, verify_options
 
     check = verify_options(verify)
-    from ..contact_validity import overlap_validity, strain_limits, warn_if_outside
+    from ..contact_validity import overlap_validity, scene_strain_limits, warn_if_outside
 
     if strain_bound is not None:
-        strain_limits(scene.model_chain, strain_bound)     # a bad value fails before the run
+        scene_strain_limits(scene, strain_bound)           # a bad value fails before the run
     scene.chain.check_static_equilibrium()
     traj = info.run(scene, rtol, atol_arr, dict(options))
     e_err = traj.energy_error
