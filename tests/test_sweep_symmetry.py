@@ -174,8 +174,11 @@ def test_an_interrupted_symmetric_sweep_resumes_to_the_same_data(tmp_path):
     with pytest.raises(KeyboardInterrupt):  # stopped once the first block is on disk: the rest is in flight
         sweep(spec, out, workers=1, on_block=interrupt, progress=False)
     assert len(list(out.glob("block_*.nc"))) == 1
+    # the group's blocks were all complete when it came back: its points went straight to the block
+    # files, not to the journal, so the rest costs one more solve of the representative
+    assert not list((out / ".points").glob("*.npz"))
     r = sweep(spec, out, workers=1, progress=False)
-    assert r.complete and r.resumed >= 2 and r.rescaled == r.computed
+    assert r.complete and r.resumed == 2 and r.computed == 4 and r.solved <= 1
     whole = tmp_path / "whole"
     sweep(spec, whole, workers=1, progress=False)
     xr.testing.assert_identical(open_sweep(out).drop_vars("wall_time"), open_sweep(whole).drop_vars("wall_time"))
@@ -278,3 +281,125 @@ def test_a_given_bound_needs_no_floor_solve(tmp_path):
     for k in range(2):
         extra = json.loads(str(ds.solver_extra.values[k]))
         assert extra["verify_floor"] is None and extra["verify_threshold"] == 1e-4
+
+
+def test_a_group_whose_blocks_wait_for_other_points_reaches_the_journal(tmp_path, monkeypatch):
+    # one block: two images of one another and a point of another chain, solved directly after the group
+    points = [{"lam": 1.0}, {"lam": 2.0}, {"lam": 1.0, "n_beads": 5}]
+    spec = SweepSpec(base=BASE, points=points, block_size=3, verify=0.0)
+    out = tmp_path / "s"
+    from chainode.sweeps import run
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(run, "run_block", stop)
+        with pytest.raises(KeyboardInterrupt):
+            sweep(spec, out, workers=1, progress=False)
+    assert not list(out.glob("block_*.nc"))
+    assert [p.name for p in (out / ".points").glob("*.npz")] == ["bundle_000000000.npz"]
+    r = sweep(spec, out, workers=1, progress=False)
+    assert (r.resumed, r.computed, r.solved) == (2, 1, 1)
+    assert not (out / ".points").exists()
+    whole = tmp_path / "whole"
+    sweep(spec, whole, workers=1, progress=False)
+    xr.testing.assert_identical(open_sweep(out).drop_vars("wall_time"), open_sweep(whole).drop_vars("wall_time"))
+
+
+def _logging_write(ds, path):
+    """A block write that also appends its process id to the file named by CHAINODE_TEST_WRITE_LOG."""
+    import os
+
+    from chainode.sweeps.store import write_block
+
+    write_block(ds, path)
+    with open(os.environ["CHAINODE_TEST_WRITE_LOG"], "a") as f:
+        f.write(f"{os.getpid()}\n")
+
+
+def _logged_writes(monkeypatch, log):
+    """Make every block write (parent or pool worker, forked after this) log its process id to ``log``."""
+    from chainode.sweeps import writer
+
+    monkeypatch.setenv("CHAINODE_TEST_WRITE_LOG", str(log))
+    monkeypatch.setattr(writer, "write_block", _logging_write)
+
+
+def _encodings(path):
+    import netCDF4
+
+    with netCDF4.Dataset(path) as d:
+        return {name: (str(v.dtype), v.dimensions, v.chunking(), v.filters(), str(getattr(v, "_FillValue", None)),
+                       {a: str(v.getncattr(a)) for a in v.ncattrs()}) for name, v in d.variables.items()}
+
+
+@pytest.mark.parametrize("verify", [0.0, 1.0])
+def test_blocks_complete_together_are_written_by_the_pool_and_are_the_same_files(tmp_path, monkeypatch, verify):
+    import os
+
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=verify)
+    log = tmp_path / "writers.log"
+    _logged_writes(monkeypatch, log)
+    pooled = sweep(spec, tmp_path / "pool", workers=2, progress=False)
+    writers = [int(x) for x in log.read_text().split()]
+    assert pooled.complete and pooled.rescaled == 3 and len(writers) == 4
+    assert os.getpid() not in writers              # every block written by a worker of the sweep's pool
+    log.unlink()
+    here = sweep(spec, tmp_path / "here", workers=1, progress=False)
+    assert here.complete and [int(x) for x in log.read_text().split()] == [os.getpid()] * 4
+    a, b = open_sweep(tmp_path / "pool"), open_sweep(tmp_path / "here")
+    xr.testing.assert_identical(a.drop_vars("wall_time"), b.drop_vars("wall_time"))
+    for k in range(4):
+        name = f"block_{k:06d}.nc"
+        assert _encodings(tmp_path / "pool" / name) == _encodings(tmp_path / "here" / name)
+    assert not list((tmp_path / "pool").glob(".*.tmp")) and not (tmp_path / "pool" / ".points").exists()
+
+
+def test_a_failing_write_on_the_pool_leaves_no_file_and_stops_the_sweep(tmp_path, monkeypatch):
+    from chainode import encoding
+
+    original = encoding.to_netcdf
+
+    def failing(ds, path, enc, held):
+        if ".block_000002.nc." in str(path):     # the temporary file of block 2: half written, then the disk is full
+            with open(path, "wb") as f:
+                f.write(b"\x89HDF\r\n\x1a\n" + bytes(1000))
+            raise OSError(28, "No space left on device")
+        return original(ds, path, enc, held)
+
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
+    out = tmp_path / "s"
+    with monkeypatch.context() as m:
+        m.setattr(encoding, "to_netcdf", failing)
+        with pytest.raises(cn.WriteError, match=r"block_000002\.nc.*No space left on device.*left as it was"):
+            sweep(spec, out, workers=2, progress=False)
+    assert not (out / "block_000002.nc").exists()
+    assert not list(out.glob(".*.tmp"))              # no partial file, no temporary file
+    for p in out.glob("block_*.nc"):                 # what was written is whole
+        cn.sweeps.store.read_block(p)
+    r = sweep(spec, out, workers=2, progress=False)  # the next run computes the rest
+    assert r.complete and r.computed + r.resumed == 4
+    whole = tmp_path / "whole"
+    sweep(spec, whole, workers=1, progress=False)
+    xr.testing.assert_identical(open_sweep(out).drop_vars("wall_time"), open_sweep(whole).drop_vars("wall_time"))
+
+
+def test_the_rescaled_points_provenance_text_is_what_json_writes_for_each():
+    # member_records fills one JSON template per group; each text must be json.dumps of that member's own dict
+    union = np.linspace(0.0, 1.0, 5)
+    group = sym.Group(members=(7, 3, 4, 9), factors=(1.0, 1 / 3, 0.1, 2 / 7), p=1.5, union=union,
+                      samples=tuple(np.arange(5) for _ in range(4)), times=tuple(union for _ in range(4)), verify=())
+    stats = {"method": "dp5", "nrhs": 123, "njac": 0, "nsteps": 20, "nreject": 1, "wall_time": 0.5, "success": True,
+             "status": 0, "t_reached": 1.0, "message": "ok", "solver_extra": json.dumps({"first_step": 1e-9, "z": [1]})}
+    solution = {"displacement": np.ones((5, 2)), "velocity": None, "force": None, "overlap": None,
+                "energy": np.ones(5), "dissipated": np.zeros(5), "radius": np.ones(2), "mass": np.ones(2),
+                "impact_velocity": 0.2, "stats": stats}
+    records = sym.member_records(group, solution)
+    for k, m in enumerate(group.members[1:], start=1):
+        want = json.dumps({"first_step": 1e-9, "z": [1], "symmetry": "rescaled", "rescaled_from": 7,
+                           "rescale_factor": group.factors[k], "group_size": 4, "union_times": 5, "source_nrhs": 123},
+                          sort_keys=True)
+        assert records[m]["stats"]["solver_extra"] == want
+        assert json.loads(records[m]["stats"]["solver_extra"])["rescale_factor"] == group.factors[k]
+    assert json.loads(records[7]["stats"]["solver_extra"])["symmetry"] == "representative"

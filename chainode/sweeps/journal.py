@@ -120,6 +120,13 @@ class PointJournal:
         self.dir = Path(folder) / POINTS_DIR
         self.digest = digest
         self._bundles: dict[Path, set[int]] = {}   # bundle file -> its points not yet in a block file
+        self._files: set[int] = set()             # points with a file of their own (found on disk or written)
+        if self.dir.is_dir():
+            with os.scandir(self.dir) as entries:
+                for entry in entries:
+                    name = entry.name
+                    if name.startswith("point_") and name.endswith(".npz") and name[6:-4].isdigit():
+                        self._files.add(int(name[6:-4]))
 
     def path(self, index: int) -> Path:
         return self.dir / f"point_{index:09d}.npz"
@@ -133,11 +140,12 @@ class PointJournal:
         # no flush to disk: a point lost to a power cut is recomputed (read() checks every file)
         with atomic_path(self.path(index), durable=False) as tmp, open(tmp, "wb") as f:
             np.savez(f, __meta__=np.array(json.dumps(meta, allow_nan=True)), **arrays)
+        self._files.add(int(index))
 
     def read(self, index: int) -> dict | None:
         """The record of point ``index`` if its file is whole and belongs to this sweep, else None (set aside)."""
         path = self.path(index)
-        if not path.is_file():
+        if index not in self._files or not path.is_file():
             return None
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -150,13 +158,17 @@ class PointJournal:
         except Exception:  # noqa: BLE001 - a damaged point file is recomputed, whatever is wrong with it
             with contextlib.suppress(OSError):
                 set_aside(path)
+            self._files.discard(index)
             return None
         return record
 
     def remove(self, indices) -> None:
+        """Delete the journal's files of points now in a block file (only files that are there are touched)."""
         for i in indices:
-            with contextlib.suppress(FileNotFoundError):
-                self.path(i).unlink()
+            if i in self._files:
+                with contextlib.suppress(FileNotFoundError):
+                    self.path(i).unlink()
+                self._files.discard(i)
         self._release(indices)
 
     # ------------------------------------------------------------------ bundles

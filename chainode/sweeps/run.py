@@ -6,13 +6,14 @@ which is how an interrupted sweep resumes.
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
-from contextlib import ExitStack
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -21,10 +22,10 @@ import numpy as np
 from ..errors import ChainodeError, DataError, InputError
 from ..params import solver_settings
 from ..progress import progress_bar
-from .executors import executor_for
+from .executors import _InlineExecutor, executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
-from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates, write_block
+from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates
 from .symmetry import (
     Group,
     floor_params,
@@ -36,6 +37,7 @@ from .symmetry import (
     verify_threshold,
 )
 from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
+from .writer import BlockWriter, load_write_modules
 
 __all__ = ["SweepResult", "sweep"]
 
@@ -82,7 +84,8 @@ class SweepResult:
     timings : dict
         Wall time (s) of this call spent ``'planning'`` the groups of images, ``'solving'``
         (waiting for the executor's tasks), ``'rescaling'`` (producing the rescaled points and
-        checking them) and ``'writing'`` block files (building their datasets included).
+        checking them) and ``'writing'`` block files (building their datasets included; for
+        blocks written on the pool's workers, handing them over and waiting for the last).
     """
 
     path: Path
@@ -271,18 +274,22 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     if todo:
         layout = _template_layout(spec)
 
-        def finish_block(b: int) -> None:
-            points = list(spec.block_points(b))
-            t_write = time.perf_counter()
-            write_block(block_dataset(spec, b, layout, [have[i] for i in points], swept),
-                        out / BLOCK_PATTERN.format(b))
-            timings["writing"] += time.perf_counter() - t_write
-            journal.remove(points)
-            for i in points:
-                del have[i]
+        def block_written(b: int) -> None:
+            journal.remove(list(spec.block_points(b)))
             done.add(b)
             if on_block is not None:
                 on_block(b)
+
+        writer = BlockWriter(None, 1, block_written, timings)
+
+        def finish_block(b: int, parallel: bool = False) -> None:
+            points = list(spec.block_points(b))
+            t_build = time.perf_counter()
+            ds = block_dataset(spec, b, layout, [have[i] for i in points], swept)
+            for i in points:
+                del have[i]
+            timings["writing"] += time.perf_counter() - t_build
+            writer.write(b, ds, out / BLOCK_PATTERN.format(b), parallel=parallel)
 
         for b in todo:                             # blocks whose every point was already on disk
             if all(i in have for i in spec.block_points(b)):
@@ -296,7 +303,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         jobs = _jobs(queue, groups, floors=spec.verify_bound is None)
         pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
 
-        def finish_point(i: int, record: dict, journaled: bool = False) -> None:
+        def finish_point(i: int, record: dict, journaled: bool = False) -> int | None:
+            """Take point ``i``'s record; return its block if that block is now complete."""
             nonlocal computed, failed
             if not journaled:
                 journal.write(i, record)      # on disk as soon as it is back
@@ -306,8 +314,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             tally[record_kind(record)] += 1
             bar.update(1)
             b = block_of[i]
-            if all(j in have for j in spec.block_points(b)):
-                finish_block(b)
+            return b if all(j in have for j in spec.block_points(b)) else None
 
         def finish_group(g: Group) -> None:
             state = pending[g.rep]
@@ -319,20 +326,40 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             records = member_records(g, state["solution"],
                                      [k for k, m in enumerate(g.members) if m in state["wanted"]])
             flagged = _check_group(g, records, state["checks"], state["floors"], spec, tally)
-            journal.write_bundle(records)     # the group's points on disk together, as they are back
+            # The group's points whose blocks are now complete go straight into their block files; the
+            # others reach the journal together, as one file, to wait there for the rest of their blocks.
+            members = set(records)
+            complete = {b for b in {block_of[m] for m in members}
+                        if all(j in have or j in members for j in spec.block_points(b))}
+            waiting = {m: r for m, r in records.items() if block_of[m] not in complete}
+            if waiting:
+                journal.write_bundle(waiting)
             timings["rescaling"] += time.perf_counter() - t_rescale
-            for m in sorted(records):
-                finish_point(m, records[m], journaled=True)
+            ready = [b for m in sorted(records) if (b := finish_point(m, records[m], journaled=True)) is not None]
             tally["flagged"] += flagged
+            for b in ready:                   # several blocks at once: written in parallel where the pool allows
+                finish_block(b, parallel=len(ready) > 1)
 
-        if len(jobs) == 1 and executor is None and scheduler is None and not local_dask:
-            workers = 1                       # one task (a single group): no pool to start for it
+        local = executor is None and scheduler is None and not local_dask
+        single = len(jobs) == 1 and local
+        if single and len({block_of[i] for i in queue}) < 2:
+            workers = 1                       # one task (a single group) and one block: no pool to start for it
+        if jobs and local and workers != 1 and len(todo) > 1:
+            load_write_modules()              # before the pool's workers are forked: they inherit it
         if jobs:
             with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
                 # Start the workers and load the compiled code in them before anything else runs here
                 # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
-                for fut in [ex.submit(warm_up_all, methods) for _ in range(n_workers)]:
-                    fut.result()
+                with _frozen_heap(local):
+                    warm = [ex.submit(warm_up_all, methods) for _ in range(n_workers)]
+                # a pool this sweep started writes the blocks that are complete together (see .writer)
+                pool = ex if local and isinstance(ex, ProcessPoolExecutor) else None
+                writer = BlockWriter(pool, n_workers, block_written, timings)
+                if single and pool is not None:
+                    ex = _InlineExecutor()    # the one task here, while the workers start; they write its blocks
+                else:
+                    for fut in warm:
+                        fut.result()
                 bar = stack.enter_context(progress_bar(spec.n_points, initial=resumed, unit="point", desc="sweep",
                                                        progress=progress))
                 window = max(2 * n_workers, 2)    # at most one task per worker computing, one waiting
@@ -361,14 +388,18 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                             running[fut] = (order, job)
                             order += 1
                         t_wait = time.perf_counter()
-                        finished, _ = wait(list(running), timeout=0.5, return_when=FIRST_COMPLETED)
+                        finished, _ = wait(list(running) + writer.futures(), timeout=0.5,
+                                           return_when=FIRST_COMPLETED)
                         timings["solving"] += time.perf_counter() - t_wait
+                        writer.poll(finished)
+                        finished = [f for f in finished if f in running]
                         for fut in sorted(finished, key=lambda f: running[f][0]):
                             _, job = running.pop(fut)
                             kind, i = job[0], job[1]
                             if kind == "point":
                                 (record,) = fut.result()
-                                finish_point(i, record)
+                                if (b := finish_point(i, record)) is not None:
+                                    finish_block(b)
                             elif kind == "group":
                                 pending[job[2].rep]["solution"] = fut.result()
                                 finish_group(job[2])
@@ -376,9 +407,14 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                                 (record,) = fut.result()
                                 pending[job[2].rep]["checks" if kind == "verify" else "floors"][i] = record
                                 finish_group(job[2])
-                finally:
+                    for fut in warm:                  # a worker that could not start says so here
+                        fut.result()
+                    writer.drain()
+                except BaseException:
                     for fut in running:
                         fut.cancel()
+                    writer.abandon()                  # no worker is stopped in the middle of a write
+                    raise
     journal.tidy()
     return SweepResult(path=out, n_points=spec.n_points, n_blocks=spec.n_blocks, computed=computed,
                        resumed=resumed, failed=failed, complete=len(done) == spec.n_blocks,
@@ -387,6 +423,23 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                        flagged=tally["flagged"], verify_residual=tally["residual"], verify_floor=tally["floor"],
                        symmetry=spec.use_symmetry,
                        timings=timings)
+
+
+@contextmanager
+def _frozen_heap(frozen: bool):
+    """Hide this process's objects from the garbage collector of the workers forked meanwhile.
+
+    A forked worker's collector would otherwise walk (and so copy, page by page) the whole heap
+    it shares with this process on its first collection: a tenth of a second of a block write.
+    """
+    if not frozen:
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def record_kind(record: dict) -> str:

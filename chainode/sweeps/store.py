@@ -1,6 +1,7 @@
 """A sweep on disk: its folder, its block files, and reading them back.
 
-Only the parent process writes. A sweep folder holds ``sweep.json`` (the resolved
+The parent process writes (blocks complete together may be handed to the workers of a local
+pool, :mod:`chainode.sweeps.writer`). A sweep folder holds ``sweep.json`` (the resolved
 configuration, :data:`CONFIG_FILE`) and one netCDF file per block
 (:data:`BLOCK_PATTERN`), each written by the package's one writer and encoder
 (:mod:`chainode.files`, :mod:`chainode.encoding`): a block file exists only once it is

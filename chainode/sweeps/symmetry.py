@@ -39,6 +39,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -226,9 +227,28 @@ def symmetry_key(params: Mapping) -> _Key | str:
     return _key_of(q, {})
 
 
+_ORDERS: list = [None, None]
+
+
+def _orders() -> tuple[frozenset, tuple[str, ...], tuple[str, ...]]:
+    """Every parameter the scaling group classes; the neutral ones and the scaled numbers (not the velocity,
+    the window or a law's constant) in the order of a key. Computed once per state of the tables above."""
+    tables = (NEUTRAL_PARAMETERS, WINDOW_PARAMETERS, LAW_PARAMETERS)
+    names = tuple(SCALED_PARAMETERS)
+    cached = _ORDERS[0]
+    if cached is None or cached[1] != names or any(a is not b for a, b in zip(cached[0], tables)):
+        _ORDERS[0] = (tables, names)
+        _ORDERS[1] = (
+            NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | frozenset(SCALED_PARAMETERS) | LAW_PARAMETERS,
+            tuple(sorted(NEUTRAL_PARAMETERS)),
+            tuple(n for n in sorted(SCALED_PARAMETERS) if n not in ("lam", "v0", "t_end") and not n.startswith("law.")),
+        )
+    return _ORDERS[1]
+
+
 def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
     """:func:`symmetry_key` of resolved parameters ``q``; ``laws_seen`` caches each law's build by its text."""
-    known = NEUTRAL_PARAMETERS | WINDOW_PARAMETERS | set(SCALED_PARAMETERS) | LAW_PARAMETERS
+    known, neutral_order, scaled_order = _orders()
     unclassed = sorted(k for k in q if k not in known)
     if unclassed:
         return f"parameter(s) {unclassed} are not classed for the scaling group"
@@ -250,9 +270,9 @@ def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
             return part
         law_part += (where, part[0])
         invariants.extend(part[1])
-    exact = tuple((k, repr(q[k])) for k in sorted(NEUTRAL_PARAMETERS) if k in q) + (("law", law_part),)
-    for name in sorted(SCALED_PARAMETERS):
-        if name in ("lam", "v0", "t_end") or name.startswith("law.") or name not in q:
+    exact = tuple((k, repr(q[k])) for k in neutral_order if k in q) + (("law", law_part),)
+    for name in scaled_order:
+        if name not in q:
             continue
         value = q[name]
         if value is None:
@@ -361,17 +381,12 @@ def _union(mapped: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
     span = max(float(allt[-1] - allt[0]), float(np.max(np.abs(allt))), 1e-300)
     keep = np.concatenate([[True], np.diff(allt) > 1e-13 * span])
     union = allt[keep]
-    samples = []
-    for tau in mapped:
-        j = np.clip(np.searchsorted(union, tau), 1, max(union.size - 1, 1))
-        left = np.maximum(j - 1, 0)
-        pick = np.where(
-            np.abs(union[left] - tau) <= np.abs(union[np.minimum(j, union.size - 1)] - tau),
-            left,
-            np.minimum(j, union.size - 1),
-        )
-        samples.append(pick.astype(np.int64))
-    return union, samples
+    tau = np.concatenate(mapped)          # every member's times at once: the nearest time of the union
+    j = np.clip(np.searchsorted(union, tau), 1, max(union.size - 1, 1))
+    left = np.maximum(j - 1, 0)
+    right = np.minimum(j, union.size - 1)
+    pick = np.where(np.abs(union[left] - tau) <= np.abs(union[right] - tau), left, right).astype(np.int64)
+    return union, np.split(pick, np.cumsum([m.size for m in mapped])[:-1])
 
 
 def _verify_choice(members: Sequence[int], factors: Sequence[float], fraction: float) -> tuple[int, ...]:
@@ -525,18 +540,30 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
     rep = group.rep
     b = (p - 1.0) / (p + 1.0)
     out = {}
-    for j, k in enumerate(ks):
-        f = group.factors[k]
-        extra = {
+
+    def provenance(k: int, f: float) -> dict:
+        return {
             "symmetry": "representative" if k == 0 else "rescaled",
             "rescaled_from": rep,
             "rescale_factor": f,
             "group_size": len(group.members),
             "union_times": int(group.union.size),
         }
+
+    # The rescaled members' solver_extra differ only in their factor: one JSON text with a placeholder
+    # for it, filled in per member (the text json.dumps writes for each, a float as repr writes it).
+    template = _extra_text(base_extra, {**provenance(1, 1.0), "rescale_factor": _FACTOR_SLOT,
+                                        "source_nrhs": s["nrhs"]})
+    slot = json.dumps(_FACTOR_SLOT)
+    templated = template.count(slot) == 1
+    for j, k in enumerate(ks):
+        f = group.factors[k]
         if k == 0:
-            stats = {**s, "solver_extra": _extra_text(base_extra, extra), "rescaled_from": -1, "rescale_factor": 1.0}
+            stats = {**s, "solver_extra": _extra_text(base_extra, provenance(k, f)), "rescaled_from": -1,
+                     "rescale_factor": 1.0}
         else:
+            extra_text = (template.replace(slot, float.__repr__(float(f))) if templated and math.isfinite(f)
+                          else _extra_text(base_extra, {**provenance(k, f), "source_nrhs": s["nrhs"]}))
             t0 = float(group.times[k][0])
             stats = {
                 **s,
@@ -548,7 +575,7 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
                 "t_reached": t0 + (float(s["t_reached"]) - t0) / f**b,
                 "message": f"rescaled from point {rep} by lam = {f:.12g} (exact: X(t; lam v) = "
                 f"lam^(2/(p+1)) X(lam^((p-1)/(p+1)) t; v)); its solver said: {s['message']}",
-                "solver_extra": _extra_text(base_extra, {**extra, "source_nrhs": s["nrhs"]}),
+                "solver_extra": extra_text,
                 "rescaled_from": rep,
                 "rescale_factor": f,
             }
@@ -562,6 +589,10 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
             "stats": stats,
         }
     return out
+
+
+#: A placeholder for a member's factor in the solver_extra text of a group's rescaled members.
+_FACTOR_SLOT = "\x00chainode rescale factor\x00"
 
 
 def _parse_extra(text: str) -> dict:

@@ -5,7 +5,8 @@ sweep's builder (:func:`chainode.params.scene_from_params` by default), solves i
 ``chainode.solve(..., raise_on_failure=False)`` and sends back what the parent needs to
 write (:func:`run_block`). A point whose scene cannot be built, or whose solve raises,
 is recorded as failed (status :data:`STATUS_EXCEPTION`, its message, NaN data); the
-block goes on. Workers never write files.
+block goes on. A worker's solve writes no file (the workers of a local pool may be handed
+block files to write, :mod:`chainode.sweeps.writer`).
 """
 
 from __future__ import annotations
