@@ -403,3 +403,46 @@ def test_the_rescaled_points_provenance_text_is_what_json_writes_for_each():
         assert records[m]["stats"]["solver_extra"] == want
         assert json.loads(records[m]["stats"]["solver_extra"])["rescale_factor"] == group.factors[k]
     assert json.loads(records[7]["stats"]["solver_extra"])["symmetry"] == "representative"
+
+
+def test_a_recording_in_parts_is_the_same_recording(tmp_path):
+    from chainode.sweeps import worker
+    from chainode.sweeps.run import _template_layout
+
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=4, verify=0.0)
+    layout = _template_layout(spec)
+    (g,), _ = sym.plan_groups(spec, layout, fraction=0.0)
+    params = spec.point_params(g.rep)
+    whole = worker.run_group(None, params, g.union, layout)
+    cut = g.union.size // 3
+    parts = [worker.run_group(None, params, g.union, layout, part) for part in ((0, cut), (cut, g.union.size))]
+    joined = worker.join_parts(parts)
+    for name in ("displacement", "velocity", "energy", "dissipated", "time_phys"):
+        np.testing.assert_array_equal(joined[name], whole[name])   # the same numbers, bit for bit
+    s, w = joined["stats"], whole["stats"]
+    assert {k: v for k, v in s.items() if k not in ("wall_time", "solver_extra")} == {
+        k: v for k, v in w.items() if k not in ("wall_time", "solver_extra")}
+    extra = json.loads(s["solver_extra"])
+    assert extra.pop("record_parts") == 2 and extra == json.loads(w["solver_extra"])
+    assert s["wall_time"] == pytest.approx(sum(p["stats"]["wall_time"] for p in parts))
+    parts[1]["stats"]["nsteps"] += 1                      # not the same integration: not joined
+    assert worker.join_parts(parts) is None
+
+
+def test_a_long_recording_is_made_in_parts_on_the_pool(tmp_path, monkeypatch):
+    from chainode.sweeps import worker
+
+    monkeypatch.setattr(worker, "SPLIT_MIN_TIMES", 20)    # this union has 41 times: two parts
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=2, verify=0.0)
+    assert worker.record_parts(spec.point_params(3), np.zeros(41), 2) == [(0, 20), (20, 41)]
+    assert worker.record_parts({**spec.point_params(3), "method": "RK45"}, np.zeros(41), 2) is None
+    assert worker.record_parts(spec.point_params(3), np.zeros(41), 1) is None
+    r = sweep(spec, tmp_path / "parts", workers=2, progress=False)
+    assert r.complete and (r.solved, r.rescaled) == (1, 3)
+    sweep(spec, tmp_path / "one", workers=1, progress=False)
+    a, b = open_sweep(tmp_path / "parts"), open_sweep(tmp_path / "one")
+    rep = int(np.flatnonzero(a.rescaled_from.values == -1)[0])
+    extra = json.loads(str(a.solver_extra.values[rep]))
+    assert extra.pop("record_parts") == 2 and extra == json.loads(str(b.solver_extra.values[rep]))
+    drop = ["wall_time", "solver_extra"]
+    xr.testing.assert_identical(a.drop_vars(drop), b.drop_vars(drop))

@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import ChainodeError, DataError, InputError
 from ..params import solver_settings
 from ..progress import progress_bar
-from .executors import _InlineExecutor, executor_for
+from .executors import _InlineExecutor, cpu_count, executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates
@@ -36,7 +36,18 @@ from .symmetry import (
     verify_bound,
     verify_threshold,
 )
-from .worker import BEAD_KEYS, Layout, load_builder, reference_times, run_block, run_group, scale_of, warm_up_all
+from .worker import (
+    BEAD_KEYS,
+    Layout,
+    join_parts,
+    load_builder,
+    record_parts,
+    reference_times,
+    run_block,
+    run_group,
+    scale_of,
+    warm_up_all,
+)
 from .writer import BlockWriter, load_write_modules
 
 __all__ = ["SweepResult", "sweep"]
@@ -342,7 +353,12 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
 
         local = executor is None and scheduler is None and not local_dask
         single = len(jobs) == 1 and local
-        if single and len({block_of[i] for i in queue}) < 2:
+
+        def parts_of(g: Group, n: int):
+            return record_parts(spec.point_params(g.rep), g.union, n)
+
+        split_single = single and jobs[0][0] == "group" and parts_of(jobs[0][2], workers or cpu_count()) is not None
+        if single and len({block_of[i] for i in queue}) < 2 and not split_single:
             workers = 1                       # one task (a single group) and one block: no pool to start for it
         if jobs and local and workers != 1 and len(todo) > 1:
             load_write_modules()              # before the pool's workers are forked: they inherit it
@@ -355,7 +371,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 # a pool this sweep started writes the blocks that are complete together (see .writer)
                 pool = ex if local and isinstance(ex, ProcessPoolExecutor) else None
                 writer = BlockWriter(pool, n_workers, block_written, timings)
-                if single and pool is not None:
+                if single and pool is not None and not split_single:
                     ex = _InlineExecutor()    # the one task here, while the workers start; they write its blocks
                 else:
                     for fut in warm:
@@ -378,6 +394,16 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                                 pending[g.rep] = {"solution": None, "wanted": set(job[3]),
                                                   "checks": dict.fromkeys(checked),
                                                   "floors": dict.fromkeys(checked) if spec.verify_bound is None else {}}
+                                parts = parts_of(g, n_workers) if pool is not None else None
+                                if parts:      # a long recording: in parts, one per worker (worker.record_parts)
+                                    pending[g.rep]["parts"] = [None] * len(parts)
+                                    for k, part in enumerate(parts):
+                                        fut = pool.submit(run_group, spec.builder, spec.point_params(g.rep), g.union,
+                                                          layout, part)
+                                        running[fut] = (order, ("part", g.rep, g, k))
+                                        order += 1
+                                    timings["solving"] += time.perf_counter() - t_submit
+                                    continue
                                 fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep), g.union, layout)
                             elif kind == "floor":
                                 fut = ex.submit(run_block, spec.builder, [(i, floor_params(spec.point_params(i)))],
@@ -403,6 +429,15 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                             elif kind == "group":
                                 pending[job[2].rep]["solution"] = fut.result()
                                 finish_group(job[2])
+                            elif kind == "part":
+                                g, state = job[2], pending[job[2].rep]
+                                state["parts"][job[3]] = fut.result()
+                                if all(r is not None for r in state["parts"]):
+                                    solution = join_parts(state["parts"])
+                                    if solution is None:   # not the same integration: record it in one solve
+                                        solution = run_group(spec.builder, spec.point_params(g.rep), g.union, layout)
+                                    state["solution"] = solution
+                                    finish_group(g)
                             else:      # a direct solve that checks a rescaled point, or its twin one ulp away
                                 (record,) = fut.result()
                                 pending[job[2].rep]["checks" if kind == "verify" else "floors"][i] = record

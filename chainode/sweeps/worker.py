@@ -23,8 +23,8 @@ from ..params import BUILDER_PARAMETERS, resolve_params, scene_from_params, solv
 from ..solvers.base import Result
 
 __all__ = ["STATUS_EXCEPTION", "SOLVED", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
-           "reference_times", "run_block",
-           "run_group"]
+           "reference_times", "run_block", "run_group", "SPLIT_METHODS", "SPLIT_MIN_TIMES", "record_parts",
+           "join_parts"]
 
 #: Status code of a point whose scene could not be built or whose solve raised.
 STATUS_EXCEPTION = int(Result.POINT_RAISED)
@@ -169,11 +169,14 @@ def run_block(builder: str | None, items: list[tuple[int, dict]], layout: Layout
     return [_solve_point(builder, params, layout) for _, params in items]
 
 
-def run_group(builder: str | None, params: dict, union: np.ndarray, layout: Layout) -> dict:
+def run_group(builder: str | None, params: dict, union: np.ndarray, layout: Layout,
+              part: tuple[int, int] | None = None) -> dict:
     """The task of a group of images: solve its representative at the ``union`` of the mapped output times.
 
     Returns the representative's record at every time of ``union`` (the parent rescales it
     for each member, :func:`chainode.sweeps.symmetry.member_record`); a failure is recorded.
+    With ``part = (start, stop)`` the whole window is integrated the same (to the end of the
+    union) but only ``union[0]`` and ``union[start:stop]`` are recorded (:func:`join_parts`).
     """
     from ..solvers import solve
     from ..solvers.api import SuspectResultWarning
@@ -181,13 +184,74 @@ def run_group(builder: str | None, params: dict, union: np.ndarray, layout: Layo
     settings = solver_settings(params)
     warm_up(str(settings["method"]))
     union = np.asarray(union, dtype=float)
+    times = union if part is None else np.concatenate([union[:1], union[max(1, part[0]):part[1]]])
     try:
         scene = load_builder(builder)(params)
         _check_layout(scene, layout, scale_of(builder, params))
-        scene = replace(scene, t_end=max(float(scene.t_end), float(union[-1])), t_out=tuple(union.tolist()))
+        scene = replace(scene, t_end=max(float(scene.t_end), float(union[-1])), t_out=tuple(times.tolist()))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SuspectResultWarning)
             traj = solve(scene, raise_on_failure=False, **settings)
     except Exception as e:  # noqa: BLE001 - recorded for every member of the group
-        return _failed_point(layout, str(settings["method"]), e, n_times=union.size)
+        return _failed_point(layout, str(settings["method"]), e, n_times=times.size)
     return _record(traj, scene)
+
+
+#: Methods whose steps depend on the window's end alone, never on the output times (their dense
+#: output is evaluated on the steps as taken): recording a union in parts gives the same numbers.
+SPLIT_METHODS = frozenset({"dp5"})
+
+#: Output times of a representative's recording from which it is recorded in parts, one per worker
+#: (each part integrates the whole window again: worth it where evaluating and recording the outputs
+#: costs more than the integration, ~5 µs a time on the container against ~0.06 s a solve).
+SPLIT_MIN_TIMES = 20_000
+
+#: What two parts of one recording must agree on: they are the same integration.
+_SAME_RUN = ("method", "backend", "nrhs", "njac", "nsteps", "nreject", "status", "t_reached", "success")
+_VALIDITY = ("max_strain", "strain_limit", "strain_contact", "strain_basis")
+
+
+def record_parts(params: Mapping, union: np.ndarray, n_workers: int) -> list[tuple[int, int]] | None:
+    """The parts ``(start, stop)`` of ``union`` to record on separate workers, or None to record it in one."""
+    method = str(solver_settings(params).get("method", "")).lower()
+    n = min(int(n_workers), union.size // max(1, SPLIT_MIN_TIMES // 2))
+    if method not in SPLIT_METHODS or n < 2 or union.size < SPLIT_MIN_TIMES:
+        return None
+    edges = np.linspace(0, union.size, n + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def join_parts(parts: Sequence[dict]) -> dict | None:
+    """The record of one recording made in parts (:func:`run_group` with ``part``), or None if the parts
+    are not the same integration (then the caller records the union in one solve).
+
+    Each part holds ``union[0]`` first (dropped from all but the first): the energy error, relative
+    to the energy there, is the largest of the parts'; a part flagged suspect flags the whole;
+    the largest strain is the largest part's; ``wall_time`` is the parts' sum, and ``solver_extra``
+    says ``record_parts``.
+    """
+    import json
+
+    first = parts[0]["stats"]
+    extras = [json.loads(p["stats"].get("solver_extra") or "{}") for p in parts]
+    plain = [{k: v for k, v in e.items() if k not in _VALIDITY} for e in extras]
+    if any(p["stats"].get(k) != first.get(k) for p in parts[1:] for k in _SAME_RUN) or any(
+            e != plain[0] for e in plain[1:]):
+        return None
+    out: dict = {}
+    for name in ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys"):
+        arrays = [p[name] for p in parts]
+        out[name] = None if arrays[0] is None else np.concatenate(
+            [np.asarray(arrays[0])] + [np.asarray(a)[1:] for a in arrays[1:]])
+    for name in ("radius", "mass", "impact_velocity"):
+        out[name] = parts[0][name]
+    errors = [float(p["stats"]["energy_error"]) for p in parts]
+    strains = [float(e.get("max_strain", float("nan"))) for e in extras]
+    widest = int(np.nanargmax(strains)) if any(s == s for s in strains) else 0
+    extra = {**plain[0], **{k: extras[widest][k] for k in _VALIDITY if k in extras[widest]},
+             "record_parts": len(parts)}
+    out["stats"] = {**first, "wall_time": float(sum(p["stats"]["wall_time"] for p in parts)),
+                    "suspect": any(bool(p["stats"]["suspect"]) for p in parts),
+                    "energy_error": max(finite) if (finite := [e for e in errors if e == e]) else float("nan"),
+                    "solver_extra": json_text(extra)}
+    return out
