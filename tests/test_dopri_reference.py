@@ -4,8 +4,9 @@ The reference below is Hairer's DOPRI5 as the module docstring of
 ``chainode.solvers._dopri`` states it (tableau, RMS error norm, PI controller, starting
 step, continuous extension), in numpy on whole vectors, with its own copy of the
 coefficients. Every floating-point operation is the compiled loop's, in the same order
-(the error norm's sum is a serial left-to-right sum, ``np.add.accumulate``), so the two
-must take the same steps and give the same numbers, not merely close ones: any change
+(the starting step's sums are serial left-to-right sums, ``np.add.accumulate``; the error
+norm's sum is taken in the loop's 8 lanes, each a serial sum, combined pairwise), so the
+two must take the same steps and give the same numbers, not merely close ones: any change
 of the loop that alters a step by rounding shows up here.
 """
 
@@ -50,6 +51,34 @@ def _combination(coef, ks):
 
 def _serial_sum(v):
     return float(np.add.accumulate(v)[-1])
+
+
+LANES = 8
+
+
+def _lane_sum(v):
+    """The error norm's sum: lane ``l`` adds ``v[l], v[l + 8], ...`` in order from 0.0 (a lane past
+    the end of ``v`` stays 0.0), then ``((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7))``."""
+    padded = np.zeros(-(-v.size // LANES) * LANES)
+    padded[:v.size] = v
+    lanes = np.add.accumulate(padded.reshape(-1, LANES), axis=0)[-1] if v.size else np.zeros(LANES)
+    return float(((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7])))
+
+
+def test_lane_sum_is_not_the_serial_sum():
+    """The lane order matters: on these numbers it differs from a serial sum and from the same lanes
+    combined serially, so the reference below checks the loop's order, not just some sum."""
+    v = np.array([1.0] + [1e-16] * 10)
+    lanes = np.add.accumulate(np.concatenate([v, np.zeros(5)]).reshape(-1, LANES), axis=0)[-1]
+    assert len({_lane_sum(v), _serial_sum(v), _serial_sum(lanes)}) == 3
+
+
+@pytest.mark.parametrize("s0, s1", [(0, 0), (0, 5), (0, 8), (0, 11), (3, 3), (3, 19), (5, 285)])
+def test_the_loops_lane_sum_is_the_references(s0, s1):
+    from chainode.solvers import _dopri
+
+    q = np.random.default_rng(s1).lognormal(0.0, 6.0, size=300)
+    assert _dopri._lane_sum(q, s0, s1) == _lane_sum(q[s0:s1])
 
 
 def numpy_dopri5(scene, rtol):
@@ -103,7 +132,7 @@ def numpy_dopri5(scene, rtol):
         ks.append(k7)
         e = h * _combination(E, ks)
         sk = atol * 1.0 + rtol * np.maximum(np.abs(y), np.abs(yn))
-        err = math.sqrt(_serial_sum((e / sk) ** 2) / n)
+        err = math.sqrt(_lane_sum((e / sk) ** 2) / n)
         assert math.isfinite(err)
         fac_err = err ** ALPHA
         if err > 1.0:
@@ -154,3 +183,20 @@ def test_dp5_takes_the_steps_of_a_plain_numpy_dopri5(container_scene, case):
     M = scene.chain.n_beads
     np.testing.assert_array_equal(traj.displacement, ref[:, 0:2 * M:2])
     np.testing.assert_array_equal(traj.velocity, ref[:, 1:2 * M:2])
+
+
+def test_the_windows_work_state_gets_its_error_terms():
+    """On a window the stage passes do not reach the dissipated work (the state after the beads'):
+    its 5th-order update writes the error vector's first terms too, which the error norm reads."""
+    from chainode.solvers import _active, _dopri
+
+    n = 6
+    rng = np.random.default_rng(1)
+    w = _dopri.new_work(rng.normal(size=n + 1), 0.0, 1.0, 0.0, 1.0)
+    w.k1[:] = rng.normal(size=n + 1)
+    w.k[:] = rng.normal(size=w.k.shape)
+    w.y_stage[:] = np.nan
+    _active._work_attempt(w, 0.1, n)
+    want = _combination(E[:6], [w.k1[n], 0.0, w.k[1, n], w.k[2, n], w.k[3, n], w.k[4, n]])
+    assert w.y_stage[n] == want
+    assert np.isnan(w.y_stage[:n]).all()

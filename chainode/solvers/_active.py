@@ -441,6 +441,7 @@ def _work_attempt(w, h, n):
     k1, k = w.k1, w.k
     w.y_new[n] = w.y[n] + h * (_dopri.B1 * k1[n] + _dopri.B3 * k[1][n] + _dopri.B4 * k[2][n]
                                + _dopri.B5 * k[3][n] + _dopri.B6 * k[4][n])
+    w.y_stage[n] = _dopri._error_partial(k1, k[1], k[2], k[3], k[4], n)
 
 
 @_jit

@@ -9,7 +9,8 @@ The whole integration loop runs in numba and evaluates the chain through
   with the 5th-order solution) and FSAL (the last stage is the next step's first);
 - the error estimate ``err = sqrt(mean((e_i / sk_i)²))`` with
   ``sk_i = atol_i + rtol · max(|y_i|, |y_new,i|)`` — the RMS norm of DOPRI5 and
-  of scipy's ``RK45``;
+  of scipy's ``RK45``; its sum runs in 8 lanes combined in a fixed order (:func:`_lane_sum`),
+  not serially as in ``dopri5.f`` (the steps differ from a serial sum's at rounding level);
 - the PI controller ``h_new = h / fac``, ``fac = err^α · err_old^(−β) / safe``
   clipped to ``[1/facmax, 1/facmin]``, with ``β = 0.04``, ``α = 0.2 − 0.75 β``,
   ``safe = 0.9``, ``facmin = 0.2``, ``facmax = 10``; after a rejection the step
@@ -19,10 +20,15 @@ The whole integration loop runs in numba and evaluates the chain through
   at any time inside a step;
 - Hairer's starting-step guess (``hinit``).
 
-The loop does the least work per step that gives these numbers: it computes the error
-vector and its norm in one pass (nothing stored), the dense-output coefficients only on
-steps that hold an output time, and moves to the next step by swapping the state and
-FSAL buffers instead of copying them. The loop is resumable: :func:`advance` integrates until it has written every
+The loop does the least work per step that gives these numbers: the error vector's terms
+``E1 k1 + … + E6 k6`` are formed in the pass that forms the 5th-order solution (which reads
+those stages anyway), the last term, the scaling and the squares in the norm's one pass; the
+dense-output coefficients only on steps that hold an output time; it moves to the next step
+by swapping the state and FSAL buffers instead of copying them. The stage sequence, the norm
+and the controller are compiled into :func:`advance` (numba-level inlining of the one source
+the active window uses too): a compiled call taking :class:`DP5Work` and
+:class:`~chainode.kernel.KernelParams` increfs and decrefs each of their arrays, which cost
+about as much as the norm itself. The loop is resumable: :func:`advance` integrates until it has written every
 requested output or its output buffer is full, keeping everything it needs to go
 on (state, FSAL stage, dense-output coefficients, step size, controller memory)
 in a :class:`DP5Work`. That keeps the memory of a long run to one buffer of
@@ -88,9 +94,10 @@ class DP5Work(NamedTuple):
     """Everything the loop carries from one step (and one :func:`advance` call) to the next.
 
     ``y`` the state at ``s[T]``; ``k1`` its derivative (FSAL); ``k`` the stages 2..7;
-    ``y_stage``, ``y_new`` scratch states (``y_stage`` also holds the error norm's terms after
-    the stages: over a window ``lo .. hi−1`` only those entries are overwritten, and the
-    next attempt's stages write them again before any RHS reads them); ``rcont`` the 5 dense-output coefficient
+    ``y_stage``, ``y_new`` scratch states (after the stages ``y_stage`` holds the error vector's
+    part ``E1 k1 + … + E6 k6`` (:func:`_error_partial`), which the norm replaces by its terms:
+    over a window ``lo .. hi−1`` only those entries are overwritten, and the next attempt's
+    stages write them again before any RHS reads them); ``rcont`` the 5 dense-output coefficient
     vectors of the last accepted step ``[s[T_OLD], s[T]]`` (computed only when an output
     time lies inside it); ``s`` floats (time, last
     time, next step, last step, previous error, end time, largest step, all in s
@@ -234,18 +241,11 @@ def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
 
 
-@_jit
-def _stages_chain(y, k1, yn, k7, w, h, P):
-    """:func:`_stages` over the whole chain, compiled for it: the window's bounds are then
-    constants (``0, M, 0, M − 1``), which lets the compiler drop every index wrap-around
-    and bound test from the stage updates and from the inlined RHS. The same source."""
-    M = P.inv_mass.shape[0]
-    _stage_sequence(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1)
-
-
 @_jit_inline
 def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
-    """The body of :func:`_stages` (inlined into it and into :func:`_stages_chain`).
+    """The body of :func:`_stages` (inlined into it, and into :func:`advance` with the whole chain's
+    bounds ``0, M, 0, M − 1``, constants there that let the compiler drop every index wrap-around and
+    bound test from the stage updates and from the inlined RHS).
 
     The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
     needs no negative-index wrap-around and the loops vectorise, over a window starting past
@@ -282,35 +282,92 @@ def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi)
     for i in range(r0, r1):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
+        ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
     kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
     w.n[NRHS] += 6
 
 
+@_jit_inline
+def _error_partial(k1, f3, f4, f5, f6, i):
+    """``E1 k1 + E3 k3 + E4 k4 + E5 k5 + E6 k6`` at state ``i``, summed left to right: the error vector
+    without its last term ``E7 k7`` (and without the factor ``h``), computed in the pass that forms the
+    5th-order solution, which reads those stages anyway."""
+    return E1 * k1[i] + E3 * f3[i] + E4 * f4[i] + E5 * f5[i] + E6 * f6[i]
+
+
+@_jit_inline
+def _lane_sum(q, s0, s1):
+    """``Σ q[s0 .. s1−1]`` in :data:`LANES` = 8 lanes: lane ``l`` sums ``q[s0 + l], q[s0 + l + 8], ...``
+    in index order (from 0.0), and the lanes are combined as ``((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7))``.
+
+    A fixed order, so the sum is deterministic (the same bits on every run and machine), with eight
+    independent chains of additions instead of one.
+    """
+    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 0.0
+    i = s0
+    while i + 8 <= s1:
+        a0 += q[i]
+        a1 += q[i + 1]
+        a2 += q[i + 2]
+        a3 += q[i + 3]
+        a4 += q[i + 4]
+        a5 += q[i + 5]
+        a6 += q[i + 6]
+        a7 += q[i + 7]
+        i += 8
+    r = s1 - i
+    if r > 0:
+        a0 += q[i]
+    if r > 1:
+        a1 += q[i + 1]
+    if r > 2:
+        a2 += q[i + 2]
+    if r > 3:
+        a3 += q[i + 3]
+    if r > 4:
+        a4 += q[i + 4]
+    if r > 5:
+        a5 += q[i + 5]
+    if r > 6:
+        a6 += q[i + 6]
+    return ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))
+
+
 @_jit_numpy_errors
+def _quotient(a, b):
+    """``a / b`` with numpy's division semantics (``b = 0`` gives inf or nan, no exception), in any caller.
+
+    So small that the compiler inlines it, with those semantics: a loop dividing through it vectorises
+    in a caller compiled with Python's (which would test every divisor for zero first).
+    """
+    return a / b
+
+
+@_jit_inline
 def _error_norm(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
     """The error of the step just attempted, over the states ``s0 .. s1−1``.
 
     ``sqrt(Σ (e_i / sk_i)² / count)`` with the error vector ``e = h Σ E_j k_j`` (4th minus 5th
     order) and ``sk_i = atol_scale atol_i + rtol max(|y_i|, |yn_i|)``.
 
-    Two passes: the terms ``(e_i / sk_i)²`` into ``w.y_stage[s0:s1]`` (free once the stages
-    are computed), a vectorised loop (unsigned indices, :func:`_unsigned_range`); then their
-    sum in index order, the one serial chain.
-    The sum is the same as one fused pass's, bit for bit. Compiled with numpy's division
-    semantics (``sk_i = 0`` gives inf or nan, a rejected step, instead of an exception), which is
-    what lets the division vectorise.
+    ``w.y_stage[s0:s1]`` must hold ``E1 k1 + … + E6 k6`` (:func:`_error_partial`, written by the
+    stage sequence's last pass): ``e_i = h (y_stage_i + E7 k7_i)``, the same bits as the whole sum
+    left to right. One vectorised pass (unsigned indices, :func:`_unsigned_range`) replaces them by
+    the terms ``(e_i / sk_i)²``; :func:`_lane_sum` adds those in its fixed order of 8 lanes.
+    ``k1`` is not read (the argument keeps the stage functions' signature). The division has
+    numpy's semantics (:func:`_quotient`: ``sk_i = 0`` gives inf or nan, a rejected step, instead
+    of an exception), which is what lets it vectorise. Compiled into each caller (:func:`advance`
+    and the active window's loop): a call would pay a reference-count update of every array of
+    :class:`DP5Work`, as much as the norm's own work on a window of a few tens of beads.
     """
-    k3, k4, k5, k6, q = w.k[1], w.k[2], w.k[3], w.k[4], w.y_stage
+    q = w.y_stage
     r0, r1 = _unsigned_range(s0, s1)
     for i in range(r0, r1):
-        e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+        e = h * (q[i] + E7 * k7[i])
         sk = atol[i] * atol_scale + rtol * max(abs(y[i]), abs(yn[i]))
-        q[i] = (e / sk) ** 2
-    acc = 0.0
-    for i in range(r0, r1):
-        acc += q[i]
-    return math.sqrt(acc / count)
+        q[i] = _quotient(e, sk) ** 2
+    return math.sqrt(_lane_sum(q, s0, s1) / count)
 
 
 @_jit
@@ -344,14 +401,14 @@ def _accepted(w, h, t_new):
     w.s[T] = t_new
 
 
-@_jit
-def _control(w, h, err):
+def _control_impl(w, h, err):
     """Hairer's step-size control after an attempt of size ``h`` with error norm ``err``.
 
     Returns True if the step is accepted (``err <= 1``): ``s[H]`` is then the next step
     (PI controller; no growth right after a rejection), the step counts are updated and
     the caller must still move to the step's end. Otherwise ``s[H]`` shrinks (by the I part
-    only; by ``FACMIN`` after an overflow) and the rejection is counted.
+    only; by ``FACMIN`` after an overflow) and the rejection is counted. :func:`advance` compiles
+    the same source into its loop (``_control_inline``).
     """
     s, cnt = w.s, w.n
     if not math.isfinite(err):              # overflow in a stage: shrink as much as allowed
@@ -376,6 +433,10 @@ def _control(w, h, err):
     cnt[NREJECT] += 1
     cnt[REJECTED] = 1
     return False
+
+
+_control = _jit(_control_impl)
+_control_inline = _jit_inline(_control_impl)
 
 
 @_jit
@@ -410,6 +471,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
     s, cnt = w.s, w.n
     t_end = s[T_END]
     n = w.y.shape[0]
+    M = P.inv_mass.shape[0]
     # the state and its derivative, and where the next step writes them: swapped after each
     # accepted step (FSAL by swap) and put back into w.y, w.k1 on return
     y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
@@ -433,9 +495,9 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
         last = s[T] + 1.01 * h >= t_end
         if last:
             h = t_end - s[T]
-        _stages_chain(y, k1, yn, k7, w, h, P)
+        _stage_sequence(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1)
         err = _error_norm(y, k1, yn, k7, w, h, rtol, atol, 0, n, 1.0, n)
-        if _control(w, h, err):
+        if _control_inline(w, h, err):
             t_new = t_end if last else s[T] + h
             if _holds_output(t_out, j, t_new):       # dense output only for steps holding an output time
                 _dense_coefficients(y, k1, yn, k7, w, h, 0, n)
@@ -443,7 +505,8 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
             y, yn = yn, y
             k1, k7 = k7, k1
             swapped = not swapped
-            j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
+            if j < t_out.shape[0] and t_out[j] <= t_new:   # a call (and its reference counts) only when due
+                j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
     if swapped:                                      # the caller finds the state in w.y, w.k1
         w.y[:] = y
         w.k1[:] = k1
