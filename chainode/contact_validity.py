@@ -224,12 +224,10 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
     scene = traj.scene
     limits = scene_strain_limits(scene, strain_bound)
     rc, rl, rr = _scene_radii(scene)
-    ub = energy_strain_bound(scene)
-    s, lm, where = _worst(*ub, limits)
+    a_priori = _a_priori(scene, strain_bound, limits)
+    if a_priori is not None:
+        return a_priori
     offset = scene.label_offset
-    name = where if isinstance(where, str) else f"contact {where + offset}"
-    if not s > lm:
-        return OverlapValidity(s, lm, name, "energy bound", False)
     seen = traj.max_overlap
     if seen is None:
         return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
@@ -237,6 +235,20 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
     s, lm, where = _worst(d / rc, dl / rl, dr / rr, limits)
     name = where if isinstance(where, str) else f"contact {where + offset}"
     return OverlapValidity(s, lm, name, "output samples", bool(s > lm))
+
+
+def _a_priori(scene, strain_bound: Any, limits) -> OverlapValidity | None:
+    """The check by the energy bound alone, when it suffices (else None): it depends on the scene and the
+    bound only, so it is kept in the scene's memo (for a bound :func:`scene_strain_limits` keeps)."""
+
+    def check() -> OverlapValidity | None:
+        s, lm, where = _worst(*energy_strain_bound(scene), limits)
+        name = where if isinstance(where, str) else f"contact {where + scene.label_offset}"
+        return None if s > lm else OverlapValidity(s, lm, name, "energy bound", False)
+
+    if not isinstance(strain_bound, (str, int, float)) or isinstance(strain_bound, bool):
+        return check()
+    return scene._cached(("a_priori_validity", type(strain_bound), strain_bound), check)
 
 
 def warn_if_outside(method: str, check: OverlapValidity, stacklevel: int = 3) -> None:

@@ -86,3 +86,14 @@ def test_recorded_beads_are_the_states_columns(beads):
     np.testing.assert_array_equal(part.velocity, full.velocity[:, cols])
     np.testing.assert_array_equal(part.contact, [c + 1 for c in cols if c < 13])
     assert part.force.shape == (11, len([c for c in cols if c < 13]))
+
+
+def test_the_a_priori_validity_is_kept_per_scene_and_bound():
+    scene = _scene()
+    a = cn.solve(scene, "dp5", rtol=1e-8).validity
+    b = cn.solve(scene, "dp5", rtol=1e-6).validity
+    assert a.basis == "energy bound" and a is b
+    fast = scene.with_(impact_velocity=20.0)            # strains the recorder tracks (above 1e-2 a priori)
+    tight = cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity    # beyond the a priori bound
+    assert tight.basis == "output samples" and tight.exceeds
+    assert cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity is not tight

@@ -161,14 +161,13 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
     traj = info.run(scene, rtol, atol_arr, dict(options))
     e_err = traj.energy_error
     suspect = bool(energy_bound is not None and traj.stats.success and not e_err <= energy_bound)
-    traj = dataclasses.replace(traj, stats=dataclasses.replace(traj.stats, energy_error=e_err, suspect=suspect))
     if suspect:
         warnings.warn(f"{info.name}: the solver reported success but the energy changed by {e_err:.3g} "
                       f"(relative) > energy_bound = {energy_bound:g}: the result is suspect; tighten rtol "
                       "(or use a smaller step)", SuspectResultWarning, stacklevel=2)
-    validity = overlap_validity(traj, strain_bound)
+    validity = overlap_validity(traj, strain_bound)       # reads the scene and the overlaps, not the stats
     traj = dataclasses.replace(traj, validity=validity, stats=dataclasses.replace(
-        traj.stats, suspect=bool(traj.stats.suspect or (traj.stats.success and validity.exceeds)),
+        traj.stats, energy_error=e_err, suspect=bool(suspect or (traj.stats.success and validity.exceeds)),
         extra={**traj.stats.extra, **validity.to_dict()} if validity.basis != "not checked" else traj.stats.extra))
     if traj.stats.success:
         warn_if_outside(info.name, validity)
