@@ -192,6 +192,7 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     scale = n / len(pick)
     t_sym, c_sym = statistics.median(sym_times), statistics.median(sym_cpu)
     phases = phase_times(sym_results)
+    paths = write_paths(tmp / f"{name}_sym0" / "block_000000.nc", tmp)
     return {"sweep": name, "n_points": n, "n_direct": len(pick), "t_sym": t_sym, "t_sym_min": min(sym_times),
             "cpu_sym": c_sym, "t_writing": phases["writing"], "t_planning": phases["planning"],
             "t_solving": phases["solving"], "t_rescaling": phases["rescaling"],
@@ -204,7 +205,7 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
             "gap_median": float(np.median(gap)), "solver_error": err, "gap_velocity": float(np.max(gap_v)),
             "solver_error_velocity": err_v, "flagged": rv.flagged, "gap_early": float(np.max(gap_early)),
             "floor": floor, "floor_median": floor_median, "floor_tighter": floor_tight, "n_floor": len(spread),
-            "gap_tighter": tighter(make, values)}
+            "gap_tighter": tighter(make, values), **paths}
 
 
 def tighter(make, values) -> float:
@@ -227,6 +228,62 @@ def tighter(make, values) -> float:
     return worst
 
 
+def _bare_write(ds: xr.Dataset, path: Path, filters: bool) -> None:
+    """``ds`` written with netCDF4 directly: the package's chunks, dtypes and attributes, its filters or none."""
+    import netCDF4
+
+    from chainode.encoding import netcdf_encoding
+
+    enc = netcdf_encoding(ds)
+    with netCDF4.Dataset(path, "w", format="NETCDF4") as d:
+        for dim, size in ds.sizes.items():
+            d.createDimension(dim, size)
+        for name, var in ds.variables.items():
+            attrs = {k: v for k, v in var.attrs.items()}
+            if var.dtype.kind == "O":
+                v = d.createVariable(name, str, var.dims)
+                v.setncatts(attrs)
+                v[:] = var.values
+                continue
+            e = enc[name]
+            fill = False if "_FillValue" in e and e["_FillValue"] is None else None
+            v = d.createVariable(name, var.dtype, var.dims, zlib=filters and "zlib" in e,
+                                 complevel=e.get("complevel", 4), shuffle=filters and e.get("shuffle", False),
+                                 fletcher32=filters and e.get("fletcher32", False), chunksizes=e.get("chunksizes"),
+                                 fill_value=fill)
+            v.setncatts(attrs)
+            v[:] = var.values
+        d.setncatts(ds.attrs)
+
+
+def write_paths(block: Path, tmp: Path, repeats: int = 5) -> dict:
+    """Median wall times (s) of writing one block file's content: through the package (atomic, flushed), through
+    xarray with the package's encoding, with netCDF4 directly (the same filters and chunks), and without filters."""
+    from chainode.encoding import netcdf_encoding
+    from chainode.sweeps.store import read_block, write_block
+
+    ds = read_block(block)
+    for var in ds.variables.values():
+        var.encoding = {}
+    ways = {
+        "package": lambda p: write_block(ds, p),
+        "xarray": lambda p: ds.to_netcdf(p, engine="netcdf4", encoding=netcdf_encoding(ds)),
+        "netcdf4": lambda p: _bare_write(ds, p, filters=True),
+        "unfiltered": lambda p: _bare_write(ds, p, filters=False),
+    }
+    out = {"block_mb": sum(v.nbytes for v in ds.variables.values()) / 2**20}
+    for name, write in ways.items():
+        times = []
+        for k in range(repeats + 1):     # the first: a warm-up
+            path = tmp / f"write_{name}_{k}.nc"
+            t = time.perf_counter()
+            write(path)
+            times.append(time.perf_counter() - t)
+            path.unlink()
+        out[f"write_{name}"] = statistics.median(times[1:])
+    return out
+
+
 def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
@@ -244,6 +301,13 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"[{w['t_writing']:5.2f} {w['t_planning']:5.2f} {w['t_solving']:5.2f} {w['t_rescaling']:5.2f}]"
                      f"        {how} {w['speedup']:7.0f}x {w['speedup_cpu']:9.0f}x   {w['speedup_verify']:6.0f}x "
                      f"({w['n_verified']}, {w['verify_residual']:.1e}, {w['verify_floor']:.1e}, {w['flagged']})")
+    lines.append("one block file written (median of 5, ms): through the package (xarray, the package's encoding, "
+                 "atomic and flushed to disk) / xarray with the same encoding / netCDF4 directly, the same filters "
+                 "(zlib, shuffle, Fletcher-32) and chunks / netCDF4 without filters")
+    for w in rows:
+        lines.append(f"{w['sweep']:<9} {w['block_mb']:.1f} MiB of arrays: {1e3 * w['write_package']:6.1f} / "
+                     f"{1e3 * w['write_xarray']:6.1f} / {1e3 * w['write_netcdf4']:6.1f} / "
+                     f"{1e3 * w['write_unfiltered']:6.1f}")
     lines.append("agreement of the rescaled points with direct solves (max over the direct points), beside what the "
                  f"direct solve itself resolves: its rounding floor (v0 moved one ulp up and down, at {FLOOR_POINTS} "
                  "points) and its truncation error (dp5 against DOP853, 3 points)")
@@ -324,8 +388,10 @@ def main(argv=None) -> int:
                     coords={"sweep": ("sweep", np.array([w["sweep"] for w in rows], dtype=object))})
     for k in ds.data_vars:
         ds[k].attrs["long_name"] = k.replace("_", " ")
-        if k.startswith(("t_", "cpu_")):
+        if k.startswith(("t_", "cpu_", "write_")):
             ds[k].attrs["units"] = "s"
+        elif k == "block_mb":
+            ds[k].attrs["units"] = "MiB"
     ds.attrs.update(title="chainode symmetric sweeps: with and without symmetry", rtol=RTOL, workers=args.workers,
                     block_size=args.block_size, load_average_start=load_start, load_average_end=load_average(),
                     cores=os.cpu_count() or 0,
