@@ -307,6 +307,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 finish_block(b)
         queue = [i for b in todo if b not in done for i in spec.block_points(b) if i not in have]
         block_of = {i: b for b in todo for i in spec.block_points(b)}
+        missing = {b: sum(i not in have for i in spec.block_points(b)) for b in todo}   # points each block awaits
         methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in queue})
         t_plan = time.perf_counter()
         groups = plan_groups(spec, layout, fraction=spec.verify)[0] if spec.use_symmetry and queue else []
@@ -319,13 +320,14 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             nonlocal computed, failed
             if not journaled:
                 journal.write(i, record)      # on disk as soon as it is back
+            b, new = block_of[i], i not in have
+            missing[b] -= new
             have[i] = record
             computed += 1
             failed += not record["stats"]["success"]
             tally[record_kind(record)] += 1
             bar.update(1)
-            b = block_of[i]
-            return b if all(j in have for j in spec.block_points(b)) else None
+            return b if new and missing[b] == 0 else None
 
         def finish_group(g: Group) -> None:
             state = pending[g.rep]
