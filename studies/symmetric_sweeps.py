@@ -17,7 +17,9 @@ steel beads), ``dp5`` at rtol 1e-12, 201 output times of beads 1, 20, 28, 120 an
 
 Each sweep runs with symmetry (one representative solved, the other points rescaled;
 ``verify = 0``, and once more with the default ``verify`` fraction) a few times, median wall
-time, with where it went (planning, solving, rescaling, writing the block files); and without
+time, with where it went (planning, solving, rescaling, writing the block files), and as many
+times in one process (``workers = 1``: the parent solves and writes everything, what the pool's
+workers share otherwise); and without
 symmetry on every point (``--direct N``: on N evenly spread points only, the direct sweep's
 time then *extrapolated* from their time per point, which overstates it: the pool's start is
 spread over fewer points). Both runs use the same executor (a pool of ``--workers``
@@ -174,6 +176,7 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
         sym_times.append(t), sym_cpu.append(c), sym_results.append(r)
         if k:
             shutil.rmtree(tmp / f"{name}_sym{k}")
+    one = [timed(spec, tmp / f"{name}_one", 1)[0] for _ in range(repeats)]   # in this process: the parent writes
     t_verify, _, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n_direct, n))).astype(int))
     direct_spec = make(values[pick], block_size, use_symmetry=False)
@@ -194,6 +197,7 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     phases = phase_times(sym_results)
     paths = write_paths(tmp / f"{name}_sym0" / "block_000000.nc", tmp)
     return {"sweep": name, "n_points": n, "n_direct": len(pick), "t_sym": t_sym, "t_sym_min": min(sym_times),
+            "t_sym_one": statistics.median(one),
             "cpu_sym": c_sym, "t_writing": phases["writing"], "t_planning": phases["planning"],
             "t_solving": phases["solving"], "t_rescaling": phases["rescaling"],
             "t_verify": t_verify, "n_verified": rv.verified, "verify_residual": rv.verify_residual,
@@ -301,6 +305,10 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"[{w['t_writing']:5.2f} {w['t_planning']:5.2f} {w['t_solving']:5.2f} {w['t_rescaling']:5.2f}]"
                      f"        {how} {w['speedup']:7.0f}x {w['speedup_cpu']:9.0f}x   {w['speedup_verify']:6.0f}x "
                      f"({w['n_verified']}, {w['verify_residual']:.1e}, {w['verify_floor']:.1e}, {w['flagged']})")
+    lines.append("the symmetric sweep in one process (workers = 1: the parent solves and writes every block), "
+                 "beside the pool's (its workers write the blocks complete together, and record a long union in "
+                 "parts): " + ", ".join(f"{w['sweep']} {w['t_sym_one']:.2f} s against {w['t_sym']:.2f} s"
+                                        for w in rows))
     lines.append("one block file written (median of 5, ms): through the package (xarray, the package's encoding, "
                  "atomic and flushed to disk) / xarray with the same encoding / netCDF4 directly, the same filters "
                  "(zlib, shuffle, Fletcher-32) and chunks / netCDF4 without filters")

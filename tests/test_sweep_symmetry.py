@@ -319,9 +319,11 @@ def _logging_write(ds, path):
 
 
 def _logged_writes(monkeypatch, log):
-    """Make every block write (parent or pool worker, forked after this) log its process id to ``log``."""
+    """Make every block write (parent or pool worker, forked after this) log its process id to ``log``; start a
+    pool for the writes of a sweep of any size."""
     from chainode.sweeps import writer
 
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 0)
     monkeypatch.setenv("CHAINODE_TEST_WRITE_LOG", str(log))
     monkeypatch.setattr(writer, "write_block", _logging_write)
 
@@ -357,6 +359,8 @@ def test_blocks_complete_together_are_written_by_the_pool_and_are_the_same_files
 
 
 def test_a_failing_write_on_the_pool_leaves_no_file_and_stops_the_sweep(tmp_path, monkeypatch):
+    import os
+
     from chainode import encoding
 
     original = encoding.to_netcdf
@@ -370,10 +374,14 @@ def test_a_failing_write_on_the_pool_leaves_no_file_and_stops_the_sweep(tmp_path
 
     spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
     out = tmp_path / "s"
+    log = tmp_path / "writers.log"
     with monkeypatch.context() as m:
+        _logged_writes(m, log)
         m.setattr(encoding, "to_netcdf", failing)
         with pytest.raises(cn.WriteError, match=r"block_000002\.nc.*No space left on device.*left as it was"):
             sweep(spec, out, workers=2, progress=False)
+    writers = [int(x) for x in log.read_text().split()] if log.exists() else []
+    assert os.getpid() not in writers                # whatever was written, the pool wrote
     assert not (out / "block_000002.nc").exists()
     assert not list(out.glob(".*.tmp"))              # no partial file, no temporary file
     for p in out.glob("block_*.nc"):                 # what was written is whole
@@ -446,3 +454,16 @@ def test_a_long_recording_is_made_in_parts_on_the_pool(tmp_path, monkeypatch):
     assert extra.pop("record_parts") == 2 and extra == json.loads(str(b.solver_extra.values[rep]))
     drop = ["wall_time", "solver_extra"]
     xr.testing.assert_identical(a.drop_vars(drop), b.drop_vars(drop))
+
+
+def test_a_small_sweep_of_one_group_starts_no_pool_to_write(tmp_path, monkeypatch):
+    import os
+
+    log = tmp_path / "writers.log"
+    _logged_writes(monkeypatch, log)
+    from chainode.sweeps import writer
+
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 10**9)
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
+    assert sweep(spec, tmp_path / "s", workers=2, progress=False).complete
+    assert [int(x) for x in log.read_text().split()] == [os.getpid()] * 4

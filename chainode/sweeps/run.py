@@ -22,12 +22,14 @@ import numpy as np
 from ..errors import ChainodeError, DataError, InputError
 from ..params import solver_settings
 from ..progress import progress_bar
+from . import writer as writer_module
 from .executors import _InlineExecutor, cpu_count, executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates
 from .symmetry import (
     Group,
+    bytes_per_time,
     floor_params,
     member_records,
     merge_extra,
@@ -360,8 +362,9 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             return record_parts(spec.point_params(g.rep), g.union, n)
 
         split_single = single and jobs[0][0] == "group" and parts_of(jobs[0][2], workers or cpu_count()) is not None
-        if single and len({block_of[i] for i in queue}) < 2 and not split_single:
-            workers = 1                       # one task (a single group) and one block: no pool to start for it
+        small = len(queue) * layout.times.size * bytes_per_time(layout) < writer_module.PARALLEL_MIN_BYTES
+        if single and (len({block_of[i] for i in queue}) < 2 or small) and not split_single:
+            workers = 1                       # one task (a single group), little to write: no pool to start for it
         if jobs and local and workers != 1 and len(todo) > 1:
             load_write_modules()              # before the pool's workers are forked: they inherit it
         if jobs:

@@ -61,6 +61,7 @@ __all__ = [
     "FLOOR_FACTOR",
     "merge_extra",
     "MAX_UNION_BYTES",
+    "bytes_per_time",
     "Group",
     "symmetry_key",
     "plan_groups",
@@ -400,7 +401,7 @@ def _verify_choice(members: Sequence[int], factors: Sequence[float], fraction: f
     return tuple(members[rest[k]] for k in picks)
 
 
-def _bytes_per_time(layout) -> int:
+def bytes_per_time(layout) -> int:
     """Bytes the recording of one output time takes (every recorded array, and the time)."""
     q = set(layout.quantities)
     per_bead = sum(name in q for name in ("displacement", "velocity"))
@@ -411,7 +412,7 @@ def _bytes_per_time(layout) -> int:
 def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], layout, fraction: float) -> list[Group]:
     """The groups of one set of images (split where one union would exceed :data:`MAX_UNION_BYTES`)."""
     t0 = float(layout.t_start)
-    most = max(2, MAX_UNION_BYTES // _bytes_per_time(layout))
+    most = max(2, MAX_UNION_BYTES // bytes_per_time(layout))
     out: list[Group] = []
     start = 0
     while start < len(members):

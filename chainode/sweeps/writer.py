@@ -30,7 +30,12 @@ from pathlib import Path
 from ..errors import WriteError
 from .store import write_block
 
-__all__ = ["WRITES_IN_FLIGHT_PER_WORKER", "BlockWriter", "load_write_modules"]
+__all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockWriter", "load_write_modules"]
+
+#: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
+#: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
+#: writes saves (compressing ~60 MB/s per core).
+PARALLEL_MIN_BYTES = 8 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
 #: until its worker has it).
