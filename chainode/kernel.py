@@ -210,11 +210,13 @@ def wall_row(P, s):
 
 
 @_jit
-def _overlap(P, c, y):
-    """Overlap (m) of bead–bead contact ``c`` in the state ``y``; no static part in the plain layout."""
+def _overlap(P, c, y, off):
+    """Overlap (m) of bead–bead contact ``c`` in the state ``y`` of the beads from ``off`` on (bead ``i`` at
+    ``y[2 (i − off)]``); no static part in the plain layout."""
+    j = 2 * (c - off)
     if _general(P.spec):
-        return P.delta0[c] + y[2 * c] - y[2 * c + 2]
-    return y[2 * c] - y[2 * c + 2]
+        return P.delta0[c] + y[j] - y[j + 2]
+    return y[j] - y[j + 2]
 
 
 @_jit
@@ -225,50 +227,55 @@ def contact_force(P, c, d, dd):
 
 
 @_jit
-def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi):
+def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi, off=0):
     """``dy/dt`` of the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1`` (in place).
 
-    Only ``dydt[2 lo : 2 hi]`` is written; ``y`` is the full state, and a contact
+    ``y`` and ``dydt`` hold the beads from ``off`` on: bead ``i`` at ``y[2 (i − off)]`` (``off = 0``: the
+    full state; a window's integrator keeps a buffer around the window and passes its first bead).
+    Only ``dydt[2 (lo − off) : 2 (hi − off)]`` is written; a contact
     reaching outside the window (``c_lo = lo − 1`` or ``c_hi = hi``) reads the
     neighbour's state from ``y`` and acts on the bead inside only. A contact
     left out (``c_lo = lo``: the window's left end free) exerts no force. The walls and
     external forces act when bead 1 or bead M is in the window. ``c_lo`` is ``lo − 1`` or
     ``lo``, ``c_hi`` is ``hi − 1`` or ``hi``. :func:`rhs` is this function over the whole
-    chain (``0, M, 0, M − 1``): the equations are written once.
+    chain (``0, M, 0, M − 1``, offset 0: a constant there): the equations are written once.
 
     One pass over the beads: each contact force is evaluated once, applied to the bead on
     its left and carried to the bead on its right, and the sum scaled by ``1/m`` at once.
 
-    A state one longer than ``2M`` carries the dissipated work: its rate, the power
-    dissipated by the contacts ``c_lo .. c_hi−1`` and the background damping of the beads
-    ``lo .. hi−1`` (:func:`window_power`), is written to ``dydt[2M]``.
+    A state of odd length carries the dissipated work as its last entry (``2M`` for the full
+    state): its rate, the power dissipated by the contacts ``c_lo .. c_hi−1`` and the background
+    damping of the beads ``lo .. hi−1`` (:func:`window_power`), is written to the last entry of ``dydt``.
     """
     M = P.inv_mass.shape[0]
     f_left = 0.0
     if c_lo < lo and c_lo < c_hi:            # contact lo−1: acts on bead lo only
-        f_left = contact_force(P, c_lo, _overlap(P, c_lo, y), y[2 * c_lo + 1] - y[2 * c_lo + 3])
+        j = 2 * (c_lo - off)
+        f_left = contact_force(P, c_lo, _overlap(P, c_lo, y, off), y[j + 1] - y[j + 3])
     for i in range(lo, hi):
+        j = 2 * (i - off)
         f_right = 0.0
         if i < c_hi:                         # contact i: on bead i now, on bead i+1 next
-            f_right = contact_force(P, i, _overlap(P, i, y), y[2 * i + 1] - y[2 * i + 3])
+            f_right = contact_force(P, i, _overlap(P, i, y, off), y[j + 1] - y[j + 3])
         acc = f_left - f_right
         if _general(P.spec):
             if i == 0 and P.wall[0] != 0:
-                acc += contact_force(P, M - 1, P.wall_delta0[0] - y[0], -y[1])
+                acc += contact_force(P, M - 1, P.wall_delta0[0] - y[j], -y[j + 1])
             if i == M - 1 and P.wall[1] != 0:
-                acc -= contact_force(P, M, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
+                acc -= contact_force(P, M, P.wall_delta0[1] + y[j], y[j + 1])
             if i == 0:
                 acc += P.external[0]
             if i == M - 1:
                 acc += P.external[1]
-        dydt[2 * i] = y[2 * i + 1]
+        dydt[j] = y[j + 1]
         if _general(P.spec):
-            acc -= P.drag[i] * y[2 * i + 1]
-        dydt[2 * i + 1] = acc * P.inv_mass[i]
+            acc -= P.drag[i] * y[j + 1]
+        dydt[j + 1] = acc * P.inv_mass[i]
         f_left = f_right
     if _dissipative(P.kinds) or _general(P.spec):    # (compiled out for free, undamped elastic chains)
-        if dydt.shape[0] > 2 * M:                     # the dissipated work is a state
-            dydt[2 * M] = window_power(y, P, lo, hi, c_lo, c_hi)
+        n = dydt.shape[0]
+        if n % 2 == 1:                                # the dissipated work is a state
+            dydt[n - 1] = window_power(y, P, lo, hi, c_lo, c_hi, off)
 
 
 @_jit
@@ -359,10 +366,11 @@ def frequency_bound_sq_at(d, d_left, d_right, P):
 
 
 @_jit
-def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
+def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1, doff=0):
     """The Gershgorin bound of :func:`frequency_bound_sq_at` over the rows (beads) ``i0 .. i1−1`` (s-2).
 
-    Reads the overlaps ``d[i0−1 .. i1−1]`` (m; global contact indices) that touch those beads.
+    Reads the overlaps (m) of the contacts ``i0−1 .. i1−1`` that touch those beads, contact ``c`` at
+    ``d[c − doff]`` (``doff = 0``: global contact indices).
     """
     M = P.inv_mass.shape[0]
     s_left = 0.0          # stiffness of the contact on the left of bead i
@@ -371,12 +379,12 @@ def frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1):
         if P.wall[0] != 0:
             s_left = contact_stiffness(P, M - 1, d_left, 0.0)
     elif i0 < i1:
-        s_left = contact_stiffness(P, i0 - 1, d[i0 - 1], 0.0)
+        s_left = contact_stiffness(P, i0 - 1, d[i0 - 1 - doff], 0.0)
         off_left = s_left * math.sqrt(P.inv_mass[i0 - 1] * P.inv_mass[i0])
     best = 0.0
     for i in range(i0, i1):
         if i < M - 1:
-            s_right = contact_stiffness(P, i, d[i], 0.0)
+            s_right = contact_stiffness(P, i, d[i - doff], 0.0)
             off_right = s_right * math.sqrt(P.inv_mass[i] * P.inv_mass[i + 1])
         else:
             s_right = contact_stiffness(P, M, d_right, 0.0) if P.wall[1] != 0 else 0.0
@@ -399,15 +407,19 @@ def frequency_bound_sq(y, P, work):
 
 
 @_jit
-def frequency_bound_sq_window(y, P, work, lo, hi):
+def frequency_bound_sq_window(y, P, work, lo, hi, off=0):
     """:func:`frequency_bound_sq_rows` of the beads ``lo .. hi−1`` at the state ``y`` (s-2).
 
-    Fills ``work[c]`` (m) for the contacts touching the window only.
+    ``y`` holds the beads from ``off`` on (:func:`rhs_window`). Fills ``work[c − off]`` (m) for the
+    contacts ``c`` touching the window only.
     """
     M = P.inv_mass.shape[0]
     for c in range(max(lo - 1, 0), min(hi, M - 1)):
-        work[c] = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-    return frequency_bound_sq_rows(work, P.wall_delta0[0] - y[0], P.wall_delta0[1] + y[2 * M - 2], P, lo, hi)
+        j = 2 * (c - off)
+        work[c - off] = P.delta0[c] + y[j] - y[j + 2]
+    d_left = P.wall_delta0[0] - y[0] if lo == 0 else 0.0            # read only with bead 1 in the window
+    d_right = P.wall_delta0[1] + y[2 * (M - 1 - off)] if hi == M else 0.0
+    return frequency_bound_sq_rows(work, d_left, d_right, P, lo, hi, off)
 
 
 def banded_to_dense(ab: np.ndarray, lband: int = LBAND, uband: int = UBAND) -> np.ndarray:
@@ -513,24 +525,26 @@ def dissipated_power(y, P):
 
 
 @_jit
-def window_power(y, P, lo, hi, c_lo, c_hi):
+def window_power(y, P, lo, hi, c_lo, c_hi, off=0):
     """:func:`dissipated_power` of the contacts ``c_lo .. c_hi−1`` and the beads ``lo .. hi−1`` (W).
 
-    The walls count when bead 1 or bead M is among the beads; the background damping of
-    bead ``i`` dissipates ``η_i v_i²``.
+    ``y`` holds the beads from ``off`` on (:func:`rhs_window`). The walls count when bead 1 or
+    bead M is among the beads; the background damping of bead ``i`` dissipates ``η_i v_i²``.
     """
     M = P.inv_mass.shape[0]
     w = 0.0
     for c in range(c_lo, c_hi):
-        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        w += contacts.power(P.kinds, P.law[c], P.par, c, d, y[2 * c + 1] - y[2 * c + 3])
+        j = 2 * (c - off)
+        d = P.delta0[c] + y[j] - y[j + 2]
+        w += contacts.power(P.kinds, P.law[c], P.par, c, d, y[j + 1] - y[j + 3])
     for i in range(lo, hi):
-        v = y[2 * i + 1]
+        v = y[2 * (i - off) + 1]
         w += P.drag[i] * v * v
-    if lo == 0 and hi > 0 and P.wall[0] != 0:
+    if lo == 0 and hi > 0 and P.wall[0] != 0:      # (bead 1 in the window: off = 0)
         w += contacts.power(P.kinds, P.law[M - 1], P.par, M - 1, P.wall_delta0[0] - y[0], -y[1])
     if hi == M and lo < M and P.wall[1] != 0:
-        w += contacts.power(P.kinds, P.law[M], P.par, M, P.wall_delta0[1] + y[2 * M - 2], y[2 * M - 1])
+        j = 2 * (M - 1 - off)
+        w += contacts.power(P.kinds, P.law[M], P.par, M, P.wall_delta0[1] + y[j], y[j + 1])
     return w
 
 

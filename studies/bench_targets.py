@@ -12,7 +12,9 @@ P1 (reference container, M = 140, T = 2 program time units, 201 outputs, error 1
     ``kernel.rhs`` call in a compiled loop (median over states of the run); target <= 1.5x.
 P3 (traverse of a uniform steel chain, beads 1, M/2, M recorded, dp5 rtol 1e-8, active window)
     M = 1e4, 1e5, 1e6, each in its own process: wall time (target <= 1.5 s at 1e5, <= 20 s
-    at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS.
+    at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS; and the
+    solve's memory split into (a) the chain's description, (b) the frozen beads' state (both
+    O(M) by nature) and (c) the rest, which should be flat in M (O(window + recorded)).
 CVODE Adams, direct path
     At equal error 1e-4: its time against ``dp5`` (best and safe tolerance); its time split
     into ours (RHS calls times the cost of one compiled callback, measured by calling the
@@ -321,21 +323,53 @@ def _rss_mb() -> float:
     return float("nan")
 
 
+def _array_bytes(obj) -> int:
+    """Bytes of the numpy arrays among the fields of ``obj`` (a NamedTuple or a dataclass)."""
+    values = obj if isinstance(obj, tuple) else vars(obj).values()
+    return sum(v.nbytes for v in values if isinstance(v, np.ndarray))
+
+
 def p3_child(M: int, repeats: int) -> None:
-    """Run in a fresh process: one traverse, warm-up included; prints a JSON line."""
+    """Run in a fresh process: one traverse, warm-up included; prints a JSON line.
+
+    The memory of the traced solve is split into (a) the chain's own description (the
+    KernelParams the solve builds; the Chain's arrays, made before it, are counted beside),
+    (b) what an exact freeze needs per bead (the frozen beads' ballistic state) and (c) the
+    rest, with the parts of (c) known to span the chain (output rows, atol, initial state).
+    """
     import resource
     import tracemalloc
+
+    from chainode.solvers import _active, compiled
 
     warnings.simplefilter("ignore")
     scene = traverse_scene(M)
     small = traverse_scene(200)
     kw = {"rtol": 1e-8, "active": True}      # ~15 steps a bead: the default step limit follows M
     cn.solve(small, "dp5", **kw)                                    # compile / load the cache outside the timing
+    made = []
+    new_active_work = _active.new_active_work
+
+    def keep(*args, **kwargs):                                      # the run's ActiveWork, to measure (b)
+        made.append(new_active_work(*args, **kwargs))
+        return made[-1]
+
     rss_before = _rss_mb()
+    _active.new_active_work = keep
     tracemalloc.start()                                             # numpy's arrays are traced too
-    cn.solve(scene, "dp5", **kw)
-    traced_peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tr = cn.solve(scene, "dp5", **kw)
+    traced_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
+    _active.new_active_work = new_active_work
+    P = scene.kernel_params()
+    aw = made[-1]
+    n_state = kernel.state_size(P)
+    params_b = _array_bytes(P)                                      # (a), built inside the solve
+    chain_b = _array_bytes(scene.model_chain)                       # (a), the user's, made before it
+    freeze_b = aw.xf.nbytes + aw.vf.nbytes + aw.tf.nbytes           # (b)
+    rest_b = traced_peak - params_b - freeze_b                      # (c)
+    rows = compiled._buffer(scene.times.size, n_state).shape[0]
+    spans = {"output rows": rows * n_state * 8, "atol": n_state * 8, "initial state": n_state * 8}
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -345,9 +379,10 @@ def p3_child(M: int, repeats: int) -> None:
     reached = bool(np.nanmax(np.abs(tr.velocity[:, -1])) > 0.1 * V0)
     print(json.dumps({"M": M, "wall": statistics.median(times), "walls": times, "steps": tr.stats.nsteps,
                       "attempts": tr.stats.nsteps + tr.stats.nreject, "mean": ex["active_mean"],
+                      "buffer_beads": ex["buffer_beads"],
                       "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "rss_before": rss_before,
-                      "traced_mb": traced_peak,
-                      "reached": reached, "energy_error": float(tr.energy_error)}))
+                      "traced_mb": traced_peak / 2**20, "params_b": params_b, "chain_b": chain_b, "freeze_b": freeze_b,
+                      "rest_b": rest_b, "spans": spans, "reached": reached, "energy_error": float(tr.energy_error)}))
 
 
 def p3(sizes, repeats: int) -> None:
@@ -376,14 +411,34 @@ def p3(sizes, repeats: int) -> None:
     if len(ms) > 1:
         per = [rows[m]["wall"] / m for m in ms]
         say(f"  cost per bead from M = {ms[0]} to {ms[-1]}: x{per[-1] / per[0]:.2f} (linear in M: x1)")
-    if ms:
-        M = ms[-1]
-        mb = rows[M]["traced_mb"]
-        n_out = traverse_scene(M).times.size
-        rows_mb = n_out * 2 * M * 8 / 2**20
-        say(f"  memory at M = {M}: {mb:.0f} MB of solve arrays, {mb * 2**20 / M:.0f} B a bead. Not O(M x n_out) "
-            f"({n_out} full output rows would be {rows_mb:.0f} MB): met. O(window + recorded): NOT met, the chain's "
-            "parameters and the dp5 work vectors (state, stages, dense output) span the whole chain")
+    if not ms:
+        return
+    say("\n  memory of the solve, split: (a) the chain's own description (KernelParams built by the solve; the")
+    say("  Chain's arrays, made before it, beside), (b) what an exact freeze needs per bead (the frozen beads'")
+    say("  ballistic state), (c) everything else = solve MB - (a) - (b), of which the parts that span the chain")
+    say(f"  {'M':>8s} {'(a) B/bead':>10s} {'Chain B/bead':>12s} {'(b) B/bead':>10s} {'(c) MB':>8s} "
+        f"{'output rows':>11s} {'atol':>6s} {'y0':>6s} {'(c) rest MB':>11s} {'buffer':>6s} {'peak RSS MB':>11s}")
+    for M in ms:
+        r = rows[M]
+        sp = r["spans"]
+        rest = r["rest_b"] - sum(sp.values())
+        say(f"  {M:8d} {r['params_b'] / M:10.1f} {r['chain_b'] / M:12.1f} {r['freeze_b'] / M:10.1f} "
+            f"{r['rest_b'] / 2**20:8.2f} {sp['output rows'] / 2**20:11.2f} {sp['atol'] / 2**20:6.2f} "
+            f"{sp['initial state'] / 2**20:6.2f} {rest / 2**20:11.2f} {r['buffer_beads']:6d} {r['rss_mb']:11.0f}")
+    lo_m, hi_m = ms[0], ms[-1]
+    c_lo, c_hi = rows[lo_m]["rest_b"], rows[hi_m]["rest_b"]
+    flat = c_hi <= 1.25 * c_lo + 2**20
+    say(f"  (c) from M = {lo_m} to {hi_m}: {c_lo / 2**20:.2f} -> {c_hi / 2**20:.2f} MB (flat in M, "
+        f"O(window + recorded): {'met' if flat else 'NOT met'})")
+    r = rows[hi_m]
+    rest = [r2["rest_b"] - sum(r2["spans"].values()) for r2 in (rows[lo_m], r)]
+    say(f"  (a) {r['params_b'] / hi_m:.0f} B a bead (KernelParams) + {r['chain_b'] / hi_m:.0f} B a bead (Chain); "
+        f"(b) {r['freeze_b'] / hi_m:.0f} B a bead (x, v, t of each frozen bead)")
+    if not flat:
+        say(f"  what spans the chain in (c): the output buffer's full-chain rows (the recorder computes each output's "
+            f"energy from the whole state), atol (one per state, from the solver contract) and the initial state; "
+            f"without them (c) goes {rest[0] / 2**20:.2f} -> {rest[1] / 2**20:.2f} MB (the window's work buffer, "
+            f"{r['buffer_beads']} beads, and the rest)")
 
 
 def main(argv=None) -> int:

@@ -279,3 +279,109 @@ def test_step_limit_scales_with_the_chain_and_its_message_names_the_value_needed
         need = int(msg.split("pass max_num_steps=")[1].split(";")[0])
         full = cn.solve(scene, method=method, active=True)
         assert full.stats.success and need > full.stats.nsteps
+
+
+# ------------------------------------------------------------------ the work buffer
+def test_rhs_window_on_a_buffer_is_the_full_rhs_on_the_window():
+    """A buffer holding the beads from ``off`` on gives the derivatives the full state gives."""
+    chain = cn.Chain.uniform(30, left_wall="rigid", right_wall="same", static_force=2.0,
+                             law=cn.ViscoelasticHertz(damping_time=2e-8), background_damping=0.01)
+    P = chain.kernel_params()
+    M = chain.n_beads
+    rng = np.random.default_rng(5)
+    y = np.zeros(2 * M + 1)
+    y[0:2 * M:2] = rng.normal(scale=1e-6, size=M)
+    y[1:2 * M:2] = rng.normal(size=M)
+    full = np.empty(2 * M + 1)
+    for lo, hi in [(0, 7), (4, 12), (20, M), (0, M)]:
+        c_lo, c_hi = max(lo - 1, 0), min(hi, M - 1)
+        kernel.rhs_window(y, full, P, lo, hi, c_lo, c_hi)
+        off = max(lo - 1, 0)
+        end = min(hi + 1, M)
+        buf = np.concatenate([y[2 * off:2 * end], y[2 * M:]])
+        part = np.full(buf.shape, np.nan)
+        kernel.rhs_window(buf, part, P, lo, hi, c_lo, c_hi, off)
+        np.testing.assert_array_equal(part[2 * (lo - off):2 * (hi - off)], full[2 * lo:2 * hi])
+        assert part[-1] == full[-1]                                   # the dissipated power
+        w_full, w_buf = np.zeros(M), np.zeros(M)
+        assert (kernel.frequency_bound_sq_window(buf, P, w_buf, lo, hi, off)
+                == kernel.frequency_bound_sq_window(y, P, w_full, lo, hi))
+
+
+def _works(monkeypatch):
+    """Every work tuple the compiled runs create (through new_work and the buffer's enlargements)."""
+    from chainode.solvers import _dopri, _verlet
+    made = []
+
+    def keep(make):
+        def wrapped(*args, **kw):
+            out = make(*args, **kw)
+            made.append(out[0] if isinstance(out, tuple) and not hasattr(out, "_fields") else out)
+            return out
+        return wrapped
+
+    for mod, name in ((_dopri, "new_work"), (_verlet, "new_work"), (_active, "enlarge_dp5"),
+                      (_active, "enlarge_verlet")):
+        monkeypatch.setattr(mod, name, keep(getattr(mod, name)))
+    return made
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+def test_work_arrays_of_a_long_chain_span_the_window_not_the_chain(method, monkeypatch):
+    """10^5 beads, a wave over its first 3000: the integrator's vectors hold a buffer of a few windows."""
+    M = 100_000
+    scene = cn.Scene(cn.Chain.uniform(M), impact_velocity=0.2, t_end=_solitary_time(3000), n_out=5,
+                     beads=[1, 1500, M])
+    made = _works(monkeypatch)
+    kw = {"rtol": 1e-8} if method == "dp5" else {}
+    tr = _solve(scene, method=method, active=True, **kw)
+    ex = tr.stats.extra
+    assert tr.stats.success and ex["active_final"][0] > 2500 and ex["buffer_moves"] > 10
+    assert ex["buffer_beads"] <= 4 * ex["active_max"] and ex["active_max"] < 30
+    assert made
+    for w in made:
+        sizes = [a.size for a in w if isinstance(a, np.ndarray)]
+        assert max(sizes) <= 6 * (2 * ex["buffer_beads"] + 1)      # DP5's stage block: 6 vectors
+        assert max(sizes) < 1e-2 * 2 * M
+
+
+_BUFFER_SCENES = {
+    "uniform": lambda: cn.Scene(cn.Chain.uniform(600), impact_velocity=0.2, t_end=_solitary_time(450), n_out=9),
+    "reflected": lambda: cn.Scene(cn.Chain.uniform(400, right_wall="rigid"), impact_velocity=0.2,
+                                  t_end=_solitary_time(560), n_out=21),
+    "damped": lambda: cn.Scene(cn.Chain.uniform(500, background_damping=0.05), impact_velocity=0.2,
+                               t_end=_solitary_time(100), n_out=11),
+}
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+@pytest.mark.parametrize("name", sorted(_BUFFER_SCENES))
+def test_a_moving_buffer_gives_the_results_of_a_buffer_spanning_the_chain(name, method, monkeypatch):
+    """The window crosses the buffer's ends many times (a buffer of a few beads, moved and enlarged;
+    the reflected wave moves it back): the run is the one of a buffer that is the whole chain, bit for bit."""
+    scene = _BUFFER_SCENES[name]()
+    kw = {"rtol": 1e-8} if method == "dp5" else {}
+    monkeypatch.setattr(_active, "BUFFER_MIN", scene.chain.n_beads)
+    whole = _solve(scene, method=method, active=True, **kw)
+    monkeypatch.setattr(_active, "BUFFER_MIN", 1)
+    moved = _solve(scene, method=method, active=True, **kw)
+    assert whole.stats.extra["buffer_beads"] == scene.chain.n_beads and whole.stats.extra["buffer_moves"] == 0
+    assert moved.stats.extra["buffer_moves"] > 0 and moved.stats.extra["buffer_beads"] < scene.chain.n_beads
+    for q in ("displacement", "velocity", "energy", "dissipated"):
+        a, b = getattr(whole, q), getattr(moved, q)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_array_equal(a, b)
+    assert whole.stats.nsteps == moved.stats.nsteps and whole.stats.nreject == moved.stats.nreject
+    same = ("bead_rhs", "n_freeze", "n_thaw", "n_grow", "n_retry", "active_mean", "active_final")
+    assert {k: whole.stats.extra[k] for k in same} == {k: moved.stats.extra[k] for k in same}
+
+
+def test_the_buffer_of_a_precompressed_chain_becomes_the_chain():
+    """The window spreads to every bead of a loaded chain: its buffer is then the chain."""
+    chain = cn.Chain.uniform(300, right_wall="same", static_force=1.0)
+    c0 = D * math.sqrt(1.5 * chain.k[0] * math.sqrt(chain.delta0[0]) / chain.mass[0])
+    scene = cn.Scene(chain, impact_velocity=0.05, t_end=320 * D / c0, n_out=5)
+    for method in ("dp5", "verlet"):
+        ex = _solve(scene, method=method, active=True).stats.extra
+        assert ex["active_final"][1] == chain.n_beads and ex["buffer_beads"] == chain.n_beads

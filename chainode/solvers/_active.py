@@ -58,8 +58,9 @@ from .. import kernel
 from .._jit import njit
 from . import _dopri, _verlet
 
-__all__ = ["ActiveWork", "new_active_work", "initial_window", "dp5_initial_step", "advance_dp5",
-           "advance_verlet", "REST_BUFFER", "GROW", "ETA", "FREEZE_FRACTION", "APPROACH_FRACTION", "active_stats"]
+__all__ = ["ActiveWork", "new_active_work", "initial_window", "window_state", "enlarge_dp5", "dp5_initial_step",
+           "advance_dp5", "advance_verlet", "REST_BUFFER", "GROW", "ETA", "FREEZE_FRACTION", "APPROACH_FRACTION",
+           "WORK_FULL", "BUFFER_MIN", "active_stats"]
 
 _jit = njit
 
@@ -83,52 +84,135 @@ APPROACH_FRACTION = 0.1
 THAW_LOOKAHEAD = 2.0
 
 # slots of ActiveWork.iw
-LO, HI, NORM_CHAIN, N_FREEZE, N_THAW, N_GROW, N_RETRY, SUM_ACTIVE, MAX_ACTIVE, N_STEPS, BEAD_RHS = range(11)
+(LO, HI, NORM_CHAIN, N_FREEZE, N_THAW, N_GROW, N_RETRY, SUM_ACTIVE, MAX_ACTIVE, N_STEPS, BEAD_RHS,
+ OFF, NB, ALLOW_FREEZE, N_SHIFT, SUB_N, SUB_K) = range(17)
+# slots of ActiveWork.fs: where an interrupted Verlet interval started, and its step
+SUB_T, SUB_H = range(2)
 # stage times of DOPRI5 (c_1 .. c_7) for the checks at the window's ends
 _C = np.array([0.0, _dopri.C2, _dopri.C3, _dopri.C4, _dopri.C5, 1.0, 1.0])
 
+#: Status of :func:`advance_dp5` and :func:`advance_verlet`: the work vectors' buffer is too short for
+#: the window; enlarge it (:func:`enlarge_dp5`, :func:`enlarge_verlet`) and call again.
+WORK_FULL = 2
+#: Beads of the smallest work buffer of a window-relative integration.
+BUFFER_MIN = 64
+
 
 class ActiveWork(NamedTuple):
-    """The window and the frozen beads.
+    """The window, the frozen beads and the work buffer.
 
     ``iw`` integers (window ``[lo, hi)``, the norm flag and counters: freezes, thaws,
     front extensions, repeated attempts, Σ and max of the window size over steps,
-    steps, bead-derivative evaluations); ``xf`` (m), ``vf`` (m s-1), ``tf`` (s) the
-    frozen beads' state and time of freezing; ``mvtol`` (N s) ``ETA m_i v_tol,i``
-    (divided by the step it is the negligible force); ``vtol`` (m s-1) the velocity
-    tolerance of each bead; ``c`` the DOPRI5 stage times; ``rate`` (s-1) ``η_i / m_i``,
-    the decay rate of a frozen bead's velocity under background damping.
+    steps, bead-derivative evaluations; then the buffer: its first bead ``off`` and its
+    length ``nb`` in beads, whether freezing is allowed in the next attempt, and the moves
+    of the buffer; the substeps of a Verlet output interval interrupted by :data:`WORK_FULL`, and
+    the next one); ``fs`` that interval's start and step (s); ``xf`` (m), ``vf`` (m s-1), ``tf`` (s)
+    the frozen beads' state and time
+    of freezing (one entry per bead of the chain: a frozen bead can thaw); the rest holds
+    the beads ``off .. off + nb − 1`` of the buffer only (bead ``i`` at ``i − off``):
+    ``atol`` the absolute tolerances of their states (interleaved, in the state's units;
+    the dissipated work's last, if it is a state), ``mvtol`` (N s) ``ETA m_i v_tol,i``
+    (divided by the step it is the negligible force), ``vtol`` (m s-1) their velocity
+    tolerance; ``c`` the DOPRI5 stage times.
     """
 
     iw: np.ndarray
+    fs: np.ndarray
     xf: np.ndarray
     vf: np.ndarray
     tf: np.ndarray
+    atol: np.ndarray
     mvtol: np.ndarray
     vtol: np.ndarray
     c: np.ndarray
-    rate: np.ndarray
 
 
 def initial_window(y0: np.ndarray) -> tuple[int, int]:
     """The first window: bead 1 up to the last bead not at rest in ``y0``, plus :data:`GROW` beads."""
     M = y0.shape[0] // 2
-    moving = np.flatnonzero((y0[0:2 * M:2] != 0.0) | (y0[1:2 * M:2] != 0.0))
-    last = int(moving[-1]) if moving.size else 0
-    return 0, min(M, last + 1 + GROW)
+    return 0, min(M, _last_moving(np.ascontiguousarray(y0, dtype=float), M) + 1 + GROW)
 
 
-def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, norm: str = "active") -> ActiveWork:
-    """A fresh :class:`ActiveWork` for the initial state ``y0`` and absolute tolerances ``atol``."""
-    M = y0.shape[0] // 2
+@_jit
+def _last_moving(y0, M):
+    """The last of the ``M`` beads not at rest in ``y0`` (0 if none), found without temporary arrays."""
+    for i in range(M - 1, -1, -1):
+        if y0[2 * i] != 0.0 or y0[2 * i + 1] != 0.0:
+            return i
+    return 0
+
+
+def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, norm: str = "active",
+                    buffer: int | None = None) -> ActiveWork:
+    """A fresh :class:`ActiveWork` for the initial state ``y0`` and absolute tolerances ``atol``.
+
+    ``buffer`` the beads of the work buffer (default: :data:`BUFFER_MIN`, or twice what the
+    first window needs; at most the chain); the buffer starts at bead 1.
+    """
+    M = P.inv_mass.shape[0]
     lo, hi = initial_window(y0)
-    iw = np.zeros(11, dtype=np.int64)
+    need = _need(lo, hi, M)[1]
+    nb = min(M, max(BUFFER_MIN, 2 * need) if buffer is None else max(int(buffer), need))
+    iw = np.zeros(17, dtype=np.int64)
     iw[LO], iw[HI], iw[NORM_CHAIN] = lo, hi, 1 if norm == "chain" else 0
-    vtol = np.asarray(atol, dtype=float)[1::2] * math.sqrt(2 * M)
-    mvtol = ETA * vtol / P.inv_mass
-    rate = np.ascontiguousarray(P.drag * P.inv_mass, dtype=float)
-    return ActiveWork(iw=iw, xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M), mvtol=mvtol, vtol=vtol, c=_C.copy(),
-                      rate=rate)
+    iw[OFF], iw[NB], iw[ALLOW_FREEZE] = 0, nb, 1
+    atol = np.ascontiguousarray(atol, dtype=float)
+    aw = ActiveWork(iw=iw, fs=np.zeros(2), xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M),
+                    atol=np.zeros(2 * nb + (atol.shape[0] - 2 * M)), mvtol=np.zeros(nb), vtol=np.zeros(nb), c=_C.copy())
+    _fill_tolerances(aw, atol, P)
+    return aw
+
+
+def window_state(y: np.ndarray, aw: ActiveWork) -> np.ndarray:
+    """The part of the chain's state ``y`` (interleaved, the dissipated work last if it is a state) that
+    the buffer of ``aw`` holds: the beads ``off .. off + nb − 1``, then the work."""
+    M = aw.xf.shape[0]
+    off, nb = int(aw.iw[OFF]), int(aw.iw[NB])
+    return np.concatenate([y[2 * off:2 * (off + nb)], y[2 * M:]])
+
+
+def _enlarged(aw: ActiveWork, P: kernel.KernelParams, atol: np.ndarray):
+    """A buffer twice as long (or twice what the window needs; at most the chain), placed as
+    :func:`_recentre` would place it: ``(aw with it, moved)``, ``moved(v)`` a buffer vector in the new one."""
+    M = P.inv_mass.shape[0]
+    iw = aw.iw
+    off, nb = int(iw[OFF]), int(iw[NB])
+    lo_need, hi_need = _need(iw[LO], iw[HI], M)
+    nb_new = min(M, max(2 * nb, 2 * (hi_need - lo_need)))
+    off_new = _placement(off, nb, lo_need, hi_need, nb_new, M)
+    a, b = max(off, off_new), min(off + nb, off_new + nb_new)   # beads in both buffers
+
+    def moved(v):
+        out = np.zeros(2 * nb_new + (v.shape[0] - 2 * nb))      # the dissipated work, if a state, last
+        if b > a:
+            out[2 * (a - off_new):2 * (b - off_new)] = v[2 * (a - off):2 * (b - off)]
+        out[2 * nb_new:] = v[2 * nb:]
+        return out
+
+    iw[OFF], iw[NB] = off_new, nb_new
+    aw2 = aw._replace(atol=moved(aw.atol), mvtol=np.zeros(nb_new), vtol=np.zeros(nb_new))
+    _fill_tolerances(aw2, np.ascontiguousarray(atol, dtype=float), P)
+    return aw2, moved
+
+
+def enlarge_dp5(w: _dopri.DP5Work, aw: ActiveWork, P: kernel.KernelParams,
+                atol: np.ndarray) -> tuple[_dopri.DP5Work, ActiveWork]:
+    """After :data:`WORK_FULL` from :func:`advance_dp5`: the work in a longer buffer (:func:`_enlarged`),
+    the same states (the stage and dense-output vectors are rewritten before they are read)."""
+    aw2, moved = _enlarged(aw, P, atol)
+    y = moved(w.y)
+    n = y.shape[0]
+    return w._replace(y=y, k1=moved(w.k1), y_stage=moved(w.y_stage), y_new=moved(w.y_new), k=np.zeros((6, n)),
+                      rcont=np.zeros((5, n))), aw2
+
+
+def enlarge_verlet(w: _verlet.VerletWork, aw: ActiveWork, P: kernel.KernelParams,
+                   atol: np.ndarray) -> tuple[_verlet.VerletWork, ActiveWork]:
+    """:func:`enlarge_dp5` for :func:`advance_verlet`."""
+    aw2, moved = _enlarged(aw, P, atol)
+    nb = int(aw2.iw[NB])
+    return w._replace(y=moved(w.y), dydt=moved(w.dydt), scratch=np.zeros(max(nb - 1, 1)),
+                      vhalf=np.zeros(max(nb, 1))), aw2
 
 
 def active_stats(aw: ActiveWork) -> dict:
@@ -140,7 +224,86 @@ def active_stats(aw: ActiveWork) -> dict:
             "active_max": int(max(iw[MAX_ACTIVE], iw[HI] - iw[LO])),
             "active_final": [int(iw[LO]), int(iw[HI])], "n_freeze": int(iw[N_FREEZE]),
             "n_thaw": int(iw[N_THAW]), "n_grow": int(iw[N_GROW]), "n_retry": int(iw[N_RETRY]),
-            "bead_rhs": int(iw[BEAD_RHS])}
+            "bead_rhs": int(iw[BEAD_RHS]), "buffer_beads": int(iw[NB]), "buffer_moves": int(iw[N_SHIFT])}
+
+
+# --------------------------------------------------------------- the buffer
+@_jit
+def _need(lo, hi, M):
+    """Beads ``[a, b)`` the buffer must hold around the window ``[lo, hi)`` of a chain of ``M`` beads
+    before an attempt: the frozen neighbour and the one behind it (a thaw), the bead ahead and
+    :data:`GROW` more (an extension of the front)."""
+    return max(lo - 2, 0), min(hi + GROW + 1, M)
+
+
+@_jit
+def _fits(iw, M):
+    """Whether the buffer of ``iw`` (:attr:`ActiveWork.iw`) holds what the window needs (:func:`_need`)."""
+    a, b = _need(iw[LO], iw[HI], M)
+    return iw[OFF] <= a and b <= iw[OFF] + iw[NB]
+
+
+@_jit
+def _placement(off, nb, a, b, nb_new, M):
+    """First bead of a buffer of ``nb_new`` beads that holds ``[a, b)``, the old one ``off .. off + nb − 1``:
+    three quarters of the room left on the side the window left the old buffer (its way)."""
+    room = nb_new - (b - a)
+    if b > off + nb:                # out at the front: the wave runs on
+        start = a - room // 4
+    else:                           # out at the back: it comes back
+        start = a - (room - room // 4)
+    return max(0, min(start, M - nb_new))
+
+
+@_jit
+def _fill_tolerances(aw, atol, P):
+    """The tolerances of the buffer's beads from the chain's ``atol`` (interleaved, the work last)."""
+    M = P.inv_mass.shape[0]
+    off, nb = aw.iw[OFF], aw.iw[NB]
+    sq = math.sqrt(2 * M)
+    for b in range(nb):
+        i = off + b
+        aw.atol[2 * b] = atol[2 * i]
+        aw.atol[2 * b + 1] = atol[2 * i + 1]
+        v = atol[2 * i + 1] * sq
+        aw.vtol[b] = v
+        aw.mvtol[b] = ETA * v / P.inv_mass[i]
+    for q in range(atol.shape[0] - 2 * M):
+        aw.atol[2 * nb + q] = atol[2 * M + q]
+
+
+@_jit
+def _shift(v, d, nb):
+    """Move the beads of the buffer vector ``v`` (``nb`` beads, interleaved) by ``d`` beads towards its
+    start (``d < 0``: towards its end); what comes in is at rest. Entries past ``2 nb`` stay."""
+    if d > 0:
+        for b in range(nb):
+            s = b + d
+            v[2 * b] = v[2 * s] if s < nb else 0.0
+            v[2 * b + 1] = v[2 * s + 1] if s < nb else 0.0
+    elif d < 0:
+        for b in range(nb - 1, -1, -1):
+            s = b + d
+            v[2 * b] = v[2 * s] if s >= 0 else 0.0
+            v[2 * b + 1] = v[2 * s + 1] if s >= 0 else 0.0
+
+
+@_jit
+def _recentre(aw, atol, P):
+    """Move the buffer so that it holds what the window needs (:func:`_need`); its tolerances follow.
+    Returns how many beads it moved on (the caller moves its work vectors by as much, :func:`_shift`),
+    or ``−M`` if it is too short for that (then it must be enlarged: :data:`WORK_FULL`)."""
+    M = P.inv_mass.shape[0]
+    iw = aw.iw
+    off, nb = iw[OFF], iw[NB]
+    a, b = _need(iw[LO], iw[HI], M)
+    if nb < M and b - a > nb - nb // 4:
+        return -M
+    new = _placement(off, nb, a, b, nb, M)
+    iw[OFF] = new
+    iw[N_SHIFT] += 1
+    _fill_tolerances(aw, atol, P)
+    return new - off
 
 
 # --------------------------------------------------------------- the window
@@ -176,38 +339,47 @@ def _decay(vf, r, dt):
 
 
 @_jit
-def _ballistic_x(aw, i, t):
-    """Displacement (m) of the frozen bead ``i`` at time ``t``."""
-    return _drift(aw.xf[i], aw.vf[i], aw.rate[i], t - aw.tf[i])
+def _rate(P, i):
+    """``η_i / m_i`` (s-1): the decay rate of bead ``i``'s velocity under background damping."""
+    return P.drag[i] * P.inv_mass[i]
 
 
 @_jit
-def _ballistic_v(aw, i, t):
+def _ballistic_x(aw, P, i, t):
+    """Displacement (m) of the frozen bead ``i`` at time ``t``."""
+    return _drift(aw.xf[i], aw.vf[i], _rate(P, i), t - aw.tf[i])
+
+
+@_jit
+def _ballistic_v(aw, P, i, t):
     """Velocity (m s-1) of the frozen bead ``i`` at time ``t``."""
-    return _decay(aw.vf[i], aw.rate[i], t - aw.tf[i])
+    return _decay(aw.vf[i], _rate(P, i), t - aw.tf[i])
 
 
 @_jit
 def _frozen_work(aw, P, i, t):
     """Work (J) the background damping took from the frozen bead ``i`` since it was frozen."""
-    if aw.rate[i] == 0.0:
+    r = _rate(P, i)
+    if r == 0.0:
         return 0.0
-    return -0.5 * aw.vf[i] * aw.vf[i] / P.inv_mass[i] * math.expm1(-2.0 * aw.rate[i] * (t - aw.tf[i]))
+    return -0.5 * aw.vf[i] * aw.vf[i] / P.inv_mass[i] * math.expm1(-2.0 * r * (t - aw.tf[i]))
 
 
 @_jit
 def _refresh_work_rate(aw, y, deriv, P):
     """After a partial derivative update: the work's rate over the whole window again."""
     M = P.inv_mass.shape[0]
-    if deriv.shape[0] > 2 * M:
+    n = deriv.shape[0]
+    if n % 2 == 1:
         lo, hi = aw.iw[LO], aw.iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
-        deriv[2 * M] = kernel.window_power(y, P, lo, hi, c_lo, c_hi)
+        deriv[n - 1] = kernel.window_power(y, P, lo, hi, c_lo, c_hi, aw.iw[OFF])
 
 
 @_jit
 def _negligible(mvtol, c, h):
-    """The negligible force (N) of contact ``c`` at step ``h`` (s), ``mvtol`` the :attr:`ActiveWork.mvtol`."""
+    """The negligible force (N) of contact ``c`` at step ``h`` (s), ``mvtol`` the :attr:`ActiveWork.mvtol`
+    (``c`` its index there: the contact's first bead minus the buffer's offset)."""
     return min(mvtol[c], mvtol[c + 1]) / h
 
 
@@ -227,11 +399,12 @@ def _freeze_overlap(delta0_i, x, v, xn, vn, h):
 
 
 @_jit
-def _front_rests(y, lo, hi):
-    """Whether the :data:`REST_BUFFER` beads at the window's front (not behind ``lo``) are exactly at rest."""
+def _front_rests(y, lo, hi, off):
+    """Whether the :data:`REST_BUFFER` beads at the window's front (not behind ``lo``) are exactly at rest
+    (``y`` holds the beads from ``off`` on)."""
     q = 0
     while q < REST_BUFFER and hi - 1 - q >= lo:
-        i = hi - 1 - q
+        i = hi - 1 - q - off
         if y[2 * i] != 0.0 or y[2 * i + 1] != 0.0:
             return False
         q += 1
@@ -246,7 +419,7 @@ def _grow_front(aw, y, deriv, P):
     if hi >= M:
         return False
     new_hi = min(M, hi + GROW)
-    kernel.rhs_window(y, deriv, P, hi, new_hi, hi - 1, min(new_hi, M - 1))
+    kernel.rhs_window(y, deriv, P, hi, new_hi, hi - 1, min(new_hi, M - 1), aw.iw[OFF])
     aw.iw[BEAD_RHS] += new_hi - hi
     aw.iw[HI] = new_hi
     aw.iw[N_GROW] += 1
@@ -258,15 +431,17 @@ def _grow_front(aw, y, deriv, P):
 def _thaw(aw, y, deriv, P, t):
     """Bring the frozen bead ``lo − 1`` back into the window at its exact ballistic state."""
     M = P.inv_mass.shape[0]
+    off = aw.iw[OFF]
     g = aw.iw[LO] - 1
-    y[2 * g] = _ballistic_x(aw, g, t)
-    y[2 * g + 1] = _ballistic_v(aw, g, t)
-    if y.shape[0] > 2 * M:            # its loss while frozen joins the integrated work
-        y[2 * M] += _frozen_work(aw, P, g, t)
+    y[2 * (g - off)] = _ballistic_x(aw, P, g, t)
+    y[2 * (g - off) + 1] = _ballistic_v(aw, P, g, t)
+    n = y.shape[0]
+    if n % 2 == 1:                   # its loss while frozen joins the integrated work
+        y[n - 1] += _frozen_work(aw, P, g, t)
     aw.iw[LO] = g
     hi2 = min(g + 2, aw.iw[HI])
     c_lo = g if g > 0 else 0
-    kernel.rhs_window(y, deriv, P, g, hi2, c_lo, min(hi2, M - 1))
+    kernel.rhs_window(y, deriv, P, g, hi2, c_lo, min(hi2, M - 1), off)
     aw.iw[BEAD_RHS] += hi2 - g
     aw.iw[N_THAW] += 1
     _refresh_work_rate(aw, y, deriv, P)
@@ -276,13 +451,14 @@ def _thaw(aw, y, deriv, P, t):
 def _freeze(aw, y, deriv, P, t):
     """Freeze bead ``lo`` into ballistic motion; bead ``lo + 1`` loses that contact."""
     M = P.inv_mass.shape[0]
+    off = aw.iw[OFF]
     i = aw.iw[LO]
-    aw.xf[i] = y[2 * i]
-    aw.vf[i] = y[2 * i + 1]
+    aw.xf[i] = y[2 * (i - off)]
+    aw.vf[i] = y[2 * (i - off) + 1]
     aw.tf[i] = t
     lo = i + 1
     aw.iw[LO] = lo
-    kernel.rhs_window(y, deriv, P, lo, lo + 1, lo, min(lo + 1, M - 1))
+    kernel.rhs_window(y, deriv, P, lo, lo + 1, lo, min(lo + 1, M - 1), off)
     aw.iw[BEAD_RHS] += 1
     aw.iw[N_FREEZE] += 1
     _refresh_work_rate(aw, y, deriv, P)
@@ -292,14 +468,16 @@ def _freeze(aw, y, deriv, P, t):
 def _can_freeze(aw, y, P, t, h, t_end):
     """Whether bead ``lo`` may be frozen now (see the module docstring)."""
     M = P.inv_mass.shape[0]
+    off = aw.iw[OFF]
     i = aw.iw[LO]
     if i + KEEP >= aw.iw[HI] or i + 1 >= M:
         return False
-    x, v = y[2 * i], y[2 * i + 1]
+    b = i - off
+    x, v = y[2 * b], y[2 * b + 1]
     # the contact in front of it becomes the window's back: negligible for a while (tested first: it
     # is what fails while the wave is near)
-    d, rate = _freeze_overlap(P.delta0[i], x, v, y[2 * i + 2], y[2 * i + 3], h)
-    if not kernel.contact_force(P, i, d, rate) <= FREEZE_FRACTION * _negligible(aw.mvtol, i, h):
+    d, rate = _freeze_overlap(P.delta0[i], x, v, y[2 * b + 2], y[2 * b + 3], h)
+    if not kernel.contact_force(P, i, d, rate) <= FREEZE_FRACTION * _negligible(aw.mvtol, b, h):
         return False
     if i == 0:
         if P.external[0] != 0.0:
@@ -310,16 +488,16 @@ def _can_freeze(aw, y, P, t, h, t_end):
     # the contact behind it joins two frozen beads: negligible now, and they approach each
     # other at a tolerance-level speed at most, or it stays negligible up to the end of the run
     g = i - 1
-    xg = _ballistic_x(aw, g, t)
-    vg = _ballistic_v(aw, g, t)
-    f_neg = FREEZE_FRACTION * _negligible(aw.mvtol, g, h)
+    xg = _ballistic_x(aw, P, g, t)
+    vg = _ballistic_v(aw, P, g, t)
+    f_neg = FREEZE_FRACTION * _negligible(aw.mvtol, b - 1, h)
     d = P.delta0[g] + xg - x
     if kernel.contact_force(P, g, d, vg - v) > f_neg:
         return False
     u = max(vg - v, 0.0)
     span = t_end - t
-    closing = _closing(vg, aw.rate[g], v, aw.rate[i], span)
-    return not (closing > APPROACH_FRACTION * min(aw.vtol[g], aw.vtol[i]) * span
+    closing = _closing(vg, _rate(P, g), v, _rate(P, i), span)
+    return not (closing > APPROACH_FRACTION * min(aw.vtol[b - 1], aw.vtol[b]) * span
                 and kernel.contact_force(P, g, d + closing, u) > f_neg)
 
 
@@ -342,27 +520,37 @@ def _closing(vg, rg, vi, ri, span):
 
 @_jit
 def _adjust(aw, y, deriv, P, t, h, t_end, allow_freeze=True):
-    """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze (unless ``allow_freeze`` is False)."""
+    """Before a step of size ``h`` at time ``t``: grow the front, thaw, freeze (unless ``allow_freeze`` is False).
+
+    False if it stopped before a thaw for want of buffer (the bead behind the one to thaw must be
+    in it): then nothing else was done, and the caller moves the buffer and calls again (the
+    same thaws follow, then the freezes, as in one call).
+    """
     M = P.inv_mass.shape[0]
     # front: keep REST_BUFFER beads exactly at rest
-    while aw.iw[HI] < M and not _front_rests(y, aw.iw[LO], aw.iw[HI]):
+    while aw.iw[HI] < M and not _front_rests(y, aw.iw[LO], aw.iw[HI], aw.iw[OFF]):
         _grow_front(aw, y, deriv, P)
     # back: thaw a frozen neighbour about to touch
     while aw.iw[LO] > 0:
         lo = aw.iw[LO]
         g = lo - 1
-        d, rate = _thaw_overlap(P.delta0[g], _ballistic_x(aw, g, t), _ballistic_v(aw, g, t), y[2 * lo],
-                                y[2 * lo + 1], h)
-        if kernel.contact_force(P, g, d, rate) <= _negligible(aw.mvtol, g, h):
+        b = lo - aw.iw[OFF]
+        d, rate = _thaw_overlap(P.delta0[g], _ballistic_x(aw, P, g, t), _ballistic_v(aw, P, g, t), y[2 * b],
+                                y[2 * b + 1], h)
+        if kernel.contact_force(P, g, d, rate) <= _negligible(aw.mvtol, b - 1, h):
             break
+        if g > 0 and g - 1 < aw.iw[OFF]:
+            return False
         _thaw(aw, y, deriv, P, t)
     # back: freeze what no longer moves
     while allow_freeze and _can_freeze(aw, y, P, t, h, t_end):
         _freeze(aw, y, deriv, P, t)
     lo = aw.iw[LO]
     if lo > 0:                       # the frozen neighbour at its exact state (read by checks)
-        y[2 * lo - 2] = _ballistic_x(aw, lo - 1, t)
-        y[2 * lo - 1] = _ballistic_v(aw, lo - 1, t)
+        b = lo - aw.iw[OFF]
+        y[2 * b - 2] = _ballistic_x(aw, P, lo - 1, t)
+        y[2 * b - 1] = _ballistic_v(aw, P, lo - 1, t)
+    return True
 
 
 @_jit
@@ -376,6 +564,22 @@ def _record_step(iw):
 
 
 @_jit
+def _state_row(aw, y, row):
+    """The chain's state into ``row`` from the buffer ``y``: the buffer's beads (and the dissipated work,
+    last), the beads ahead of it at rest; the frozen beads are left to :func:`_fill_outside`."""
+    off, nb = aw.iw[OFF], aw.iw[NB]
+    M = aw.xf.shape[0]
+    if off == 0 and nb == M:
+        row[:] = y
+        return
+    row[:] = 0.0
+    for q in range(2 * nb):
+        row[2 * off + q] = y[q]
+    for q in range(y.shape[0] - 2 * nb):
+        row[2 * M + q] = y[2 * nb + q]
+
+
+@_jit
 def _fill_outside(aw, P, t, row):
     """Frozen beads at their ballistic state at time ``t`` (s); the beads ahead stay as they are.
 
@@ -384,8 +588,8 @@ def _fill_outside(aw, P, t, row):
     M = P.inv_mass.shape[0]
     long_row = row.shape[0] > 2 * M
     for i in range(aw.iw[LO]):
-        row[2 * i] = _ballistic_x(aw, i, t)
-        row[2 * i + 1] = _ballistic_v(aw, i, t)
+        row[2 * i] = _ballistic_x(aw, P, i, t)
+        row[2 * i + 1] = _ballistic_v(aw, P, i, t)
         if long_row:
             row[2 * M] += _frozen_work(aw, P, i, t)
 
@@ -402,29 +606,39 @@ def _atol_scale(iw, M):
 
 @_jit
 def dp5_initial_step(w, aw, rtol, atol, P):
-    """Hairer's starting step on the first window (:func:`chainode.solvers._dopri.initial_step_window`)."""
+    """Hairer's starting step on the first window (:func:`chainode.solvers._dopri.initial_step_window`),
+    ``w`` the buffer's work (``atol`` the chain's; the buffer's own are in ``aw``)."""
     M = P.inv_mass.shape[0]
     lo, hi = aw.iw[LO], aw.iw[HI]
     scale, _ = _atol_scale(aw.iw, M)
     c_lo, c_hi = _contacts(lo, hi, M)
     aw.iw[BEAD_RHS] += 2 * (hi - lo)
-    return _dopri.initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, scale)
+    return _dopri.initial_step_window(w, rtol, aw.atol, P, lo, hi, c_lo, c_hi, scale, aw.iw[OFF])
 
 
 @_jit
 def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled):
-    """:func:`chainode.solvers._dopri._emit` with the window's dense output and exact values outside it."""
+    """:func:`chainode.solvers._dopri._emit` with the window's dense output and exact values outside it.
+
+    The dense output of the window goes through ``w.y_stage`` (scratch between attempts) into the row.
+    """
     t = w.s[_dopri.T]
-    s0, s1 = 2 * aw.iw[LO], 2 * aw.iw[HI]
-    n = 2 * P.inv_mass.shape[0]
-    work = w.y.shape[0] > n
+    off = aw.iw[OFF]
+    s0, s1 = 2 * (aw.iw[LO] - off), 2 * (aw.iw[HI] - off)
+    nw = w.y.shape[0]
+    work = nw % 2 == 1
+    M = P.inv_mass.shape[0]
+    ys = w.y_stage
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
         row = Yout[n_filled]
-        row[:] = w.y
+        _state_row(aw, w.y, row)
         if t_out[j] != t and w.n[_dopri.STARTED] != 0:
-            _dopri._dense_range(w, t_out[j], row, s0, s1)
+            _dopri._dense_range(w, t_out[j], ys, s0, s1)
+            for q in range(s0, s1):
+                row[2 * off + q] = ys[q]
             if work:
-                _dopri._dense_range(w, t_out[j], row, n, n + 1)
+                _dopri._dense_range(w, t_out[j], ys, nw - 1, nw)
+                row[2 * M] = ys[nw - 1]
         _fill_outside(aw, P, t_out[j], row)
         j += 1
         n_filled += 1
@@ -448,6 +662,13 @@ def _work_attempt(w, h, n):
 def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     """:func:`chainode.solvers._dopri.advance` on the active window (same arguments, plus ``aw``).
 
+    ``w`` holds the buffer's beads ``off .. off + nb − 1`` only (:class:`ActiveWork`); ``atol`` is
+    the chain's (the buffer's tolerances are refilled from it when the buffer moves). Before each
+    attempt the buffer must hold the window, the frozen neighbour and the bead behind it, and
+    the beads ahead that an extension of the front reads; else it moves (the states with it),
+    or, too short, the loop returns :data:`WORK_FULL` and is called again with a longer one
+    (:func:`enlarge_dp5`): nothing of the attempt has been done then.
+
     The checks of every attempt are written into this loop (not called): a compiled call that
     takes :class:`DP5Work`, :class:`ActiveWork` or :class:`~chainode.kernel.KernelParams` pays a
     reference-count update of each of their arrays, which on a window of ~20 beads cost more than
@@ -458,20 +679,21 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     widens the window and repeats the attempt if one failed.
     """
     s, cnt = w.s, w.n
-    y, k1, kk, yn, edge = w.y, w.k1, w.k, w.y_new, w.edge
+    y, k1, kk, yn, edge, ys = w.y, w.k1, w.k, w.y_new, w.edge, w.y_stage
     k7 = kk[5]
-    iw, xf, vf, tf, mvtol, rate, c = aw.iw, aw.xf, aw.vf, aw.tf, aw.mvtol, aw.rate, aw.c
+    iw, xf, vf, tf, c = aw.iw, aw.xf, aw.vf, aw.tf, aw.c
     delta0 = P.delta0
     M = P.inv_mass.shape[0]
     t_end = s[_dopri.T_END]
     n_out, n_rows = t_out.shape[0], Yout.shape[0]
     n_filled = 0
-    n = 2 * M
-    work = y.shape[0] > n
+    n = y.shape[0] - 1           # the dissipated work's entry, if it is a state
+    work = y.shape[0] % 2 == 1
     j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
-    allow_freeze = True          # off after a thaw forced by the back check, until the next accepted step
+    allow_freeze = iw[ALLOW_FREEZE] != 0   # off after a thaw forced by the back check, until the next accepted step
     while True:
         if n_filled == n_rows and j < n_out:
+            iw[ALLOW_FREEZE] = allow_freeze
             return _dopri.BUFFER_FULL, n_filled
         t = s[_dopri.T]
         if t >= t_end:
@@ -484,28 +706,47 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         last = t + 1.01 * h >= t_end
         if last:
             h = t_end - t
+        # ---- the buffer: holds what this attempt may touch, else it moves (or must grow)
+        if not _fits(iw, M):
+            d = _recentre(aw, atol, P)
+            if d == -M:
+                iw[ALLOW_FREEZE] = allow_freeze
+                return WORK_FULL, n_filled
+            # the state and its derivative move; so do the stage vectors (where beads ahead of the
+            # window rest too); the other work vectors are rewritten before they are read
+            nb = iw[NB]
+            _shift(y, d, nb)
+            _shift(k1, d, nb)
+            _shift(ys, d, nb)
+            _shift(yn, d, nb)
+        off = iw[OFF]
+        mvtol = aw.mvtol
         # ---- the window for this attempt: does it change? (the first test of each loop of _adjust)
         lo, hi = iw[LO], iw[HI]
-        change = hi < M and not _front_rests(y, lo, hi)
+        change = hi < M and not _front_rests(y, lo, hi, off)
         xg = vg = 0.0
+        bl = lo - off                # bead lo in the buffer
         if lo > 0:
             g = lo - 1
-            xg = _drift(xf[g], vf[g], rate[g], t - tf[g])
-            vg = _decay(vf[g], rate[g], t - tf[g])
+            xg = _drift(xf[g], vf[g], _rate(P, g), t - tf[g])
+            vg = _decay(vf[g], _rate(P, g), t - tf[g])
             if not change:
-                d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * lo], y[2 * lo + 1], h)
-                change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, g, h)
+                d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * bl], y[2 * bl + 1], h)
+                change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, bl - 1, h)
         if not change and allow_freeze and lo + KEEP < hi and lo + 1 < M:
-            d, dd = _freeze_overlap(delta0[lo], y[2 * lo], y[2 * lo + 1], y[2 * lo + 2], y[2 * lo + 3], h)
-            change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, lo, h)
+            d, dd = _freeze_overlap(delta0[lo], y[2 * bl], y[2 * bl + 1], y[2 * bl + 2], y[2 * bl + 3], h)
+            change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, bl, h)
         if change:
-            _adjust(aw, y, k1, P, t, h, t_end, allow_freeze)
+            done = _adjust(aw, y, k1, P, t, h, t_end, allow_freeze)
+            if not done or not _fits(iw, M):     # the buffer first (then _adjust again: the same result)
+                continue
             lo, hi = iw[LO], iw[HI]
+            bl = lo - off
         elif lo > 0:                 # the frozen neighbour at its exact state (as _adjust leaves it)
-            y[2 * lo - 2] = xg
-            y[2 * lo - 1] = vg
+            y[2 * bl - 2] = xg
+            y[2 * bl - 1] = vg
         c_lo, c_hi = _contacts(lo, hi, M)
-        _dopri._stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
+        _dopri._stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off)
         whole = lo == 0 and hi == M            # the attempt then advanced the work itself
         if work and not whole:
             _work_attempt(w, h, n)
@@ -514,11 +755,12 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         bad = 0
         if lo > 0:                      # the contact with the frozen bead g stays negligible
             g = lo - 1
-            f_neg = _negligible(mvtol, g, h)
-            base = delta0[g] + _drift(xf[g], vf[g], rate[g], t - tf[g])
-            vf_g, rg = vf[g], rate[g]
+            f_neg = _negligible(mvtol, bl - 1, h)
+            rg = _rate(P, g)
+            base = delta0[g] + _drift(xf[g], vf[g], rg, t - tf[g])
+            vf_g = vf[g]
             for st in range(7):
-                v_lo = k1[2 * lo] if st == 0 else kk[st - 1, 2 * lo]   # the stage derivative of x: its velocity
+                v_lo = k1[2 * bl] if st == 0 else kk[st - 1, 2 * bl]   # the stage derivative of x: its velocity
                 if rg == 0.0:
                     d, dd = base + vf_g * (c[st] * h) - edge[st, 0], vf_g - v_lo
                 else:
@@ -530,11 +772,12 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
                     break
         if bad == 0 and hi < M:         # the front contact carries exactly its static force
             b = hi - 1
-            d_static = delta0[b] - y[2 * b + 2]
-            v_next = y[2 * b + 3]
+            bb = b - off
+            d_static = delta0[b] - y[2 * bb + 2]
+            v_next = y[2 * bb + 3]
             for st in range(7):
                 x = edge[st, 1]
-                v = (k1[2 * b] if st == 0 else kk[st - 1, 2 * b]) - v_next
+                v = (k1[2 * bb] if st == 0 else kk[st - 1, 2 * bb]) - v_next
                 if ((x != 0.0 or v != 0.0)
                         and kernel.contact_force(P, b, d_static + x, v) != kernel.contact_force(P, b, d_static, 0.0)):
                     bad = 2
@@ -549,20 +792,22 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             continue
         # ---- error, step control
         scale, count = _atol_scale(iw, M)
+        at = aw.atol
+        s0, s1 = 2 * bl, 2 * (hi - off)
         if work:                        # the work counts in the norm as in a full integration
-            e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count + 1)
-            e_work = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, n, n + 1, scale, count + 1)
+            e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, at, s0, s1, scale, count + 1)
+            e_work = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, at, n, n + 1, scale, count + 1)
             err = math.sqrt(e_states * e_states + e_work * e_work)
         else:
-            err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, atol, 2 * lo, 2 * hi, scale, count)
+            err = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, at, s0, s1, scale, count)
         if _dopri._control(w, h, err):
             allow_freeze = True
             t_new = t_end if last else t + h
             if _dopri._holds_output(t_out, j, t_new):   # dense output only for steps holding an output time
-                _dopri._dense_coefficients(y, k1, yn, k7, w, h, 2 * lo, 2 * hi)
+                _dopri._dense_coefficients(y, k1, yn, k7, w, h, s0, s1)
                 if work:
                     _dopri._dense_coefficients(y, k1, yn, k7, w, h, n, n + 1)
-            for i in range(2 * lo, 2 * hi):    # y <- y_new, k1 <- k7 (FSAL) on the window only
+            for i in range(s0, s1):    # y <- y_new, k1 <- k7 (FSAL) on the window only
                 y[i] = yn[i]
                 k1[i] = k7[i]
             if work:
@@ -580,7 +825,7 @@ def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled):
     t = w.s[_verlet.T]
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
         row = Yout[n_filled]
-        row[:] = w.y
+        _state_row(aw, w.y, row)
         _fill_outside(aw, P, t, row)
         j += 1
         n_filled += 1
@@ -588,27 +833,45 @@ def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled):
 
 
 @_jit
-def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
-    """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw``).
+def _verlet_room(aw, y, a, atol, P):
+    """Before a Verlet step or a widening of its window: the buffer moved if it does not hold what the
+    window needs (the state ``y`` and its derivative ``a`` with it). False if it is too short."""
+    M = P.inv_mass.shape[0]
+    if _fits(aw.iw, M):
+        return True
+    d = _recentre(aw, atol, P)
+    if d == -M:
+        return False
+    _shift(y, d, aw.iw[NB])
+    _shift(a, d, aw.iw[NB])
+    return True
 
-    As in :func:`advance_dp5`, the checks of every step are written into the loop: whether the
-    window must change (then :func:`_adjust`), and both ends at the positions the step will reach,
-    predicted with the very operations of the step (the back contact negligible, the front
-    contact exactly static; else the window widens first).
+
+@_jit
+def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
+    """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw`` and the
+    chain's ``atol``, from which the buffer's tolerances are refilled when it moves).
+
+    As in :func:`advance_dp5`, ``w`` holds the buffer's beads only, and the checks of every step are
+    written into the loop: whether the window must change (then :func:`_adjust`), and both ends at
+    the positions the step will reach, predicted with the very operations of the step (the back
+    contact negligible, the front contact exactly static; else the window widens first). The
+    buffer is checked before each of those: it moves, or the loop returns :data:`WORK_FULL` and
+    resumes where it stopped (the output interval's substeps and the widening in ``aw``).
     """
     s, cnt = w.s, w.n
     y, a = w.y, w.dydt
-    iw, xf, vf, tf, mvtol, rate = aw.iw, aw.xf, aw.vf, aw.tf, aw.mvtol, aw.rate
+    iw, fs, xf, vf, tf = aw.iw, aw.fs, aw.xf, aw.vf, aw.tf
     delta0 = P.delta0
     M = P.inv_mass.shape[0]
     n_filled = 0
     if cnt[_verlet.NRHS] == 0:
         lo, hi = iw[LO], iw[HI]
         c_lo, c_hi = _contacts(lo, hi, M)
-        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
+        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi, iw[OFF])
         iw[BEAD_RHS] += hi - lo
         cnt[_verlet.NRHS] = 1
-    work = y.shape[0] > 2 * M
+    work = y.shape[0] % 2 == 1
     while True:
         j, n_filled = _emit_verlet(w, aw, P, t_out, j, Yout, n_filled)
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
@@ -616,70 +879,97 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P):
         if s[_verlet.T] >= t_end:
             return _verlet.SUCCESS, n_filled
         target = t_out[j] if j < t_out.shape[0] else t_end
-        t_from = s[_verlet.T]
-        n_sub, h = _verlet.substeps(t_from, target, dt, max_num_steps - cnt[_verlet.NSTEPS])
-        for k in range(n_sub):
+        if iw[SUB_N] != 0:           # resumed after WORK_FULL: the interval's own substeps
+            n_sub, k0, t_from, h = abs(iw[SUB_N]), iw[SUB_K], fs[SUB_T], fs[SUB_H]
+        else:
+            t_from = s[_verlet.T]
+            n_sub, h = _verlet.substeps(t_from, target, dt, max_num_steps - cnt[_verlet.NSTEPS])
+            k0 = 0
+        for k in range(k0, n_sub):
             if cnt[_verlet.NSTEPS] >= max_num_steps:
                 return _verlet.TOO_MANY_STEPS, n_filled
             t = s[_verlet.T]
-            # ---- does the window change? (the first test of each loop of _adjust)
-            lo, hi = iw[LO], iw[HI]
-            change = hi < M and not _front_rests(y, lo, hi)
-            xg = vg = 0.0
-            if lo > 0:
-                g = lo - 1
-                xg = _drift(xf[g], vf[g], rate[g], t - tf[g])
-                vg = _decay(vf[g], rate[g], t - tf[g])
-                if not change:
-                    d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * lo], y[2 * lo + 1], h)
-                    change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, g, h)
-            if not change and lo + KEEP < hi and lo + 1 < M:
-                d, dd = _freeze_overlap(delta0[lo], y[2 * lo], y[2 * lo + 1], y[2 * lo + 2], y[2 * lo + 3], h)
-                change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, lo, h)
-            if change:
-                _adjust(aw, y, a, P, t, h, t_end)
-            elif lo > 0:                 # the frozen neighbour at its exact state (as _adjust leaves it)
-                y[2 * lo - 2] = xg
-                y[2 * lo - 1] = vg
+            widening = iw[SUB_N] < 0     # resumed inside the widening
+            iw[SUB_N] = 0
+            while not widening:
+                if not _verlet_room(aw, y, a, atol, P):
+                    iw[SUB_N], iw[SUB_K], fs[SUB_T], fs[SUB_H] = n_sub, k, t_from, h
+                    return WORK_FULL, n_filled
+                off = iw[OFF]
+                mvtol = aw.mvtol
+                # ---- does the window change? (the first test of each loop of _adjust)
+                lo, hi = iw[LO], iw[HI]
+                change = hi < M and not _front_rests(y, lo, hi, off)
+                xg = vg = 0.0
+                bl = lo - off
+                if lo > 0:
+                    g = lo - 1
+                    xg = _drift(xf[g], vf[g], _rate(P, g), t - tf[g])
+                    vg = _decay(vf[g], _rate(P, g), t - tf[g])
+                    if not change:
+                        d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * bl], y[2 * bl + 1], h)
+                        change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, bl - 1, h)
+                if not change and lo + KEEP < hi and lo + 1 < M:
+                    d, dd = _freeze_overlap(delta0[lo], y[2 * bl], y[2 * bl + 1], y[2 * bl + 2], y[2 * bl + 3], h)
+                    change = kernel.contact_force(P, lo, d, dd) <= FREEZE_FRACTION * _negligible(mvtol, bl, h)
+                if change:
+                    if not _adjust(aw, y, a, P, t, h, t_end):
+                        continue         # the buffer first (then _adjust again: the same result)
+                elif lo > 0:             # the frozen neighbour at its exact state (as _adjust leaves it)
+                    y[2 * bl - 2] = xg
+                    y[2 * bl - 1] = vg
+                break
             # ---- both ends at the positions the step will reach: else widen first
             while True:
+                if not _verlet_room(aw, y, a, atol, P):
+                    iw[SUB_N], iw[SUB_K], fs[SUB_T], fs[SUB_H] = -n_sub, k, t_from, h
+                    return WORK_FULL, n_filled
+                off = iw[OFF]
+                mvtol = aw.mvtol
                 lo, hi = iw[LO], iw[HI]
                 bad = 0
+                bl = lo - off
                 if lo > 0:               # the contact with the frozen neighbour stays negligible
                     g = lo - 1
-                    vh = y[2 * lo + 1] + 0.5 * h * a[2 * lo + 1]
-                    xn = y[2 * lo] + h * vh
+                    vh = y[2 * bl + 1] + 0.5 * h * a[2 * bl + 1]
+                    xn = y[2 * bl] + h * vh
                     dts = t + h - tf[g]
-                    d = delta0[g] + _drift(xf[g], vf[g], rate[g], dts) - xn
-                    if not kernel.contact_force(P, g, d, _decay(vf[g], rate[g], dts) - vh) <= _negligible(mvtol, g, h):
+                    rg = _rate(P, g)
+                    d = delta0[g] + _drift(xf[g], vf[g], rg, dts) - xn
+                    if not kernel.contact_force(P, g, d, _decay(vf[g], rg, dts) - vh) <= _negligible(mvtol, bl - 1, h):
                         bad = 1
                 if bad == 0 and hi < M:  # the front contact carries exactly its static force
                     b = hi - 1
-                    vh = y[2 * b + 1] + 0.5 * h * a[2 * b + 1]
-                    xn = y[2 * b] + h * vh
-                    f = kernel.contact_force(P, b, delta0[b] + xn - y[2 * b + 2], vh - y[2 * b + 3])
-                    if f != kernel.contact_force(P, b, delta0[b] - y[2 * b + 2], 0.0):
+                    bb = b - off
+                    vh = y[2 * bb + 1] + 0.5 * h * a[2 * bb + 1]
+                    xn = y[2 * bb] + h * vh
+                    f = kernel.contact_force(P, b, delta0[b] + xn - y[2 * bb + 2], vh - y[2 * bb + 3])
+                    if f != kernel.contact_force(P, b, delta0[b] - y[2 * bb + 2], 0.0):
                         bad = 2
                 if bad == 0:
                     break
                 iw[N_RETRY] += 1
                 if bad == 1:
                     _thaw(aw, y, a, P, t)
+                    g = iw[LO] - 1       # its frozen neighbour at its exact state (read by the step bound)
+                    if g >= 0:
+                        y[2 * (g - off)] = _ballistic_x(aw, P, g, t)
+                        y[2 * (g - off) + 1] = _ballistic_v(aw, P, g, t)
                 elif not _grow_front(aw, y, a, P):
                     break
-            if not _verlet._stable_window(w, h, P, lo, hi):
+            if not _verlet._stable_window(w, h, P, lo, hi, off):
                 return _verlet.UNSTABLE, n_filled
             c_lo, c_hi = _contacts(lo, hi, M)
             if work:
                 n0 = cnt[_verlet.NRHS]
-                ok = _verlet._step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi)
+                ok = _verlet._step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi, off)
                 iw[BEAD_RHS] += (cnt[_verlet.NRHS] - n0) * (hi - lo)
                 if not ok:
                     return _verlet.NOT_CONVERGED, n_filled
             else:
-                _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi)
+                _verlet._step_window(w, h, P, lo, hi, c_lo, c_hi, off)
                 iw[BEAD_RHS] += hi - lo
             s[_verlet.T] = target if k == n_sub - 1 else t_from + (k + 1) * h
             _record_step(iw)
-        if not _verlet._finite_range(y, 2 * iw[LO], 2 * iw[HI]):
+        if not _verlet._finite_range(y, 2 * (iw[LO] - iw[OFF]), 2 * (iw[HI] - iw[OFF])):
             return _verlet.NOT_FINITE, n_filled

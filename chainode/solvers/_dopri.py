@@ -143,13 +143,14 @@ def initial_step(w, rtol, atol, P):
 
 
 @_jit
-def initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, atol_scale):
+def initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, atol_scale, off=0):
     """:func:`initial_step` on the beads ``lo .. hi−1`` (contacts ``c_lo .. c_hi−1``, see
-    :func:`chainode.kernel.rhs_window`), with the absolute tolerance multiplied by ``atol_scale``."""
+    :func:`chainode.kernel.rhs_window`), with the absolute tolerance multiplied by ``atol_scale``;
+    the work vectors (and ``atol``) hold the beads from ``off`` on."""
     y, f0 = w.y, w.k1
     f1, y1 = w.k[0], w.y_new
-    s0, s1 = 2 * lo, 2 * hi
-    kernel.rhs_window(y, f0, P, lo, hi, c_lo, c_hi)
+    s0, s1 = 2 * (lo - off), 2 * (hi - off)
+    kernel.rhs_window(y, f0, P, lo, hi, c_lo, c_hi, off)
     dnf = 0.0
     dny = 0.0
     for i in range(s0, s1):
@@ -169,7 +170,7 @@ def initial_step_window(w, rtol, atol, P, lo, hi, c_lo, c_hi, atol_scale):
         y1[i] = y[i]
     for i in range(s0, s1):
         y1[i] = y[i] + h * f0[i]
-    kernel.rhs_window(y1, f1, P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(y1, f1, P, lo, hi, c_lo, c_hi, off)
     der2 = 0.0
     for i in range(s0, s1):
         sk = atol[i] * atol_scale + rtol * abs(y[i])
@@ -229,23 +230,24 @@ def _unsigned_range(s0, s1):
 
 
 @_jit
-def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
+def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off=0):
     """One Dormand–Prince step of size ``h`` from ``y`` (derivative ``k1``) on the beads
     ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1`` (:func:`chainode.kernel.rhs_window`).
 
     The 5th-order solution goes into ``yn``, its derivative (stage 7) into ``k7``, stages
     2..6 into ``w.k[0..4]``; the displacements of beads ``lo`` and ``hi − 1`` at the 7
     stages go to ``w.edge``. States outside the window are not touched; over the whole
-    chain the dissipated work (a state after the beads') is stepped too. 6 RHS calls.
+    chain the dissipated work (a state after the beads') is stepped too. 6 RHS calls. The vectors
+    hold the beads from ``off`` on (:func:`chainode.kernel.rhs_window`).
     """
-    _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi)
+    _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off)
 
 
 @_jit_inline
-def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
+def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off):
     """The body of :func:`_stages` (inlined into it, and into :func:`advance` with the whole chain's
-    bounds ``0, M, 0, M − 1``, constants there that let the compiler drop every index wrap-around and
-    bound test from the stage updates and from the inlined RHS).
+    bounds ``0, M, 0, M − 1`` and offset 0, constants there that let the compiler drop every index
+    wrap-around and bound test from the stage updates and from the inlined RHS).
 
     The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
     needs no negative-index wrap-around and the loops vectorise, over a window starting past
@@ -253,7 +255,7 @@ def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     would eat the gain on a window of a few tens of beads).
     """
     ys, edge, k = w.y_stage, w.edge, w.k
-    s0, s1 = 2 * lo, 2 * hi
+    s0, s1 = 2 * (lo - off), 2 * (hi - off)
     a, b = s0, s1 - 2
     if lo == 0 and hi == P.inv_mass.shape[0]:
         s1 = y.shape[0]                     # the whole chain: the dissipated work too, if it is a state
@@ -263,28 +265,28 @@ def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi):
     for i in range(r0, r1):
         ys[i] = y[i] + h * A21 * k1[i]
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
         ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
-    kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi)
+    kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
     w.n[NRHS] += 6
 
 
@@ -495,7 +497,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
         last = s[T] + 1.01 * h >= t_end
         if last:
             h = t_end - s[T]
-        _stage_sequence(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1)
+        _stage_sequence(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1, 0)
         err = _error_norm(y, k1, yn, k7, w, h, rtol, atol, 0, n, 1.0, n)
         if _control_inline(w, h, err):
             t_new = t_end if last else s[T] + h

@@ -113,25 +113,26 @@ def _step_dissipative(w, h, P):
 
 
 @_jit
-def _step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi):
+def _step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi, off=0):
     """:func:`_step_dissipative` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``.
 
-    ``dydt[2M]`` must hold the power dissipated in that window at the step's start
-    (:func:`chainode.kernel.window_power`); the work advances by the trapezoidal rule.
+    The work vectors hold the beads from ``off`` on (:func:`chainode.kernel.rhs_window`), the
+    dissipated work last: ``dydt``'s last entry must hold the power dissipated in that window at
+    the step's start (:func:`chainode.kernel.window_power`); the work advances by the trapezoidal rule.
     """
     y, a, vh = w.y, w.dydt, w.vhalf
-    m = P.inv_mass.shape[0]
-    power_old = a[2 * m]
-    for i in range(lo, hi):
+    n = y.shape[0] - 1
+    power_old = a[n]
+    for i in range(lo - off, hi - off):
         vh[i] = y[2 * i + 1] + 0.5 * h * a[2 * i + 1]
         y[2 * i] += h * vh[i]
         y[2 * i + 1] = vh[i] + 0.5 * h * a[2 * i + 1]
     converged = False
     for _ in range(MAX_ITERATIONS):
-        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
+        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
         w.n[NRHS] += 1
         change, size = 0.0, 0.0
-        for i in range(lo, hi):
+        for i in range(lo - off, hi - off):
             v_new = vh[i] + 0.5 * h * a[2 * i + 1]
             change = max(change, abs(v_new - y[2 * i + 1]))
             size = max(size, abs(v_new))
@@ -139,21 +140,22 @@ def _step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi):
         if change <= VELOCITY_RTOL * size:
             converged = True
             break
-    y[2 * m] += 0.5 * h * (power_old + a[2 * m])
+    y[n] += 0.5 * h * (power_old + a[n])
     w.n[NSTEPS] += 1
     return converged
 
 
 @_jit
-def _step_window(w, h, P, lo, hi, c_lo, c_hi):
+def _step_window(w, h, P, lo, hi, c_lo, c_hi, off=0):
     """:func:`_step` for the beads ``lo .. hi−1`` under the contacts ``c_lo .. c_hi−1``
-    (:func:`chainode.kernel.rhs_window`); the other beads are not touched."""
+    (:func:`chainode.kernel.rhs_window`; the work vectors hold the beads from ``off`` on); the other
+    beads are not touched."""
     y, a = w.y, w.dydt
-    for i in range(lo, hi):
+    for i in range(lo - off, hi - off):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
         y[2 * i] += h * y[2 * i + 1]
-    kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi)
-    for i in range(lo, hi):
+    kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
+    for i in range(lo - off, hi - off):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
     w.n[NSTEPS] += 1
     w.n[NRHS] += 1
@@ -166,9 +168,10 @@ def _stable(w, h, P):
 
 
 @_jit
-def _stable_window(w, h, P, lo, hi):
-    """:func:`_stable` with ω_max bounded over the beads ``lo .. hi−1`` (the ones integrated)."""
-    omega_h = math.sqrt(kernel.frequency_bound_sq_window(w.y, P, w.scratch, lo, hi)) * h
+def _stable_window(w, h, P, lo, hi, off=0):
+    """:func:`_stable` with ω_max bounded over the beads ``lo .. hi−1`` (the ones integrated; the work
+    vectors hold the beads from ``off`` on)."""
+    omega_h = math.sqrt(kernel.frequency_bound_sq_window(w.y, P, w.scratch, lo, hi, off)) * h
     if omega_h > w.s[OMEGA_H_MAX]:
         w.s[OMEGA_H_MAX] = omega_h
         w.s[T_WORST] = w.s[T]

@@ -126,14 +126,16 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
 
     t0 = time.perf_counter()
     y0 = kernel.work_state(scene.initial_state(), P)
-    w = _dopri.new_work(y0, scene.t_start, scene.t_end, 0.0, h_max)
     aw = _active.new_active_work(y0, P, atol, norm) if active else None
+    w = _dopri.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start, scene.t_end, 0.0, h_max)
     with subnormals_flushed():   # see chainode._jit: the precursor's subnormal tail
         h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
         h0 = h_guess if first_step is None else min(first_step, h_max)
         w.s[_dopri.H] = h0
         j, status = 0, _dopri.BUFFER_FULL
-        while status == _dopri.BUFFER_FULL:
+        while status in (_dopri.BUFFER_FULL, _active.WORK_FULL):
+            if status == _active.WORK_FULL:         # the window outgrew the work buffer
+                w, aw = _active.enlarge_dp5(w, aw, P, atol)
             if active:
                 status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P)
             else:
@@ -205,13 +207,17 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
 
     t0 = time.perf_counter()
     y0 = kernel.work_state(scene.initial_state(), P)
-    w = _verlet.new_work(y0, scene.t_start)
-    aw = _active.new_active_work(y0, P, np.ascontiguousarray(atol, dtype=float)) if active else None
+    atol = np.ascontiguousarray(atol, dtype=float)
+    aw = _active.new_active_work(y0, P, atol) if active else None
+    w = _verlet.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start)
     with subnormals_flushed(enabled=dt >= np.finfo(float).tiny):   # a subnormal dt must stay a step
         j, status = 0, _verlet.BUFFER_FULL
-        while status == _verlet.BUFFER_FULL:
+        while status in (_verlet.BUFFER_FULL, _active.WORK_FULL):
+            if status == _active.WORK_FULL:         # the window outgrew the work buffer
+                w, aw = _active.enlarge_verlet(w, aw, P, atol)
             if active:
-                status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P)
+                status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P,
+                                                          atol)
             else:
                 status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
             rec.record_many(j, Yout[:n_filled])
