@@ -49,6 +49,7 @@ from numba.extending import overload
 
 from . import contacts
 from ._jit import njit as _jit
+from ._jit import njit_inline as _jit_inline
 from .errors import InputError
 
 __all__ = [
@@ -247,6 +248,13 @@ def rhs_window(y, dydt, P, lo, hi, c_lo, c_hi, off=0):
     state): its rate, the power dissipated by the contacts ``c_lo .. c_hi−1`` and the background
     damping of the beads ``lo .. hi−1`` (:func:`window_power`), is written to the last entry of ``dydt``.
     """
+    _rhs_window(y, dydt, P, lo, hi, c_lo, c_hi, off)
+
+
+@_jit_inline
+def _rhs_window(y, dydt, P, lo, hi, c_lo, c_hi, off):
+    """The body of :func:`rhs_window`, inlined into it and into the compiled loops' stage sequences
+    (there a call would cost reference-count updates of every array of ``P`` at each stage)."""
     M = P.inv_mass.shape[0]
     f_left = 0.0
     if c_lo < lo and c_lo < c_hi:            # contact lo−1: acts on bead lo only

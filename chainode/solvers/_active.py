@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import kernel
-from .._jit import njit
+from .._jit import njit, njit_inline
 from . import _dopri, _verlet
 
 __all__ = ["ActiveWork", "new_active_work", "initial_window", "window_state", "enlarge_dp5", "dp5_initial_step",
@@ -63,6 +63,7 @@ __all__ = ["ActiveWork", "new_active_work", "initial_window", "window_state", "e
            "WORK_FULL", "BUFFER_MIN", "active_stats"]
 
 _jit = njit
+_jit_inline = njit_inline
 
 #: Beads exactly at rest kept at the front of the window (the end check makes any number exact;
 #: this one sets how often an attempt is repeated, see the module docstring).
@@ -228,7 +229,7 @@ def active_stats(aw: ActiveWork) -> dict:
 
 
 # --------------------------------------------------------------- the buffer
-@_jit
+@_jit_inline
 def _need(lo, hi, M):
     """Beads ``[a, b)`` the buffer must hold around the window ``[lo, hi)`` of a chain of ``M`` beads
     before an attempt: the frozen neighbour and the one behind it (a thaw), the bead ahead and
@@ -236,7 +237,7 @@ def _need(lo, hi, M):
     return max(lo - 2, 0), min(hi + GROW + 1, M)
 
 
-@_jit
+@_jit_inline
 def _fits(iw, M):
     """Whether the buffer of ``iw`` (:attr:`ActiveWork.iw`) holds what the window needs (:func:`_need`)."""
     a, b = _need(iw[LO], iw[HI], M)
@@ -338,7 +339,7 @@ def _decay(vf, r, dt):
     return vf * math.exp(-r * dt)
 
 
-@_jit
+@_jit_inline
 def _rate(P, i):
     """``η_i / m_i`` (s-1): the decay rate of bead ``i``'s velocity under background damping."""
     return P.drag[i] * P.inv_mass[i]
@@ -587,9 +588,11 @@ def _fill_outside(aw, P, t, row):
     """
     M = P.inv_mass.shape[0]
     long_row = row.shape[0] > 2 * M
-    for i in range(aw.iw[LO]):
-        row[2 * i] = _ballistic_x(aw, P, i, t)
-        row[2 * i + 1] = _ballistic_v(aw, P, i, t)
+    xf, vf, tf, drag, inv_mass = aw.xf, aw.vf, aw.tf, P.drag, P.inv_mass
+    for i in range(aw.iw[LO]):                  # (_ballistic_x and _v written out: one call per bead costs)
+        r = drag[i] * inv_mass[i]
+        row[2 * i] = _drift(xf[i], vf[i], r, t - tf[i])
+        row[2 * i + 1] = _decay(vf[i], r, t - tf[i])
         if long_row:
             row[2 * M] += _frozen_work(aw, P, i, t)
 
@@ -682,7 +685,8 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     y, k1, kk, yn, edge, ys = w.y, w.k1, w.k, w.y_new, w.edge, w.y_stage
     k7 = kk[5]
     iw, xf, vf, tf, c = aw.iw, aw.xf, aw.vf, aw.tf, aw.c
-    delta0 = P.delta0
+    mvtol, at = aw.mvtol, aw.atol    # the same arrays while the buffer moves (refilled in place)
+    delta0, drag, inv_mass = P.delta0, P.drag, P.inv_mass
     M = P.inv_mass.shape[0]
     t_end = s[_dopri.T_END]
     n_out, n_rows = t_out.shape[0], Yout.shape[0]
@@ -720,7 +724,6 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             _shift(ys, d, nb)
             _shift(yn, d, nb)
         off = iw[OFF]
-        mvtol = aw.mvtol
         # ---- the window for this attempt: does it change? (the first test of each loop of _adjust)
         lo, hi = iw[LO], iw[HI]
         change = hi < M and not _front_rests(y, lo, hi, off)
@@ -728,8 +731,9 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         bl = lo - off                # bead lo in the buffer
         if lo > 0:
             g = lo - 1
-            xg = _drift(xf[g], vf[g], _rate(P, g), t - tf[g])
-            vg = _decay(vf[g], _rate(P, g), t - tf[g])
+            rg = drag[g] * inv_mass[g]          # (_rate, written out: a call taking P costs more here)
+            xg = _drift(xf[g], vf[g], rg, t - tf[g])
+            vg = _decay(vf[g], rg, t - tf[g])
             if not change:
                 d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * bl], y[2 * bl + 1], h)
                 change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, bl - 1, h)
@@ -756,7 +760,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
         if lo > 0:                      # the contact with the frozen bead g stays negligible
             g = lo - 1
             f_neg = _negligible(mvtol, bl - 1, h)
-            rg = _rate(P, g)
+            rg = drag[g] * inv_mass[g]
             base = delta0[g] + _drift(xf[g], vf[g], rg, t - tf[g])
             vf_g = vf[g]
             for st in range(7):
@@ -792,7 +796,6 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             continue
         # ---- error, step control
         scale, count = _atol_scale(iw, M)
-        at = aw.atol
         s0, s1 = 2 * bl, 2 * (hi - off)
         if work:                        # the work counts in the norm as in a full integration
             e_states = _dopri._error_norm(y, k1, yn, k7, w, h, rtol, at, s0, s1, scale, count + 1)
@@ -862,7 +865,8 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
     s, cnt = w.s, w.n
     y, a = w.y, w.dydt
     iw, fs, xf, vf, tf = aw.iw, aw.fs, aw.xf, aw.vf, aw.tf
-    delta0 = P.delta0
+    mvtol = aw.mvtol                 # the same array while the buffer moves (refilled in place)
+    delta0, drag, inv_mass = P.delta0, P.drag, P.inv_mass
     M = P.inv_mass.shape[0]
     n_filled = 0
     if cnt[_verlet.NRHS] == 0:
@@ -892,11 +896,10 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
             widening = iw[SUB_N] < 0     # resumed inside the widening
             iw[SUB_N] = 0
             while not widening:
-                if not _verlet_room(aw, y, a, atol, P):
+                if not _fits(iw, M) and not _verlet_room(aw, y, a, atol, P):
                     iw[SUB_N], iw[SUB_K], fs[SUB_T], fs[SUB_H] = n_sub, k, t_from, h
                     return WORK_FULL, n_filled
                 off = iw[OFF]
-                mvtol = aw.mvtol
                 # ---- does the window change? (the first test of each loop of _adjust)
                 lo, hi = iw[LO], iw[HI]
                 change = hi < M and not _front_rests(y, lo, hi, off)
@@ -904,8 +907,9 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
                 bl = lo - off
                 if lo > 0:
                     g = lo - 1
-                    xg = _drift(xf[g], vf[g], _rate(P, g), t - tf[g])
-                    vg = _decay(vf[g], _rate(P, g), t - tf[g])
+                    rg = drag[g] * inv_mass[g]      # (_rate, written out: a call taking P costs more here)
+                    xg = _drift(xf[g], vf[g], rg, t - tf[g])
+                    vg = _decay(vf[g], rg, t - tf[g])
                     if not change:
                         d, dd = _thaw_overlap(delta0[g], xg, vg, y[2 * bl], y[2 * bl + 1], h)
                         change = not kernel.contact_force(P, g, d, dd) <= _negligible(mvtol, bl - 1, h)
@@ -921,11 +925,10 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
                 break
             # ---- both ends at the positions the step will reach: else widen first
             while True:
-                if not _verlet_room(aw, y, a, atol, P):
+                if not _fits(iw, M) and not _verlet_room(aw, y, a, atol, P):
                     iw[SUB_N], iw[SUB_K], fs[SUB_T], fs[SUB_H] = -n_sub, k, t_from, h
                     return WORK_FULL, n_filled
                 off = iw[OFF]
-                mvtol = aw.mvtol
                 lo, hi = iw[LO], iw[HI]
                 bad = 0
                 bl = lo - off
@@ -934,7 +937,7 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
                     vh = y[2 * bl + 1] + 0.5 * h * a[2 * bl + 1]
                     xn = y[2 * bl] + h * vh
                     dts = t + h - tf[g]
-                    rg = _rate(P, g)
+                    rg = drag[g] * inv_mass[g]
                     d = delta0[g] + _drift(xf[g], vf[g], rg, dts) - xn
                     if not kernel.contact_force(P, g, d, _decay(vf[g], rg, dts) - vh) <= _negligible(mvtol, bl - 1, h):
                         bad = 1

@@ -265,28 +265,28 @@ def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off):
     for i in range(r0, r1):
         ys[i] = y[i] + h * A21 * k1[i]
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
-    kernel.rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
         ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
-    kernel.rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
     w.n[NRHS] += 6
 
 

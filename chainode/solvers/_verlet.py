@@ -129,7 +129,7 @@ def _step_dissipative_window(w, h, P, lo, hi, c_lo, c_hi, off=0):
         y[2 * i + 1] = vh[i] + 0.5 * h * a[2 * i + 1]
     converged = False
     for _ in range(MAX_ITERATIONS):
-        kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
+        kernel._rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
         w.n[NRHS] += 1
         change, size = 0.0, 0.0
         for i in range(lo - off, hi - off):
@@ -154,7 +154,7 @@ def _step_window(w, h, P, lo, hi, c_lo, c_hi, off=0):
     for i in range(lo - off, hi - off):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
         y[2 * i] += h * y[2 * i + 1]
-    kernel.rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(y, a, P, lo, hi, c_lo, c_hi, off)
     for i in range(lo - off, hi - off):
         y[2 * i + 1] += 0.5 * h * a[2 * i + 1]
     w.n[NSTEPS] += 1

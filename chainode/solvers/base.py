@@ -177,7 +177,8 @@ def parse_options(options: Mapping[str, Any], span: float) -> StepOptions:
 
 def scalar_atol(atol: np.ndarray) -> float | None:
     """The ``SolverStats.atol`` of a per-state tolerance: its value if all states share it, else None."""
-    return float(atol[0]) if np.all(atol == atol[0]) else None
+    a = np.asarray(atol)
+    return float(a[0]) if a.min() == a.max() else None      # (no temporary array of the chain's size)
 
 
 def make_stats(*, method: str, backend: str, result: Result, rtol: float, atol: np.ndarray | None,
