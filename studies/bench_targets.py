@@ -354,13 +354,26 @@ def p3_child(M: int, repeats: int) -> None:
         made.append(new_active_work(*args, **kwargs))
         return made[-1]
 
+    advance = _active.advance_dp5
+    phase = {}                                                      # peaks: set-up, integration, after it
+
+    def split_peak(*args):                                          # the peak up to here goes to its phase
+        phase["setup" if not phase else "loop"] = max(phase.get("loop", 0), tracemalloc.get_traced_memory()[1])
+        tracemalloc.reset_peak()
+        out = advance(*args)
+        phase["loop"] = max(phase.get("loop", 0), tracemalloc.get_traced_memory()[1])
+        tracemalloc.reset_peak()
+        return out
+
     rss_before = _rss_mb()
-    _active.new_active_work = keep
+    _active.new_active_work, _active.advance_dp5 = keep, split_peak
     tracemalloc.start()                                             # numpy's arrays are traced too
     tr = cn.solve(scene, "dp5", **kw)
-    traced_peak = tracemalloc.get_traced_memory()[1]
+    phase["after"] = tracemalloc.get_traced_memory()[1]             # results, checks of the trajectory
     tracemalloc.stop()
-    _active.new_active_work = new_active_work
+    _active.new_active_work, _active.advance_dp5 = new_active_work, advance
+    traced_peak = max(phase.values())
+    loop_peak = phase["loop"]
     P = scene.kernel_params()
     aw = made[-1]
     n_state = kernel.state_size(P)
@@ -368,6 +381,7 @@ def p3_child(M: int, repeats: int) -> None:
     chain_b = _array_bytes(scene.model_chain)                       # (a), the user's, made before it
     freeze_b = aw.xf.nbytes + aw.vf.nbytes + aw.tf.nbytes           # (b)
     rest_b = traced_peak - params_b - freeze_b                      # (c)
+    loop_rest_b = loop_peak - params_b - freeze_b                   # (c) from the integration on
     rows = compiled._buffer(scene.times.size, n_state).shape[0]
     spans = {"output rows": rows * n_state * 8, "atol": n_state * 8, "initial state": n_state * 8}
     times = []
@@ -382,7 +396,9 @@ def p3_child(M: int, repeats: int) -> None:
                       "buffer_beads": ex["buffer_beads"],
                       "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "rss_before": rss_before,
                       "traced_mb": traced_peak / 2**20, "params_b": params_b, "chain_b": chain_b, "freeze_b": freeze_b,
-                      "rest_b": rest_b, "spans": spans, "reached": reached, "energy_error": float(tr.energy_error)}))
+                      "rest_b": rest_b, "loop_rest_b": loop_rest_b, "setup_mb": phase["setup"] / 2**20,
+                      "after_mb": phase["after"] / 2**20,
+                      "spans": spans, "reached": reached, "energy_error": float(tr.energy_error)}))
 
 
 def p3(sizes, repeats: int) -> None:
@@ -416,29 +432,41 @@ def p3(sizes, repeats: int) -> None:
     say("\n  memory of the solve, split: (a) the chain's own description (KernelParams built by the solve; the")
     say("  Chain's arrays, made before it, beside), (b) what an exact freeze needs per bead (the frozen beads'")
     say("  ballistic state), (c) everything else = solve MB - (a) - (b), of which the parts that span the chain")
-    say(f"  {'M':>8s} {'(a) B/bead':>10s} {'Chain B/bead':>12s} {'(b) B/bead':>10s} {'(c) MB':>8s} "
-        f"{'output rows':>11s} {'atol':>6s} {'y0':>6s} {'(c) rest MB':>11s} {'buffer':>6s} {'peak RSS MB':>11s}")
+    say("  (the solve's peak is the largest of three phases': the set-up before the integration, the integration,")
+    say("  the checks of the trajectory after it (whole peaks, MB); the columns after them split the integration's")
+    say("  (c): MB of the parts that span the chain, and the rest)")
+    say(f"  {'M':>8s} {'(a) B/bead':>10s} {'Chain B/bead':>12s} {'(b) B/bead':>10s} {'(c) MB':>8s} {'set-up':>7s} "
+        f"{'integr.':>7s} {'after':>7s} {'output rows':>11s} {'atol':>6s} {'y0':>6s} {'rest MB':>8s} {'buffer':>6s} "
+        f"{'peak RSS MB':>11s}")
     for M in ms:
         r = rows[M]
         sp = r["spans"]
-        rest = r["rest_b"] - sum(sp.values())
+        rest = r["loop_rest_b"] - sum(sp.values())
         say(f"  {M:8d} {r['params_b'] / M:10.1f} {r['chain_b'] / M:12.1f} {r['freeze_b'] / M:10.1f} "
-            f"{r['rest_b'] / 2**20:8.2f} {sp['output rows'] / 2**20:11.2f} {sp['atol'] / 2**20:6.2f} "
-            f"{sp['initial state'] / 2**20:6.2f} {rest / 2**20:11.2f} {r['buffer_beads']:6d} {r['rss_mb']:11.0f}")
+            f"{r['rest_b'] / 2**20:8.2f} {r['setup_mb']:7.1f} "
+            f"{(r['loop_rest_b'] + r['params_b'] + r['freeze_b']) / 2**20:7.1f} {r['after_mb']:7.1f} "
+            f"{sp['output rows'] / 2**20:11.2f} "
+            f"{sp['atol'] / 2**20:6.2f} {sp['initial state'] / 2**20:6.2f} {rest / 2**20:8.2f} "
+            f"{r['buffer_beads']:6d} {r['rss_mb']:11.0f}")
     lo_m, hi_m = ms[0], ms[-1]
     c_lo, c_hi = rows[lo_m]["rest_b"], rows[hi_m]["rest_b"]
     flat = c_hi <= 1.25 * c_lo + 2**20
     say(f"  (c) from M = {lo_m} to {hi_m}: {c_lo / 2**20:.2f} -> {c_hi / 2**20:.2f} MB (flat in M, "
         f"O(window + recorded): {'met' if flat else 'NOT met'})")
     r = rows[hi_m]
-    rest = [r2["rest_b"] - sum(r2["spans"].values()) for r2 in (rows[lo_m], r)]
+    rest = [r2["loop_rest_b"] - sum(r2["spans"].values()) for r2 in (rows[lo_m], r)]
+    loop_flat = rest[1] <= 1.25 * rest[0] + 2**20
+    say(f"  the integration's (c) without the output rows, atol and y0: {rest[0] / 2**20:.2f} -> "
+        f"{rest[1] / 2**20:.2f} MB (flat in M: {'met' if loop_flat else 'NOT met'})")
     say(f"  (a) {r['params_b'] / hi_m:.0f} B a bead (KernelParams) + {r['chain_b'] / hi_m:.0f} B a bead (Chain); "
         f"(b) {r['freeze_b'] / hi_m:.0f} B a bead (x, v, t of each frozen bead)")
     if not flat:
-        say(f"  what spans the chain in (c): the output buffer's full-chain rows (the recorder computes each output's "
-            f"energy from the whole state), atol (one per state, from the solver contract) and the initial state; "
-            f"without them (c) goes {rest[0] / 2**20:.2f} -> {rest[1] / 2**20:.2f} MB (the window's work buffer, "
-            f"{r['buffer_beads']} beads, and the rest)")
+        say("  what spans the chain in (c): during the integration the output buffer's full-chain rows (the recorder")
+        say("  computes each output's energy from the whole state), atol (one per state, from the solver contract) and")
+        say(f"  the initial state; without them the integration's (c) goes {rest[0] / 2**20:.2f} -> "
+            f"{rest[1] / 2**20:.2f} MB (the window's work buffer, {r['buffer_beads']} beads, and the rest); before")
+        say("  and after it, the temporaries of the set-up and of the trajectory's checks (the kernel parameters")
+        say("  built, the contact-validity bounds, vectorised per contact)")
 
 
 def main(argv=None) -> int:
