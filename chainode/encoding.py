@@ -260,12 +260,12 @@ def _law_arrays(laws: list) -> dict[str, list]:
 
 def _law_attrs(name: str) -> dict[str, str]:
     """``long_name`` and ``units`` of a per-contact law variable, from the laws' parameters."""
-    from .contacts import LAWS
+    from .contacts import known_laws
 
     if name == LAW_VARIABLE:
         return {"long_name": "contact law of each contact (chainode.contacts)"}
     const = name[len(LAW_VARIABLE) + 1:]
-    for cls in LAWS.values():
+    for cls in known_laws().values():
         for par in cls.parameters:
             if par.name == const:
                 return {"long_name": f"{par.description} of each contact's law (NaN: its law has none)",

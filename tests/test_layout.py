@@ -138,3 +138,23 @@ def test_the_command_line_and_the_registry_load_no_numerical_library_and_every_m
              "('viscoelastic', 'hunt_crossley', 'dashpot')]; print([type(x).__name__ for x in laws])")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout
     assert out.strip() == "['ViscoelasticHertz', 'HuntCrossley', 'Dashpot']", out
+
+
+def test_a_users_method_keeps_its_name_when_the_backends_load_and_a_backend_that_fails_is_named():
+    """Registering a method named like one of chainode's before any lookup keeps the user's (the
+    backends load on the first lookup and must not replace it); a backend that cannot be imported
+    is named in the error of a lookup, not raised from deep inside the import."""
+    import subprocess
+    import sys
+
+    probe = ("from chainode.solvers.registry import MethodInfo, register, get_method\n"
+             "register(MethodInfo(name='RK45', backend='mine', run=lambda *a: None))\n"
+             "print(get_method('rk45').backend, get_method('dp5').backend)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["mine", "compiled"], out
+    probe = ("from chainode.solvers import registry\n"
+             "registry.BACKENDS = registry.BACKENDS + ('chainode.no_such_backend',)\n"
+             "try:\n    registry.get_method('nope')\nexcept Exception as e:\n    print(type(e).__name__, e)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.startswith("InputError method: unknown method 'nope'") and "chainode.no_such_backend could not" in out
+    assert "'dp5'" in out, out

@@ -71,20 +71,43 @@ _METHODS: dict[str, MethodInfo] = {}
 BACKENDS = ("chainode.solvers.compiled", "chainode.solvers.cvode", "chainode.solvers.scipy_backend",
             "chainode.reduced")
 _loaded = False
+#: Names registered by users (a method of :data:`BACKENDS` never replaces one of these).
+_USER_NAMES: set[str] = set()
+#: Backends that could not be imported, with the reason (named when one of their methods is asked for).
+_FAILED: dict[str, str] = {}
 
 
 def _load_backends() -> None:
-    """Import :data:`BACKENDS` once: each registers its methods when imported."""
+    """Import :data:`BACKENDS` once: each registers its methods when imported.
+
+    A backend that cannot be imported is left out and its reason kept: :func:`get_method` names it.
+    """
     global _loaded
-    if not _loaded:
-        for module in BACKENDS:
+    if _loaded:
+        return
+    _loaded = True
+    for module in BACKENDS:
+        try:
             importlib.import_module(module)
-        _loaded = True
+        except ImportError as exc:
+            _FAILED[module] = f"{type(exc).__name__}: {exc}"
 
 
 def register(info: MethodInfo) -> MethodInfo:
-    """Add ``info`` to the registry (names are case-insensitive)."""
-    _METHODS[info.name.lower()] = info
+    """Add ``info`` to the registry (names are case-insensitive).
+
+    A user's method may take the name of one of chainode's own, and keeps it whenever
+    chainode's backends are loaded.
+    """
+    if not isinstance(info, MethodInfo):
+        raise InputError(f"register: expected a chainode.solvers.MethodInfo, got {type(info).__name__}")
+    key = info.name.lower()
+    builtin = str(getattr(info.run, "__module__", "")).startswith(BACKENDS)
+    if not builtin:
+        _USER_NAMES.add(key)
+    elif key in _USER_NAMES:
+        return _METHODS[key]
+    _METHODS[key] = info
     return info
 
 
@@ -92,7 +115,8 @@ def get_method(name: str) -> MethodInfo:
     """The :class:`MethodInfo` of ``name``; :class:`InputError` if it is unknown."""
     _load_backends()
     if not isinstance(name, str) or name.lower() not in _METHODS:
-        raise InputError(f"method: unknown method {name!r}; available: {available_methods()}")
+        failed = "".join(f"; {m} could not be imported ({why})" for m, why in _FAILED.items())
+        raise InputError(f"method: unknown method {name!r}; available: {available_methods()}{failed}")
     return _METHODS[name.lower()]
 
 
