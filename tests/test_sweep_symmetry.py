@@ -467,3 +467,22 @@ def test_a_small_sweep_of_one_group_starts_no_pool_to_write(tmp_path, monkeypatc
     spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
     assert sweep(spec, tmp_path / "s", workers=2, progress=False).complete
     assert [int(x) for x in log.read_text().split()] == [os.getpid()] * 4
+
+
+def test_a_callers_frozen_heap_stays_frozen(tmp_path, monkeypatch):
+    import gc
+
+    from chainode.sweeps import writer
+
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 0)   # a pool is started (and forked) for the writes
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
+    assert sweep(spec, tmp_path / "a", workers=2, progress=False).complete
+    assert gc.get_freeze_count() == 0                     # what the sweep froze for its fork, it unfroze
+    gc.freeze()
+    try:
+        frozen = gc.get_freeze_count()
+        assert sweep(spec, tmp_path / "b", workers=2, progress=False).complete
+        # the caller's frozen objects were not unfrozen (unfreezing moves them all; a few may have died since)
+        assert gc.get_freeze_count() > frozen // 2
+    finally:
+        gc.unfreeze()

@@ -472,7 +472,7 @@ def _frozen_heap(frozen: bool):
     A forked worker's collector would otherwise walk (and so copy, page by page) the whole heap
     it shares with this process on its first collection: a tenth of a second of a block write.
     """
-    if not frozen:
+    if not frozen or gc.get_freeze_count():   # the caller froze objects of its own: leave its choice alone
         yield
         return
     gc.freeze()
