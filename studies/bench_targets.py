@@ -329,6 +329,23 @@ def _array_bytes(obj) -> int:
     return sum(v.nbytes for v in values if isinstance(v, np.ndarray))
 
 
+def _nested_bytes(obj, seen=None) -> int:
+    """Bytes of the numpy arrays in ``obj`` and in the tuples, lists, dicts and object attributes it holds."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, dict):
+        return sum(_nested_bytes(v, seen) for v in obj.values())
+    if isinstance(obj, (tuple, list)):
+        return sum(_nested_bytes(v, seen) for v in obj)
+    if hasattr(obj, "__dict__"):
+        return _nested_bytes(vars(obj), seen)
+    return 0
+
+
 def p3_child(M: int, repeats: int) -> None:
     """Run in a fresh process: one traverse, warm-up included; prints a JSON line.
 
@@ -383,7 +400,9 @@ def p3_child(M: int, repeats: int) -> None:
     rest_b = traced_peak - params_b - freeze_b                      # (c)
     loop_rest_b = loop_peak - params_b - freeze_b                   # (c) from the integration on
     rows = compiled._buffer(scene.times.size, n_state).shape[0]
-    spans = {"output rows": rows * n_state * 8, "atol": n_state * 8, "initial state": n_state * 8}
+    memo = {k: v for k, v in getattr(scene, "_memo", {}).items() if k != "kernel_params"}
+    spans = {"output rows": rows * n_state * 8, "atol": n_state * 8, "initial state": n_state * 8,
+             "scene memo": _nested_bytes(list(memo.values()))}     # what the solve keeps per scene (checks)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -436,7 +455,8 @@ def p3(sizes, repeats: int) -> None:
     say("  the checks of the trajectory after it (whole peaks, MB); the columns after them split the integration's")
     say("  (c): MB of the parts that span the chain, and the rest)")
     say(f"  {'M':>8s} {'(a) B/bead':>10s} {'Chain B/bead':>12s} {'(b) B/bead':>10s} {'(c) MB':>8s} {'set-up':>7s} "
-        f"{'integr.':>7s} {'after':>7s} {'output rows':>11s} {'atol':>6s} {'y0':>6s} {'rest MB':>8s} {'buffer':>6s} "
+        f"{'integr.':>7s} {'after':>7s} {'output rows':>11s} {'atol':>6s} {'y0':>6s} {'memo':>6s} {'rest MB':>8s} "
+        f"{'buffer':>6s} "
         f"{'peak RSS MB':>11s}")
     for M in ms:
         r = rows[M]
@@ -446,7 +466,8 @@ def p3(sizes, repeats: int) -> None:
             f"{r['rest_b'] / 2**20:8.2f} {r['setup_mb']:7.1f} "
             f"{(r['loop_rest_b'] + r['params_b'] + r['freeze_b']) / 2**20:7.1f} {r['after_mb']:7.1f} "
             f"{sp['output rows'] / 2**20:11.2f} "
-            f"{sp['atol'] / 2**20:6.2f} {sp['initial state'] / 2**20:6.2f} {rest / 2**20:8.2f} "
+            f"{sp['atol'] / 2**20:6.2f} {sp['initial state'] / 2**20:6.2f} {sp['scene memo'] / 2**20:6.2f} "
+            f"{rest / 2**20:8.2f} "
             f"{r['buffer_beads']:6d} {r['rss_mb']:11.0f}")
     lo_m, hi_m = ms[0], ms[-1]
     c_lo, c_hi = rows[lo_m]["rest_b"], rows[hi_m]["rest_b"]
@@ -456,14 +477,15 @@ def p3(sizes, repeats: int) -> None:
     r = rows[hi_m]
     rest = [r2["loop_rest_b"] - sum(r2["spans"].values()) for r2 in (rows[lo_m], r)]
     loop_flat = rest[1] <= 1.25 * rest[0] + 2**20
-    say(f"  the integration's (c) without the output rows, atol and y0: {rest[0] / 2**20:.2f} -> "
+    say(f"  the integration's (c) without the output rows, atol, y0 and the scene's memo: {rest[0] / 2**20:.2f} -> "
         f"{rest[1] / 2**20:.2f} MB (flat in M: {'met' if loop_flat else 'NOT met'})")
     say(f"  (a) {r['params_b'] / hi_m:.0f} B a bead (KernelParams) + {r['chain_b'] / hi_m:.0f} B a bead (Chain); "
         f"(b) {r['freeze_b'] / hi_m:.0f} B a bead (x, v, t of each frozen bead)")
     if not flat:
         say("  what spans the chain in (c): during the integration the output buffer's full-chain rows (the recorder")
-        say("  computes each output's energy from the whole state), atol (one per state, from the solver contract) and")
-        say(f"  the initial state; without them the integration's (c) goes {rest[0] / 2**20:.2f} -> "
+        say("  computes each output's energy from the whole state), atol (one per state, from the solver contract),")
+        say("  the initial state and what the scene keeps for the solve's checks (its memo: the contact-validity")
+        say(f"  bounds, per contact); without them the integration's (c) goes {rest[0] / 2**20:.2f} -> "
             f"{rest[1] / 2**20:.2f} MB (the window's work buffer, {r['buffer_beads']} beads, and the rest); before")
         say("  and after it, the temporaries of the set-up and of the trajectory's checks (the kernel parameters")
         say("  built, the contact-validity bounds, vectorised per contact)")
