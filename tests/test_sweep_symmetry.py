@@ -308,14 +308,15 @@ def test_a_group_whose_blocks_wait_for_other_points_reaches_the_journal(tmp_path
 
 
 def _logging_write(ds, path):
-    """A block write that also appends its process id to the file named by CHAINODE_TEST_WRITE_LOG."""
+    """A block write that first appends its process id to the file named by CHAINODE_TEST_WRITE_LOG
+    (every attempt, a failing one too)."""
     import os
 
     from chainode.sweeps.store import write_block
 
-    write_block(ds, path)
     with open(os.environ["CHAINODE_TEST_WRITE_LOG"], "a") as f:
         f.write(f"{os.getpid()}\n")
+    write_block(ds, path)
 
 
 def _logged_writes(monkeypatch, log):
@@ -381,7 +382,7 @@ def test_a_failing_write_on_the_pool_leaves_no_file_and_stops_the_sweep(tmp_path
         with pytest.raises(cn.WriteError, match=r"block_000002\.nc.*No space left on device.*left as it was"):
             sweep(spec, out, workers=2, progress=False)
     writers = [int(x) for x in log.read_text().split()] if log.exists() else []
-    assert os.getpid() not in writers                # whatever was written, the pool wrote
+    assert writers and os.getpid() not in writers    # the failing write too was the pool's
     assert not (out / "block_000002.nc").exists()
     assert not list(out.glob(".*.tmp"))              # no partial file, no temporary file
     for p in out.glob("block_*.nc"):                 # what was written is whole
@@ -486,3 +487,44 @@ def test_a_callers_frozen_heap_stays_frozen(tmp_path, monkeypatch):
         assert gc.get_freeze_count() > frozen // 2
     finally:
         gc.unfreeze()
+
+
+def test_parts_are_joined_with_the_worst_contact_against_its_bound_and_failed_parts_agree():
+    """The joined recording names the contact the validity check would: the largest strain
+    *against its limit* over the parts, not the largest strain; parts that failed alike (NaN
+    ``t_reached``) are the same integration."""
+    from chainode.sweeps import worker
+
+    def part(strain, limit, contact, t_reached=1.0):
+        stats = {"method": "dp5", "backend": "compiled", "nrhs": 10, "njac": 0, "nsteps": 2, "nreject": 0,
+                 "status": 0, "t_reached": t_reached, "success": True, "wall_time": 0.1, "suspect": False,
+                 "energy_error": 1e-9,
+                 "solver_extra": json.dumps({"max_strain": strain, "strain_limit": limit,
+                                             "strain_contact": contact, "strain_basis": "law"})}
+        arrays = {n: np.zeros((3, 2)) for n in ("displacement", "velocity")}
+        return {**arrays, "force": None, "overlap": None, "energy": np.zeros(3), "dissipated": None,
+                "time_phys": np.zeros(3), "radius": np.ones(2), "mass": np.ones(2), "impact_velocity": 0.2,
+                "stats": stats}
+
+    loose, tight = part(0.05, 0.5, "left wall"), part(0.02, 0.03, "contact 7")   # 0.1 vs 0.67 of the bound
+    extra = json.loads(worker.join_parts([loose, tight])["stats"]["solver_extra"])
+    assert (extra["strain_contact"], extra["max_strain"], extra["strain_limit"]) == ("contact 7", 0.02, 0.03)
+    extra = json.loads(worker.join_parts([tight, loose])["stats"]["solver_extra"])
+    assert extra["strain_contact"] == "contact 7"
+    failed = [part(0.01, 0.1, "contact 1", t_reached=float("nan")) for _ in range(2)]
+    assert worker.join_parts(failed) is not None
+    assert worker.join_parts([failed[0], part(0.01, 0.1, "contact 1")]) is None
+
+
+def test_parts_that_cannot_be_joined_are_recorded_again_in_one_solve(tmp_path, monkeypatch):
+    from chainode.sweeps import run, worker
+
+    monkeypatch.setattr(worker, "SPLIT_MIN_TIMES", 20)
+    monkeypatch.setattr(run, "join_parts", lambda parts: None)      # as if the parts were not one integration
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=2, verify=0.0)
+    r = sweep(spec, tmp_path / "parts", workers=2, progress=False)
+    assert r.complete and (r.solved, r.rescaled) == (1, 3)
+    sweep(spec, tmp_path / "one", workers=1, progress=False)
+    a, b = open_sweep(tmp_path / "parts"), open_sweep(tmp_path / "one")
+    drop = ["wall_time"]
+    xr.testing.assert_identical(a.drop_vars(drop), b.drop_vars(drop))

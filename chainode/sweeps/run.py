@@ -439,8 +439,12 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                                 state["parts"][job[3]] = fut.result()
                                 if all(r is not None for r in state["parts"]):
                                     solution = join_parts(state["parts"])
-                                    if solution is None:   # not the same integration: record it in one solve
-                                        solution = run_group(spec.builder, spec.point_params(g.rep), g.union, layout)
+                                    if solution is None:   # not the same integration: the union in one solve,
+                                        fut = ex.submit(run_group, spec.builder, spec.point_params(g.rep),
+                                                        g.union, layout)   # on a worker, like any group
+                                        running[fut] = (order, ("group", g.rep, g, state["wanted"]))
+                                        order += 1
+                                        continue
                                     state["solution"] = solution
                                     finish_group(g)
                             else:      # a direct solve that checks a rescaled point, or its twin one ulp away

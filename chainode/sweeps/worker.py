@@ -11,6 +11,7 @@ block files to write, :mod:`chainode.sweeps.writer`).
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -221,13 +222,28 @@ def record_parts(params: Mapping, union: np.ndarray, n_workers: int) -> list[tup
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
+def _same(a, b) -> bool:
+    """Whether two statistics of parts agree (NaN agrees with NaN: a failed part's ``t_reached``)."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+
+def _severity(extra: Mapping) -> float:
+    """How close a part's worst contact is to its bound: strain over limit, as
+    :func:`chainode.contact_validity.overlap_validity` ranks contacts (the raw strain without a limit)."""
+    strain, limit = float(extra.get("max_strain", float("nan"))), float(extra.get("strain_limit", float("nan")))
+    if not math.isfinite(strain):
+        return -math.inf
+    return strain / limit if math.isfinite(limit) and limit > 0 else strain
+
+
 def join_parts(parts: Sequence[dict]) -> dict | None:
     """The record of one recording made in parts (:func:`run_group` with ``part``), or None if the parts
     are not the same integration (then the caller records the union in one solve).
 
     Each part holds ``union[0]`` first (dropped from all but the first): the energy error, relative
     to the energy there, is the largest of the parts'; a part flagged suspect flags the whole;
-    the largest strain is the largest part's; ``wall_time`` is the parts' sum, and ``solver_extra``
+    the worst contact is the part's whose strain is largest against its bound (strain over limit,
+    as the validity check ranks contacts); ``wall_time`` is the parts' sum, and ``solver_extra``
     says ``record_parts``.
     """
     import json
@@ -235,7 +251,7 @@ def join_parts(parts: Sequence[dict]) -> dict | None:
     first = parts[0]["stats"]
     extras = [json.loads(p["stats"].get("solver_extra") or "{}") for p in parts]
     plain = [{k: v for k, v in e.items() if k not in _VALIDITY} for e in extras]
-    if any(p["stats"].get(k) != first.get(k) for p in parts[1:] for k in _SAME_RUN) or any(
+    if any(not _same(p["stats"].get(k), first.get(k)) for p in parts[1:] for k in _SAME_RUN) or any(
             e != plain[0] for e in plain[1:]):
         return None
     out: dict = {}
@@ -246,8 +262,8 @@ def join_parts(parts: Sequence[dict]) -> dict | None:
     for name in ("radius", "mass", "impact_velocity"):
         out[name] = parts[0][name]
     errors = [float(p["stats"]["energy_error"]) for p in parts]
-    strains = [float(e.get("max_strain", float("nan"))) for e in extras]
-    widest = int(np.nanargmax(strains)) if any(s == s for s in strains) else 0
+    severity = [_severity(e) for e in extras]
+    widest = int(np.argmax(severity))
     extra = {**plain[0], **{k: extras[widest][k] for k in _VALIDITY if k in extras[widest]},
              "record_parts": len(parts)}
     out["stats"] = {**first, "wall_time": float(sum(p["stats"]["wall_time"] for p in parts)),
