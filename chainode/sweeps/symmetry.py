@@ -139,8 +139,7 @@ def _damping_exponent(q: float) -> Callable[[float], float]:
 
 
 def _scaled_parameters() -> dict[str, ScaledParameter]:
-    from .. import dissipation  # noqa: F401 - registers the dissipative laws
-    from ..contacts import LAWS
+    from ..contacts import known_laws
 
     rows = [
         ScaledParameter("lam", "velocity", "1", lambda p: 1.0, "the impact-velocity factor: the group's coordinate"),
@@ -170,7 +169,7 @@ def _scaled_parameters() -> dict[str, ScaledParameter]:
             "a damping rate on each bead against a fixed frame (q = 0)",
         ),
     ]
-    for name, cls in sorted(LAWS.items()):
+    for name, cls in sorted(known_laws().items()):
         if getattr(cls, "dissipative", False) and getattr(cls, "constant", ""):
             sigma = _law_exponent(cls)
             rows.append(
