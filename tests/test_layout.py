@@ -134,6 +134,10 @@ def test_the_command_line_and_the_registry_load_no_numerical_library_and_every_m
              "print(sorted(names), cn.solve(s, method='bca').stats.method)")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     assert "'bca'" in out and "'linear'" in out and "'dp5'" in out and out.strip().endswith("bca"), out
+    probe = ("import chainode as cn; print(callable(cn.solvers.cvode.fast_path_status), "
+             "callable(cn.solvers.compiled.overlap_bound))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout
+    assert out.split() == ["True", "True"], out                 # submodules resolve as attributes
     probe = ("import chainode as cn; laws = [cn.Chain.uniform(4, law={'name': n}).law for n in "
              "('viscoelastic', 'hunt_crossley', 'dashpot')]; print([type(x).__name__ for x in laws])")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout

@@ -16,8 +16,8 @@ __all__ = ["solve", "resolve_atol", "MethodInfo", "available_methods", "get_meth
 
 
 def __getattr__(name: str):
-    """``solve``, ``resolve_atol`` (:mod:`~chainode.solvers.api`) and ``Result``
-    (:mod:`~chainode.solvers.base`), imported on first use."""
+    """``solve``, ``resolve_atol`` (:mod:`~chainode.solvers.api`), ``Result``
+    (:mod:`~chainode.solvers.base`) and the submodules (``chainode.solvers.cvode`` ...), imported on first use."""
     if name in ("solve", "resolve_atol"):
         from . import api
 
@@ -26,4 +26,9 @@ def __getattr__(name: str):
         from .base import Result
 
         return Result
+    import importlib
+    import importlib.util
+
+    if not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")     # a submodule: chainode.solvers.cvode ...
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
