@@ -268,3 +268,16 @@ def test_cvode_max_step_is_checked_up_front(method):
     with pytest.raises(cn.InputError, match="^max_step"):
         cn.solve(_SMALL, method=method, max_step=1e-13)
     assert time.perf_counter() - t0 < 5
+
+
+def test_a_stray_file_in_the_points_folder_is_not_taken_for_a_point(tmp_path):
+    """``point_².npz`` looks like a point's file to ``str.isdigit`` but is none: the journal skips it
+    (it used to raise a ValueError from ``int``), and still finds a real one."""
+    from chainode.sweeps.journal import POINTS_DIR, PointJournal
+
+    folder = tmp_path / "s"
+    (folder / POINTS_DIR).mkdir(parents=True)
+    (folder / POINTS_DIR / "point_\u00b2.npz").write_bytes(b"")
+    (folder / POINTS_DIR / "point_12.npz").write_bytes(b"")
+    journal = PointJournal(folder, "digest")
+    assert journal._files == {12}

@@ -125,8 +125,9 @@ class PointJournal:
             with os.scandir(self.dir) as entries:
                 for entry in entries:
                     name = entry.name
-                    if name.startswith("point_") and name.endswith(".npz") and name[6:-4].isdigit():
-                        self._files.add(int(name[6:-4]))
+                    index = name[6:-4]
+                    if name.startswith("point_") and name.endswith(".npz") and index.isascii() and index.isdigit():
+                        self._files.add(int(index))
 
     def path(self, index: int) -> Path:
         return self.dir / f"point_{index:09d}.npz"

@@ -22,6 +22,7 @@ cancels the others.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
@@ -125,7 +126,11 @@ class BlockWriter:
                 del self.pending[fut]
         if self.pending:
             wait(list(self.pending))
-        self.pending.clear()      # written or not, the next run checks each block file it finds
+        for fut, (block, _path) in sorted(self.pending.items(), key=lambda item: item[1][0]):
+            if not fut.cancelled() and fut.exception() is None:
+                with contextlib.suppress(Exception):   # a block written meanwhile is reported written
+                    self.on_written(block)
+        self.pending.clear()      # the next run checks each block file it finds
 
     def _collect(self, done) -> None:
         failed = None
