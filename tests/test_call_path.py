@@ -94,6 +94,8 @@ def test_the_a_priori_validity_is_kept_per_scene_and_bound():
     b = cn.solve(scene, "dp5", rtol=1e-6).validity
     assert a.basis == "energy bound" and a is b
     fast = scene.with_(impact_velocity=20.0)            # strains the recorder tracks (above 1e-2 a priori)
-    tight = cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity    # beyond the a priori bound
+    with pytest.warns(cn.ContactValidityWarning, match="strain_bound"):    # the run says it left the bound
+        tight = cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity    # beyond the a priori bound
     assert tight.basis == "output samples" and tight.exceeds
-    assert cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity is not tight
+    with pytest.warns(cn.ContactValidityWarning):
+        assert cn.solve(fast, "dp5", rtol=1e-8, strain_bound=1e-3).validity is not tight
