@@ -49,9 +49,9 @@ def _container(args: argparse.Namespace) -> int:
         if option is None:
             raise
         raise e.about(option) from None
+    from .run_config import arrival_text
+
     s = traj.stats
-    t28 = PU.from_si(traj.arrival_time(28), "time")
-    t140 = PU.from_si(traj.arrival_time(140), "time")
     x28 = PU.from_si(np.nanmax(np.abs(traj.bead_series(28))), "length")
     print("chainode: the granular container (20 x 4 mm, 100 x 2 mm, 20 x 4 mm steel beads)")
     v = args.impact_velocity
@@ -65,8 +65,8 @@ def _container(args: argparse.Namespace) -> int:
               f"({', '.join(chain.law_names)}, background damping {args.background_damping:g} kg/s)")
         print(f"  energy balance       {traj.energy_error:.3e} (max |E + W - E0| / E0 over {traj.time.size} output "
               "times)")
-    print(f"  wave reaches bead 28 at t = {t28:.4f} program time units ({traj.arrival_time(28) * 1e3:.4f} ms)")
-    print(f"  wave reaches bead 140 at t = {t140:.4f} program time units ({traj.arrival_time(140) * 1e3:.4f} ms)")
+    print(f"  wave {arrival_text(traj, 28, ms=True)}")
+    print(f"  wave {arrival_text(traj, 140, ms=True)}")
     print(f"  max |x| of bead 28   {x28:.4g} program length units")
     return 0
 

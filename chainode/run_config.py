@@ -324,6 +324,25 @@ def run_from_config(config: RunConfig | Mapping | str | os.PathLike, output: str
     return RunResult(trajectory=traj, dataset=ds, path=written)
 
 
+def arrival_text(traj: Any, bead: int, ms: bool = False) -> str:
+    """``reaches bead N at t = ... program time units`` (and in ms), or that it does not by ``t_end``.
+
+    ``bead`` is a 1-based label of a recorded bead of ``traj`` (a :class:`~chainode.Trajectory`).
+    """
+    import math
+
+    from .units import PROGRAM_UNITS as PU
+
+    t = traj.arrival_time(bead)
+    if not math.isfinite(t):
+        end = float(traj.time[-1])
+        return (f"does not reach bead {bead} by the end of the run, t = {PU.from_si(end, 'time'):.4g} program "
+                f"time units ({end * 1e3:.4g} ms)")
+    if ms:
+        return f"reaches bead {bead} at t = {PU.from_si(t, 'time'):.4f} program time units ({t * 1e3:.4f} ms)"
+    return f"reaches bead {bead} at t = {PU.from_si(t, 'time'):.4g} program time units"
+
+
 def summary(result: RunResult, config: RunConfig | None = None) -> str:
     """A few readable lines about a run (what ``chainode run`` prints)."""
     import numpy as np
@@ -356,11 +375,9 @@ def summary(result: RunResult, config: RunConfig | None = None) -> str:
         lines.append(f"  energy     {traj.dissipated[-1] / traj.energy[0]:.4g} of it dissipated by t_end; balance "
                      f"|E + W - E0| / E0 {traj.energy_error:.3g}{' (SUSPECT)' if s.suspect else ''}")
     if traj.displacement is not None:
-        last = int(traj.bead[-1])
-        t_last = traj.arrival_time(last)
         x_max = float(np.nanmax(np.abs(traj.displacement)))
         lines.append(f"  wave       max |x| {x_max:.4g} m = {PU.from_si(x_max, 'length'):.4g} program units; "
-                     f"reaches bead {last} at t = {PU.from_si(t_last, 'time'):.4g} program time units")
+                     f"{arrival_text(traj, int(traj.bead[-1]))}")
     if result.path is not None:
         lines.append(f"  wrote      {result.path}")
     return "\n".join(lines)

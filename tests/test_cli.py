@@ -218,6 +218,8 @@ def test_container_summary(capsys):
     line = next(ln for ln in out.splitlines() if "bead 28 at" in ln)
     t28 = float(line.split("t = ")[1].split()[0])
     assert 0.3 < t28 < 0.45                     # the wave reaches bead 28 at ~0.37 program time units
+    assert "wave does not reach bead 140 by the end of the run, t = 0.6 program time units" in out   # 0.6 < 1.39
+    assert "nan" not in out
 
 
 def test_python_m_chainode(tmp_path):
