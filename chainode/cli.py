@@ -120,6 +120,9 @@ def _waves(args: argparse.Namespace) -> int:
         for b in pick:
             t = float(r.arrival_time.sel(bead=b))
             tp = float(r.peak_velocity_time.sel(bead=b))
+            if not np.isfinite(t):          # the wave has not come this far by the end of the run
+                print(f"    bead {b:>5}: not reached by the end of the run")
+                continue
             print(f"    bead {b:>5}: arrival {t * ms:10.5f} ms ({PU.from_si(t, 'time'):.5f} pu), peak velocity "
                   f"{float(r.peak_velocity.sel(bead=b)):.5g} m/s at {tp * ms:.5f} ms")
         if "wave_speed" in r:

@@ -205,3 +205,14 @@ def test_chainode_waves_prints_and_writes_the_report(tmp_path, capsys):
     assert rep.arrival_time.attrs["units"] == "s"
     assert main(["waves", str(path), "--lam", "3"]) == 1
     assert "--lam: no run at lam = 3" in capsys.readouterr().err
+
+
+def test_chainode_waves_says_a_bead_was_not_reached_instead_of_nan(tmp_path, capsys):
+    from chainode.cli import main
+
+    scene = cn.Scene(cn.Chain.container(4, 8, 4), impact_velocity=0.2, t_end=2e-5, n_out=11)  # before bead 16
+    path = tmp_path / "short.nc"
+    cn.save_dataset(cn.to_dataset(cn.solve(scene, method="dp5", rtol=1e-9)), path)
+    assert main(["waves", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "bead    16: not reached by the end of the run" in text and "nan" not in text
