@@ -725,6 +725,9 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             _shift(yn, d, nb)
         off = iw[OFF]
         # ---- the window for this attempt: does it change? (the first test of each loop of _adjust)
+        # The same test stands in advance_verlet. Written out in both loops on purpose: the one
+        # helper for both (numba-inlined, the chain's arrays passed unpacked) made both loops
+        # 25-30 % slower (thread time of a traverse, same steps and the same numbers).
         lo, hi = iw[LO], iw[HI]
         change = hi < M and not _front_rests(y, lo, hi, off)
         xg = vg = 0.0
@@ -900,7 +903,8 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
                     iw[SUB_N], iw[SUB_K], fs[SUB_T], fs[SUB_H] = n_sub, k, t_from, h
                     return WORK_FULL, n_filled
                 off = iw[OFF]
-                # ---- does the window change? (the first test of each loop of _adjust)
+                # ---- does the window change? (the first test of each loop of _adjust; the same test as
+                # in advance_dp5, written out in both loops for speed: see there)
                 lo, hi = iw[LO], iw[HI]
                 change = hi < M and not _front_rests(y, lo, hi, off)
                 xg = vg = 0.0
