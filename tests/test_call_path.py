@@ -31,8 +31,10 @@ def test_a_changed_or_unpickled_scene_starts_without_the_memo():
     before = len(pickle.dumps(scene))
     P = scene.kernel_params()
     assert len(pickle.dumps(scene)) == before           # the memo is not pickled
+    assert scene._memo                                   # ... though this scene holds it
     back = pickle.loads(pickle.dumps(scene))
-    assert back.kernel_params() is not P
+    assert back._memo == {}                              # an unpickled scene starts without it
+    np.testing.assert_array_equal(back.kernel_params().inv_mass, P.inv_mass)
     other = scene.with_(impact_velocity=0.3)
     assert other.kernel_params() is not P
     assert other.characteristic_scales()[1] == 0.3

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..encoding import jsonable
+from ..encoding import json_text
 from ..errors import ChainodeError
 from ..params import BUILDER_PARAMETERS
 
@@ -607,11 +607,10 @@ def _parse_extra(text: str) -> dict:
 
 
 def _extra_text(base: dict, more: dict) -> str:
-    """``base`` updated with ``more`` (plain Python values; a NaN float is written as null) as JSON text."""
-    import json
-
+    """``base`` updated with ``more`` (plain Python values; a NaN float is written as null) as JSON text
+    (:func:`chainode.encoding.json_text`)."""
     more = {k: (None if isinstance(v, float) and v != v else v) for k, v in more.items()}
-    return json.dumps({**base, **jsonable(more)}, sort_keys=True, allow_nan=False)
+    return json_text({**base, **more})
 
 
 def merge_extra(text: str, **more) -> str:

@@ -246,10 +246,10 @@ def join_parts(parts: Sequence[dict]) -> dict | None:
     as the validity check ranks contacts); ``wall_time`` is the parts' sum, and ``solver_extra``
     says ``record_parts``.
     """
-    import json
+    from .symmetry import _parse_extra
 
     first = parts[0]["stats"]
-    extras = [json.loads(p["stats"].get("solver_extra") or "{}") for p in parts]
+    extras = [_parse_extra(p["stats"].get("solver_extra") or "") for p in parts]
     plain = [{k: v for k, v in e.items() if k not in _VALIDITY} for e in extras]
     if any(not _same(p["stats"].get(k), first.get(k)) for p in parts[1:] for k in _SAME_RUN) or any(
             e != plain[0] for e in plain[1:]):
