@@ -171,10 +171,18 @@ def scene_strain_limits(scene, strain_bound: Any = "law") -> tuple[np.ndarray, f
     The array returned is shared and read-only. A bound that is not a plain string or number
     is checked (and refused) by :func:`strain_limits` each time.
     """
-    if not isinstance(strain_bound, (str, int, float)) or isinstance(strain_bound, bool):
+    key = _bound_key(strain_bound)
+    if key is None:
         return strain_limits(scene.model_chain, strain_bound)
-    key = ("strain_limits", type(strain_bound), strain_bound)
-    return scene._cached(key, lambda: _read_only(strain_limits(scene.model_chain, strain_bound)))
+    return scene._cached(("strain_limits", *key), lambda: _read_only(strain_limits(scene.model_chain, strain_bound)))
+
+
+def _bound_key(strain_bound: Any) -> tuple | None:
+    """The part of a memo key that stands for ``strain_bound`` (its type and value), or None for a bound
+    that is not a plain string or number (it is checked, and refused, on every call instead)."""
+    if not isinstance(strain_bound, (str, int, float)) or isinstance(strain_bound, bool):
+        return None
+    return type(strain_bound), strain_bound
 
 
 def _worst(strain: np.ndarray, sl: float, sr: float, limits) -> tuple[float, float, str]:
@@ -246,9 +254,8 @@ def _a_priori(scene, strain_bound: Any, limits) -> OverlapValidity | None:
         name = where if isinstance(where, str) else f"contact {where + scene.label_offset}"
         return None if s > lm else OverlapValidity(s, lm, name, "energy bound", False)
 
-    if not isinstance(strain_bound, (str, int, float)) or isinstance(strain_bound, bool):
-        return check()
-    return scene._cached(("a_priori_validity", type(strain_bound), strain_bound), check)
+    key = _bound_key(strain_bound)
+    return check() if key is None else scene._cached(("a_priori_validity", *key), check)
 
 
 def warn_if_outside(method: str, check: OverlapValidity, stacklevel: int = 3) -> None:
