@@ -200,3 +200,23 @@ def test_the_windows_work_state_gets_its_error_terms():
     want = _combination(E[:6], [w.k1[n], 0.0, w.k[1, n], w.k[2, n], w.k[3, n], w.k[4, n]])
     assert w.y_stage[n] == want
     assert np.isnan(w.y_stage[:n]).all()
+
+
+def test_the_work_vectors_are_aligned_copies():
+    """The loop's vectors start on 64-byte boundaries (whole vector loads, no cache-line splits), are
+    C-contiguous zeros of the right shapes, and the state is a copy of ``y0``."""
+    from chainode.solvers import _dopri
+
+    for n in (1, 7, 280, 281):
+        y0 = np.arange(n, dtype=float)
+        w = _dopri.new_work(y0, 0.0, 1.0, 0.0, 1.0)
+        for name in ("y", "k1", "k", "y_stage", "y_new", "rcont"):
+            a = getattr(w, name)
+            assert a.ctypes.data % _dopri.ALIGN == 0, name
+            assert a.flags.c_contiguous and a.dtype == np.float64
+        assert w.k.shape == (6, n) and w.rcont.shape == (5, n)
+        assert not np.any(w.k1) and not np.any(w.k) and not np.any(w.y_stage)
+        np.testing.assert_array_equal(w.y, y0)
+        y0[:] = -1.0
+        assert w.y[0] == 0.0                 # a copy, not a view of y0
+    assert _dopri.aligned_zeros((3, 8))[1].ctypes.data % _dopri.ALIGN == 0   # rows of 64 bytes: aligned too

@@ -45,7 +45,7 @@ import numpy as np
 from .. import kernel
 from .._jit import njit, njit_inline, njit_numpy_errors
 
-__all__ = ["DP5Work", "new_work", "initial_step", "advance",
+__all__ = ["DP5Work", "new_work", "aligned_zeros", "ALIGN", "initial_step", "advance",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
@@ -118,16 +118,48 @@ class DP5Work(NamedTuple):
     edge: np.ndarray
 
 
+#: Alignment (bytes) of the loop's state vectors: a cache line, and the width of the widest vector
+#: registers (AVX-512). numpy aligns to 16 bytes only, and a vector load that straddles two cache lines
+#: is split in two.
+ALIGN = 64
+
+
+def aligned_zeros(shape) -> np.ndarray:
+    """A C-contiguous float64 array of zeros of ``shape`` whose data starts on an :data:`ALIGN`-byte boundary.
+
+    The stage updates and the error norm stream over these vectors with the widest vector loads (a
+    load that straddles two cache lines is split in two). Rows of a 2-D array are aligned too
+    when a row is a multiple of 64 bytes long.
+
+    Parameters
+    ----------
+    shape : int or tuple of int
+        Shape of the array.
+
+    Returns
+    -------
+    ndarray
+        A view of a slightly longer allocation (its ``base``), zero-filled.
+    """
+    size = int(np.prod(shape))
+    raw = np.zeros(size + ALIGN // 8)
+    start = (-raw.ctypes.data % ALIGN) // 8
+    return raw[start:start + size].reshape(shape)
+
+
 def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -> DP5Work:
     """A fresh :class:`DP5Work` at ``(t0, y0)`` with first step ``h0`` (s).
 
-    ``k1`` must still be filled with ``rhs(y0)`` (see :func:`initial_step`).
+    ``k1`` must still be filled with ``rhs(y0)`` (see :func:`initial_step`). The state vectors are
+    :data:`ALIGN`-byte aligned (:func:`aligned_zeros`).
     """
     n = y0.shape[0]
     s = np.zeros(7)
     s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
-    return DP5Work(y=np.array(y0, dtype=float), k1=np.zeros(n), k=np.zeros((6, n)), y_stage=np.zeros(n),
-                   y_new=np.zeros(n), rcont=np.zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64),
+    y = aligned_zeros(n)
+    y[:] = y0
+    return DP5Work(y=y, k1=aligned_zeros(n), k=aligned_zeros((6, n)), y_stage=aligned_zeros(n),
+                   y_new=aligned_zeros(n), rcont=aligned_zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64),
                    edge=np.zeros((7, 2)))
 
 
