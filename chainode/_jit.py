@@ -33,7 +33,8 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 
 #: Modules (relative to the package) whose compiled functions call each other.
 COMPILED_SOURCES = ("_jit.py", "contacts.py", "kernel.py", "energy_transfer.py", "dissipation.py",
-                    "solvers/_dopri.py", "solvers/_active.py", "solvers/_verlet.py", "solvers/_sundials.py")
+                    "solvers/_dopri.py", "solvers/_active.py", "solvers/_verlet.py", "solvers/_sundials.py",
+                    "_rows.py")
 
 
 def _package_stamp() -> str:

@@ -56,8 +56,9 @@ __all__ = [
     "KernelParams", "LBAND", "UBAND", "bands", "rhs", "rhs_window", "jacobian_banded", "banded_to_dense",
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
     "contact_force", "contact_stiffness", "contact_potential", "wall_row", "layout", "PlainLayout", "GeneralLayout",
-    "generalise", "overlaps", "forces", "net_forces",
-    "energy", "energy_series", "dissipated_power", "window_power", "state_size", "work_state", "Counter",
+    "generalise", "overlaps", "forces", "forces_at", "net_forces",
+    "energy", "energy_series", "contact_overlap", "wall_overlap", "kinetic_energy", "contact_energy", "end_energy",
+    "dissipated_power", "window_power", "state_size", "work_state", "Counter",
     "scipy_functions",
 ]
 
@@ -481,6 +482,15 @@ def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None,
     return out.reshape(shape)
 
 
+def forces_at(d: np.ndarray, P: KernelParams, contacts: np.ndarray) -> np.ndarray:
+    """Forces (N) of the bead–bead ``contacts`` (0-based) at rest rates, at their overlaps ``d`` (m; shape
+    ``(n, len(contacts))``): :func:`forces` from the overlaps."""
+    D = np.ascontiguousarray(d, dtype=float)
+    out = np.empty_like(D)
+    _forces_rows(D, np.zeros_like(D), P, np.ascontiguousarray(contacts, dtype=np.int64), out)
+    return out
+
+
 def net_forces(x: np.ndarray, P: KernelParams) -> np.ndarray:
     """Net force on each bead (N) for displacements ``x`` (m) and zero velocities."""
     M = P.inv_mass.shape[0]
@@ -498,27 +508,63 @@ def contact_potential(P, c, d):
     return contacts.potential(P.kinds, P.law[c], P.par, c, d)
 
 
+@_jit_inline
+def contact_overlap(P, c, x_left, x_right):
+    """Overlap (m) of bead–bead contact ``c`` whose beads are displaced by ``x_left`` and ``x_right`` (m):
+    ``δ_c = δ0_c + x_c − x_(c+1)`` (the arithmetic of :func:`overlaps`)."""
+    return P.delta0[c] + x_left - x_right
+
+
+@_jit_inline
+def wall_overlap(P, s, x):
+    """Overlap (m) of the wall contact ``s`` (0 left, 1 right) when its end bead is displaced by ``x`` (m)."""
+    if s == 0:
+        return P.wall_delta0[0] - x
+    return P.wall_delta0[1] + x
+
+
+@_jit_inline
+def kinetic_energy(P, i, v):
+    """Kinetic energy (J) of bead ``i`` at velocity ``v`` (m s-1)."""
+    return 0.5 * v * v / P.inv_mass[i]
+
+
+@_jit_inline
+def contact_energy(P, c, x_left, x_right):
+    """Elastic energy (J) of bead–bead contact ``c`` above its static state (:func:`contact_overlap`)."""
+    return contact_potential(P, c, contact_overlap(P, c, x_left, x_right)) - contact_potential(P, c, P.delta0[c])
+
+
+@_jit_inline
+def end_energy(e, P, x_first, x_last):
+    """``e`` (J) plus the walls' elastic energy above their static state and the work of the external
+    forces, the end beads displaced by ``x_first`` and ``x_last`` (m): the last terms of :func:`energy`."""
+    M = P.inv_mass.shape[0]
+    if P.wall[0] != 0:
+        e += contact_potential(P, M - 1, wall_overlap(P, 0, x_first)) - contact_potential(P, M - 1, P.wall_delta0[0])
+    if P.wall[1] != 0:
+        e += contact_potential(P, M, wall_overlap(P, 1, x_last)) - contact_potential(P, M, P.wall_delta0[1])
+    e -= P.external[0] * x_first + P.external[1] * x_last
+    return e
+
+
 @_jit
 def energy(y, P):
     """Mechanical energy (J) above the static state.
 
     ``Σ ½ m v² + Σ_c [U(δ_c) − U(δ0_c)] + walls − Σ F_ext x``: zero for the chain at
-    rest in its static configuration, conserved by elastic dynamics.
+    rest in its static configuration, conserved by elastic dynamics. Summed in this order
+    (the beads' kinetic energies, then the contacts, then the ends) from the terms
+    :func:`kinetic_energy`, :func:`contact_energy` and :func:`end_energy`, which an integration
+    over a window of the chain sums in the same order to get the same number.
     """
     M = P.inv_mass.shape[0]
     e = 0.0
     for i in range(M):
-        v = y[2 * i + 1]
-        e += 0.5 * v * v / P.inv_mass[i]
+        e += kinetic_energy(P, i, y[2 * i + 1])
     for c in range(M - 1):
-        d = P.delta0[c] + y[2 * c] - y[2 * c + 2]
-        e += contact_potential(P, c, d) - contact_potential(P, c, P.delta0[c])
-    if P.wall[0] != 0:
-        e += contact_potential(P, M - 1, P.wall_delta0[0] - y[0]) - contact_potential(P, M - 1, P.wall_delta0[0])
-    if P.wall[1] != 0:
-        e += contact_potential(P, M, P.wall_delta0[1] + y[2 * M - 2]) - contact_potential(P, M, P.wall_delta0[1])
-    e -= P.external[0] * y[0] + P.external[1] * y[2 * M - 2]
-    return e
+        e += contact_energy(P, c, y[2 * c], y[2 * c + 2])
+    return end_energy(e, P, y[0], y[2 * M - 2])
 
 
 @_jit

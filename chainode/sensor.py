@@ -21,7 +21,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["accelerations", "face_forces", "sensor_force"]
+__all__ = ["accelerations", "face_forces", "sensor_force", "recorded_sensor_force"]
 
 
 def accelerations(Y: np.ndarray, P: kernel.KernelParams) -> np.ndarray:
@@ -64,14 +64,63 @@ def face_forces(Y: np.ndarray, P: kernel.KernelParams) -> tuple[np.ndarray, np.n
     right = np.zeros_like(X)
     left[:, 1:] = f
     right[:, :-1] = f
-    if M == 1:
-        left[:, 0] = m[0] * a[:, 0]
-    else:
-        left[:, 0] = m[0] * a[:, 0] + f[:, 0]
-        right[:, -1] = f[:, -1] - m[-1] * a[:, -1]
-    for arr in (left, right):  # roundoff of m a + f on a free face is not a force
-        arr[np.abs(arr) < 1e-13 * (np.abs(f).max(initial=0.0) + 1e-300)] = 0.0
+    left[:, 0] = _first_face(m[0], a[:, 0], f[:, 0] if M > 1 else None)
+    if M > 1:
+        right[:, -1] = _last_face(f[:, -1], m[-1], a[:, -1])
+    _zero_roundoff((left, right), np.abs(f).max(initial=0.0))
     return (left[0], right[0]) if one else (left, right)
+
+
+def _first_face(m: float, a: np.ndarray, f: np.ndarray | None) -> np.ndarray:
+    """Force (N) on the left face of bead 1: ``m a + f_1`` (``m a`` for a single bead, ``f`` None)."""
+    return m * a if f is None else m * a + f
+
+
+def _last_face(f: np.ndarray, m: float, a: np.ndarray) -> np.ndarray:
+    """Force (N) on the right face of bead M: ``f_(M−1) − m a``."""
+    return f - m * a
+
+
+def _zero_roundoff(faces: tuple, f_max: float) -> None:
+    """Set to zero (in place) the face forces below ``1e-13`` of the largest contact force ``f_max`` (N):
+    the roundoff of ``m a + f`` on a free face is not a force."""
+    for arr in faces:
+        arr[np.abs(arr) < 1e-13 * (f_max + 1e-300)] = 0.0
+
+
+def recorded_sensor_force(beads: np.ndarray, n_beads: int, f_before: np.ndarray, f_after: np.ndarray,
+                          a_first: np.ndarray | None, a_last: np.ndarray | None, f_max: float,
+                          P: kernel.KernelParams) -> np.ndarray:
+    """:func:`sensor_force` of some beads only, from the forces of their own contacts.
+
+    Parameters
+    ----------
+    beads : ndarray of int
+        0-based beads of a chain of ``n_beads`` beads.
+    f_before, f_after : ndarray, shape (n, len(beads))
+        Forces (N) of the contacts before and after each bead (any value where there is none).
+    a_first, a_last : ndarray, shape (n,), or None
+        Accelerations (m s-2) of bead 1 and bead M, where they are among ``beads``.
+    f_max : float
+        The largest contact force of the chain over these states (N), the scale of the roundoff.
+    P : KernelParams
+
+    Returns
+    -------
+    ndarray, shape (n, len(beads))
+        The same numbers as :func:`sensor_force` of the whole states at these beads.
+    """
+    M = n_beads
+    left = np.where(beads >= 1, f_before, 0.0)
+    right = np.where(beads <= M - 2, f_after, 0.0)
+    m = 1.0 / P.inv_mass
+    for q in np.flatnonzero(beads == 0):
+        left[:, q] = _first_face(m[0], a_first, f_after[:, q] if M > 1 else None)
+    if M > 1:
+        for q in np.flatnonzero(beads == M - 1):
+            right[:, q] = _last_face(f_before[:, q], m[-1], a_last)
+    _zero_roundoff((left, right), f_max)
+    return 0.5 * (left + right)
 
 
 def sensor_force(Y: np.ndarray, P: kernel.KernelParams) -> np.ndarray:

@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel
+from . import _rows, kernel
 from .scene import Scene
-from .sensor import sensor_force
+from .sensor import recorded_sensor_force, sensor_force
 
 __all__ = ["SolverStats", "Trajectory", "Recorder", "record_block"]
 
@@ -79,8 +79,9 @@ class SolverStats:
 class Recorder:
     """Stores, at each output time, only what the scene asks to record.
 
-    Solvers call :meth:`record` with full states; memory grows with the recorded
-    beads and quantities, not with the chain.
+    Solvers call :meth:`record` or :meth:`record_many` with full states; the compiled loops
+    write compact rows instead (:meth:`row_plan`, :meth:`record_rows`). Memory grows with the
+    recorded beads and quantities, not with the chain.
     """
 
     def __init__(self, scene: Scene, params: kernel.KernelParams | None = None) -> None:
@@ -197,6 +198,85 @@ class Recorder:
         if self.sensor is not None:
             self.sensor[rows] = sensor_force(Y, self.params)[:, self.idx]
         self.energy[rows] = kernel.energy_series(np.ascontiguousarray(Y), self.params)
+        self.n_recorded = max(self.n_recorded, j0 + k)
+
+    def row_plan(self, scratch: int = 0):
+        """The compact rows a compiled loop writes for this recorder (:mod:`chainode._rows`).
+
+        A row holds ``x, v`` of the recorded beads and of the neighbours that their recorded
+        contacts and sensor forces read, the energy, the dissipated work (dissipative chains) and,
+        when the sensor force is recorded, the chain's largest contact force; the loop folds the
+        overlaps into :attr:`max_overlap` itself. ``scratch``: the length of a whole state, for a
+        loop that integrates the whole chain with dense output (else 0). :meth:`record_rows` stores
+        the rows.
+        """
+        M = self.params.inv_mass.shape[0]
+        q = set(self.scene.quantities)
+        parts = [np.zeros(0, dtype=np.int64)]
+        if q & {"displacement", "velocity", "sensor"}:
+            parts.append(self.idx)
+        if q & {"force", "overlap"}:
+            parts += [self.cidx, self.cidx + 1]
+        if "sensor" in q:
+            parts += [np.maximum(self.idx - 1, 0), np.minimum(self.idx + 1, M - 1)]
+        beads = np.unique(np.concatenate(parts).astype(np.int64))
+        self._beads = beads
+        t = self.max_overlap
+        plan = _rows.new_plan(beads, None if t is None else t[0], (np.nan, np.nan) if t is None else (t[1], t[2]),
+                              sensor="sensor" in q, work=self.dissipated is not None, scratch=scratch)
+        self._plan = plan
+        self.row_width = _rows.row_width(beads.size, self.dissipated is not None, "sensor" in q)
+        return plan
+
+    def _xs(self, R: np.ndarray, beads: np.ndarray, slot: int = 0) -> np.ndarray:
+        """The columns of ``beads`` (0-based) in rows ``R``: their displacements (``slot`` 0) or velocities (1)."""
+        return R[:, 2 * np.searchsorted(self._beads, beads) + slot]
+
+    def record_rows(self, j0: int, R: np.ndarray) -> None:
+        """Store the compact rows ``R`` of :meth:`row_plan` as outputs ``j0, j0+1, ...``.
+
+        The same numbers as :meth:`record_many` of the whole states. The sensor force's roundoff
+        threshold is relative to the largest contact force over the rows of one call, as there.
+        """
+        k = R.shape[0]
+        if k == 0:
+            return
+        rows = slice(j0, j0 + k)
+        P = self.params
+        M = P.inv_mass.shape[0]
+        col = 2 * self._beads.size
+        if self.displacement is not None:
+            self.displacement[rows] = self._xs(R, self.idx)
+        if self.velocity is not None:
+            self.velocity[rows] = self._xs(R, self.idx, 1)
+        c = self.cidx
+        if self.overlap is not None:
+            self.overlap[rows] = P.delta0[c] + self._xs(R, c) - self._xs(R, c + 1)
+        if self.force is not None:
+            self.force[rows] = kernel.forces_at(P.delta0[c] + self._xs(R, c) - self._xs(R, c + 1), P, c)
+        if self.sensor is not None:
+            i = self.idx
+            before, after = np.maximum(i - 1, 0), np.minimum(i, max(M - 2, 0))
+            f = [kernel.forces_at(P.delta0[b] + self._xs(R, b) - self._xs(R, b + 1), P, b) if M > 1
+                 else np.zeros((k, i.size)) for b in (before, after)]
+            ends = []
+            for b, off in ((0, 0), (M - 1, max(M - 2, 0))):
+                a = None
+                if np.any(i == b):
+                    two = np.arange(off, min(off + 2, M))
+                    Yb = np.ascontiguousarray(np.stack([self._xs(R, two, s)[:, n] for n in range(two.size)
+                                                        for s in (0, 1)], axis=1))
+                    a = np.empty(k)
+                    _rows.end_accelerations(Yb, P, b, off, a)
+                ends.append(a)
+            f_max = float(np.max(R[:, col + 1 + (self.dissipated is not None)], initial=0.0))
+            self.sensor[rows] = recorded_sensor_force(i, M, f[0], f[1], ends[0], ends[1], f_max, P)
+        self.energy[rows] = R[:, col]
+        if self.dissipated is not None:
+            self.dissipated[rows] = R[:, col + 1]
+        t = self.max_overlap
+        if t is not None:
+            t[1], t[2] = float(self._plan.track_wall[0]), float(self._plan.track_wall[1])
         self.n_recorded = max(self.n_recorded, j0 + k)
 
     def trajectory(self, stats: SolverStats) -> "Trajectory":

@@ -358,6 +358,7 @@ def p3_child(M: int, repeats: int) -> None:
     import tracemalloc
 
     from chainode.solvers import _active, compiled
+    from chainode.trajectory import Recorder
 
     warnings.simplefilter("ignore")
     scene = traverse_scene(M)
@@ -399,9 +400,11 @@ def p3_child(M: int, repeats: int) -> None:
     freeze_b = aw.xf.nbytes + aw.vf.nbytes + aw.tf.nbytes           # (b)
     rest_b = traced_peak - params_b - freeze_b                      # (c)
     loop_rest_b = loop_peak - params_b - freeze_b                   # (c) from the integration on
-    rows = compiled._buffer(scene.times.size, n_state).shape[0]
+    rec = Recorder(scene, P)                                        # the solve's output rows: compact, per
+    rec.row_plan()                                                  # recorded bead
+    out_b = compiled._buffer(scene.times.size, n_state, rec).nbytes
     memo = {k: v for k, v in getattr(scene, "_memo", {}).items() if k != "kernel_params"}
-    spans = {"output rows": rows * n_state * 8, "atol": n_state * 8, "initial state": n_state * 8,
+    spans = {"output rows": out_b, "atol": n_state * 8, "initial state": n_state * 8,
              "scene memo": _nested_bytes(list(memo.values()))}     # what the solve keeps per scene (checks)
     times = []
     for _ in range(repeats):

@@ -54,8 +54,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import kernel
+from .. import _rows, kernel
 from .._jit import njit, njit_inline
+from .._rows import _decay, _drift, _tau  # the frozen beads' motion (the output rows read it too)
 from . import _dopri, _verlet
 
 __all__ = ["ActiveWork", "new_active_work", "initial_window", "window_state", "enlarge_dp5", "dp5_initial_step",
@@ -314,31 +315,6 @@ def _contacts(lo, hi, M):
     return lo, min(hi, M - 1)
 
 
-@_jit
-def _tau(r, dt):
-    """``∫_0^dt e^(−r s) ds`` (s): ``dt`` without damping."""
-    if r == 0.0:
-        return dt
-    return -math.expm1(-r * dt) / r
-
-
-@_jit
-def _drift(xf, vf, r, dt):
-    """Displacement (m) of a frozen bead ``dt`` (s) after it was frozen at ``xf`` (m) with ``vf`` (m s-1),
-    its velocity decaying at the rate ``r`` (s-1)."""
-    if r == 0.0:
-        return xf + vf * dt
-    return xf + vf * _tau(r, dt)
-
-
-@_jit
-def _decay(vf, r, dt):
-    """Velocity (m s-1) of a frozen bead ``dt`` (s) after it was frozen with ``vf``, decay rate ``r`` (s-1)."""
-    if r == 0.0:
-        return vf
-    return vf * math.exp(-r * dt)
-
-
 @_jit_inline
 def _rate(P, i):
     """``η_i / m_i`` (s-1): the decay rate of bead ``i``'s velocity under background damping."""
@@ -564,37 +540,12 @@ def _record_step(iw):
         iw[MAX_ACTIVE] = n
 
 
-@_jit
-def _state_row(aw, y, row):
-    """The chain's state into ``row`` from the buffer ``y``: the buffer's beads (and the dissipated work,
-    last), the beads ahead of it at rest; the frozen beads are left to :func:`_fill_outside`."""
-    off, nb = aw.iw[OFF], aw.iw[NB]
-    M = aw.xf.shape[0]
-    if off == 0 and nb == M:
-        row[:] = y
-        return
-    row[:] = 0.0
-    for q in range(2 * nb):
-        row[2 * off + q] = y[q]
-    for q in range(y.shape[0] - 2 * nb):
-        row[2 * M + q] = y[2 * nb + q]
-
-
-@_jit
-def _fill_outside(aw, P, t, row):
-    """Frozen beads at their ballistic state at time ``t`` (s); the beads ahead stay as they are.
-
-    A row carrying the dissipated work gets the frozen beads' losses to background damping too.
-    """
-    M = P.inv_mass.shape[0]
-    long_row = row.shape[0] > 2 * M
-    xf, vf, tf, drag, inv_mass = aw.xf, aw.vf, aw.tf, P.drag, P.inv_mass
-    for i in range(aw.iw[LO]):                  # (_ballistic_x and _v written out: one call per bead costs)
-        r = drag[i] * inv_mass[i]
-        row[2 * i] = _drift(xf[i], vf[i], r, t - tf[i])
-        row[2 * i + 1] = _decay(vf[i], r, t - tf[i])
-        if long_row:
-            row[2 * M] += _frozen_work(aw, P, i, t)
+@_jit_inline
+def _frozen_losses(aw, P, work, t):
+    """``work`` (J) plus every frozen bead's loss to background damping up to time ``t`` (s)."""
+    for i in range(aw.iw[LO]):
+        work += _frozen_work(aw, P, i, t)
+    return work
 
 
 # --------------------------------------------------------------------- DP5
@@ -620,29 +571,30 @@ def dp5_initial_step(w, aw, rtol, atol, P):
 
 
 @_jit
-def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled):
+def _emit_dp5(w, aw, P, t_out, j, Yout, n_filled, plan):
     """:func:`chainode.solvers._dopri._emit` with the window's dense output and exact values outside it.
 
-    The dense output of the window goes through ``w.y_stage`` (scratch between attempts) into the row.
+    The dense output of the window goes through ``w.y_stage`` (scratch between attempts); each row
+    (:func:`chainode._rows.write_row`) reads every bead where it is.
     """
     t = w.s[_dopri.T]
-    off = aw.iw[OFF]
-    s0, s1 = 2 * (aw.iw[LO] - off), 2 * (aw.iw[HI] - off)
+    off, nb, lo = aw.iw[OFF], aw.iw[NB], aw.iw[LO]
+    s0, s1 = 2 * (lo - off), 2 * (aw.iw[HI] - off)
     nw = w.y.shape[0]
     work = nw % 2 == 1
-    M = P.inv_mass.shape[0]
     ys = w.y_stage
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
-        row = Yout[n_filled]
-        _state_row(aw, w.y, row)
-        if t_out[j] != t and w.n[_dopri.STARTED] != 0:
-            _dopri._dense_range(w, t_out[j], ys, s0, s1)
-            for q in range(s0, s1):
-                row[2 * off + q] = ys[q]
-            if work:
-                _dopri._dense_range(w, t_out[j], ys, nw - 1, nw)
-                row[2 * M] = ys[nw - 1]
-        _fill_outside(aw, P, t_out[j], row)
+        tj = t_out[j]
+        dense = tj != t and w.n[_dopri.STARTED] != 0
+        a, b, wk = 0, 0, 0.0
+        if dense:
+            _dopri._dense_range(w, tj, ys, s0, s1)
+            a, b = s0, s1
+        if work:
+            if dense:
+                _dopri._dense_range(w, tj, ys, nw - 1, nw)
+            wk = _frozen_losses(aw, P, ys[nw - 1] if dense else w.y[nw - 1], tj)
+        _rows.write_row(Yout[n_filled], plan, P, tj, wk, w.y, ys, a, b, off, nb, lo, aw.xf, aw.vf, aw.tf)
         j += 1
         n_filled += 1
     return j, n_filled
@@ -662,7 +614,7 @@ def _work_attempt(w, h, n):
 
 
 @_jit
-def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
+def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     """:func:`chainode.solvers._dopri.advance` on the active window (same arguments, plus ``aw``).
 
     ``w`` holds the buffer's beads ``off .. off + nb − 1`` only (:class:`ActiveWork`); ``atol`` is
@@ -693,7 +645,7 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
     n_filled = 0
     n = y.shape[0] - 1           # the dissipated work's entry, if it is a state
     work = y.shape[0] % 2 == 1
-    j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
+    j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled, plan)
     allow_freeze = iw[ALLOW_FREEZE] != 0   # off after a thaw forced by the back check, until the next accepted step
     while True:
         if n_filled == n_rows and j < n_out:
@@ -822,17 +774,19 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P):
             _dopri._accepted(w, h, t_new)
             _record_step(iw)
             if j < n_out and t_out[j] <= t_new:
-                j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled)
+                j, n_filled = _emit_dp5(w, aw, P, t_out, j, Yout, n_filled, plan)
 
 
 # ------------------------------------------------------------------ Verlet
 @_jit
-def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled):
+def _emit_verlet(w, aw, P, t_out, j, Yout, n_filled, plan):
+    """The rows (:func:`chainode._rows.write_row`) of the outputs at the state's time."""
     t = w.s[_verlet.T]
+    off, nb, lo = aw.iw[OFF], aw.iw[NB], aw.iw[LO]
+    nw = w.y.shape[0]
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
-        row = Yout[n_filled]
-        _state_row(aw, w.y, row)
-        _fill_outside(aw, P, t, row)
+        wk = _frozen_losses(aw, P, w.y[nw - 1], t) if nw % 2 == 1 else 0.0
+        _rows.write_row(Yout[n_filled], plan, P, t, wk, w.y, w.y, 0, 0, off, nb, lo, aw.xf, aw.vf, aw.tf)
         j += 1
         n_filled += 1
     return j, n_filled
@@ -854,7 +808,7 @@ def _verlet_room(aw, y, a, atol, P):
 
 
 @_jit
-def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
+def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol, plan):
     """:func:`chainode.solvers._verlet.advance` on the active window (same arguments, plus ``aw`` and the
     chain's ``atol``, from which the buffer's tolerances are refilled when it moves).
 
@@ -880,7 +834,7 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol):
         cnt[_verlet.NRHS] = 1
     work = y.shape[0] % 2 == 1
     while True:
-        j, n_filled = _emit_verlet(w, aw, P, t_out, j, Yout, n_filled)
+        j, n_filled = _emit_verlet(w, aw, P, t_out, j, Yout, n_filled, plan)
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
             return _verlet.BUFFER_FULL, n_filled
         if s[_verlet.T] >= t_end:

@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import kernel
+from .. import _rows, kernel
 from .._jit import njit, njit_inline, njit_numpy_errors
 
 __all__ = ["DP5Work", "new_work", "aligned_zeros", "ALIGN", "initial_step", "advance",
@@ -231,24 +231,27 @@ def _dense_range(w, t, out, s0, s1):
 
 
 @_jit
-def _emit(w, t_out, j, Yout, n_filled):
-    """Write the outputs ``t_out[j], ...`` that lie in ``(t_old, t]`` into ``Yout``.
+def _emit(w, t_out, j, Yout, n_filled, P, plan):
+    """Write the rows (:mod:`chainode._rows`, laid out by ``plan``) of the outputs ``t_out[j], ...`` that lie in
+    ``(t_old, t]`` into ``Yout``.
 
     Returns the new ``(j, n_filled)``. An output time equal to ``t`` gets the state
-    itself; one at the start gets the initial state.
+    itself; one at the start gets the initial state; the others the dense output (through
+    ``plan.scratch``).
     """
-    return _emit_state(w, w.y, t_out, j, Yout, n_filled)
+    return _emit_state(w, w.y, t_out, j, Yout, n_filled, P, plan)
 
 
 @_jit
-def _emit_state(w, y, t_out, j, Yout, n_filled):
+def _emit_state(w, y, t_out, j, Yout, n_filled, P, plan):
     """:func:`_emit` with the state at ``s[T]`` in ``y``."""
     t = w.s[T]
     while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= t:
-        if t_out[j] == t or w.n[STARTED] == 0:
-            Yout[n_filled, :] = y
-        else:
-            _dense(w, t_out[j], Yout[n_filled])
+        state = y
+        if not (t_out[j] == t or w.n[STARTED] == 0):
+            _dense(w, t_out[j], plan.scratch)
+            state = plan.scratch
+        _rows.full_row(Yout[n_filled], plan, P, t_out[j], state)
         j += 1
         n_filled += 1
     return j, n_filled
@@ -474,7 +477,7 @@ _control_inline = _jit_inline(_control_impl)
 
 
 @_jit
-def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
+def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     """Integrate until every output from ``t_out[j]`` on is written and ``t_end`` reached,
     or until ``Yout`` is full.
 
@@ -486,14 +489,16 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
         Increasing output times (s), within ``[t0, t_end]``.
     j : int
         Index of the next output to write; it goes to ``Yout[0]``.
-    Yout : ndarray, shape (n_buffer, n)
-        Output buffer of states.
+    Yout : ndarray, shape (n_buffer, n_row)
+        Output buffer of compact rows (:mod:`chainode._rows`).
     rtol : float
     atol : ndarray, shape (n,)
         Per-state absolute tolerance, in the state's units.
     max_num_steps : int
         Limit of accepted steps over the whole run.
     P : KernelParams
+    plan : RowPlan
+        What a row holds (:class:`chainode._rows.RowPlan`; its ``scratch`` a whole state).
 
     Returns
     -------
@@ -511,7 +516,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
     y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
     swapped = False
     n_filled = 0
-    j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
+    j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)
     status = SUCCESS
     while True:
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:
@@ -540,7 +545,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P):
             k1, k7 = k7, k1
             swapped = not swapped
             if j < t_out.shape[0] and t_out[j] <= t_new:   # a call (and its reference counts) only when due
-                j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled)
+                j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)
     if swapped:                                      # the caller finds the state in w.y, w.k1
         w.y[:] = y
         w.k1[:] = k1

@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import kernel
+from .. import _rows, kernel
 from .._jit import njit
 
 __all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT", "VELOCITY_RTOL", "MAX_ITERATIONS",
@@ -211,7 +211,7 @@ def substeps(t_from, target, dt, room):
 
 
 @_jit
-def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
+def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P, plan):
     """Step until every output from ``t_out[j]`` on is written and ``t_end`` reached,
     or until ``Yout`` is full.
 
@@ -223,8 +223,8 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
         Increasing output times (s) within ``[t0, t_end]``.
     j : int
         Index of the next output; it goes to ``Yout[0]``.
-    Yout : ndarray, shape (n_buffer, n)
-        Output buffer of states.
+    Yout : ndarray, shape (n_buffer, n_row)
+        Output buffer of compact rows (:mod:`chainode._rows`, laid out by ``plan``).
     t_end : float
         End of the run, in s.
     dt : float
@@ -232,6 +232,8 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
     max_num_steps : int
         Limit of steps over the whole run.
     P : KernelParams
+    plan : RowPlan
+        What a row holds (:class:`chainode._rows.RowPlan`).
 
     Returns
     -------
@@ -248,7 +250,7 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P):
         cnt[NRHS] = 1
     while True:
         while j < t_out.shape[0] and n_filled < Yout.shape[0] and t_out[j] <= s[T]:
-            Yout[n_filled, :] = w.y
+            _rows.full_row(Yout[n_filled], plan, P, s[T], w.y)
             j += 1
             n_filled += 1
         if n_filled == Yout.shape[0] and j < t_out.shape[0]:

@@ -66,13 +66,21 @@ ACTIVE_STEPS_PER_BEAD = 100
 #: Default Verlet step as a fraction of the stability limit ``2 / ω_max``.
 VERLET_SAFETY = 0.05
 
-#: Output buffer of the compiled loops, in floats (the recorder keeps only what the scene asks for).
+#: Output buffer of the compiled loops, in floats: compact rows of what the recorder needs (:mod:`._rows`).
 _BUFFER_FLOATS = 1 << 22
 
 
-def _buffer(n_times: int, n_state: int) -> np.ndarray:
-    rows = max(1, min(n_times, _BUFFER_FLOATS // max(n_state, 1)))
-    return np.empty((rows, n_state))
+def _buffer(n_times: int, n_state: int, rec: Recorder | None = None) -> np.ndarray:
+    """The output buffer: rows of ``n_state`` floats (whole states), or ``rec``'s compact rows.
+
+    With ``rec``, a row is :attr:`Recorder.row_width` floats; the buffer holds as many rows as
+    :data:`_BUFFER_FLOATS` allows, except for a recorded sensor force, whose roundoff threshold is
+    relative to the largest force of the rows stored together: then as many as whole states would.
+    """
+    width = n_state if rec is None else rec.row_width
+    per = n_state if rec is None or rec.sensor is not None else width
+    rows = max(1, min(n_times, _BUFFER_FLOATS // max(per, 1)))
+    return np.empty((rows, width))
 
 
 def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
@@ -120,9 +128,10 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     active, norm = _active_options(options, norm_allowed=True, n_beads=scene.model_chain.n_beads)
     max_num_steps = _step_limit(options, max_num_steps, active, scene.model_chain.n_beads)
     rec = Recorder(scene, P)
+    plan = rec.row_plan(0 if active else kernel.state_size(P))
     times = np.ascontiguousarray(scene.times, dtype=float)
     atol = np.ascontiguousarray(atol, dtype=float)
-    Yout = _buffer(times.size, kernel.state_size(P))
+    Yout = _buffer(times.size, kernel.state_size(P), rec)
 
     t0 = time.perf_counter()
     y0 = kernel.work_state(scene.initial_state(), P)
@@ -137,10 +146,10 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
             if status == _active.WORK_FULL:         # the window outgrew the work buffer
                 w, aw = _active.enlarge_dp5(w, aw, P, atol)
             if active:
-                status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P)
+                status, n_filled = _active.advance_dp5(w, aw, times, j, Yout, rtol, atol, max_num_steps, P, plan)
             else:
-                status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P)
-            rec.record_many(j, Yout[:n_filled])
+                status, n_filled = _dopri.advance(w, times, j, Yout, rtol, atol, max_num_steps, P, plan)
+            rec.record_rows(j, Yout[:n_filled])
             j += n_filled
     wall = time.perf_counter() - t0
 
@@ -202,8 +211,9 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     active, _ = _active_options(options, norm_allowed=False, n_beads=scene.model_chain.n_beads)
     max_num_steps = _step_limit(options, max_num_steps, active, scene.model_chain.n_beads)
     rec = Recorder(scene, P)
+    plan = rec.row_plan()
     times = np.ascontiguousarray(scene.times, dtype=float)
-    Yout = _buffer(times.size, kernel.state_size(P))
+    Yout = _buffer(times.size, kernel.state_size(P), rec)
 
     t0 = time.perf_counter()
     y0 = kernel.work_state(scene.initial_state(), P)
@@ -217,10 +227,10 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
                 w, aw = _active.enlarge_verlet(w, aw, P, atol)
             if active:
                 status, n_filled = _active.advance_verlet(w, aw, times, j, Yout, scene.t_end, dt, max_num_steps, P,
-                                                          atol)
+                                                          atol, plan)
             else:
-                status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P)
-            rec.record_many(j, Yout[:n_filled])
+                status, n_filled = _verlet.advance(w, times, j, Yout, scene.t_end, dt, max_num_steps, P, plan)
+            rec.record_rows(j, Yout[:n_filled])
             j += n_filled
     wall = time.perf_counter() - t0
 

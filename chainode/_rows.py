@@ -1,0 +1,197 @@
+"""Compact output rows of the compiled loops: at each output time only what the recorder needs.
+
+A compiled loop (:mod:`chainode.solvers._dopri`, :mod:`chainode.solvers._verlet`, and both on the active
+window, :mod:`chainode.solvers._active`) does not write whole states of the chain at its output times. It writes
+one compact row per output time, laid out by a :class:`RowPlan`::
+
+    [x, v of each bead of plan.beads (interleaved; m, m s-1),
+     the energy (J),
+     the dissipated work (J; when it is a state),
+     the largest contact force of the chain at rest rates (N; when the sensor force is recorded)]
+
+and it folds the overlaps of every contact and wall into the running maxima ``plan.track``,
+``plan.track_wall`` (m) when the recorder tracks them. ``plan.beads`` holds the recorded beads and
+the neighbours their recorded contact quantities and sensor forces read; its length, not the
+chain's, sets the row (:meth:`chainode.trajectory.Recorder.row_plan`). The energy is
+:func:`chainode.kernel.energy` term by term, in its order (:func:`chainode.kernel.kinetic_energy`,
+:func:`chainode.kernel.contact_energy`, :func:`chainode.kernel.end_energy`), with each bead read where
+it is: in the integrated state, in the window's dense output, or frozen into its exact ballistic
+motion. The recorder fills its arrays from these rows with the numbers it would compute from the
+whole states (:meth:`chainode.trajectory.Recorder.record_rows`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import kernel
+from ._jit import njit, njit_inline
+
+__all__ = ["RowPlan", "new_plan", "row_width", "write_row", "full_row", "end_accelerations", "TRACK", "SENSOR",
+           "WORK"]
+
+_jit = njit
+_jit_inline = njit_inline
+
+# slots of RowPlan.flags
+TRACK, SENSOR, WORK = range(3)
+
+
+class RowPlan(NamedTuple):
+    """What a compiled loop writes at each output time (module docstring).
+
+    ``beads`` (int64, sorted) the 0-based beads whose ``x, v`` a row holds; ``flags`` int64
+    (:data:`TRACK`: fold the overlaps into ``track`` and ``track_wall``; :data:`SENSOR`: write
+    the largest contact force; :data:`WORK`: write the dissipated work); ``track`` the running
+    largest overlap (m) of every bead–bead contact (empty when not tracked), ``track_wall``
+    those of the left and right walls (NaN: no wall); ``scratch`` a whole state for the dense
+    output of an integration of the whole chain (empty on the active window, which has its own).
+    """
+
+    beads: np.ndarray
+    flags: np.ndarray
+    track: np.ndarray
+    track_wall: np.ndarray
+    scratch: np.ndarray
+
+
+def new_plan(beads: np.ndarray, track: np.ndarray | None, track_wall: tuple[float, float], sensor: bool,
+             work: bool, scratch: int = 0) -> RowPlan:
+    """A :class:`RowPlan` for the 0-based ``beads`` (sorted); ``track`` the contacts' running maxima (m),
+    updated in place, or ``None``; ``track_wall`` the walls' (m; NaN: no wall); ``scratch`` the length of
+    a whole state (floats) when the loop integrates the whole chain with dense output, else 0; ``sensor``
+    and ``work`` whether the rows hold the largest contact force and the dissipated work."""
+    flags = np.array([track is not None, bool(sensor), bool(work)], dtype=np.int64)
+    return RowPlan(beads=np.ascontiguousarray(beads, dtype=np.int64), flags=flags,
+                   track=np.zeros(0) if track is None else track,
+                   track_wall=np.array(track_wall, dtype=float), scratch=np.zeros(scratch))
+
+
+def row_width(n_beads: int, work: bool, sensor: bool) -> int:
+    """Floats of a row for ``n_beads`` beads, with the dissipated work and the largest force if asked."""
+    return 2 * n_beads + 1 + int(work) + int(sensor)
+
+
+@_jit
+def _tau(r, dt):
+    """``∫_0^dt e^(−r s) ds`` (s): ``dt`` without damping."""
+    if r == 0.0:
+        return dt
+    return -math.expm1(-r * dt) / r
+
+
+@_jit
+def _drift(xf, vf, r, dt):
+    """Displacement (m) of a frozen bead ``dt`` (s) after it was frozen at ``xf`` (m) with ``vf`` (m s-1),
+    its velocity decaying at the rate ``r`` (s-1)."""
+    if r == 0.0:
+        return xf + vf * dt
+    return xf + vf * _tau(r, dt)
+
+
+@_jit
+def _decay(vf, r, dt):
+    """Velocity (m s-1) of a frozen bead ``dt`` (s) after it was frozen with ``vf``, decay rate ``r`` (s-1)."""
+    if r == 0.0:
+        return vf
+    return vf * math.exp(-r * dt)
+
+
+@_jit_inline
+def _bead(i, slot, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P):
+    """Displacement (``slot`` 0, m) or velocity (``slot`` 1, m s-1) of bead ``i`` at time ``t``: frozen
+    (``i < lo``) at its ballistic state, in the buffer ``y`` of the beads ``off .. off + nb − 1`` (its
+    states ``s0 .. s1 − 1`` from the dense output ``ys``), at rest ahead of the buffer."""
+    if i < lo:
+        r = P.drag[i] * P.inv_mass[i]
+        if slot == 0:
+            return _drift(xf[i], vf[i], r, t - tf[i])
+        return _decay(vf[i], r, t - tf[i])
+    q = 2 * (i - off) + slot
+    if q >= 2 * nb:
+        return 0.0
+    if s0 <= q < s1:
+        return ys[q]
+    return y[q]
+
+
+@_jit_inline
+def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf):
+    """The compact row of the chain at time ``t`` (s) into ``row`` (module docstring); ``work`` the
+    dissipated work (J; unused when it is not a state). The beads are read by :func:`_bead`; an
+    integration of the whole chain passes ``off = 0``, ``nb = M``, ``lo = 0``.
+    """
+    M = P.inv_mass.shape[0]
+    beads = plan.beads
+    nr = beads.shape[0]
+    for q in range(nr):
+        i = beads[q]
+        row[2 * q] = _bead(i, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+        row[2 * q + 1] = _bead(i, 1, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+    # the terms of kernel.energy in its order; the beads at rest ahead of the buffer add exact zeros
+    end = min(M, off + nb)
+    e = 0.0
+    for i in range(end):
+        e += kernel.kinetic_energy(P, i, _bead(i, 1, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P))
+    x_first = _bead(0, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+    x_left = x_first
+    for c in range(min(end, M - 1)):
+        x_right = _bead(c + 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+        e += kernel.contact_energy(P, c, x_left, x_right)
+        x_left = x_right
+    x_last = _bead(M - 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+    row[2 * nr] = kernel.end_energy(e, P, x_first, x_last)
+    col = 2 * nr + 1
+    if plan.flags[WORK] != 0:
+        row[col] = work
+        col += 1
+    if plan.flags[SENSOR] == 0 and plan.flags[TRACK] == 0:
+        return
+    # every contact: its largest force (at rest rates, as kernel.forces) and its overlap's running maximum
+    track, sensor = plan.flags[TRACK] != 0, plan.flags[SENSOR] != 0
+    f_max = 0.0
+    x_left = x_first
+    for c in range(M - 1):
+        x_right = _bead(c + 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+        d = kernel.contact_overlap(P, c, x_left, x_right)
+        if sensor:
+            f_max = max(f_max, abs(kernel.contact_force(P, c, d, 0.0)))
+        if track and d > plan.track[c]:
+            plan.track[c] = d
+        x_left = x_right
+    if sensor:
+        row[col] = f_max
+    if track:
+        tw = plan.track_wall
+        for s in range(2):
+            if tw[s] == tw[s]:                   # NaN: no wall on that side
+                d = kernel.wall_overlap(P, s, x_first if s == 0 else x_last)
+                if d > tw[s]:
+                    tw[s] = d
+
+
+@_jit_inline
+def full_row(row, plan, P, t, y):
+    """:func:`write_row` of the whole chain's state ``y`` (interleaved; the dissipated work last, if it is
+    a state) at time ``t`` (s)."""
+    M = P.inv_mass.shape[0]
+    work = y[2 * M] if y.shape[0] > 2 * M else 0.0
+    write_row(row, plan, P, t, work, y, y, 0, 0, 0, M, 0, y, y, y)
+
+
+@_jit
+def end_accelerations(Y, P, i, off, out):
+    """Acceleration (m s-2) of the end bead ``i`` (0 or M − 1) in each row of ``Y``: the states of the two
+    beads ``off, off + 1`` (interleaved, 4 columns) that its equation of motion reads
+    (:func:`chainode.kernel.rhs_window`, the arithmetic of :func:`chainode.kernel.rhs`)."""
+    M = P.inv_mass.shape[0]
+    n = Y.shape[1]
+    d = np.empty(n)
+    c_lo = i if i == 0 else i - 1
+    c_hi = min(i + 1, M - 1) if i == 0 else i
+    for r in range(Y.shape[0]):
+        kernel.rhs_window(Y[r], d, P, i, i + 1, c_lo, c_hi, off)
+        out[r] = d[2 * (i - off) + 1]
