@@ -9,7 +9,9 @@ P1 (reference container, M = 140, T = 2 program time units, 201 outputs, error 1
     *best* grid tolerance (the cheapest run meeting the error) and at the *safe* one (the
     loosest tolerance at which that run and every tighter one meet it); target >= 40x.
     And ``dp5`` against its own RHS-only limit: its RHS calls times the cost of one
-    ``kernel.rhs`` call in a compiled loop (median over states of the run); target <= 1.5x.
+    ``kernel.rhs`` call in a compiled loop (median over states of the run); target <= 1.5x. The
+    target counts the round-robin time (each call after the other contenders' work); the same
+    call timed back to back, warm as the RHS cost is, is printed beside it.
 P3 (traverse of a uniform steel chain, beads 1, M/2, M recorded, dp5 rtol 1e-8, active window)
     M = 1e4, 1e5, 1e6, each in its own process: wall time (target <= 1.5 s at 1e5, <= 20 s
     at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS; and the
@@ -247,9 +249,15 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
             else:
                 fns[key] = (lambda r=r, m=name: solve_quiet(scene, m, r))
     inner = {}
+    warm = {}
     with subnormals_flushed():                      # as inside the compiled loops (numpy unaffected)
         med = round_robin(fns, repeats, inner)
+        for key in ("dp5 best", "dp5 safe"):        # back to back, after a warm-up: caches and branch
+            if key in fns:                          # predictors warm, as the RHS cost is timed below
+                fns[key]()
+                warm[key] = median_time(fns[key], repeats)
     med.update({k: med[v] for k, v in same.items()})
+    warm.update({k: warm[v] for k, v in same.items() if v in warm})
     inner.update({k: inner[v] for k, v in same.items() if v in inner})
     say(f"\n  {'run':20s} {'rtol':>9s} {'error':>9s} {'RHS calls':>10s} {'median s':>9s}")
     for key, t in med.items():
@@ -285,6 +293,9 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
                     f"of the loop {1e6 * (own - lim) / attempts:.2f} us; outside the loop (Python set-up and "
                     f"results) {1e3 * (med[k_dp] - own):.2f} ms a call")
+            if k_dp in warm:                        # the round robin runs each call after the others' work
+                say(f"       (the same call timed back to back, warm as the RHS cost is: {warm[k_dp]:.4f} s, "
+                    f"{warm[k_dp] / lim:.2f}x the limit)")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)
