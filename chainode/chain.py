@@ -41,6 +41,10 @@ WALL_KINDS = ("same", "rigid", "material", "given")
 #: Largest net static force on any bead, relative to F0, that counts as equilibrium.
 STATIC_RESIDUAL_BOUND = 1e-12
 
+#: Contacts computed at a time where a value is computed per contact (static overlaps, kernel tables,
+#: overlap bounds): the temporaries stay this size, whatever the chain's length.
+CONTACT_BLOCK = 1 << 12
+
 
 def hertz_constant(radius_1: float, radius_2: float | None, material_1: Material,
                    material_2: Material | None = None, *, rigid: bool = False) -> float:
@@ -469,6 +473,30 @@ class Chain:
             out.setdefault(law, []).append(c)
         return [(law, np.array(idx)) for law, idx in out.items()]
 
+    def _laws_of(self, start: int, stop: int) -> list[tuple[ContactLaw, Any]]:
+        """The laws of the contacts ``start .. stop − 1`` and their indices among them (a slice when one
+        law holds them all)."""
+        if isinstance(self.law, ContactLaw):
+            return [(self.law, slice(0, stop - start))]
+        out: dict[ContactLaw, list[int]] = {}
+        for c in range(start, stop):
+            out.setdefault(self.law[c], []).append(c - start)
+        return [(law, np.array(idx)) for law, idx in out.items()]
+
+    def _blocks(self):
+        """``(start, stop)`` over the contacts, :data:`CONTACT_BLOCK` at a time: what is computed per
+        contact is computed a block at a time, its temporaries bounded whatever the chain's length."""
+        n = self.n_contacts
+        return [(a, min(n, a + CONTACT_BLOCK)) for a in range(0, n, CONTACT_BLOCK)]
+
+    def _delta0_of(self, start: int, stop: int) -> np.ndarray:
+        """:attr:`delta0` of the contacts ``start .. stop − 1``."""
+        out = np.zeros(stop - start)
+        k, p = self.k[start:stop], self.p[start:stop]
+        for law, idx in self._laws_of(start, stop):
+            out[idx] = law.static_overlap(self.static_force, k[idx], p[idx])
+        return np.subtract(out, self.gap[start:stop], out=out)
+
     def contact_law(self, contact: int) -> ContactLaw:
         """The law of the 0-based bead–bead contact ``contact``."""
         return self.law if isinstance(self.law, ContactLaw) else self.law[contact]
@@ -483,10 +511,10 @@ class Chain:
     @property
     def delta0(self) -> np.ndarray:
         """Static overlap of each bead–bead contact, in m (power law: ``(F0/k_c)^(1/p_c)``)."""
-        out = np.zeros(self.n_contacts)
-        for law, idx in self.law_groups():
-            out[idx] = law.static_overlap(self.static_force, self.k[idx], self.p[idx])
-        return out - self.gap
+        out = np.empty(self.n_contacts)
+        for a, b in self._blocks():
+            out[a:b] = self._delta0_of(a, b)
+        return out
 
     def wall_delta0(self, side: str) -> float:
         """Static overlap of the ``side`` (``'left'``/``'right'``) wall contact, in m."""
@@ -511,7 +539,8 @@ class Chain:
         """This chain under precompression ``static_force`` (N)."""
         return replace(self, static_force=static_force)
 
-    def overlap_bounds(self, energy: float) -> tuple[np.ndarray, float, float]:
+    def overlap_bounds(self, energy: float, start: int = 0,
+                       stop: int | None = None) -> tuple[np.ndarray, float, float]:
         """Largest overlaps (m) the contacts can reach with mechanical energy ``energy`` (J).
 
         Each contact law gives its own bound (:meth:`chainode.contacts.ContactLaw.overlap_bound`;
@@ -519,17 +548,33 @@ class Chain:
         decides whether a run can leave its laws' range of validity
         (:mod:`chainode.contact_validity`).
 
+        Parameters
+        ----------
+        energy : float
+            The mechanical energy above the static state, in J.
+        start, stop : int, optional
+            Only the bead–bead contacts ``start .. stop − 1`` (0-based; default all of them): the
+            bounds of a long chain can be taken a block at a time (the same values).
+
         Returns
         -------
         d : ndarray
-            Bound for each bead–bead contact, in m.
+            Bound for each bead–bead contact (of ``start .. stop − 1``), in m.
         d_left, d_right : float
             Bounds for the wall contacts, in m (0 where there is no wall).
         """
-        d = np.zeros(self.n_contacts)
-        d0 = self.delta0
-        for law, idx in self.law_groups():
-            d[idx] = law.overlap_bound(self.k[idx], self.p[idx], d0[idx], energy)
+        n = self.n_contacts
+        stop = n if stop is None else stop
+        if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
+                and 0 <= start <= stop <= n):
+            raise InputError(f"start, stop: expected whole numbers with 0 <= start <= stop <= {n} (0-based "
+                             f"contacts), got {start!r}, {stop!r}")
+        d = np.zeros(stop - start)
+        for a in range(start, stop, CONTACT_BLOCK):
+            b = min(stop, a + CONTACT_BLOCK)
+            part, k, p, d0 = d[a - start:b - start], self.k[a:b], self.p[a:b], self._delta0_of(a, b)
+            for law, idx in self._laws_of(a, b):
+                part[idx] = law.overlap_bound(k[idx], p[idx], d0[idx], energy)
         walls = []
         for side, w in (("left", self.left_wall), ("right", self.right_wall)):
             walls.append(0.0 if w is None else float(w.law.overlap_bound(
@@ -573,11 +618,16 @@ class Chain:
         n_c = self.n_contacts
         law = np.zeros(n_c + 2, dtype=np.int64)       # the bead–bead contacts, then the left and right walls
         par = np.zeros((n_c + 2, NPAR))
-        for contact_law, idx in self.law_groups():
-            if idx.size == 0:
-                continue
-            law[idx] = code(contact_law.compiled(self.p[idx]))
-            par[idx] = contact_law.table(self.k[idx], self.p[idx])
+        if isinstance(self.law, ContactLaw):          # one law: its compiled variant from every exponent at once
+            groups = [(self.law, self.p, slice(0, n_c))] if n_c else []
+        else:
+            groups = [(cl, self.p[idx], idx) for cl, idx in self.law_groups() if idx.size]
+        for contact_law, p_group, idx in groups:
+            law[idx] = code(contact_law.compiled(p_group))
+        for a, b in self._blocks():                   # the tables a block at a time (bounded temporaries)
+            k, p, rows = self.k[a:b], self.p[a:b], par[a:b]
+            for contact_law, idx in self._laws_of(a, b):
+                rows[idx] = contact_law.table(k[idx], p[idx])
         walls = (self.left_wall, self.right_wall)
         wall = np.array([0 if w is None else 1 for w in walls])
         for s, w in enumerate(walls):
@@ -590,7 +640,8 @@ class Chain:
         return KernelParams.make(
             inv_mass=1.0 / self.mass, delta0=self.delta0, law=law, par=par, wall=wall,
             wall_delta0=wall_d0, external=np.array(self.external_force),
-            drag=self.background_damping, kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
+            drag=self.background_damping.copy(), kinds=tuple(cl.Kind(i) for i, cl in enumerate(compiled)),
+            copy=False,                               # (every array above is this call's own)
         )
 
     def static_residual(self) -> float:

@@ -42,6 +42,7 @@ __all__ = [
     "STRAIN_TRACK_FLOOR",
     "contact_radii",
     "energy_strain_bound",
+    "energy_strain_max",
     "overlap_validity",
     "scene_strain_limits",
     "strain_limits",
@@ -104,77 +105,124 @@ class OverlapValidity:
         }
 
 
-def contact_radii(chain) -> tuple[np.ndarray, float, float]:
+def contact_radii(chain, start: int = 0, stop: int | None = None) -> tuple[np.ndarray, float, float]:
     """Reduced radii ``R* = R_i R_j / (R_i + R_j)`` (m) of the contacts of ``chain``.
 
-    Returns the bead–bead values ``(M − 1,)`` and the left and right wall values (the
-    end bead's radius: a flat wall is a sphere of infinite radius; ``nan`` without a wall).
+    Returns the bead–bead values (of the contacts ``start .. stop − 1``, 0-based; default all
+    ``M − 1``) and the left and right wall values (the end bead's radius: a flat wall is a sphere
+    of infinite radius; ``nan`` without a wall).
     """
     r = np.asarray(chain.radius, dtype=float)
-    rc = r[:-1] * r[1:] / (r[:-1] + r[1:])
+    stop = r.shape[0] - 1 if stop is None else stop
+    r1, r2 = r[start:stop], r[start + 1:stop + 1]
+    rc = r1 * r2 / (r1 + r2)
     left = float(r[0]) if chain.left_wall is not None else float("nan")
     right = float(r[-1]) if chain.right_wall is not None else float("nan")
     return rc, left, right
 
 
-def strain_limits(chain, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
-    """The strain bound of every contact of ``chain``: its law's ``max_strain``, or ``strain_bound``."""
+def _check_bound(strain_bound: Any) -> float | None:
+    """``strain_bound`` checked: the number it gives, or None for ``'law'`` (each law's own bound)."""
     if isinstance(strain_bound, str):
         if strain_bound != "law":
             raise InputError(f"strain_bound: expected 'law', a positive number or None, got {strain_bound!r}")
-        lim = np.array([chain.contact_law(c).max_strain for c in range(chain.n_contacts)], dtype=float)
-        walls = [
-            float(w.law.max_strain) if w is not None else float("nan") for w in (chain.left_wall, chain.right_wall)
-        ]
-        return lim, walls[0], walls[1]
+        return None
     from ._validate import finite_scalar
 
-    b = finite_scalar("strain_bound", strain_bound, positive=True)
-    return np.full(chain.n_contacts, b), b, b
+    return finite_scalar("strain_bound", strain_bound, positive=True)
+
+
+def _limits_of(chain, bound: float | None, start: int, stop: int) -> np.ndarray:
+    """The strain bounds of the contacts ``start .. stop − 1``: ``bound``, or (None) each one's law's."""
+    if bound is not None:
+        return np.full(stop - start, bound)
+    lim = np.empty(stop - start)
+    for law, idx in chain._laws_of(start, stop):
+        lim[idx] = law.max_strain
+    return lim
+
+
+def _wall_limits(chain, bound: float | None) -> tuple[float, float]:
+    if bound is not None:
+        return bound, bound
+    return tuple(float(w.law.max_strain) if w is not None else float("nan")
+                 for w in (chain.left_wall, chain.right_wall))
+
+
+def strain_limits(chain, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
+    """The strain bound of every contact of ``chain``: its law's ``max_strain``, or ``strain_bound``."""
+    bound = _check_bound(strain_bound)
+    return (_limits_of(chain, bound, 0, chain.n_contacts), *_wall_limits(chain, bound))
+
+
+def scene_strain_limits(scene, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
+    """:func:`strain_limits` of the integrated chain of ``scene`` (a new array each call: a solve's
+    checks take the bounds a block of contacts at a time and keep none on the scene)."""
+    return strain_limits(scene.model_chain, strain_bound)
 
 
 def energy_strain_bound(scene, params=None) -> tuple[np.ndarray, float, float]:
     """A priori bound of the strain ``δ / R*`` of every contact of ``scene`` from its energy.
 
-    With the scene's own kernel arrays (``params`` None or :meth:`~chainode.Scene.kernel_params`)
-    it is computed once per scene; the array returned is then shared and read-only.
+    A new array each call (a solve's checks take it a block of contacts at a time,
+    :func:`energy_strain_max`, and keep only what they conclude on the scene).
     """
-    own = scene.kernel_params()
-    if params is None or params is own:
-        return scene._cached("energy_strain_bound", lambda: _read_only(_energy_strain_bound(scene, own)))
-    return _energy_strain_bound(scene, params)
-
-
-def _energy_strain_bound(scene, P) -> tuple[np.ndarray, float, float]:
-    from . import kernel
-
     chain = scene.model_chain
-    d, dl, dr = chain.overlap_bounds(kernel.energy(scene.initial_state(), P))
-    rc, rl, rr = _scene_radii(scene)
+    d, dl, dr = chain.overlap_bounds(_energy(scene, params))
+    rc, rl, rr = contact_radii(chain)
     return d / rc, dl / rl, dr / rr
 
 
-def _read_only(bounds: tuple) -> tuple:
-    """``(array, float, float)`` with the array made read-only (a value kept in a scene's memo)."""
-    bounds[0].setflags(write=False)
-    return bounds
+def _energy(scene, params) -> float:
+    """The initial energy of ``scene`` (J), with ``params`` its kernel arrays or others (None: its own)."""
+    if params is None or params is scene.kernel_params():
+        return scene.initial_energy()
+    from . import kernel
+
+    return float(kernel.energy(scene.initial_state(), params))
 
 
-def _scene_radii(scene) -> tuple[np.ndarray, float, float]:
-    """:func:`contact_radii` of the integrated chain of ``scene``, computed once per scene (read-only)."""
-    return scene._cached("contact_radii", lambda: _read_only(contact_radii(scene.model_chain)))
+def _blocks(scene, params=None):
+    """``(start, strain bounds)`` of the contacts of ``scene``, a block at a time (:func:`energy_strain_bound`'s
+    values; the blocks of :data:`chainode.chain.CONTACT_BLOCK` contacts)."""
+    from .chain import CONTACT_BLOCK
+
+    chain = scene.model_chain
+    e = _energy(scene, params)
+    n = chain.n_contacts
+    for a in range(0, n, CONTACT_BLOCK):
+        b = min(n, a + CONTACT_BLOCK)
+        yield a, chain.overlap_bounds(e, a, b)[0] / contact_radii(chain, a, b)[0]
 
 
-def scene_strain_limits(scene, strain_bound: Any = "law") -> tuple[np.ndarray, float, float]:
-    """:func:`strain_limits` of the integrated chain of ``scene``, computed once per scene and bound.
+def _wall_strains(scene, params=None) -> tuple[float, float]:
+    chain = scene.model_chain
+    _, dl, dr = chain.overlap_bounds(_energy(scene, params), 0, 0)
+    _, rl, rr = contact_radii(chain, 0, 0)
+    return dl / rl, dr / rr
 
-    The array returned is shared and read-only. A bound that is not a plain string or number
-    is checked (and refused) by :func:`strain_limits` each time.
+
+def energy_strain_max(scene, params=None) -> float:
+    """The largest a priori strain (:func:`energy_strain_bound`) over the contacts and walls of ``scene``
+    (``-inf`` if it has none): whether some contact could pass a given strain, in one number.
+
+    Taken a block of contacts at a time; with the scene's own kernel arrays (``params`` None or
+    :meth:`~chainode.Scene.kernel_params`) computed once per scene.
     """
-    key = _bound_key(strain_bound)
-    if key is None:
-        return strain_limits(scene.model_chain, strain_bound)
-    return scene._cached(("strain_limits", *key), lambda: _read_only(strain_limits(scene.model_chain, strain_bound)))
+
+    def compute() -> float:
+        best = -np.inf
+        for _, s in _blocks(scene, params):
+            if s.size and not np.all(np.isnan(s)):
+                best = max(best, float(np.nanmax(s)))
+        for w in _wall_strains(scene, params):
+            if w == w:
+                best = max(best, w)
+        return best
+
+    if params is None or params is scene.kernel_params():
+        return scene._cached("energy_strain_max", compute)
+    return compute()
 
 
 def _bound_key(strain_bound: Any) -> tuple | None:
@@ -185,15 +233,27 @@ def _bound_key(strain_bound: Any) -> tuple | None:
     return type(strain_bound), strain_bound
 
 
-def _worst(strain: np.ndarray, sl: float, sr: float, limits) -> tuple[float, float, str]:
-    """The contact whose strain is largest against its bound: (strain, limit, where)."""
-    lim, ll, lr = limits
+def _worst(blocks, sl: float, sr: float, chain, bound: float | None) -> tuple[float, float, str]:
+    """The contact whose strain is largest against its bound: (strain, limit, where).
+
+    ``blocks`` yields ``(start, strains)`` of consecutive contacts (their bounds ``bound``, or each
+    law's); ``sl``, ``sr`` the walls' strains. The first contact of the largest ratio, as one
+    ``argmax`` over the whole chain would find.
+    """
+    ll, lr = _wall_limits(chain, bound)
     cand = []
-    if strain.size:
+    best = None
+    for a, strain in blocks:
+        if not strain.size:
+            continue
+        lim = _limits_of(chain, bound, a, a + strain.size)
         with np.errstate(invalid="ignore"):
             q = np.where(np.isfinite(strain), strain / lim, -np.inf)
         c = int(np.argmax(q))
-        cand.append((q[c], float(strain[c]), float(lim[c]), c))
+        if best is None or q[c] > best[0]:
+            best = (q[c], float(strain[c]), float(lim[c]), a + c)
+    if best is not None:
+        cand.append(best)
     for s, lm, name in ((sl, ll, "left wall"), (sr, lr, "right wall")):
         if np.isfinite(s) and np.isfinite(lm):
             cand.append((s / lm, float(s), float(lm), name))
@@ -230,9 +290,8 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
     if strain_bound is None:
         return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
     scene = traj.scene
-    limits = scene_strain_limits(scene, strain_bound)
-    rc, rl, rr = _scene_radii(scene)
-    a_priori = _a_priori(scene, strain_bound, limits)
+    bound = _check_bound(strain_bound)
+    a_priori = _a_priori(scene, strain_bound, bound)
     if a_priori is not None:
         return a_priori
     offset = scene.label_offset
@@ -240,17 +299,25 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
     if seen is None:
         return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
     d, dl, dr = seen
-    s, lm, where = _worst(d / rc, dl / rl, dr / rr, limits)
+    chain = scene.model_chain
+    from .chain import CONTACT_BLOCK
+
+    n = chain.n_contacts
+    _, rl, rr = contact_radii(chain, 0, 0)
+    blocks = ((a, d[a:min(n, a + CONTACT_BLOCK)] / contact_radii(chain, a, min(n, a + CONTACT_BLOCK))[0])
+              for a in range(0, n, CONTACT_BLOCK))
+    s, lm, where = _worst(blocks, dl / rl, dr / rr, chain, bound)
     name = where if isinstance(where, str) else f"contact {where + offset}"
     return OverlapValidity(s, lm, name, "output samples", bool(s > lm))
 
 
-def _a_priori(scene, strain_bound: Any, limits) -> OverlapValidity | None:
+def _a_priori(scene, strain_bound: Any, bound: float | None) -> OverlapValidity | None:
     """The check by the energy bound alone, when it suffices (else None): it depends on the scene and the
-    bound only, so it is kept in the scene's memo (for a bound :func:`scene_strain_limits` keeps)."""
+    bound only, so it is kept in the scene's memo (for a plain string or number ``strain_bound``; ``bound``
+    the number it gives, None for each law's)."""
 
     def check() -> OverlapValidity | None:
-        s, lm, where = _worst(*energy_strain_bound(scene), limits)
+        s, lm, where = _worst(_blocks(scene), *_wall_strains(scene), scene.model_chain, bound)
         name = where if isinstance(where, str) else f"contact {where + scene.label_offset}"
         return None if s > lm else OverlapValidity(s, lm, name, "energy bound", False)
 

@@ -95,12 +95,16 @@ class KernelParams(NamedTuple):
     spec: tuple
 
     @classmethod
-    def make(cls, *, kinds: tuple, spec: tuple | None = None, **arrays: npt.ArrayLike) -> "KernelParams":
-        """Contiguous copies of ``arrays``; ``spec`` defaults to the :func:`layout` the arrays need."""
+    def make(cls, *, kinds: tuple, spec: tuple | None = None, copy: bool = True,
+             **arrays: npt.ArrayLike) -> "KernelParams":
+        """Contiguous copies of ``arrays`` (``copy=False``: the arrays themselves where they already are
+        contiguous and of the kernel's type, for a caller that hands over its own); ``spec`` defaults to
+        the :func:`layout` the arrays need."""
         out = {}
         for n, a in arrays.items():
             dtype = np.int64 if n in ("law", "wall") else np.float64
-            out[n] = np.ascontiguousarray(a, dtype=dtype).copy()
+            c = np.ascontiguousarray(a, dtype=dtype)
+            out[n] = c.copy() if copy else c
         if spec is None:
             loaded = np.any(out["delta0"] != 0.0) or np.any(out["external"] != 0.0) or np.any(out["drag"] != 0.0)
             spec = layout(bool(np.any(out["wall"] != 0)), bool(loaded))
@@ -124,7 +128,7 @@ class KernelParams(NamedTuple):
     @property
     def dissipative(self) -> bool:
         """Whether the chain loses energy: a rate-dependent contact law or background damping."""
-        return self.rate_dependent or bool(np.any(self.drag > 0.0))
+        return self.rate_dependent or bool(self.drag.size and self.drag.max() > 0.0)   # (no temporary per bead)
 
 
 def bands(P: KernelParams) -> tuple[int, int]:

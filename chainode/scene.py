@@ -305,16 +305,52 @@ class Scene:
         """
         return self._cached("kernel_params", self.model_chain.kernel_params)
 
-    def initial_state(self) -> np.ndarray:
-        """The interleaved state ``[x1, v1, ...]`` at ``t_start`` (SI)."""
+    def initial_state(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """The interleaved state ``[x1, v1, ...]`` at ``t_start`` (SI), of the beads ``start .. stop − 1``
+        (0-based, of the integrated chain; default all of them).
+
+        Every bead starts at rest in its static state except the struck one(s)
+        (:attr:`initial_extent`): a part of the chain is built without the whole state.
+        """
         n = self.model_chain.n_beads
-        y = np.zeros(2 * n)
-        if self.striker is not None:
-            y[1] = self.striker.velocity
-            y[3] = self.impact_velocity
-        else:
-            y[1] = self.impact_velocity
+        stop = n if stop is None else stop
+        if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
+                and 0 <= start <= stop <= n):
+            raise InputError(f"start, stop: expected whole numbers with 0 <= start <= stop <= {n} (beads of the "
+                             f"integrated chain), got {start!r}, {stop!r}")
+        y = np.zeros(2 * (stop - start))
+        for i, v in self._initial_velocities():
+            if start <= i < stop:
+                y[2 * (i - start) + 1] = v
         return y
+
+    def _initial_velocities(self) -> tuple[tuple[int, float], ...]:
+        """``(bead, velocity)`` (0-based, m s-1) of the beads given a velocity at ``t_start``, in bead order."""
+        if self.striker is not None:
+            return (0, self.striker.velocity), (1, self.impact_velocity)
+        return ((0, self.impact_velocity),)
+
+    @property
+    def initial_extent(self) -> int:
+        """Beads ``0 .. initial_extent − 1`` hold every bead of the integrated chain not at rest at ``t_start``."""
+        return max(i for i, _ in self._initial_velocities()) + 1
+
+    def initial_energy(self) -> float:
+        """Mechanical energy (J) of the initial state above the static state, computed once per scene.
+
+        :func:`chainode.kernel.energy` of :meth:`initial_state`, without building it: the chain
+        starts in its static configuration, where every contact's (and wall's) potential equals
+        its static one and no external force has done work, so only the struck beads' kinetic
+        energy is left, summed in bead order with the kernel's arithmetic (the same number).
+        """
+        return self._cached("initial_energy", self._initial_energy)
+
+    def _initial_energy(self) -> float:
+        inv_mass = self.kernel_params().inv_mass
+        e = 0.0
+        for i, v in self._initial_velocities():
+            e += 0.5 * v * v / inv_mass[i]
+        return float(e)
 
     def characteristic_scales(self) -> tuple[float, float]:
         """A displacement (m) and a velocity (m s-1) scale of the dynamics.
@@ -328,7 +364,7 @@ class Scene:
 
     def _characteristic_scales(self) -> tuple[float, float]:
         ch = self.model_chain
-        v = float(np.max(np.abs(self.initial_state()[1::2])))
+        v = float(max(abs(v) for _, v in self._initial_velocities()))   # (the beads at rest add only zeros)
         if v > 0 and ch.n_beads > 1:
             c = two_body_collision(ch.mass[0], ch.mass[1], ch.k[0], ch.p[0], v)
             return c["delta_max"], v

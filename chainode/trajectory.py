@@ -118,10 +118,9 @@ class Recorder:
         no wall). Not needed when the scene's energy already bounds every strain below
         :data:`chainode.contact_validity.STRAIN_TRACK_FLOOR` (see :mod:`chainode.contact_validity`).
         """
-        from .contact_validity import STRAIN_TRACK_FLOOR, energy_strain_bound
+        from .contact_validity import STRAIN_TRACK_FLOOR, energy_strain_max
 
-        s, sl, sr = energy_strain_bound(scene, params)
-        if not (np.any(s > STRAIN_TRACK_FLOOR) or sl > STRAIN_TRACK_FLOOR or sr > STRAIN_TRACK_FLOOR):
+        if not energy_strain_max(scene, params) > STRAIN_TRACK_FLOOR:
             return None
         ch = scene.model_chain
         return [np.full(ch.n_contacts, -np.inf), -np.inf if ch.left_wall is not None else np.nan,

@@ -383,6 +383,17 @@ def p3_child(M: int, repeats: int) -> None:
         made.append(new_active_work(*args, **kwargs))
         return made[-1]
 
+    initial, tolerance = compiled._initial, compiled._tolerance
+    held = {}                                                       # what the solve allocates, to measure
+
+    def keep_initial(*args):
+        held["initial state"] = initial(*args)
+        return held["initial state"]
+
+    def keep_tolerance(*args):
+        held["atol"] = tolerance(*args)
+        return held["atol"]
+
     advance = _active.advance_dp5
     phase = {}                                                      # peaks: set-up, integration, after it
 
@@ -396,11 +407,13 @@ def p3_child(M: int, repeats: int) -> None:
 
     rss_before = _rss_mb()
     _active.new_active_work, _active.advance_dp5 = keep, split_peak
+    compiled._initial, compiled._tolerance = keep_initial, keep_tolerance
     tracemalloc.start()                                             # numpy's arrays are traced too
     tr = cn.solve(scene, "dp5", **kw)
     phase["after"] = tracemalloc.get_traced_memory()[1]             # results, checks of the trajectory
     tracemalloc.stop()
     _active.new_active_work, _active.advance_dp5 = new_active_work, advance
+    compiled._initial, compiled._tolerance = initial, tolerance
     traced_peak = max(phase.values())
     loop_peak = phase["loop"]
     P = scene.kernel_params()
@@ -415,7 +428,9 @@ def p3_child(M: int, repeats: int) -> None:
     rec.row_plan()                                                  # recorded bead
     out_b = compiled._buffer(scene.times.size, n_state, rec).nbytes
     memo = {k: v for k, v in getattr(scene, "_memo", {}).items() if k != "kernel_params"}
-    spans = {"output rows": out_b, "atol": n_state * 8, "initial state": n_state * 8,
+    spans = {"output rows": out_b,
+             "atol": held["atol"].values.nbytes,                   # the tolerances the loop reads (compact or not)
+             "initial state": held["initial state"].nbytes,        # the state the window's buffer is built from
              "scene memo": _nested_bytes(list(memo.values()))}     # what the solve keeps per scene (checks)
     times = []
     for _ in range(repeats):
@@ -487,7 +502,7 @@ def p3(sizes, repeats: int) -> None:
     c_lo, c_hi = rows[lo_m]["rest_b"], rows[hi_m]["rest_b"]
     flat = c_hi <= 1.25 * c_lo + 2**20
     say(f"  (c) from M = {lo_m} to {hi_m}: {c_lo / 2**20:.2f} -> {c_hi / 2**20:.2f} MB (flat in M, "
-        f"O(window + recorded): {'met' if flat else 'NOT met'})")
+        f"O(window + recorded): {'met' if flat else 'NOT met'}; flat: at most 1.25x + 1 MB)")
     r = rows[hi_m]
     rest = [r2["loop_rest_b"] - sum(r2["spans"].values()) for r2 in (rows[lo_m], r)]
     loop_flat = rest[1] <= 1.25 * rest[0] + 2**20
@@ -495,14 +510,17 @@ def p3(sizes, repeats: int) -> None:
         f"{rest[1] / 2**20:.2f} MB (flat in M: {'met' if loop_flat else 'NOT met'})")
     say(f"  (a) {r['params_b'] / hi_m:.0f} B a bead (KernelParams) + {r['chain_b'] / hi_m:.0f} B a bead (Chain); "
         f"(b) {r['freeze_b'] / hi_m:.0f} B a bead (x, v, t of each frozen bead)")
-    if not flat:
-        say("  what spans the chain in (c): during the integration the output buffer's full-chain rows (the recorder")
-        say("  computes each output's energy from the whole state), atol (one per state, from the solver contract),")
-        say("  the initial state and what the scene keeps for the solve's checks (its memo: the contact-validity")
-        say(f"  bounds, per contact); without them the integration's (c) goes {rest[0] / 2**20:.2f} -> "
-            f"{rest[1] / 2**20:.2f} MB (the window's work buffer, {r['buffer_beads']} beads, and the rest); before")
-        say("  and after it, the temporaries of the set-up and of the trajectory's checks (the kernel parameters")
-        say("  built, the contact-validity bounds, vectorised per contact)")
+    lo_r = rows[lo_m]
+    phases = {"set-up": "setup_mb", "after": "after_mb"}
+    for name, key in phases.items():                # each phase's own (c): its peak - (a) - (b)
+        c = [(x[key] * 2**20 - x["params_b"] - x["freeze_b"]) / 2**20 for x in (lo_r, r)]
+        say(f"  (c) of the {name} phase: {c[0]:.2f} -> {c[1]:.2f} MB")
+    growing = [k for k in r["spans"] if r["spans"][k] > 1.25 * lo_r["spans"][k] + 2**18]
+    if growing:
+        say("  parts of (c) that grow with M (measured sizes, MB): " + ", ".join(
+            f"{k} {lo_r['spans'][k] / 2**20:.2f} -> {r['spans'][k] / 2**20:.2f}" for k in growing))
+    else:
+        say("  no part of (c) grows with M (output rows, atol, y0, the scene's memo: measured sizes)")
 
 
 def main(argv=None) -> int:

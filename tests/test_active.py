@@ -385,3 +385,83 @@ def test_the_buffer_of_a_precompressed_chain_becomes_the_chain():
     for method in ("dp5", "verlet"):
         ex = _solve(scene, method=method, active=True).stats.extra
         assert ex["active_final"][1] == chain.n_beads and ex["buffer_beads"] == chain.n_beads
+
+
+# ------------------------------------------------------- what the call path holds
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+def test_a_long_chains_solve_holds_no_array_of_the_chain_beyond_its_description(method, monkeypatch):
+    """10^5 beads: the peak of what one solve allocates, less the kernel arrays (the chain's description),
+    the frozen beads' state (x, v, t per bead) and the output buffer (one row here), stays below a
+    bound that one more array of a float per bead (0.8 MB) would exceed: the tolerances, the initial
+    state, the checks' bounds and the set-up's temporaries do not span the chain."""
+    import tracemalloc
+
+    M = 100_000
+    scene = cn.Scene(cn.Chain.uniform(M), impact_velocity=0.2, t_end=_solitary_time(200), n_out=3, beads=[1, M])
+    monkeypatch.setattr(compiled, "_BUFFER_FLOATS", 1)
+    rows = []
+    buffer = compiled._buffer
+    monkeypatch.setattr(compiled, "_buffer", lambda *a: rows.append(buffer(*a)) or rows[-1])
+    kw = {"rtol": 1e-8} if method == "dp5" else {}
+    _solve(cn.Scene(cn.Chain.uniform(600), impact_velocity=0.2, t_end=_solitary_time(20), n_out=3), method=method,
+           active=True, **kw)                             # compiled code loaded outside the measure
+    rows.clear()
+    tracemalloc.start()
+    tr = _solve(scene, method=method, active=True, **kw)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert tr.stats.success and tr.stats.extra["active_final"][0] > 100
+    P = scene.kernel_params()
+    own = sum(a.nbytes for a in P if isinstance(a, np.ndarray)) + 3 * 8 * M + sum(r.nbytes for r in rows)
+    assert peak - own < 0.4 * 2**20, (peak - own) / 2**20
+
+
+def test_the_compact_tolerance_fills_the_buffer_as_the_whole_array_does():
+    """The buffer's tolerances from the compact form equal those from the expanded array, at every offset
+    the buffer can take (and with the dissipated work's tolerance last)."""
+    from chainode.solvers.api import resolve_tolerance
+
+    for chain in (cn.Chain.uniform(300), cn.Chain.uniform(300, background_damping=0.05)):
+        scene = cn.Scene(chain, impact_velocity=0.2, t_end=1e-4, n_out=3)
+        P = scene.kernel_params()
+        tol = resolve_tolerance(scene, 1e-8, None)
+        assert tol.compact and tol.values.size == 2 + P.dissipative
+        full = tol.expand()
+        np.testing.assert_array_equal(full, cn.solvers.resolve_atol(scene, 1e-8, None))
+        y0 = kernel.work_state(scene.initial_state(), P)
+        a, b = _active.new_active_work(y0, P, tol.values, buffer=16), _active.new_active_work(y0, P, full, buffer=16)
+        for off in (0, 1, 57, 284):
+            for aw, at in ((a, tol.values), (b, full)):
+                aw.iw[_active.OFF] = off
+                aw.atol[:] = aw.mvtol[:] = aw.vtol[:] = np.nan
+                _active._fill_tolerances(aw, at, P)
+            for q in ("atol", "mvtol", "vtol"):
+                np.testing.assert_array_equal(getattr(a, q), getattr(b, q))
+            np.testing.assert_array_equal(a.atol[:32], full[2 * off:2 * off + 32])
+        assert a.atol.size == 32 + P.dissipative
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet"])
+def test_a_moving_buffer_refills_its_tolerances_from_the_compact_form(method, monkeypatch):
+    """A buffer of one bead minimum (moved and enlarged many times) with the compact tolerance gives the
+    run of the same tolerances given one per state, bit for bit; an uneven per-state atol is read at
+    the right beads (its run differs from the uniform one's)."""
+    scene = cn.Scene(cn.Chain.uniform(400, right_wall="rigid"), impact_velocity=0.2, t_end=_solitary_time(560),
+                     n_out=21)
+    monkeypatch.setattr(_active, "BUFFER_MIN", 1)
+    kw = {"rtol": 1e-8} if method == "dp5" else {}
+    compact = _solve(scene, method=method, active=True, **kw)
+    full = _solve(scene, method=method, active=True, atol=cn.solvers.resolve_atol(scene, 1e-8, None), **kw)
+    assert compact.stats.extra["buffer_moves"] > 10
+    np.testing.assert_array_equal(compact.displacement, full.displacement)
+    np.testing.assert_array_equal(compact.velocity, full.velocity)
+    assert compact.stats.nsteps == full.stats.nsteps and compact.stats.extra == full.stats.extra
+    if method == "dp5":
+        a = cn.solvers.resolve_atol(scene, 1e-8, None)
+        a[400:] *= 10.0                           # looser past bead 200: only a buffer read right sees it
+        uneven = _solve(scene, method=method, active=True, atol=a, **kw)
+        assert uneven.stats.nsteps != compact.stats.nsteps
+        monkeypatch.setattr(_active, "BUFFER_MIN", 400)
+        whole = _solve(scene, method=method, active=True, atol=a, **kw)
+        np.testing.assert_array_equal(uneven.displacement, whole.displacement)
+        assert uneven.stats.nsteps == whole.stats.nsteps

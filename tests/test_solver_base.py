@@ -88,3 +88,66 @@ def test_the_result_table_of_the_docs_is_the_enum():
     text = (Path(__file__).resolve().parents[1] / "docs" / "solvers.rst").read_text(encoding="utf-8")
     rows = re.findall(r"^``([A-Z_]+)``\s+([−-]?\d+)\s", text, flags=re.M)
     assert {name: int(v.replace("−", "-")) for name, v in rows} == {r.name: int(r) for r in Result}
+
+
+def test_the_compact_tolerance_is_the_per_state_one():
+    """The default and a scalar atol come compact (one value per kind of state); expanded, they are the
+    per-state arrays entry for entry; an array stays whole; bad ones are refused as before."""
+    from chainode.solvers.api import resolve_tolerance
+    from chainode.solvers.base import StateTolerance, scalar_atol
+
+    for chain in (cn.Chain.container(), cn.Chain.uniform(7, background_damping=0.1)):
+        sc = cn.Scene(chain, impact_velocity=0.2, t_end=4e-5, n_out=5)
+        M, work = chain.n_beads, int(sc.kernel_params().dissipative)
+        xs, vs = sc.characteristic_scales()
+        tol = resolve_tolerance(sc, 1e-8, None)
+        assert tol.compact and tol.values.size == 2 + work and tol.size == 2 * M + work
+        full = np.asarray(tol)
+        assert full.shape == (2 * M + work,)
+        assert np.all(full[0:2 * M:2] == 1e-8 * xs / np.sqrt(2 * M))
+        assert np.all(full[1:2 * M:2] == 1e-8 * vs / np.sqrt(2 * M))
+        np.testing.assert_array_equal(full, cn.solvers.resolve_atol(sc, 1e-8, None))
+        np.testing.assert_array_equal(np.asarray(tol / 100.0), full / 100.0)
+        assert scalar_atol(tol) == scalar_atol(full)
+        s = resolve_tolerance(sc, 1e-8, 1e-9)
+        assert s.compact and np.all(s.expand()[:2 * M] == 1e-9) and scalar_atol(s) == (None if work else 1e-9)
+        arr = np.linspace(1e-10, 2e-10, 2 * M)
+        a = resolve_tolerance(sc, 1e-8, arr)
+        assert not a.compact and np.array_equal(a.expand()[:2 * M], arr)
+        assert resolve_tolerance(sc, 1e-8, tol) is tol
+        for bad, match in ((-1e-9, "atol"), (0.0, "atol"), (np.nan, "atol"), (np.ones(3), "atol"),
+                           (np.full(2 * M, -1.0), "atol"), ([[1e-9]], "atol")):
+            with pytest.raises(cn.InputError, match=match):
+                resolve_tolerance(sc, 1e-8, bad)
+            with pytest.raises(cn.InputError, match=match):
+                cn.solve(sc, "dp5", atol=bad)
+    with pytest.raises(cn.InputError, match="atol"):
+        StateTolerance(np.ones(5), n_beads=3)
+    one = StateTolerance([1e-9, 2e-9], n_beads=1)
+    assert one.compact and one.expand().tolist() == [1e-9, 2e-9]
+
+
+def test_the_initial_state_and_energy_of_a_part_of_the_chain():
+    """A part of the initial state is that part of the whole one; the initial energy (not built from the
+    whole state) is the kernel's energy of it, to the bit, on every kind of scene."""
+    from chainode import kernel
+
+    scenes = [cn.Scene(cn.Chain.container(), impact_velocity=0.2, t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(9, left_wall="rigid", right_wall="same", static_force=2.0),
+                       impact_velocity=0.3, t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(9, static_force=2.0), impact_velocity=-0.1, t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(6, background_damping=0.1, gap=1e-7), impact_velocity=0.2, t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(5), striker=cn.Striker(radius=6e-3, velocity=0.4), impact_velocity=0.1,
+                       t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(1), impact_velocity=0.2, t_end=1e-4),
+              cn.Scene(cn.Chain.uniform(4), t_end=1e-4)]
+    for sc in scenes:
+        y = sc.initial_state()
+        n = sc.model_chain.n_beads
+        assert sc.initial_energy() == kernel.energy(y, sc.kernel_params())
+        assert sc.initial_extent <= n and not np.any(y[2 * sc.initial_extent:])
+        for a, b in ((0, n), (0, sc.initial_extent), (1, n), (n, n)):
+            np.testing.assert_array_equal(sc.initial_state(a, b), y[2 * a:2 * b])
+        for a, b in ((-1, n), (2, 1), (0, n + 1), (0.5, n)):
+            with pytest.raises(cn.InputError, match="start, stop"):
+                sc.initial_state(a, b)

@@ -129,10 +129,15 @@ class ActiveWork(NamedTuple):
     c: np.ndarray
 
 
-def initial_window(y0: np.ndarray) -> tuple[int, int]:
-    """The first window: bead 1 up to the last bead not at rest in ``y0``, plus :data:`GROW` beads."""
-    M = y0.shape[0] // 2
-    return 0, min(M, _last_moving(np.ascontiguousarray(y0, dtype=float), M) + 1 + GROW)
+def initial_window(y0: np.ndarray, M: int | None = None) -> tuple[int, int]:
+    """The first window: bead 1 up to the last bead not at rest in ``y0``, plus :data:`GROW` beads.
+
+    ``y0`` may hold only the first beads of a chain of ``M`` beads (the others at rest; default: it
+    holds the whole chain).
+    """
+    n = y0.shape[0] // 2
+    M = n if M is None else M
+    return 0, min(M, _last_moving(np.ascontiguousarray(y0, dtype=float), min(n, M)) + 1 + GROW)
 
 
 @_jit
@@ -148,11 +153,14 @@ def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, no
                     buffer: int | None = None) -> ActiveWork:
     """A fresh :class:`ActiveWork` for the initial state ``y0`` and absolute tolerances ``atol``.
 
+    ``y0`` the state of the first beads of the chain at least up to the last one not at rest (the
+    others rest; the whole state will do), ``atol`` the chain's (one per state, or the compact
+    ``[atol_x, atol_v(, atol_work)]`` of :class:`~chainode.solvers.base.StateTolerance`).
     ``buffer`` the beads of the work buffer (default: :data:`BUFFER_MIN`, or twice what the
     first window needs; at most the chain); the buffer starts at bead 1.
     """
     M = P.inv_mass.shape[0]
-    lo, hi = initial_window(y0)
+    lo, hi = initial_window(y0, M)
     need = _need(lo, hi, M)[1]
     nb = min(M, max(BUFFER_MIN, 2 * need) if buffer is None else max(int(buffer), need))
     iw = np.zeros(17, dtype=np.int64)
@@ -160,17 +168,29 @@ def new_active_work(y0: np.ndarray, P: kernel.KernelParams, atol: np.ndarray, no
     iw[OFF], iw[NB], iw[ALLOW_FREEZE] = 0, nb, 1
     atol = np.ascontiguousarray(atol, dtype=float)
     aw = ActiveWork(iw=iw, fs=np.zeros(2), xf=np.zeros(M), vf=np.zeros(M), tf=np.zeros(M),
-                    atol=np.zeros(2 * nb + (atol.shape[0] - 2 * M)), mvtol=np.zeros(nb), vtol=np.zeros(nb), c=_C.copy())
+                    atol=np.zeros(2 * nb + kernel.state_size(P) - 2 * M), mvtol=np.zeros(nb), vtol=np.zeros(nb),
+                    c=_C.copy())
     _fill_tolerances(aw, atol, P)
     return aw
 
 
 def window_state(y: np.ndarray, aw: ActiveWork) -> np.ndarray:
     """The part of the chain's state ``y`` (interleaved, the dissipated work last if it is a state) that
-    the buffer of ``aw`` holds: the beads ``off .. off + nb − 1``, then the work."""
+    the buffer of ``aw`` holds: the beads ``off .. off + nb − 1``, then the work.
+
+    ``y`` may hold only the first beads of the chain (as :func:`new_active_work` takes it): the beads
+    past it are at rest and the work, if a state, is zero.
+    """
     M = aw.xf.shape[0]
     off, nb = int(aw.iw[OFF]), int(aw.iw[NB])
-    return np.concatenate([y[2 * off:2 * (off + nb)], y[2 * M:]])
+    n_work = aw.atol.shape[0] - 2 * nb
+    out = np.zeros(2 * nb + n_work)
+    a, b = 2 * off, min(2 * (off + nb), 2 * M, y.shape[0])
+    if b > a:
+        out[:b - a] = y[a:b]
+    if y.shape[0] > 2 * M:
+        out[2 * nb:] = y[2 * M:]
+    return out
 
 
 def _enlarged(aw: ActiveWork, P: kernel.KernelParams, atol: np.ndarray):
@@ -259,19 +279,24 @@ def _placement(off, nb, a, b, nb_new, M):
 
 @_jit
 def _fill_tolerances(aw, atol, P):
-    """The tolerances of the buffer's beads from the chain's ``atol`` (interleaved, the work last)."""
+    """The tolerances of the buffer's beads from the chain's ``atol``: one per state (interleaved, the
+    work last) or compact, ``[atol_x, atol_v]`` for every bead and then the work's
+    (:class:`~chainode.solvers.base.StateTolerance`)."""
     M = P.inv_mass.shape[0]
     off, nb = aw.iw[OFF], aw.iw[NB]
+    n_work = aw.atol.shape[0] - 2 * nb
+    per_state = atol.shape[0] == 2 * M + n_work       # (a chain of one bead: both forms are the same)
     sq = math.sqrt(2 * M)
     for b in range(nb):
         i = off + b
-        aw.atol[2 * b] = atol[2 * i]
-        aw.atol[2 * b + 1] = atol[2 * i + 1]
-        v = atol[2 * i + 1] * sq
+        s = 2 * i if per_state else 0
+        aw.atol[2 * b] = atol[s]
+        aw.atol[2 * b + 1] = atol[s + 1]
+        v = atol[s + 1] * sq
         aw.vtol[b] = v
         aw.mvtol[b] = ETA * v / P.inv_mass[i]
-    for q in range(atol.shape[0] - 2 * M):
-        aw.atol[2 * nb + q] = atol[2 * M + q]
+    for q in range(n_work):
+        aw.atol[2 * nb + q] = atol[atol.shape[0] - n_work + q]
 
 
 @_jit

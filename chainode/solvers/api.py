@@ -12,10 +12,10 @@ from .._validate import finite_array, finite_scalar
 from ..errors import InputError, SolverError, SuspectResultWarning
 from ..scene import Scene
 from ..trajectory import Trajectory
-from .base import DEFAULT_METHOD, Result
+from .base import DEFAULT_METHOD, Result, StateTolerance
 from .registry import get_method
 
-__all__ = ["solve", "resolve_atol", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWarning"]
+__all__ = ["solve", "resolve_atol", "resolve_tolerance", "RTOL_MIN", "ENERGY_BOUND", "SuspectResultWarning"]
 
 #: Default relative energy change beyond which a result is flagged as suspect.
 ENERGY_BOUND = 1e-3
@@ -34,36 +34,53 @@ def resolve_atol(scene: Scene, rtol: float, atol) -> np.ndarray:
     that carry the wave would be diluted by the beads at rest; the ``sqrt(2M)`` makes
     an error concentrated on one state count as in a max norm. A scalar applies to every state
     (in SI, mixing m and m s-1: rarely what you want); an array of length ``2M`` is
-    used as it is.
+    used as it is. The whole array of :func:`resolve_tolerance`.
     """
-    n = 2 * scene.model_chain.n_beads
+    return resolve_tolerance(scene, rtol, atol).expand()
+
+
+def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
+    """:func:`resolve_atol` in its compact form (:class:`~chainode.solvers.base.StateTolerance`).
+
+    The default and a scalar ``atol`` give one tolerance per kind of state (displacement,
+    velocity, the dissipated work): three numbers whatever the chain's length. An array
+    is kept whole. The values are those of :func:`resolve_atol`, entry for entry.
+
+    Raises
+    ------
+    InputError
+        ``atol`` not positive, not finite, or an array of the wrong length.
+    """
+    M = scene.model_chain.n_beads
+    n = 2 * M
     P = scene.kernel_params()
-    work = P.dissipative                       # the dissipated work is integrated as one more state
+    work = int(P.dissipative)                   # the dissipated work is integrated as one more state
+    if isinstance(atol, StateTolerance) and (atol.n_beads, atol.work) == (M, work):
+        return atol                             # (already resolved for this scene, e.g. by a check run)
     if atol is None:
         xs, vs = scene.characteristic_scales()
-        a = np.empty(n + work)
-        a[0:n:2] = rtol * xs / np.sqrt(n)
-        a[1:n:2] = rtol * vs / np.sqrt(n)
+        a = [rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)]
         if work:
-            a[n] = rtol * _energy_scale(scene, P) / np.sqrt(n)
-        return a
+            a.append(rtol * _energy_scale(scene) / np.sqrt(n))
+        return StateTolerance(a, M, work)
+    if isinstance(atol, StateTolerance):
+        atol = atol.expand()
     if np.ndim(atol) == 0:
-        a = np.full(n, finite_scalar("atol", atol, positive=True))
-    elif work and np.size(atol) == n + 1:        # already with the dissipated work's tolerance
-        return np.array(finite_array("atol", atol, positive=True, size=n + 1))
-    else:
-        a = np.array(finite_array("atol", atol, positive=True, size=n))
+        a = finite_scalar("atol", atol, positive=True)
+        if not work:
+            return StateTolerance([a, a], M, 0)
+        return StateTolerance([a, a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene) / np.sqrt(n)], M, 1)
+    if work and np.size(atol) == n + 1:         # already with the dissipated work's tolerance
+        return StateTolerance(finite_array("atol", atol, positive=True, size=n + 1), M, 1)
+    a = np.array(finite_array("atol", atol, positive=True, size=n))
     if work:
-        xs, vs = scene.characteristic_scales()
-        a = np.append(a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene, P) / np.sqrt(n))
-    return a
+        a = np.append(a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene) / np.sqrt(n))
+    return StateTolerance(a, M, work)
 
 
-def _energy_scale(scene: Scene, P) -> float:
+def _energy_scale(scene: Scene) -> float:
     """The scene's energy scale (J): its initial energy above the static state, or 1 J if zero."""
-    from .. import kernel
-
-    e = abs(float(kernel.energy(scene.initial_state(), P)))
+    e = abs(scene.initial_energy())
     return e if e > 0 else 1.0
 
 
@@ -141,7 +158,7 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
                              "method in double precision can honour; use rtol >= 2.3e-14")
     else:
         rtol = float("nan")
-    atol_arr = resolve_atol(scene, rtol if info.adaptive else 1e-8, atol)
+    atol_arr = resolve_tolerance(scene, rtol if info.adaptive else 1e-8, atol)
     for name in options:
         if name not in info.options:
             raise InputError(f"{name}: not an option of method {info.name!r}; its options are "
@@ -153,10 +170,10 @@ def solve(scene: Scene, method: str = DEFAULT_METHOD, *, rtol: float = 1e-8, ato
     from ..verify import VERIFY_FACTOR, verify_options
 
     check = verify_options(verify)
-    from ..contact_validity import overlap_validity, scene_strain_limits, warn_if_outside
+    from ..contact_validity import _check_bound, overlap_validity, warn_if_outside
 
     if strain_bound is not None:
-        scene_strain_limits(scene, strain_bound)           # a bad value fails before the run
+        _check_bound(strain_bound)                          # a bad value fails before the run
     scene.chain.check_static_equilibrium()
     traj = info.run(scene, rtol, atol_arr, dict(options))
     e_err = traj.energy_error

@@ -42,7 +42,7 @@ from ..trajectory import SolverStats
 from .registry import DEFAULT_METHOD
 
 __all__ = ["DEFAULT_METHOD", "MAX_NUM_STEPS", "SUCCESS_MESSAGE", "SHARED_OPTIONS", "Result", "StepOptions",
-           "parse_options", "make_stats", "scalar_atol"]
+           "parse_options", "make_stats", "scalar_atol", "StateTolerance"]
 
 
 #: Default limit of accepted steps of one whole solve, for every backend: far above any ordinary run.
@@ -175,13 +175,85 @@ def parse_options(options: Mapping[str, Any], span: float) -> StepOptions:
     return StepOptions(first_step=first, max_step=max_step, min_step=min_step, max_num_steps=max_num_steps)
 
 
-def scalar_atol(atol: np.ndarray) -> float | None:
+class StateTolerance:
+    """The absolute tolerance of every state of a chain of ``n_beads`` beads (interleaved ``[x1, v1, ...]``,
+    SI, the dissipated work's last if it is a state), kept compact where it can be.
+
+    ``values`` (shared: do not write into it) is either the whole array (``2 n_beads + work`` entries) or, when every
+    displacement shares one tolerance and every velocity another, just ``[atol_x, atol_v]``
+    (m, m s-1) and the work's (J): a long chain's tolerance then costs three numbers, not two
+    per bead. :meth:`expand` (and ``np.asarray``) gives the whole array, entry for entry the
+    same values; the active window reads either form (its buffer's tolerances are refilled
+    from it), the full-chain loops and the scipy and CVODE backends take the whole array.
+
+    Parameters
+    ----------
+    values : array_like
+        The whole per-state array, or the compact ``[atol_x, atol_v(, atol_work)]``.
+    n_beads : int
+        Beads of the integrated chain.
+    work : int
+        1 if the dissipated work is a state (its tolerance last), else 0.
+
+    Examples
+    --------
+    >>> from chainode.solvers.base import StateTolerance
+    >>> tol = StateTolerance([1e-12, 1e-9], n_beads=3)
+    >>> tol.compact, tol.expand().tolist()
+    (True, [1e-12, 1e-09, 1e-12, 1e-09, 1e-12, 1e-09])
+    """
+
+    __slots__ = ("values", "n_beads", "work")
+
+    def __init__(self, values, n_beads: int, work: int = 0) -> None:
+        v = np.array(values, dtype=float)
+        if v.ndim != 1 or v.shape[0] not in (2 + work, 2 * n_beads + work):
+            raise InputError(f"atol: expected {2 * n_beads + work} values (one per state) or {2 + work} "
+                             f"(one per kind of state), got shape {v.shape}")
+        self.values, self.n_beads, self.work = v, int(n_beads), int(work)
+
+    @property
+    def compact(self) -> bool:
+        """Whether ``values`` holds one tolerance per kind of state (not one per state)."""
+        return self.values.shape[0] != 2 * self.n_beads + self.work or self.n_beads == 1
+
+    @property
+    def size(self) -> int:
+        """Number of states (``2 n_beads + work``)."""
+        return 2 * self.n_beads + self.work
+
+    def expand(self) -> np.ndarray:
+        """The whole per-state array (a new array; the same values as ``values`` holds)."""
+        if not self.compact:
+            return self.values.copy()
+        n = 2 * self.n_beads
+        a = np.empty(n + self.work)
+        a[0:n:2] = self.values[0]
+        a[1:n:2] = self.values[1]
+        a[n:] = self.values[2:]
+        return a
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        a = self.expand()
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+    def __truediv__(self, factor: float) -> StateTolerance:
+        """Every tolerance divided by ``factor`` (the same form)."""
+        return StateTolerance(self.values / factor, self.n_beads, self.work)
+
+    def __repr__(self) -> str:
+        form = "compact" if self.compact else "per state"
+        return f"StateTolerance({self.values.tolist() if self.compact else '...'}, n_beads={self.n_beads}, " \
+               f"work={self.work}) ({form})"
+
+
+def scalar_atol(atol: np.ndarray | StateTolerance) -> float | None:
     """The ``SolverStats.atol`` of a per-state tolerance: its value if all states share it, else None."""
-    a = np.asarray(atol)
+    a = atol.values if isinstance(atol, StateTolerance) else np.asarray(atol)   # (the compact form as it is)
     return float(a[0]) if a.min() == a.max() else None      # (no temporary array of the chain's size)
 
 
-def make_stats(*, method: str, backend: str, result: Result, rtol: float, atol: np.ndarray | None,
+def make_stats(*, method: str, backend: str, result: Result, rtol: float, atol: np.ndarray | StateTolerance | None,
                nrhs: int, njac: int | None, nsteps: int | None, nreject: int | None, wall_time: float,
                t_reached: float, detail: str = "", extra: dict | None = None) -> SolverStats:
     """The :class:`~chainode.SolverStats` of one integration, from its counts and its :class:`Result`.

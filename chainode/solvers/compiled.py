@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..scene import Scene
 from ..trajectory import Recorder, Trajectory
 from . import _active, _dopri, _verlet
-from .base import MAX_NUM_STEPS, Result, make_stats, parse_options
+from .base import MAX_NUM_STEPS, Result, StateTolerance, make_stats, parse_options
 from .registry import MethodInfo, register
 
 __all__ = ["DP5_OPTIONS", "VERLET_OPTIONS", "ACTIVE_MIN_BEADS", "ACTIVE_STEPS_PER_BEAD", "MAX_NUM_STEPS",
@@ -83,6 +83,23 @@ def _buffer(n_times: int, n_state: int, rec: Recorder | None = None) -> np.ndarr
     return np.empty((rows, width))
 
 
+def _tolerance(atol, P: kernel.KernelParams) -> StateTolerance:
+    """``atol`` (the solver contract's) as a :class:`StateTolerance` of the chain of ``P``."""
+    if isinstance(atol, StateTolerance):
+        return atol
+    M = P.inv_mass.shape[0]
+    return StateTolerance(np.ascontiguousarray(atol, dtype=float), M, kernel.state_size(P) - 2 * M)
+
+
+def _initial(scene: Scene, P: kernel.KernelParams, active: bool) -> np.ndarray:
+    """The initial state a loop starts from: the whole chain's (with the work, if a state), or on the
+    active window only the first beads up to the last one that moves (the rest rest: the window's
+    buffer is built from it, :func:`chainode.solvers._active.window_state`)."""
+    if active:
+        return scene.initial_state(0, scene.initial_extent)
+    return kernel.work_state(scene.initial_state(), P)
+
+
 def _active_options(options: dict, norm_allowed: bool, n_beads: int) -> tuple[bool, str]:
     active = options.get("active")
     if active is None:
@@ -118,7 +135,7 @@ def _too_many_steps(limit: int, t_reached: float, t_start: float, t_end: float) 
 
 
 # ------------------------------------------------------------------------ dp5
-def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
+def run_dp5(scene: Scene, rtol: float, atol: np.ndarray | StateTolerance, options: dict) -> Trajectory:
     """Integrate ``scene`` with the compiled DOPRI5 loop (the solver contract of :mod:`.registry`)."""
     span = scene.t_end - scene.t_start
     opts = parse_options(options, span)
@@ -130,11 +147,12 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     rec = Recorder(scene, P)
     plan = rec.row_plan(0 if active else kernel.state_size(P))
     times = np.ascontiguousarray(scene.times, dtype=float)
-    atol = np.ascontiguousarray(atol, dtype=float)
+    tol = _tolerance(atol, P)
+    atol = tol.values if active or not tol.compact else tol.expand()   # the window reads the compact form
     Yout = _buffer(times.size, kernel.state_size(P), rec)
 
     t0 = time.perf_counter()
-    y0 = kernel.work_state(scene.initial_state(), P)
+    y0 = _initial(scene, P, active)
     aw = _active.new_active_work(y0, P, atol, norm) if active else None
     w = _dopri.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start, scene.t_end, 0.0, h_max)
     with subnormals_flushed():   # see chainode._jit: the precursor's subnormal tail
@@ -162,7 +180,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Traje
     elif result is Result.MAX_STEPS_REACHED:
         message = _too_many_steps(max_num_steps, t_reached, scene.t_start, scene.t_end)
     stats = make_stats(
-        method="dp5", backend="compiled", result=result, rtol=rtol, atol=atol,
+        method="dp5", backend="compiled", result=result, rtol=rtol, atol=tol,
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
         nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, t_reached=t_reached, detail=message,
         extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD]),
@@ -191,16 +209,23 @@ def default_verlet_step(scene: Scene) -> float:
     A chain with no stiffness at all (at rest, no precompression) gets one step per
     output interval.
     """
+    from ..chain import CONTACT_BLOCK
+
     P = scene.kernel_params()
-    y0 = scene.initial_state()
-    d, d_left, d_right = overlap_bound(scene.model_chain, kernel.energy(y0, P))
-    omega2 = kernel.frequency_bound_sq_at(d, d_left, d_right, P)
+    chain, e = scene.model_chain, scene.initial_energy()
+    M = chain.n_beads
+    omega2 = 0.0
+    for i0 in range(0, M, CONTACT_BLOCK):    # the rows a block at a time (the bounds of their contacts only)
+        i1 = min(M, i0 + CONTACT_BLOCK)
+        c0 = max(i0 - 1, 0)
+        d, d_left, d_right = chain.overlap_bounds(e, c0, min(i1, M - 1))
+        omega2 = max(omega2, kernel.frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1, c0))
     if not omega2 > 0.0:
         return float(np.min(np.diff(scene.times))) if scene.times.size > 1 else scene.t_end - scene.t_start
     return VERLET_SAFETY * _verlet.STABILITY_LIMIT / math.sqrt(omega2)
 
 
-def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Trajectory:
+def run_verlet(scene: Scene, rtol: float, atol: np.ndarray | StateTolerance, options: dict) -> Trajectory:
     """Integrate ``scene`` with compiled velocity Verlet (the solver contract of :mod:`.registry`)."""
     max_num_steps = parse_options(options, scene.t_end - scene.t_start).max_num_steps
     if options.get("dt") is not None:
@@ -216,8 +241,8 @@ def run_verlet(scene: Scene, rtol: float, atol: np.ndarray, options: dict) -> Tr
     Yout = _buffer(times.size, kernel.state_size(P), rec)
 
     t0 = time.perf_counter()
-    y0 = kernel.work_state(scene.initial_state(), P)
-    atol = np.ascontiguousarray(atol, dtype=float)
+    y0 = _initial(scene, P, active)
+    atol = _tolerance(atol, P).values             # (the window's tolerances only: Verlet has no error norm)
     aw = _active.new_active_work(y0, P, atol) if active else None
     w = _verlet.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start)
     with subnormals_flushed(enabled=dt >= np.finfo(float).tiny):   # a subnormal dt must stay a step

@@ -4,8 +4,9 @@ Contract
 --------
 A backend is one module that registers a :class:`MethodInfo` whose ``run`` callable
 takes ``(scene, rtol, atol, options)`` — a validated :class:`~chainode.Scene`, a
-relative tolerance, a per-state absolute tolerance array (interleaved ``[x1, v1, ...]``,
-SI) and a dict of backend options that :func:`~chainode.solve` has checked against
+relative tolerance, a per-state absolute tolerance (interleaved ``[x1, v1, ...]``, SI; a
+:class:`~chainode.solvers.base.StateTolerance`, compact where it can be: ``np.asarray`` of it
+is the whole array) and a dict of backend options that :func:`~chainode.solve` has checked against
 ``MethodInfo.options`` — and returns a :class:`~chainode.Trajectory` whose values at
 the scene's output times come from the method itself (its dense output or steps that
 land on the output times), never from a later interpolation of stored steps.
