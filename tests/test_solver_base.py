@@ -123,6 +123,10 @@ def test_the_compact_tolerance_is_the_per_state_one():
                 cn.solve(sc, "dp5", atol=bad)
     with pytest.raises(cn.InputError, match="atol"):
         StateTolerance(np.ones(5), n_beads=3)
+    sc = cn.Scene(cn.Chain.uniform(3), impact_velocity=0.2, t_end=4e-5, n_out=5)
+    for bad in ([-1e-9, 1e-9], [np.inf, 1e-9], [1e-9, np.nan, 1e-9, 1e-9, 1e-9, 1e-9]):
+        with pytest.raises(cn.InputError, match="atol"):
+            cn.solve(sc, "dp5", atol=StateTolerance(bad, n_beads=3))
     one = StateTolerance([1e-9, 2e-9], n_beads=1)
     assert one.compact and one.expand().tolist() == [1e-9, 2e-9]
 

@@ -56,7 +56,8 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
     P = scene.kernel_params()
     work = int(P.dissipative)                   # the dissipated work is integrated as one more state
     if isinstance(atol, StateTolerance) and (atol.n_beads, atol.work) == (M, work):
-        return atol                             # (already resolved for this scene, e.g. by a check run)
+        finite_array("atol", atol.values, positive=True)    # (resolved for this scene, e.g. by a check run)
+        return atol
     if atol is None:
         xs, vs = scene.characteristic_scales()
         a = [rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)]
