@@ -219,4 +219,9 @@ def test_the_work_vectors_are_aligned_copies():
         np.testing.assert_array_equal(w.y, y0)
         y0[:] = -1.0
         assert w.y[0] == 0.0                 # a copy, not a view of y0
+        names = ("y", "k1", "k", "y_stage", "y_new", "rcont")
+        for q, name in enumerate(names):     # views of one block: none overlaps another
+            getattr(w, name)[...] = q
+        for q, name in enumerate(names):
+            assert np.all(getattr(w, name) == q), name
     assert _dopri.aligned_zeros((3, 8))[1].ctypes.data % _dopri.ALIGN == 0   # rows of 64 bytes: aligned too

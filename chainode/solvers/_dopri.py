@@ -141,26 +141,33 @@ def aligned_zeros(shape) -> np.ndarray:
     ndarray
         A view of a slightly longer allocation (its ``base``), zero-filled.
     """
-    size = int(np.prod(shape))
+    dims = (int(shape),) if np.ndim(shape) == 0 else tuple(int(d) for d in shape)
+    size = math.prod(dims)
     raw = np.zeros(size + ALIGN // 8)
     start = (-raw.ctypes.data % ALIGN) // 8
-    return raw[start:start + size].reshape(shape)
+    return raw[start:start + size].reshape(dims)
 
 
 def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -> DP5Work:
     """A fresh :class:`DP5Work` at ``(t0, y0)`` with first step ``h0`` (s).
 
     ``k1`` must still be filled with ``rhs(y0)`` (see :func:`initial_step`). The state vectors are
-    :data:`ALIGN`-byte aligned (:func:`aligned_zeros`).
+    :data:`ALIGN`-byte aligned: views of one :func:`aligned_zeros` block, each starting on a boundary
+    (one allocation instead of six).
     """
     n = y0.shape[0]
     s = np.zeros(7)
     s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
-    y = aligned_zeros(n)
+    per = ALIGN // 8
+    pad = -(-n // per) * per                      # a vector's length rounded up to whole boundaries
+    k_len = -(-6 * n // per) * per
+    block = aligned_zeros(4 * pad + k_len + 5 * n)
+    y, k1, y_stage, y_new = (block[q * pad:q * pad + n] for q in range(4))
+    k = block[4 * pad:4 * pad + 6 * n].reshape(6, n)
+    rcont = block[4 * pad + k_len:4 * pad + k_len + 5 * n].reshape(5, n)
     y[:] = y0
-    return DP5Work(y=y, k1=aligned_zeros(n), k=aligned_zeros((6, n)), y_stage=aligned_zeros(n),
-                   y_new=aligned_zeros(n), rcont=aligned_zeros((5, n)), s=s, n=np.zeros(5, dtype=np.int64),
-                   edge=np.zeros((7, 2)))
+    return DP5Work(y=y, k1=k1, k=k, y_stage=y_stage, y_new=y_new, rcont=rcont, s=s,
+                   n=np.zeros(5, dtype=np.int64), edge=np.zeros((7, 2)))
 
 
 @_jit
