@@ -100,7 +100,7 @@ def _decay(vf, r, dt):
     return vf * math.exp(-r * dt)
 
 
-@_jit_inline
+@_jit
 def _bead(i, slot, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P):
     """Displacement (``slot`` 0, m) or velocity (``slot`` 1, m s-1) of bead ``i`` at time ``t``: frozen
     (``i < lo``) at its ballistic state, in the buffer ``y`` of the beads ``off .. off + nb − 1`` (its
@@ -119,40 +119,76 @@ def _bead(i, slot, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P):
 
 
 @_jit_inline
-def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf):
+def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, whole=False):
     """The compact row of the chain at time ``t`` (s) into ``row`` (module docstring); ``work`` the
     dissipated work (J; unused when it is not a state). The beads are read by :func:`_bead`; an
-    integration of the whole chain passes ``off = 0``, ``nb = M``, ``lo = 0``.
+    integration of the whole chain passes ``off = 0``, ``nb = M``, ``lo = 0`` and ``whole``: ``y`` is
+    then the chain's state, whose energy is :func:`chainode.kernel.energy` itself.
+
+    The sums over the chain are compiled calls (:func:`_chain_energy`, :func:`_fold_contacts`), not
+    inlined: in a function of their own the calls of the contact laws pay no reference counting of
+    the chain's arrays, which numba cannot drop in the emitting loops (about 10x slower there).
     """
-    M = P.inv_mass.shape[0]
     beads = plan.beads
     nr = beads.shape[0]
-    for q in range(nr):
-        i = beads[q]
-        row[2 * q] = _bead(i, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
-        row[2 * q + 1] = _bead(i, 1, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
-    # the terms of kernel.energy in its order; the beads at rest ahead of the buffer add exact zeros
-    end = min(M, off + nb)
-    e = 0.0
-    for i in range(end):
-        e += kernel.kinetic_energy(P, i, _bead(i, 1, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P))
-    x_first = _bead(0, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
-    x_left = x_first
-    for c in range(min(end, M - 1)):
-        x_right = _bead(c + 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
-        e += kernel.contact_energy(P, c, x_left, x_right)
-        x_left = x_right
-    x_last = _bead(M - 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
-    row[2 * nr] = kernel.end_energy(e, P, x_first, x_last)
+    if whole:
+        for q in range(nr):
+            row[2 * q] = y[2 * beads[q]]
+            row[2 * q + 1] = y[2 * beads[q] + 1]
+        row[2 * nr] = kernel.energy(y, P)
+    else:
+        for q in range(nr):
+            i = beads[q]
+            row[2 * q] = _bead(i, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+            row[2 * q + 1] = _bead(i, 1, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+        row[2 * nr] = _chain_energy(P, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf)
     col = 2 * nr + 1
     if plan.flags[WORK] != 0:
         row[col] = work
         col += 1
-    if plan.flags[SENSOR] == 0 and plan.flags[TRACK] == 0:
-        return
-    # every contact: its largest force (at rest rates, as kernel.forces) and its overlap's running maximum
+    if plan.flags[SENSOR] != 0 or plan.flags[TRACK] != 0:
+        f_max = _fold_contacts(plan, P, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf)
+        if plan.flags[SENSOR] != 0:
+            row[col] = f_max
+
+
+@_jit
+def _chain_energy(P, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf):
+    """:func:`chainode.kernel.energy` of the chain read as :func:`_bead` reads it (written out here: a call
+    per bead costs more than its terms): its terms in its order; the beads at rest ahead of the buffer
+    add exact zeros."""
+    M = P.inv_mass.shape[0]
+    drag, inv_mass = P.drag, P.inv_mass
+    end = min(M, off + nb)
+    e = 0.0
+    for i in range(min(lo, end)):
+        e += kernel.kinetic_energy(P, i, _decay(vf[i], drag[i] * inv_mass[i], t - tf[i]))
+    for i in range(lo, end):
+        q = 2 * (i - off) + 1
+        e += kernel.kinetic_energy(P, i, ys[q] if s0 <= q < s1 else y[q])
+    x_first = _bead(0, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+    x_left = x_first
+    for c in range(min(end, M - 1)):
+        i = c + 1
+        if i < lo:
+            x_right = _drift(xf[i], vf[i], drag[i] * inv_mass[i], t - tf[i])
+        else:
+            q = 2 * (i - off)
+            x_right = 0.0 if q >= 2 * nb else (ys[q] if s0 <= q < s1 else y[q])
+        e += kernel.contact_energy(P, c, x_left, x_right)
+        x_left = x_right
+    x_last = _bead(M - 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
+    return kernel.end_energy(e, P, x_first, x_last)
+
+
+@_jit
+def _fold_contacts(plan, P, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf):
+    """Every contact's overlap into the running maxima (when tracked); returns the largest contact force
+    at rest rates (N, as :func:`chainode.kernel.forces`; 0 when the sensor is not recorded)."""
+    M = P.inv_mass.shape[0]
     track, sensor = plan.flags[TRACK] != 0, plan.flags[SENSOR] != 0
     f_max = 0.0
+    x_first = _bead(0, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
     x_left = x_first
     for c in range(M - 1):
         x_right = _bead(c + 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
@@ -162,15 +198,15 @@ def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf):
         if track and d > plan.track[c]:
             plan.track[c] = d
         x_left = x_right
-    if sensor:
-        row[col] = f_max
     if track:
+        x_last = _bead(M - 1, 0, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P)
         tw = plan.track_wall
         for s in range(2):
             if tw[s] == tw[s]:                   # NaN: no wall on that side
                 d = kernel.wall_overlap(P, s, x_first if s == 0 else x_last)
                 if d > tw[s]:
                     tw[s] = d
+    return f_max
 
 
 @_jit_inline
@@ -179,7 +215,7 @@ def full_row(row, plan, P, t, y):
     a state) at time ``t`` (s)."""
     M = P.inv_mass.shape[0]
     work = y[2 * M] if y.shape[0] > 2 * M else 0.0
-    write_row(row, plan, P, t, work, y, y, 0, 0, 0, M, 0, y, y, y)
+    write_row(row, plan, P, t, work, y, y, 0, 0, 0, M, 0, y, y, y, True)
 
 
 @_jit
