@@ -105,17 +105,19 @@ def _bead(i, slot, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P):
     """Displacement (``slot`` 0, m) or velocity (``slot`` 1, m s-1) of bead ``i`` at time ``t``: frozen
     (``i < lo``) at its ballistic state, in the buffer ``y`` of the beads ``off .. off + nb − 1`` (its
     states ``s0 .. s1 − 1`` from the dense output ``ys``), at rest ahead of the buffer."""
-    if i < lo:
-        r = P.drag[i] * P.inv_mass[i]
-        if slot == 0:
-            return _drift(xf[i], vf[i], r, t - tf[i])
-        return _decay(vf[i], r, t - tf[i])
+    # every array is read on each call, at an index clamped into range, and the value chosen after
+    # the reads: an array read inside a branch keeps numba from pruning the reference counts of the
+    # arrays passed in (about 150 ns a call, more than the reads themselves)
+    f = min(max(i, 0), max(lo - 1, 0))
+    r = P.drag[f] * P.inv_mass[f]
+    dt = t - tf[f]
+    frozen = _drift(xf[f], vf[f], r, dt) if slot == 0 else _decay(vf[f], r, dt)
     q = 2 * (i - off) + slot
-    if q >= 2 * nb:
-        return 0.0
-    if s0 <= q < s1:
-        return ys[q]
-    return y[q]
+    dense = ys[min(max(q, 0), max(s1 - 1, 0))]
+    held = y[min(max(q, 0), 2 * nb - 1)]
+    inside = dense if s0 <= q < s1 else held
+    ahead = 0.0 if q >= 2 * nb else inside
+    return frozen if i < lo else ahead
 
 
 @_jit_inline
