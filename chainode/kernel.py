@@ -478,8 +478,9 @@ def forces(x: np.ndarray, P: KernelParams, contacts: np.ndarray | None = None,
             raise InputError(f"v: expected velocities of the shape of x {x.shape}, got {v.shape}")
     dd = np.zeros_like(d) if v is None else v[..., :-1] - v[..., 1:]
     idx = np.arange(d.shape[-1]) if contacts is None else np.asarray(contacts, dtype=np.int64).reshape(-1)
-    D = np.ascontiguousarray(d.reshape(-1, d.shape[-1])[:, idx])
-    DD = np.ascontiguousarray(dd.reshape(-1, dd.shape[-1])[:, idx])
+    rows = int(np.prod(d.shape[:-1], dtype=np.int64))        # explicit: a chain of one bead has no contact
+    D = np.ascontiguousarray(d.reshape(rows, d.shape[-1])[:, idx])
+    DD = np.ascontiguousarray(dd.reshape(rows, dd.shape[-1])[:, idx])
     out = np.empty_like(D)
     _forces_rows(D, DD, P, np.ascontiguousarray(idx, dtype=np.int64), out)
     shape = d.shape[:-1] + ((idx.shape[0],) if contacts is None or np.ndim(contacts) else ())

@@ -146,3 +146,14 @@ def test_output_buffer_does_not_grow_with_the_chain(method, monkeypatch):
                          beads=[1, M // 2, M])
         _solve(scene, method, True)
     assert shapes[0] == shapes[1] == (101, _rows.row_width(3, work=False, sensor=False))
+
+
+@pytest.mark.parametrize("method", ["dp5", "RK45"])
+def test_a_chain_of_one_bead_records_no_contact_forces(method):
+    """One bead has no bead–bead contact: its force and overlap arrays are empty, on the compiled
+    path (compact rows) and on the whole-state path (``kernel.forces``) alike."""
+    scene = cn.Scene(cn.Chain.uniform(1, right_wall="rigid"), impact_velocity=0.2, t_end=4e-5, n_out=5,
+                     quantities=("displacement", "force", "overlap"))
+    tr = cn.solve(scene, method, rtol=1e-9)
+    assert tr.force.shape == (5, 0) and tr.overlap.shape == (5, 0)
+    assert np.all(np.isfinite(tr.displacement)) and np.nanmax(tr.displacement) > 0.0
