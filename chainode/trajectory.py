@@ -231,6 +231,11 @@ class Recorder:
         """The columns of ``beads`` (0-based) in rows ``R``: their displacements (``slot`` 0) or velocities (1)."""
         return R[:, 2 * np.searchsorted(self._beads, beads) + slot]
 
+    def _overlaps(self, R: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """Overlaps (m) of the bead–bead contacts ``c`` (0-based) in rows ``R``: the arithmetic of
+        :func:`chainode.kernel.overlaps` on their two beads' columns."""
+        return self.params.delta0[c] + self._xs(R, c) - self._xs(R, c + 1)
+
     def record_rows(self, j0: int, R: np.ndarray) -> None:
         """Store the compact rows ``R`` of :meth:`row_plan` as outputs ``j0, j0+1, ...``.
 
@@ -249,14 +254,15 @@ class Recorder:
         if self.velocity is not None:
             self.velocity[rows] = self._xs(R, self.idx, 1)
         c = self.cidx
+        d = self._overlaps(R, c) if self.overlap is not None or self.force is not None else None
         if self.overlap is not None:
-            self.overlap[rows] = P.delta0[c] + self._xs(R, c) - self._xs(R, c + 1)
+            self.overlap[rows] = d
         if self.force is not None:
-            self.force[rows] = kernel.forces_at(P.delta0[c] + self._xs(R, c) - self._xs(R, c + 1), P, c)
+            self.force[rows] = kernel.forces_at(d, P, c)
         if self.sensor is not None:
             i = self.idx
             before, after = np.maximum(i - 1, 0), np.minimum(i, max(M - 2, 0))
-            f = [kernel.forces_at(P.delta0[b] + self._xs(R, b) - self._xs(R, b + 1), P, b) if M > 1
+            f = [kernel.forces_at(self._overlaps(R, b), P, b) if M > 1
                  else np.zeros((k, i.size)) for b in (before, after)]
             ends = []
             for b, off in ((0, 0), (M - 1, max(M - 2, 0))):

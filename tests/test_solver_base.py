@@ -129,6 +129,8 @@ def test_the_compact_tolerance_is_the_per_state_one():
             cn.solve(sc, "dp5", atol=StateTolerance(bad, n_beads=3))
     one = StateTolerance([1e-9, 2e-9], n_beads=1)
     assert one.compact and one.expand().tolist() == [1e-9, 2e-9]
+    with pytest.raises(cn.InputError, match=r"atol: a StateTolerance of a chain of 5 beads, for a scene of 3"):
+        cn.solve(sc, "dp5", atol=StateTolerance([1e-9, 1e-9], n_beads=5))
 
 
 def test_the_initial_state_and_energy_of_a_part_of_the_chain():

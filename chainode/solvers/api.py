@@ -65,6 +65,9 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
             a.append(rtol * _energy_scale(scene) / np.sqrt(n))
         return StateTolerance(a, M, work)
     if isinstance(atol, StateTolerance):
+        if atol.n_beads != M:
+            raise InputError(f"atol: a StateTolerance of a chain of {atol.n_beads} beads, for a scene of {M}; "
+                             "build it for this scene's chain (or pass a number or one value per state)")
         atol = atol.expand()
     if np.ndim(atol) == 0:
         a = finite_scalar("atol", atol, positive=True)
