@@ -117,7 +117,7 @@ def test_a_point_of_another_chain_grouped_by_mistake_is_flagged(tmp_path, monkey
     """Ignore the contact constant when grouping (a bug): the lam = 8 point, of 2 % stiffer contacts, becomes
     the others' representative, and every check must fire."""
     key_of = sym._key_of
-    monkeypatch.setattr(sym, "_key_of", lambda q, seen: key_of({**q, "k": 2.3e9}, seen))
+    monkeypatch.setattr(sym, "_key_of", lambda q, *caches: key_of({**q, "k": 2.3e9}, *caches))
     points = [{"lam": 1.0, "k": 2.3e9}, {"lam": 4.0, "k": 2.3e9}, {"lam": 8.0, "k": 1.02 * 2.3e9}]
     spec = SweepSpec(base=BASE, points=points, block_size=3, verify=1.0)
     r = sweep(spec, tmp_path / "bad", workers=1, progress=False)
@@ -528,3 +528,126 @@ def test_parts_that_cannot_be_joined_are_recorded_again_in_one_solve(tmp_path, m
     a, b = open_sweep(tmp_path / "parts"), open_sweep(tmp_path / "one")
     drop = ["wall_time"]
     xr.testing.assert_identical(a.drop_vars(drop), b.drop_vars(drop))
+
+
+def _solution(group, n_beads=2, success=True):
+    """A representative's record at every time of ``group``'s union: distinct numbers at each time."""
+    n = group.union.size
+    rng = np.random.default_rng(7)
+    stats = {"method": "dp5", "nrhs": 99, "njac": 0, "nsteps": 9, "nreject": 0, "wall_time": 0.1, "success": success,
+             "status": 0, "t_reached": float(group.union[-1]), "message": "ok", "solver_extra": "{}"}
+    return {"displacement": rng.normal(size=(n, n_beads)), "velocity": rng.normal(size=(n, n_beads)), "force": None,
+            "overlap": None, "energy": rng.normal(size=n), "dissipated": np.zeros(n), "time_phys": group.union.copy(),
+            "radius": np.ones(n_beads), "mass": np.ones(n_beads), "impact_velocity": 0.2, "stats": stats}
+
+
+def test_a_part_of_a_group_makes_the_records_of_the_whole_group():
+    import pickle
+
+    # one physical window: the members sample different times of a long union; a part keeps only those it samples
+    from chainode.sweeps.run import _template_layout
+
+    spec = SweepSpec(base=BASE, grid={"lam": [1.0, 1.3, 2.0, 3.1, 5.0, 8.0]}, block_size=2, verify=0.0)
+    (g,), _ = sym.plan_groups(spec, _template_layout(spec), fraction=0.0)
+    solution = _solution(g)
+    whole = sym.member_records(g, solution)
+    for ks in ([0, 1], [2, 5], [3], [1, 2, 3, 4, 5]):
+        part = sym.group_part(g, solution, ks)
+        kept = part.solution["displacement"].shape[0]
+        assert kept == np.unique(np.concatenate([g.samples[k] for k in ks])).size < g.union.size
+        records = pickle.loads(pickle.dumps(part)).records()     # as a worker receives it
+        assert sorted(records) == sorted(g.members[k] for k in ks)
+        for m, rec in records.items():
+            want = whole[m]
+            assert np.isnan(rec["stats"].pop("verify_residual")) and np.isnan(want["stats"].pop("verify_residual"))
+            assert rec["stats"] == want["stats"]
+            for name in ("displacement", "velocity", "energy", "dissipated", "time_phys", "radius", "mass"):
+                assert rec[name].tobytes() == want[name].tobytes(), name
+            assert rec["force"] is None and rec["impact_velocity"] == want["impact_velocity"]
+
+
+def test_the_pool_is_handed_the_representative_not_the_blocks_arrays(tmp_path, monkeypatch):
+    # blocks complete together: each worker is handed its block's rescaled points as the representative's solution
+    # at the times they sample (here the union itself), not the records, and rescales them itself
+    import pickle
+
+    from chainode.sweeps import writer
+
+    handed = []
+    original = writer.BlockWriter.write
+
+    def spy(self, block, ds, path, *, parallel):
+        if self.pool is not None and parallel:
+            handed.append((block, ds, len(pickle.dumps(ds))))
+        return original(self, block, ds, path, parallel=parallel)
+
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 0)
+    monkeypatch.setattr(writer.BlockWriter, "write", spy)
+    spec = SweepSpec(base={**BASE, "scale_time": True, "n_out": 401}, grid={"lam": np.geomspace(1, 8, 40).tolist()},
+                     block_size=10, verify=0.0)
+    r = sweep(spec, tmp_path / "pool", workers=2, progress=False)
+    assert r.complete and (r.solved, r.rescaled, r.failed) == (1, 39, 0)
+    assert sorted(b for b, _, _ in handed) == [0, 1, 2, 3]
+    block_bytes = 10 * 401 * 6 * 8 * 2            # one block's displacements and velocities alone
+    for b, content, size in handed:
+        assert isinstance(content, writer.BlockContent) and size < block_bytes / 2
+        rescaled = [m for part in content.parts for m in part.members]
+        assert sorted(rescaled + list(content.ready)) == list(spec.block_points(b))
+        assert all(part.solution["displacement"].shape == (401, 6) for part in content.parts)
+        assert set(content.ready) <= {39}           # only the representative's own record is made in the parent
+    sweep(spec, tmp_path / "here", workers=1, progress=False)
+    a, b = open_sweep(tmp_path / "pool"), open_sweep(tmp_path / "here")
+    xr.testing.assert_identical(a.drop_vars("wall_time"), b.drop_vars("wall_time"))
+
+
+def test_a_wrong_grouping_on_the_pool_flags_the_points_its_workers_would_rescale(tmp_path, monkeypatch):
+    """As test_a_wrong_grouping_is_caught_by_the_check, with blocks complete together written by the pool."""
+    from chainode.sweeps import writer
+
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 0)
+    monkeypatch.setattr(sym, "NEUTRAL_PARAMETERS", sym.NEUTRAL_PARAMETERS | {"static_force"})
+    monkeypatch.delitem(sym.SCALED_PARAMETERS, "static_force")
+    base = {**BASE, "static_force": 5.0, "right_wall": "same", "rtol": 1e-10}
+    spec = SweepSpec(base=base, grid={"lam": [1.0, 2.0, 4.0, 8.0]}, block_size=1, verify=0.3)
+    r = sweep(spec, tmp_path / "bad", workers=2, progress=False)
+    assert (r.rescaled, r.verified, r.flagged) == (2, 1, 4)
+    ds = open_sweep(tmp_path / "bad")
+    assert (ds.suspect == 1).all()
+    assert all(str(m).startswith(("symmetry check failed:", "solved directly:")) for m in ds.message.values)
+
+
+def test_planning_resolves_each_point_as_resolve_params_does():
+    from chainode.params import resolve_params
+
+    points = [{"lam": 1.0}, {"lam": 2.0, "static_force": 1.0}, {"lam": -1.0}, {"lam": 2.0, "l0": 1e-7},
+              {"lam": 3.0, "n_beads": 5}, {"lam": 2.0, "static_force": 1.0, "l0": 1e-7}, {"lam": 2.0, "gap": 1e-6}]
+    spec = SweepSpec(base=BASE, points=points, verify=0.0)
+    resolved = sym._resolved(spec)
+    for i, q in enumerate(resolved):
+        try:
+            want = resolve_params(spec.point_params(i))
+        except cn.InputError as e:
+            assert q == f"its parameters do not resolve ({e})"
+        else:
+            assert q == want and list(q) == list(want)
+    assert isinstance(resolved[5], str) and "l0" in resolved[5]       # static_force and l0 together
+    bad_base = SweepSpec(base={**BASE, "rtol": 1e-11}, points=[{"lam": 1.0}, {"lam": 2.0}], verify=0.0)
+    object.__setattr__(bad_base, "base", {**bad_base.base, "n_beads": 0})       # a base no point resolves with
+    assert all(isinstance(q, str) and "n_beads" in q for q in sym._resolved(bad_base))
+
+
+def test_planning_makes_each_points_output_times_as_its_scene_does():
+    from chainode.params import resolve_params, scene_from_params
+    from chainode.sweeps.run import _template_layout
+
+    lams = np.geomspace(1.0, 8.0, 17).tolist()
+    spec = SweepSpec(base={**BASE, "scale_time": True}, points=[{"lam": x} for x in lams] + [
+        {"lam": 2.0, "scale_time": False}, {"lam": 2.0, "n_out": 5}, {"lam": 2.0, "t_end": 1e-5}], verify=0.0)
+    layout = _template_layout(spec)
+    qs = [resolve_params(spec.point_params(i)) for i in range(spec.n_points)]
+    times = sym._points_times(qs + [None], layout)
+    assert times[-1] is None and times[-2] is None and times[-3] is None   # other windows: no image of the first
+    assert times[-4] is not None                     # one window for all: its times are the first point's
+    for i, t in enumerate(times[:-3]):
+        assert t.tobytes() == sym._member_times(qs[i], layout, {}).tobytes()
+        assert t.tobytes() == np.asarray(scene_from_params(spec.point_params(i)).times, dtype=float).tobytes()

@@ -31,6 +31,7 @@ from .symmetry import (
     Group,
     bytes_per_time,
     floor_params,
+    group_part,
     member_records,
     merge_extra,
     plan_groups,
@@ -50,7 +51,7 @@ from .worker import (
     scale_of,
     warm_up_all,
 )
-from .writer import BlockWriter, load_write_modules
+from .writer import BlockContent, BlockWriter, load_write_modules
 
 __all__ = ["SweepResult", "sweep"]
 
@@ -96,9 +97,10 @@ class SweepResult:
         Whether the sweep used symmetry.
     timings : dict
         Wall time (s) of this call spent ``'planning'`` the groups of images, ``'solving'``
-        (waiting for the executor's tasks), ``'rescaling'`` (producing the rescaled points and
-        checking them) and ``'writing'`` block files (building their datasets included; for
-        blocks written on the pool's workers, handing them over and waiting for the last).
+        (waiting for the executor's tasks), ``'rescaling'`` (producing the rescaled points made
+        in this process and checking them) and ``'writing'`` block files (building their datasets
+        included; for blocks written on the pool's workers, handing them over and waiting for the
+        last: those workers rescale their blocks' points themselves, within this time).
     """
 
     path: Path
@@ -294,11 +296,18 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 on_block(b)
 
         writer = BlockWriter(None, 1, block_written, timings)
+        # Per block: the members of groups of images whose records the worker that writes the block makes
+        # (their entry in ``have`` is None meanwhile); see finish_group.
+        later: dict[int, list] = {}
 
         def finish_block(b: int, parallel: bool = False) -> None:
             points = list(spec.block_points(b))
             t_build = time.perf_counter()
-            ds = block_dataset(spec, b, layout, [have[i] for i in points], swept)
+            if parallel and writer.pool is not None:     # the worker builds the dataset (and rescales)
+                ds = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
+                                  tuple(later.pop(b, ())))
+            else:
+                ds = block_dataset(spec, b, layout, [have[i] for i in points], swept)
             for i in points:
                 del have[i]
             timings["writing"] += time.perf_counter() - t_build
@@ -317,8 +326,11 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         jobs = _jobs(queue, groups, floors=spec.verify_bound is None)
         pending: dict[int, dict] = {}          # a group's solution and verifications until all are in
 
-        def finish_point(i: int, record: dict, journaled: bool = False) -> int | None:
-            """Take point ``i``'s record; return its block if that block is now complete."""
+        def finish_point(i: int, record: dict | None, journaled: bool = False, success: bool = True) -> int | None:
+            """Take point ``i``'s record; return its block if that block is now complete.
+
+            ``record`` None: a rescaled point whose record the worker writing its block makes (it succeeded
+            when ``success``, as its representative did)."""
             nonlocal computed, failed
             if not journaled:
                 journal.write(i, record)      # on disk as soon as it is back
@@ -326,8 +338,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             missing[b] -= new
             have[i] = record
             computed += 1
-            failed += not record["stats"]["success"]
-            tally[record_kind(record)] += 1
+            failed += not (success if record is None else record["stats"]["success"])
+            tally["rescaled" if record is None else record_kind(record)] += 1
             bar.update(1)
             return b if new and missing[b] == 0 else None
 
@@ -338,19 +350,39 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 return
             del pending[g.rep]
             t_rescale = time.perf_counter()
-            records = member_records(g, state["solution"],
-                                     [k for k, m in enumerate(g.members) if m in state["wanted"]])
-            flagged = _check_group(g, records, state["checks"], state["floors"], spec, tally)
-            # The group's points whose blocks are now complete go straight into their block files; the
-            # others reach the journal together, as one file, to wait there for the rest of their blocks.
-            members = set(records)
+            solution = state["solution"]
+            wanted = [k for k, m in enumerate(g.members) if m in state["wanted"]]
+            members = {g.members[k] for k in wanted}
             complete = {b for b in {block_of[m] for m in members}
                         if all(j in have or j in members for j in spec.block_points(b))}
+            # Blocks complete together go to the pool's workers (finish_block): each worker rescales the members
+            # in its block itself, from the representative's solution at the times they sample (a few kB to hand
+            # over, not the block's arrays). The representative and the checked members are made here.
+            deferred = ([k for k in wanted if k > 0 and block_of[g.members[k]] in complete
+                         and g.members[k] not in state["checks"]] if writer.pool is not None and len(complete) > 1
+                        else [])
+            skip = set(deferred)
+            records = member_records(g, solution, [k for k in wanted if k not in skip])
+            bad = _check_members(records, state["checks"], state["floors"], spec, tally)
+            if bad and deferred:              # the group is flagged whole: every record is made here
+                records.update(member_records(g, solution, deferred))
+                deferred = []
+            flagged = _flag_group(g, records, bad)
+            # The group's points whose blocks are now complete go straight into their block files; the
+            # others reach the journal together, as one file, to wait there for the rest of their blocks.
             waiting = {m: r for m, r in records.items() if block_of[m] not in complete}
             if waiting:
                 journal.write_bundle(waiting)
+            by_block: dict[int, list[int]] = {}
+            for k in deferred:
+                by_block.setdefault(block_of[g.members[k]], []).append(k)
+            for b, ks in by_block.items():
+                later.setdefault(b, []).append(group_part(g, solution, ks))
             timings["rescaling"] += time.perf_counter() - t_rescale
-            ready = [b for m in sorted(records) if (b := finish_point(m, records[m], journaled=True)) is not None]
+            entries = {**records, **{g.members[k]: None for k in deferred}}
+            success = bool(solution["stats"]["success"])
+            ready = [b for m in sorted(entries)
+                     if (b := finish_point(m, entries[m], journaled=True, success=success)) is not None]
             tally["flagged"] += flagged
             for b in ready:                   # several blocks at once: written in parallel where the pool allows
                 finish_block(b, parallel=len(ready) > 1)
@@ -515,14 +547,15 @@ def _jobs(queue: list[int], groups: list[Group], floors: bool = True) -> list[tu
     return jobs
 
 
-def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], floors: dict[int, dict],
-                 spec: SweepSpec, tally: dict) -> int:
-    """Compare the verified members with their direct solves; flag the group beyond the solver's error.
+def _check_members(records: dict[int, dict], checks: dict[int, dict], floors: dict[int, dict], spec: SweepSpec,
+                   tally: dict) -> list[tuple]:
+    """Compare the verified members with their direct solves; return those that disagree beyond the solver's error.
 
     The solver's error is the larger of its error bar and :data:`~chainode.sweeps.symmetry.FLOOR_FACTOR`
     times the rounding floor of the direct solve (its disagreement with ``floors[j]``, the same
-    point one ulp of impact velocity away). Returns the number of points flagged. A verified
-    point that disagrees keeps its direct solve.
+    point one ulp of impact velocity away). ``records`` holds (at least) the checked members' records:
+    their residual, floor and threshold are recorded there. Returns ``(j, residual, threshold, direct,
+    floor)`` of each member that disagrees (:func:`_flag_group`).
     """
     bad = []
     for j, direct in checks.items():
@@ -540,6 +573,14 @@ def _check_group(g: Group, records: dict[int, dict], checks: dict[int, dict], fl
                 tally[key] = max(tally[key], value) if tally[key] == tally[key] else value
         if not r <= limit:
             bad.append((j, r, limit, direct, floor))
+    return bad
+
+
+def _flag_group(g: Group, records: dict[int, dict], bad: list[tuple]) -> int:
+    """Flag every record of the group ``records`` suspect if a check disagreed (``bad``, :func:`_check_members`).
+
+    Returns the number of points flagged. A verified point that disagrees keeps its direct solve.
+    """
     if not bad:
         return 0
     j0, r0, bound0 = bad[0][:3]

@@ -123,6 +123,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     import xarray as xr
 
     idx = list(spec.block_points(block))
+    keys = spec.swept
     time_attrs = dict(_attrs("time"))
     if layout.mapping == "scaled":
         time_attrs["long_name"] = "time of the lam = 1 clock: t0 + (t - t0) lam^((p-1)/(p+1))"
@@ -134,7 +135,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     }
     if "force" in layout.quantities or "overlap" in layout.quantities:
         coords["contact"] = ("contact", layout.contact, _attrs("contact"))
-    for key in spec.swept:
+    for key in keys:
         par = PARAMETERS.get(key) if spec.builder is None or key in SOLVER_KEYS else None
         attrs = {"long_name": f"swept parameter {key}" + (f": {par.description}" if par else "")}
         values = swept[key][idx[0]:idx[-1] + 1]
@@ -146,7 +147,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
         if results[0][name] is not None:
             data[name] = (("point",) + dims, np.stack([r[name] for r in results]), _attrs(name))
     for name in PER_BEAD:
-        vname = bead_variable(name, spec.swept)
+        vname = bead_variable(name, keys)
         if getattr(layout, name) is not None:       # the same beads at every point: one row, on bead
             coords[vname] = ("bead", getattr(layout, name), _attrs(name))
         else:
@@ -177,7 +178,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
         "quantities": " ".join(q for q in _BULK if q in data and q != "dissipated"),
         "n_blocks": spec.n_blocks,
         "n_points": spec.n_points,
-        "swept": " ".join(spec.swept),
+        "swept": " ".join(keys),
         "sweep_json": json.dumps(spec.to_dict(), sort_keys=True),
         "symmetry": ("on: points that are images of one another under the scaling group are rescaled from one "
                      "solve (rescaled_from, rescale_factor; checked: verify_residual)" if spec.use_symmetry

@@ -67,6 +67,8 @@ __all__ = [
     "plan_groups",
     "member_record",
     "member_records",
+    "GroupPart",
+    "group_part",
     "verify_bound",
     "floor_params",
     "verify_threshold",
@@ -246,10 +248,17 @@ def _orders() -> tuple[frozenset, tuple[str, ...], tuple[str, ...]]:
     return _ORDERS[1]
 
 
-def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
-    """:func:`symmetry_key` of resolved parameters ``q``; ``laws_seen`` caches each law's build by its text."""
+def _key_of(q: Mapping, laws_seen: dict, texts: dict | None = None) -> _Key | str:
+    """:func:`symmetry_key` of resolved parameters ``q``; ``laws_seen`` caches each law's build by its text
+    (and each scaled parameter's exponent); ``texts``, if given, caches the text of the neutral values by
+    their identities (the points of a sweep share the objects of its base: :func:`_resolved`)."""
     known, neutral_order, scaled_order = _orders()
-    unclassed = sorted(k for k in q if k not in known)
+    names = None if texts is None else texts.get(tuple(q))
+    if names is None:           # the parameters not classed, and the neutral ones in the order of a key
+        names = (sorted(k for k in q if k not in known), tuple(k for k in neutral_order if k in q))
+        if texts is not None:
+            texts[tuple(q)] = names
+    unclassed, neutral = names
     if unclassed:
         return f"parameter(s) {unclassed} are not classed for the scaling group"
     v = q["lam"] * q["v0"]
@@ -270,7 +279,18 @@ def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
             return part
         law_part += (where, part[0])
         invariants.extend(part[1])
-    exact = tuple((k, repr(q[k])) for k in neutral_order if k in q) + (("law", law_part),)
+    if texts is None:
+        exact = tuple((k, repr(q[k])) for k in neutral)
+    else:           # the points of a sweep share most values (those of its base): their texts are made once
+        values = tuple(q[k] for k in neutral)
+        # a list or a table by its text (the defaults are copied for each point), any other value by its identity
+        # (kept alive with the texts: an id is not reused meanwhile)
+        ids = tuple(repr(v) if isinstance(v, (list, dict)) else id(v) for v in values)
+        seen = texts.get(ids)
+        if seen is None:
+            seen = texts[ids] = (values, tuple(zip(neutral, map(repr, values))))
+        exact = seen[1]
+    exact += (("law", law_part),)
     for name in scaled_order:
         if name not in q:
             continue
@@ -280,8 +300,15 @@ def _key_of(q: Mapping, laws_seen: dict) -> _Key | str:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f"{name} = {value!r} is not a number"
-        invariants.append(float(value) / v ** SCALED_PARAMETERS[name].exponent(p))
+        sigma = laws_seen.get((_EXPONENT, name, p))
+        if sigma is None:
+            sigma = laws_seen[(_EXPONENT, name, p)] = SCALED_PARAMETERS[name].exponent(p)
+        invariants.append(float(value) / v**sigma)
     return _Key(exact, p, float(v), tuple(invariants))
+
+
+#: The tag of a scaled parameter's exponent among the entries of :func:`_key_of`'s cache.
+_EXPONENT = "\x00exponent"
 
 
 def _law_of(where: str, spec):
@@ -375,17 +402,79 @@ def _member_times(q: Mapping, layout, memo: dict) -> np.ndarray | None:
     return t
 
 
+def _points_times(qs: Sequence[Mapping | None], layout) -> list[np.ndarray | None]:
+    """:func:`_member_times` of every point at once (None for a point whose ``q`` is None): the same arrays,
+    those of one window and number of times made by one ``np.linspace`` (the same numbers, row by row)."""
+    from ..params import time_scale
+
+    keys: list[tuple | None] = []
+    for q in qs:
+        key = None
+        if q is not None:
+            try:
+                key = (float(q["t_start"]), float(q["t_end"]), time_scale(q), int(q["n_out"]))
+            except ChainodeError:
+                pass
+        keys.append(key)
+    windows: dict[tuple, list[float]] = {}
+    for key in dict.fromkeys(k for k in keys if k is not None):
+        t0, t_end, s, n = key
+        if t0 + (t_end - t0) * s > t0 and n == layout.times.size and t0 == layout.t_start:
+            windows.setdefault((t0, t_end, n), []).append(s)
+    made: dict[tuple, np.ndarray] = {}
+    span = float(np.max(np.abs(layout.times))) or 1.0
+    for (t0, t_end, n), scales in windows.items():
+        s = np.array(scales)
+        t = np.linspace(t0, t0 + (t_end - t0) * s, n, axis=-1)        # row k: np.linspace(t0, t1[k], n)
+        ref = t0 + (t - t0) / s[:, None]
+        fits = np.all(np.abs(ref - layout.times) <= 1e-12 * span + 1e-12 * np.abs(layout.times), axis=1)
+        made.update(((t0, t_end, sk, n), row) for sk, row, ok in zip(scales, t, fits) if ok)
+    return [None if k is None else made.get(k) for k in keys]
+
+
+def _resolved(spec) -> list[dict | str]:
+    """Every point's resolved parameters (:func:`chainode.params.resolve_params`), or why they do not resolve.
+
+    The base is checked once and each point's overrides on their own (parameters are checked one by one,
+    :func:`chainode.params.check_params`), then checked together (:func:`chainode.params.complete_params`):
+    the same values, and a point that fails is resolved again in full for the message of its own error.
+    """
+    from ..params import check_params, complete_params, resolve_params
+
+    def alone(i: int) -> dict | str:
+        try:
+            return resolve_params(spec.point_params(i))
+        except ChainodeError as e:
+            return f"its parameters do not resolve ({e})"
+
+    try:
+        base = check_params(spec.base)
+    except ChainodeError:
+        return [alone(i) for i in range(spec.n_points)]
+    out: list[dict | str] = []
+    for i in range(spec.n_points):
+        try:
+            out.append(complete_params({**base, **check_params(spec.overrides(i))}))
+        except ChainodeError:
+            out.append(alone(i))
+    return out
+
+
 def _union(mapped: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
     """The sorted union of the mapped times (values closer than 1e-13 of the span merged), and each one's samples."""
-    allt = np.sort(np.concatenate(mapped))
+    tau = np.concatenate(mapped)          # every member's times at once
+    order = np.argsort(tau, kind="stable")
+    allt = tau[order]
     span = max(float(allt[-1] - allt[0]), float(np.max(np.abs(allt))), 1e-300)
     keep = np.concatenate([[True], np.diff(allt) > 1e-13 * span])
     union = allt[keep]
-    tau = np.concatenate(mapped)          # every member's times at once: the nearest time of the union
-    j = np.clip(np.searchsorted(union, tau), 1, max(union.size - 1, 1))
+    # the nearest time of the union to each, looked up in sorted order (the same indices, found faster)
+    j = np.clip(np.searchsorted(union, allt), 1, max(union.size - 1, 1))
     left = np.maximum(j - 1, 0)
     right = np.minimum(j, union.size - 1)
-    pick = np.where(np.abs(union[left] - tau) <= np.abs(union[right] - tau), left, right).astype(np.int64)
+    near = np.where(np.abs(union[left] - allt) <= np.abs(union[right] - allt), left, right).astype(np.int64)
+    pick = np.empty_like(near)
+    pick[order] = near
     return union, np.split(pick, np.cumsum([m.size for m in mapped])[:-1])
 
 
@@ -447,25 +536,25 @@ def plan_groups(spec, layout, *, fraction: float) -> tuple[list[Group], dict[int
     Deterministic in the configuration alone (a resumed sweep plans the same groups).
     Groups of one point are not returned: that point is solved directly.
     """
-    from ..params import resolve_params
-
     if spec.builder is not None:
         return [], {i: "the sweep has its own builder" for i in range(spec.n_points)}
     buckets: dict[tuple, list[tuple[list[int], list[_Key], list[np.ndarray]]]] = {}
     alone: dict[int, str] = {}
-    memo: dict = {}
     laws_seen: dict = {}
-    for i in range(spec.n_points):
-        try:
-            q = resolve_params(spec.point_params(i))
-        except ChainodeError as e:
-            alone[i] = f"its parameters do not resolve ({e})"
-            continue
-        key = _key_of(q, laws_seen)
+    texts: dict = {}
+    keyed: dict[int, _Key] = {}
+    resolved = _resolved(spec)
+    for i, q in enumerate(resolved):
+        key = q if isinstance(q, str) else _key_of(q, laws_seen, texts)
         if isinstance(key, str):
             alone[i] = key
-            continue
-        t = _member_times(q, layout, memo)
+            resolved[i] = None
+        else:
+            keyed[i] = key
+    times = _points_times(resolved, layout)
+    del resolved, texts
+    for i, key in keyed.items():
+        t = times[i]
         if t is None:
             alone[i] = "its output times do not fit the sweep's"
             continue
@@ -509,23 +598,100 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
     (selected, not interpolated) times the member's power of ``λ``.
     """
     ks = list(range(len(group.members))) if ks is None else list(ks)
-    if not ks:
+    return _rescaled_records(group.rep, group.p, len(group.members), int(group.union.size),
+                             [group.members[k] for k in ks], [group.factors[k] for k in ks],
+                             [group.samples[k] for k in ks], [group.times[k] for k in ks], solution)
+
+
+@dataclass(frozen=True, eq=False)
+class GroupPart:
+    """Some members of a group with what their records are made of: a small task for another process.
+
+    :func:`group_part` makes it, :meth:`records` makes the members' records: the same as
+    :func:`member_records` of the whole group (the representative's solution is kept only at the
+    output times these members sample, each value the same number).
+
+    Attributes
+    ----------
+    rep : int
+        The group's representative (the point the members are rescaled from).
+    p : float
+        Contact exponent of the chain.
+    group_size, union_size : int
+        Members of the whole group, and output times of its union (the members' provenance).
+    members : tuple of int
+        The point indices of these members.
+    factors : tuple of float
+        Each member's ``λ`` relative to the representative.
+    samples : tuple of ndarray
+        Each member's indices in the kept output times of ``solution``.
+    times : tuple of ndarray
+        Each member's own (physical) output times, in s.
+    solution : dict
+        The representative's record at the kept output times.
+    """
+
+    rep: int
+    p: float
+    group_size: int
+    union_size: int
+    members: tuple[int, ...]
+    factors: tuple[float, ...]
+    samples: tuple[np.ndarray, ...]
+    times: tuple[np.ndarray, ...]
+    solution: dict
+
+    def records(self) -> dict[int, dict]:
+        """The members' records by point index (:func:`member_records`)."""
+        return _rescaled_records(self.rep, self.p, self.group_size, self.union_size, list(self.members),
+                                 list(self.factors), list(self.samples), list(self.times), self.solution)
+
+
+#: The arrays of a record along the output times.
+_TIME_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys")
+
+
+def group_part(group: Group, solution: Mapping, ks: Sequence[int]) -> GroupPart:
+    """The members ``group.members[k]`` for ``k`` in ``ks`` as a :class:`GroupPart`.
+
+    The representative's ``solution`` is kept at the output times of the union these members
+    sample, and nowhere else: about one block's worth of arrays for a long union, the union
+    itself (a few kB) when the members sample the same times.
+    """
+    ks = list(ks)
+    samples = [np.asarray(group.samples[k]) for k in ks]
+    kept = np.unique(np.concatenate(samples)) if samples else np.zeros(0, dtype=np.int64)
+    sol = dict(solution)
+    if kept.size < group.union.size:
+        for name in _TIME_ARRAYS:
+            if sol.get(name) is not None:
+                sol[name] = np.asarray(sol[name])[kept]
+        samples = [np.searchsorted(kept, s).astype(np.int64) for s in samples]
+    return GroupPart(rep=group.rep, p=group.p, group_size=len(group.members), union_size=int(group.union.size),
+                     members=tuple(group.members[k] for k in ks), factors=tuple(group.factors[k] for k in ks),
+                     samples=tuple(samples), times=tuple(group.times[k] for k in ks), solution=sol)
+
+
+def _rescaled_records(rep: int, p: float, group_size: int, union_size: int, members: Sequence[int],
+                      factors: Sequence[float], samples: Sequence[np.ndarray], times: Sequence[np.ndarray],
+                      solution: Mapping) -> dict[int, dict]:
+    """The records of ``members`` (the representative ``rep`` among them or not) rescaled from ``solution``."""
+    if not members:
         return {}
-    p = group.p
-    lam = np.array([group.factors[k] for k in ks], dtype=float)
+    lam = np.array(factors, dtype=float)
     amp, force = lam ** (2.0 / (p + 1.0)), lam ** (2.0 * p / (p + 1.0))
-    same = len({group.samples[k].size for k in ks}) == 1
-    idx = np.stack([group.samples[k] for k in ks]) if same else None
+    same = len({s.size for s in samples}) == 1
+    idx = np.stack(samples) if same else None
 
     def scaled(name, factor):
         a = solution[name]
         if a is None:
-            return [None] * len(ks)
+            return [None] * len(members)
         a = np.asarray(a)
         if same:
             sel = a[idx]  # (members, times, ...): one gather
             return list(sel * factor.reshape((-1,) + (1,) * (sel.ndim - 1)))
-        return [a[group.samples[k]] * f for k, f in zip(ks, factor)]
+        return [a[s] * f for s, f in zip(samples, factor)]
 
     columns = {
         "displacement": scaled("displacement", amp),
@@ -537,34 +703,32 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
     }
     s = dict(solution["stats"])
     base_extra = _parse_extra(s.get("solver_extra", "{}"))
-    rep = group.rep
     b = (p - 1.0) / (p + 1.0)
     out = {}
 
-    def provenance(k: int, f: float) -> dict:
+    def provenance(is_rep: bool, f: float) -> dict:
         return {
-            "symmetry": "representative" if k == 0 else "rescaled",
+            "symmetry": "representative" if is_rep else "rescaled",
             "rescaled_from": rep,
             "rescale_factor": f,
-            "group_size": len(group.members),
-            "union_times": int(group.union.size),
+            "group_size": group_size,
+            "union_times": union_size,
         }
 
     # The rescaled members' solver_extra differ only in their factor: one JSON text with a placeholder
     # for it, filled in per member (the text json.dumps writes for each, a float as repr writes it).
-    template = _extra_text(base_extra, {**provenance(1, 1.0), "rescale_factor": _FACTOR_SLOT,
+    template = _extra_text(base_extra, {**provenance(False, 1.0), "rescale_factor": _FACTOR_SLOT,
                                         "source_nrhs": s["nrhs"]})
     slot = json.dumps(_FACTOR_SLOT)
     templated = template.count(slot) == 1
-    for j, k in enumerate(ks):
-        f = group.factors[k]
-        if k == 0:
-            stats = {**s, "solver_extra": _extra_text(base_extra, provenance(k, f)), "rescaled_from": -1,
+    for j, (m, f) in enumerate(zip(members, factors)):
+        if m == rep:
+            stats = {**s, "solver_extra": _extra_text(base_extra, provenance(True, f)), "rescaled_from": -1,
                      "rescale_factor": 1.0}
         else:
             extra_text = (template.replace(slot, float.__repr__(float(f))) if templated and math.isfinite(f)
-                          else _extra_text(base_extra, {**provenance(k, f), "source_nrhs": s["nrhs"]}))
-            t0 = float(group.times[k][0])
+                          else _extra_text(base_extra, {**provenance(False, f), "source_nrhs": s["nrhs"]}))
+            t0 = float(times[j][0])
             stats = {
                 **s,
                 "nrhs": 0,
@@ -580,9 +744,9 @@ def member_records(group: Group, solution: Mapping, ks: Sequence[int] | None = N
                 "rescale_factor": f,
             }
         stats["verify_residual"] = float("nan")
-        out[group.members[k]] = {
+        out[m] = {
             **{name: col[j] for name, col in columns.items()},
-            "time_phys": np.asarray(group.times[k], dtype=float),
+            "time_phys": np.asarray(times[j], dtype=float),
             "radius": solution["radius"],
             "mass": solution["mass"],
             "impact_velocity": float(solution["impact_velocity"]) * f,

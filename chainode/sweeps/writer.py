@@ -8,9 +8,13 @@ solve, :mod:`chainode.sweeps.symmetry`), the parent would write them one after t
 with the workers idle: compressing the arrays (zlib) is most of a block's write. Then, if the
 sweep runs on a local process pool that it started itself (its workers share this machine's
 file system), :class:`BlockWriter` hands the writes to the pool's workers, at most
-:data:`WRITES_IN_FLIGHT_PER_WORKER` per worker at a time (the parent builds the next
-block's dataset meanwhile). On an executor given by the caller or a Dask cluster, whose
-workers may not see the output folder, the parent writes every block.
+:data:`WRITES_IN_FLIGHT_PER_WORKER` per worker at a time. What a worker is handed is a
+:class:`BlockContent`: the records of the block's points solved directly and, for its
+rescaled points, the representative's solution at the times they sample
+(:class:`~chainode.sweeps.symmetry.GroupPart`); the worker rescales them and builds the
+block's dataset itself, so the parent hands over a few kB instead of the block's arrays and
+the rescaling is shared by the workers too. On an executor given by the caller or a Dask
+cluster, whose workers may not see the output folder, the parent writes every block.
 
 A write that fails in a worker leaves no file (the writer is atomic: the temporary file is
 removed, the target left as it was); the writer then waits for the other writes in flight
@@ -26,12 +30,19 @@ import contextlib
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import WriteError
-from .store import write_block
+import numpy as np
 
-__all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockWriter", "load_write_modules"]
+from ..errors import WriteError
+from .spec import SweepSpec
+from .store import block_dataset, write_block
+from .symmetry import GroupPart
+from .worker import Layout
+
+__all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", "BlockWriter", "load_write_modules",
+           "write_content"]
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
 #: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
@@ -52,16 +63,56 @@ def load_write_modules() -> None:
     """
     import tempfile
 
-    import numpy as np
     import xarray as xr
 
-    from ..encoding import write_netcdf
+    from ..dataset import VARIABLE_ATTRS  # noqa: F401 - the attributes of a block's variables
+    from ..encoding import provenance, write_netcdf
+
+    provenance()          # every block file's software versions (looked up once, in this process)
 
     try:
         with tempfile.TemporaryDirectory(prefix="chainode-") as folder:
             write_netcdf(xr.Dataset({"x": (("point", "time"), np.zeros((1, 2)))}), Path(folder) / "x.nc")
     except OSError:       # no temporary folder to write in: the workers load it on their first write
         pass
+
+
+@dataclass(frozen=True, eq=False)
+class BlockContent:
+    """What one block file holds, before its rescaled points are made: a small task for a worker.
+
+    Attributes
+    ----------
+    spec : SweepSpec
+    block : int
+    layout : Layout
+    swept : dict of ndarray
+        Every swept parameter's values at every point (:func:`~chainode.sweeps.store.sweep_coordinates`).
+    ready : dict
+        The records of the block's points already made, by point index.
+    parts : tuple of GroupPart
+        The block's other points: members of groups of images, rescaled when the block is written.
+    """
+
+    spec: SweepSpec
+    block: int
+    layout: Layout
+    swept: dict[str, np.ndarray]
+    ready: dict[int, dict]
+    parts: tuple[GroupPart, ...] = ()
+
+    def dataset(self):
+        """The block's dataset (:func:`~chainode.sweeps.store.block_dataset`), its rescaled points made now."""
+        records = dict(self.ready)
+        for part in self.parts:
+            records.update(part.records())
+        points = self.spec.block_points(self.block)
+        return block_dataset(self.spec, self.block, self.layout, [records[i] for i in points], self.swept)
+
+
+def write_content(content: BlockContent | object, path: Path) -> None:
+    """Write a block file: ``content`` a :class:`BlockContent` or the block's dataset."""
+    write_block(content.dataset() if isinstance(content, BlockContent) else content, path)
 
 
 class BlockWriter:
@@ -90,16 +141,17 @@ class BlockWriter:
         self.pending: dict[Future, tuple[int, Path]] = {}
 
     def write(self, block: int, ds, path: Path, *, parallel: bool) -> None:
-        """Write ``ds`` as block ``block`` at ``path``: here, or on the pool when ``parallel`` and there is one."""
+        """Write ``ds`` (a dataset or a :class:`BlockContent`) as block ``block`` at ``path``: here, or on the
+        pool when ``parallel`` and there is one."""
         t = time.perf_counter()
         if self.pool is None or not parallel:
-            write_block(ds, path)
+            write_content(ds, path)
             self.timings["writing"] += time.perf_counter() - t
             self.on_written(block)
             return
         while len(self.pending) >= self.limit:
             self._collect(wait(list(self.pending), return_when=FIRST_COMPLETED)[0])
-        self.pending[self.pool.submit(write_block, ds, path)] = (block, path)
+        self.pending[self.pool.submit(write_content, ds, path)] = (block, path)
         self.timings["writing"] += time.perf_counter() - t
 
     def futures(self) -> list[Future]:
