@@ -559,8 +559,9 @@ def test_a_part_of_a_group_makes_the_records_of_the_whole_group():
         assert sorted(records) == sorted(g.members[k] for k in ks)
         for m, rec in records.items():
             want = whole[m]
-            assert np.isnan(rec["stats"].pop("verify_residual")) and np.isnan(want["stats"].pop("verify_residual"))
-            assert rec["stats"] == want["stats"]
+            got, wanted = dict(rec["stats"]), dict(want["stats"])
+            assert np.isnan(got.pop("verify_residual")) and np.isnan(wanted.pop("verify_residual"))
+            assert got == wanted
             for name in ("displacement", "velocity", "energy", "dissipated", "time_phys", "radius", "mass"):
                 assert rec[name].tobytes() == want[name].tobytes(), name
             assert rec["force"] is None and rec["impact_velocity"] == want["impact_velocity"]

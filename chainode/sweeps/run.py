@@ -297,7 +297,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
 
         writer = BlockWriter(None, 1, block_written, timings)
         # Per block: the members of groups of images whose records the worker that writes the block makes
-        # (their entry in ``have`` is None meanwhile); see finish_group.
+        # (group, its solution, the members' positions; their entry in ``have`` is None meanwhile): finish_group.
         later: dict[int, list] = {}
 
         def finish_block(b: int, parallel: bool = False) -> None:
@@ -305,7 +305,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             t_build = time.perf_counter()
             if parallel and writer.pool is not None:     # the worker builds the dataset (and rescales)
                 ds = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
-                                  tuple(later.pop(b, ())))
+                                  tuple(group_part(*entry) for entry in later.pop(b, ())))
             else:
                 ds = block_dataset(spec, b, layout, [have[i] for i in points], swept)
             for i in points:
@@ -377,7 +377,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             for k in deferred:
                 by_block.setdefault(block_of[g.members[k]], []).append(k)
             for b, ks in by_block.items():
-                later.setdefault(b, []).append(group_part(g, solution, ks))
+                later.setdefault(b, []).append((g, solution, ks))
             timings["rescaling"] += time.perf_counter() - t_rescale
             entries = {**records, **{g.members[k]: None for k in deferred}}
             success = bool(solution["stats"]["success"])

@@ -660,13 +660,18 @@ def group_part(group: Group, solution: Mapping, ks: Sequence[int]) -> GroupPart:
     """
     ks = list(ks)
     samples = [np.asarray(group.samples[k]) for k in ks]
-    kept = np.unique(np.concatenate(samples)) if samples else np.zeros(0, dtype=np.int64)
+    sampled = np.zeros(group.union.size, dtype=bool)
+    if samples:
+        flat = np.concatenate(samples)
+        sampled[flat] = True
+    kept = np.flatnonzero(sampled)
     sol = dict(solution)
     if kept.size < group.union.size:
         for name in _TIME_ARRAYS:
             if sol.get(name) is not None:
                 sol[name] = np.asarray(sol[name])[kept]
-        samples = [np.searchsorted(kept, s).astype(np.int64) for s in samples]
+        position = (np.cumsum(sampled) - 1)[flat].astype(np.int64)    # each sample's index among the kept
+        samples = np.split(position, np.cumsum([x.size for x in samples])[:-1])
     return GroupPart(rep=group.rep, p=group.p, group_size=len(group.members), union_size=int(group.union.size),
                      members=tuple(group.members[k] for k in ks), factors=tuple(group.factors[k] for k in ks),
                      samples=tuple(samples), times=tuple(group.times[k] for k in ks), solution=sol)
