@@ -25,9 +25,11 @@ import os
 import platform
 
 import numba
+import numba.core.cgutils
+import numba.extending
 from numba.core import caching
 
-__all__ = ["njit", "njit_numpy_errors", "njit_inline", "COMPILED_SOURCES", "subnormals_flushed"]
+__all__ = ["njit", "njit_numpy_errors", "njit_inline", "COMPILED_SOURCES", "subnormals_flushed", "borrowed"]
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -87,6 +89,36 @@ njit_inline = numba.njit(nogil=True, fastmath=False, inline="always")
 
 
 # ------------------------------------------------------------ subnormal numbers
+@numba.extending.intrinsic
+def borrowed(typingctx, array):
+    """In compiled code: ``array`` without a reference of its own (the same data, shape and strides).
+
+    numba counts the references to every array it holds. Each new reference (a variable assigned
+    from another, an inlined function's argument, a member read from a tuple) costs an atomic
+    increment of the array's count and a decrement later: a locked instruction of about 20 cycles
+    each. A loop that reassigns its state vectors at every step (the DOPRI5 loop swaps its state
+    and FSAL buffers instead of copying them) spends a measurable part of its time in those updates.
+    A borrowed array has no count (its meminfo is null): numba's updates of it return at once.
+
+    It must not outlive the array it borrows from, nor be returned or stored: the loops that use it
+    (:func:`chainode.solvers._dopri.advance`) borrow the vectors of a work tuple that they hold
+    for the whole call.
+    """
+    if not isinstance(array, numba.types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(array)(context, builder, value=args[0])
+        out = context.make_array(array)(context, builder)
+        out.data, out.shape, out.strides = src.data, src.shape, src.strides
+        out.itemsize, out.nitems = src.itemsize, src.nitems
+        out.meminfo = numba.core.cgutils.get_null_value(out.meminfo.type)
+        out.parent = numba.core.cgutils.get_null_value(out.parent.type)
+        return out._getvalue()
+
+    return array(array), codegen
+
+
 #: MXCSR bits: flush results to zero (FTZ, 0x8000) and read inputs as zero (DAZ, 0x0040).
 _FTZ_DAZ = 0x8040
 

@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _rows, kernel
-from .._jit import njit, njit_inline, njit_numpy_errors
+from .._jit import borrowed, njit, njit_inline, njit_numpy_errors
 
 __all__ = ["DP5Work", "new_work", "aligned_zeros", "ALIGN", "initial_step", "advance",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
@@ -287,49 +287,62 @@ def _stages(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off=0):
 
 @_jit_inline
 def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off):
-    """The body of :func:`_stages` (inlined into it, and into :func:`advance` with the whole chain's
-    bounds ``0, M, 0, M − 1`` and offset 0, constants there that let the compiler drop every index
-    wrap-around and bound test from the stage updates and from the inlined RHS).
+    """The body of :func:`_stages` (inlined into it): :func:`_stage_updates` on the work vectors of ``w``."""
+    k = w.k
+    _stage_updates(y, k1, yn, k7, w.y_stage, k[0], k[1], k[2], k[3], k[4], w.edge, w.n, h, P, lo, hi, c_lo, c_hi,
+                   off)
+
+
+@_jit_inline
+def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, hi, c_lo, c_hi, off):
+    """The stage sequence on the work vectors themselves: ``ys`` (``DP5Work.y_stage``), the stages
+    ``f2 .. f6`` (rows 0..4 of ``DP5Work.k``), ``edge`` and the counts ``cnt`` (``DP5Work.n``).
+
+    Inlined into :func:`_stages`, and into :func:`advance` with the whole chain's bounds
+    ``0, M, 0, M − 1`` and offset 0, constants there that let the compiler drop every index
+    wrap-around and bound test from the stage updates and from the inlined RHS. :func:`advance`
+    takes the vectors out of its :class:`DP5Work` once, before its loop: reading a member of the
+    tuple, or a row of ``k``, makes a new reference to the array, and each reference costs an atomic
+    increment and decrement of its count (about 20 of them an attempt, 7 % of the loop's time on the
+    container).
 
     The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
     needs no negative-index wrap-around and the loops vectorise, over a window starting past
     the first bead too (about twice as fast there), without making array views (whose cost
     would eat the gain on a window of a few tens of beads).
     """
-    ys, edge, k = w.y_stage, w.edge, w.k
     s0, s1 = 2 * (lo - off), 2 * (hi - off)
     a, b = s0, s1 - 2
     if lo == 0 and hi == P.inv_mass.shape[0]:
         s1 = y.shape[0]                     # the whole chain: the dissipated work too, if it is a state
     r0, r1 = _unsigned_range(s0, s1)
-    f2, f3, f4, f5, f6 = k[0], k[1], k[2], k[3], k[4]
     edge[0, 0], edge[0, 1] = y[a], y[b]
     for i in range(r0, r1):
         ys[i] = y[i] + h * A21 * k1[i]
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, k[0], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, f2, P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, k[1], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, f3, P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, k[2], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, f4, P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, k[3], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, f5, P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, k[4], P, lo, hi, c_lo, c_hi, off)
+    kernel._rhs_window(ys, f6, P, lo, hi, c_lo, c_hi, off)
     for i in range(r0, r1):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
         ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
     kernel._rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
-    w.n[NRHS] += 6
+    cnt[NRHS] += 6
 
 
 @_jit_inline
@@ -405,7 +418,12 @@ def _error_norm(y, k1, yn, k7, w, h, rtol, atol, s0, s1, atol_scale, count):
     and the active window's loop): a call would pay a reference-count update of every array of
     :class:`DP5Work`, as much as the norm's own work on a window of a few tens of beads.
     """
-    q = w.y_stage
+    return _error_norm_of(y, yn, k7, w.y_stage, h, rtol, atol, s0, s1, atol_scale, count)
+
+
+@_jit_inline
+def _error_norm_of(y, yn, k7, q, h, rtol, atol, s0, s1, atol_scale, count):
+    """:func:`_error_norm` with ``DP5Work.y_stage`` given as ``q`` (see :func:`_stage_updates`)."""
     r0, r1 = _unsigned_range(s0, s1)
     for i in range(r0, r1):
         e = h * (q[i] + E7 * k7[i])
@@ -440,21 +458,27 @@ def _holds_output(t_out, j, t_new):
 @_jit
 def _accepted(w, h, t_new):
     """Record the step ``[s[T], t_new]`` of size ``h`` as taken."""
-    w.s[T_OLD] = w.s[T]
-    w.s[H_OLD] = h
-    w.s[T] = t_new
+    _accepted_at(w.s, h, t_new)
 
 
-def _control_impl(w, h, err):
+@_jit_inline
+def _accepted_at(s, h, t_new):
+    """:func:`_accepted` on ``DP5Work.s``."""
+    s[T_OLD] = s[T]
+    s[H_OLD] = h
+    s[T] = t_new
+
+
+def _control_impl(s, cnt, h, err):
     """Hairer's step-size control after an attempt of size ``h`` with error norm ``err``.
 
     Returns True if the step is accepted (``err <= 1``): ``s[H]`` is then the next step
     (PI controller; no growth right after a rejection), the step counts are updated and
     the caller must still move to the step's end. Otherwise ``s[H]`` shrinks (by the I part
     only; by ``FACMIN`` after an overflow) and the rejection is counted. :func:`advance` compiles
-    the same source into its loop (``_control_inline``).
+    the same source into its loop (``_control_inline``). ``s`` and ``cnt`` are ``DP5Work.s`` and
+    ``DP5Work.n`` (:func:`_control` takes the :class:`DP5Work`).
     """
-    s, cnt = w.s, w.n
     if not math.isfinite(err):              # overflow in a stage: shrink as much as allowed
         cnt[NREJECT] += 1
         cnt[REJECTED] = 1
@@ -479,8 +503,13 @@ def _control_impl(w, h, err):
     return False
 
 
-_control = _jit(_control_impl)
 _control_inline = _jit_inline(_control_impl)
+
+
+@_jit
+def _control(w, h, err):
+    """:func:`_control_impl` on the :class:`DP5Work` ``w``."""
+    return _control_inline(w.s, w.n, h, err)
 
 
 @_jit
@@ -514,13 +543,16 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     n_filled : int
         Rows of ``Yout`` written (outputs ``j .. j + n_filled − 1``).
     """
-    s, cnt = w.s, w.n
-    t_end = s[T_END]
+    t_end = w.s[T_END]
     n = w.y.shape[0]
     M = P.inv_mass.shape[0]
     # the state and its derivative, and where the next step writes them: swapped after each
     # accepted step (FSAL by swap) and put back into w.y, w.k1 on return
-    y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]
+    # the work vectors, borrowed once for the whole call (no reference counts: see chainode._jit.borrowed)
+    y, k1, yn, k7 = borrowed(w.y), borrowed(w.k1), borrowed(w.y_new), borrowed(w.k[5])
+    ys, edge, kk = borrowed(w.y_stage), borrowed(w.edge), w.k
+    f2, f3, f4, f5, f6 = borrowed(kk[0]), borrowed(kk[1]), borrowed(kk[2]), borrowed(kk[3]), borrowed(kk[4])
+    s, cnt = borrowed(w.s), borrowed(w.n)
     swapped = False
     n_filled = 0
     j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)
@@ -541,13 +573,13 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
         last = s[T] + 1.01 * h >= t_end
         if last:
             h = t_end - s[T]
-        _stage_sequence(y, k1, yn, k7, w, h, P, 0, M, 0, M - 1, 0)
-        err = _error_norm(y, k1, yn, k7, w, h, rtol, atol, 0, n, 1.0, n)
-        if _control_inline(w, h, err):
+        _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, 0, M, 0, M - 1, 0)
+        err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
+        if _control_inline(s, cnt, h, err):
             t_new = t_end if last else s[T] + h
-            if _holds_output(t_out, j, t_new):       # dense output only for steps holding an output time
+            if j < t_out.shape[0] and t_out[j] < t_new:   # dense output only for steps holding an output time
                 _dense_coefficients(y, k1, yn, k7, w, h, 0, n)
-            _accepted(w, h, t_new)
+            _accepted_at(s, h, t_new)
             y, yn = yn, y
             k1, k7 = k7, k1
             swapped = not swapped
