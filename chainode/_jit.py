@@ -89,34 +89,53 @@ njit_inline = numba.njit(nogil=True, fastmath=False, inline="always")
 
 
 # ------------------------------------------------------------ subnormal numbers
-@numba.extending.intrinsic
-def borrowed(typingctx, array):
-    """In compiled code: ``array`` without a reference of its own (the same data, shape and strides).
-
-    numba counts the references to every array it holds. Each new reference (a variable assigned
-    from another, an inlined function's argument, a member read from a tuple) costs an atomic
-    increment of the array's count and a decrement later: a locked instruction of about 20 cycles
-    each. A loop that reassigns its state vectors at every step (the DOPRI5 loop swaps its state
-    and FSAL buffers instead of copying them) spends a measurable part of its time in those updates.
-    A borrowed array has no count (its meminfo is null): numba's updates of it return at once.
-
-    It must not outlive the array it borrows from, nor be returned or stored: the loops that use it
-    (:func:`chainode.solvers._dopri.advance`) borrow the vectors of a work tuple that they hold
-    for the whole call.
-    """
-    if not isinstance(array, numba.types.Array):
-        return None
-
-    def codegen(context, builder, signature, args):
-        src = context.make_array(array)(context, builder, value=args[0])
-        out = context.make_array(array)(context, builder)
+def _borrow(context, builder, typ, value):
+    """The LLVM value of :func:`borrowed`: arrays with a null meminfo and parent, tuples member by member."""
+    if isinstance(typ, numba.types.Array):
+        src = context.make_array(typ)(context, builder, value=value)
+        out = context.make_array(typ)(context, builder)
         out.data, out.shape, out.strides = src.data, src.shape, src.strides
         out.itemsize, out.nitems = src.itemsize, src.nitems
         out.meminfo = numba.core.cgutils.get_null_value(out.meminfo.type)
         out.parent = numba.core.cgutils.get_null_value(out.parent.type)
         return out._getvalue()
+    if isinstance(typ, numba.types.BaseTuple):
+        out = value
+        for i, member in enumerate(typ.types):
+            out = builder.insert_value(out, _borrow(context, builder, member, builder.extract_value(value, i)), i)
+        return out
+    return value
 
-    return array(array), codegen
+
+@numba.extending.intrinsic
+def borrowed(typingctx, value):
+    """In compiled code: ``value`` (an array, or a tuple of arrays and numbers, such as
+    :class:`~chainode.kernel.KernelParams`) without references of its own: the same data, shapes and strides.
+
+    numba counts the references to every array it holds. Each new reference (a variable assigned
+    from another, an inlined function's argument, a member read from a tuple, the arguments of a
+    compiled call) costs an atomic increment of the array's count and a decrement later: a locked
+    instruction of about 20 cycles each. A loop that reassigns its state vectors at every step (the
+    DOPRI5 loop swaps its state and FSAL buffers instead of copying them), or calls a compiled
+    function with a tuple of twenty arrays, spends a measurable part of its time in those updates.
+    A borrowed array has no count (its meminfo is null): numba's updates of it return at once.
+
+    It must not outlive what it borrows from, nor be returned or stored: the loops that use it
+    (:func:`chainode.solvers._dopri.advance`) borrow the arrays of tuples that their caller holds
+    for the whole call.
+    """
+    def has_array(typ):
+        if isinstance(typ, numba.types.Array):
+            return True
+        return isinstance(typ, numba.types.BaseTuple) and any(has_array(m) for m in typ.types)
+
+    if not has_array(value):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return _borrow(context, builder, value, args[0])
+
+    return value(value), codegen
 
 
 #: MXCSR bits: flush results to zero (FTZ, 0x8000) and read inputs as zero (DAZ, 0x0040).

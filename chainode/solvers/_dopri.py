@@ -546,13 +546,16 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     t_end = w.s[T_END]
     n = w.y.shape[0]
     M = P.inv_mass.shape[0]
+    # Everything the loop reads, borrowed for the call (chainode._jit.borrowed): the variables below, the
+    # swaps and the compiled calls of the emit then update no reference counts.
+    w, P, plan = borrowed(w), borrowed(P), borrowed(plan)
+    t_out, Yout, atol = borrowed(t_out), borrowed(Yout), borrowed(atol)
     # the state and its derivative, and where the next step writes them: swapped after each
     # accepted step (FSAL by swap) and put back into w.y, w.k1 on return
-    # the work vectors, borrowed once for the whole call (no reference counts: see chainode._jit.borrowed)
-    y, k1, yn, k7 = borrowed(w.y), borrowed(w.k1), borrowed(w.y_new), borrowed(w.k[5])
-    ys, edge, kk = borrowed(w.y_stage), borrowed(w.edge), w.k
+    y, k1, yn, k7 = w.y, w.k1, w.y_new, borrowed(w.k[5])
+    ys, edge, kk = w.y_stage, w.edge, w.k
     f2, f3, f4, f5, f6 = borrowed(kk[0]), borrowed(kk[1]), borrowed(kk[2]), borrowed(kk[3]), borrowed(kk[4])
-    s, cnt = borrowed(w.s), borrowed(w.n)
+    s, cnt = w.s, w.n
     swapped = False
     n_filled = 0
     j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)
