@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _rows, kernel
-from .._jit import njit, njit_inline
+from .._jit import borrowed, njit, njit_inline
 from .._rows import _decay, _drift, _tau  # the frozen beads' motion (the output rows read it too)
 from . import _dopri, _verlet
 
@@ -657,7 +657,14 @@ def advance_dp5(w, aw, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     it call :func:`_adjust`, which re-does those tests and acts. After the stages it checks both
     ends at every stage (the back contact negligible, the front contact exactly static) and
     widens the window and repeats the attempt if one failed.
+
+    Everything it reads is borrowed for the call (:func:`chainode._jit.borrowed`): its calls (the
+    stages, the window's changes, the emit) then update no reference counts. The buffer's arrays stay
+    the same objects for the whole call (a move shifts them in place; a longer buffer is made between
+    calls).
     """
+    w, aw, P, plan = borrowed(w), borrowed(aw), borrowed(P), borrowed(plan)
+    t_out, Yout, atol = borrowed(t_out), borrowed(Yout), borrowed(atol)
     s, cnt = w.s, w.n
     y, k1, kk, yn, edge, ys = w.y, w.k1, w.k, w.y_new, w.edge, w.y_stage
     k7 = kk[5]
@@ -842,8 +849,11 @@ def advance_verlet(w, aw, t_out, j, Yout, t_end, dt, max_num_steps, P, atol, pla
     the positions the step will reach, predicted with the very operations of the step (the back
     contact negligible, the front contact exactly static; else the window widens first). The
     buffer is checked before each of those: it moves, or the loop returns :data:`WORK_FULL` and
-    resumes where it stopped (the output interval's substeps and the widening in ``aw``).
+    resumes where it stopped (the output interval's substeps and the widening in ``aw``). Its
+    arguments are borrowed for the call, as in :func:`advance_dp5`.
     """
+    w, aw, P, plan = borrowed(w), borrowed(aw), borrowed(P), borrowed(plan)
+    t_out, Yout, atol = borrowed(t_out), borrowed(Yout), borrowed(atol)
     s, cnt = w.s, w.n
     y, a = w.y, w.dydt
     iw, fs, xf, vf, tf = aw.iw, aw.fs, aw.xf, aw.vf, aw.tf

@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _rows, kernel
-from .._jit import njit
+from .._jit import borrowed, njit
 
 __all__ = ["VerletWork", "new_work", "advance", "STABILITY_LIMIT", "VELOCITY_RTOL", "MAX_ITERATIONS",
            "SUCCESS", "BUFFER_FULL", "TOO_MANY_STEPS", "UNSTABLE", "NOT_FINITE", "NOT_CONVERGED"]
@@ -243,6 +243,8 @@ def advance(w, t_out, j, Yout, t_end, dt, max_num_steps, P, plan):
     n_filled : int
         Rows of ``Yout`` written.
     """
+    w, P, plan = borrowed(w), borrowed(P), borrowed(plan)      # no reference counts (chainode._jit.borrowed)
+    t_out, Yout = borrowed(t_out), borrowed(Yout)
     s, cnt = w.s, w.n
     n_filled = 0
     if cnt[NRHS] == 0:
