@@ -228,8 +228,14 @@ class Recorder:
         return plan
 
     def _xs(self, R: np.ndarray, beads: np.ndarray, slot: int = 0) -> np.ndarray:
-        """The columns of ``beads`` (0-based) in rows ``R``: their displacements (``slot`` 0) or velocities (1)."""
-        return R[:, 2 * np.searchsorted(self._beads, beads) + slot]
+        """The columns of ``beads`` (0-based) in rows ``R``: their displacements (``slot`` 0) or velocities (1).
+
+        A run of consecutive beads (every bead of the chain, by default) is a strided view of ``R``, not a
+        gathered copy."""
+        cols = 2 * np.searchsorted(self._beads, beads) + slot
+        if cols.size > 1 and cols[-1] - cols[0] == 2 * (cols.size - 1) and np.all(np.diff(cols) == 2):
+            return R[:, cols[0]:cols[-1] + 1:2]
+        return R[:, cols]
 
     def _overlaps(self, R: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Overlaps (m) of the bead–bead contacts ``c`` (0-based) in rows ``R``: the arithmetic of
