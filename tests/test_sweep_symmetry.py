@@ -652,3 +652,22 @@ def test_planning_makes_each_points_output_times_as_its_scene_does():
     for i, t in enumerate(times[:-3]):
         assert t.tobytes() == sym._member_times(qs[i], layout, {}).tobytes()
         assert t.tobytes() == np.asarray(scene_from_params(spec.point_params(i)).times, dtype=float).tobytes()
+
+
+def test_the_union_of_times_of_one_clock_is_the_union_sorted_and_merged():
+    # members that record the same times of the lam = 1 clock (scale_time): each column merges into one time
+    rng = np.random.default_rng(3)
+    t = np.linspace(1e-6, 2e-4, 201)
+    factors = np.geomspace(1.0, 8.0, 50) ** 0.2
+    aligned = [1e-6 + f * ((1e-6 + (t - 1e-6) / f) - 1e-6) for f in factors]   # the mapping and back: rounding
+    spread = float(max(np.max(np.abs(m - t)) for m in aligned))
+    assert 0 < spread < 1e-13 * 2e-4                       # not all equal, all within the merge
+    far = [t + 1e-9 * rng.normal(size=t.size) for _ in range(5)]               # columns that do not merge
+    one = [t[:1] + 1e-20 * k for k in range(4)]                                  # a single time
+    for mapped in (aligned, far, one, aligned[:2] + [aligned[2][::-1]]):
+        union, samples = sym._union(mapped)
+        want_union, want_samples = sym._sorted_union(mapped)
+        assert union.tobytes() == want_union.tobytes()
+        assert len(samples) == len(want_samples) and all(
+            np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(samples, want_samples))
+    assert sym._aligned_union(np.stack(aligned)) is not None and sym._aligned_union(np.stack(far)) is None

@@ -462,6 +462,32 @@ def _resolved(spec) -> list[dict | str]:
 
 def _union(mapped: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
     """The sorted union of the mapped times (values closer than 1e-13 of the span merged), and each one's samples."""
+    if len(mapped) > 1 and len({m.size for m in mapped}) == 1:
+        aligned = _aligned_union(np.stack(mapped))
+        if aligned is not None:
+            return aligned
+    return _sorted_union(mapped)
+
+
+def _aligned_union(times: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]] | None:
+    """:func:`_sorted_union` of the rows of ``times`` when each column's values merge into one time and no two
+    columns' do (the members of a sweep with ``scale_time`` record the same times of the λ = 1 clock, to rounding):
+    the same union (each column's least value) and samples (each member's own column), without a sort; None if
+    the columns do not so merge."""
+    lo, hi = times.min(axis=0), times.max(axis=0)
+    span = max(float(times.max() - times.min()), float(np.max(np.abs(times))), 1e-300)
+    gap = 1e-13 * span
+    # within a column every difference of sorted neighbours is at most hi - lo (float subtraction is monotone);
+    # between two columns the sorted neighbours are the first's largest and the next's least value
+    if not (np.all(hi - lo <= gap) and np.all(lo[1:] - hi[:-1] > gap)):
+        return None
+    sample = np.arange(lo.size, dtype=np.int64)
+    sample.flags.writeable = False        # one array for every member (read only)
+    return lo, [sample] * times.shape[0]
+
+
+def _sorted_union(mapped: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """:func:`_union` of any mapped times: sorted, merged, and each time's nearest time of the union."""
     tau = np.concatenate(mapped)          # every member's times at once
     order = np.argsort(tau, kind="stable")
     allt = tau[order]
