@@ -671,3 +671,16 @@ def test_the_union_of_times_of_one_clock_is_the_union_sorted_and_merged():
         assert len(samples) == len(want_samples) and all(
             np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(samples, want_samples))
     assert sym._aligned_union(np.stack(aligned)) is not None and sym._aligned_union(np.stack(far)) is None
+
+
+def test_what_a_block_write_needs_is_loaded_once_per_process(monkeypatch):
+    from chainode import encoding
+    from chainode.sweeps import writer
+
+    calls = []
+    original = encoding.write_netcdf
+    monkeypatch.setattr(encoding, "write_netcdf", lambda ds, path, **kw: calls.append(path) or original(ds, path, **kw))
+    monkeypatch.setattr(writer, "_LOADED", [])
+    writer.load_write_modules()
+    writer.load_write_modules()
+    assert len(calls) == 1 and writer._LOADED == [True]

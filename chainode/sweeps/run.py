@@ -239,9 +239,10 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
                            local_dask=local_dask, progress=progress, max_blocks=max_blocks, on_block=on_block)
 
 
-def _verified_blocks(spec: SweepSpec, out: Path, swept: dict) -> tuple[set[int], list[tuple[str, str]]]:
-    """The blocks on disk that hold exactly what the configuration assigns them; set the others aside."""
-    spec_json = json.dumps(spec.to_dict(), sort_keys=True)
+def _verified_blocks(spec: SweepSpec, out: Path, swept: dict,
+                     spec_json: str) -> tuple[set[int], list[tuple[str, str]]]:
+    """The blocks on disk that hold exactly what the configuration assigns them (``spec_json``: the configuration
+    as their ``sweep_json``); set the others aside."""
     done, rejected = set(), []
     for b in range(spec.n_blocks):
         path = out / BLOCK_PATTERN.format(b)
@@ -266,7 +267,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 max_blocks, on_block) -> SweepResult:
     prepare_dir(spec, out)
     swept = sweep_coordinates(spec)
-    done, rejected = _verified_blocks(spec, out, swept)
+    spec_json = json.dumps(spec.to_dict(), sort_keys=True)     # as every block file holds it
+    done, rejected = _verified_blocks(spec, out, swept, spec_json)
     todo = [b for b in range(spec.n_blocks) if b not in done]
     if max_blocks is not None:
         todo = todo[:max_blocks]
@@ -305,9 +307,9 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             t_build = time.perf_counter()
             if parallel and writer.pool is not None:     # the worker builds the dataset (and rescales)
                 ds = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
-                                  tuple(group_part(*entry) for entry in later.pop(b, ())))
+                                  tuple(group_part(*entry) for entry in later.pop(b, ())), spec_json)
             else:
-                ds = block_dataset(spec, b, layout, [have[i] for i in points], swept)
+                ds = block_dataset(spec, b, layout, [have[i] for i in points], swept, spec_json)
             for i in points:
                 del have[i]
             timings["writing"] += time.perf_counter() - t_build
@@ -319,7 +321,9 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         queue = [i for b in todo if b not in done for i in spec.block_points(b) if i not in have]
         block_of = {i: b for b in todo for i in spec.block_points(b)}
         missing = {b: sum(i not in have for i in spec.block_points(b)) for b in todo}   # points each block awaits
-        methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in queue})
+        one_method = not set(spec.swept) & {"method", "options"}        # every point has the base's method
+        methods = sorted({str(solver_settings(spec.point_params(i))["method"]) for i in (queue[:1] if one_method
+                                                                                        else queue)})
         t_plan = time.perf_counter()
         groups = plan_groups(spec, layout, fraction=spec.verify)[0] if spec.use_symmetry and queue else []
         timings["planning"] = time.perf_counter() - t_plan

@@ -118,8 +118,10 @@ def sweep_coordinates(spec: SweepSpec) -> dict[str, np.ndarray]:
 
 
 def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dict],
-                   swept: dict[str, np.ndarray]):
-    """One block of points as a Dataset with dims (point, time, bead[, contact])."""
+                   swept: dict[str, np.ndarray], sweep_json: str | None = None):
+    """One block of points as a Dataset with dims (point, time, bead[, contact]).
+
+    ``sweep_json``: ``json.dumps(spec.to_dict(), sort_keys=True)`` if already made (the same text)."""
     import xarray as xr
 
     idx = list(spec.block_points(block))
@@ -179,7 +181,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
         "n_blocks": spec.n_blocks,
         "n_points": spec.n_points,
         "swept": " ".join(keys),
-        "sweep_json": json.dumps(spec.to_dict(), sort_keys=True),
+        "sweep_json": json.dumps(spec.to_dict(), sort_keys=True) if sweep_json is None else sweep_json,
         "symmetry": ("on: points that are images of one another under the scaling group are rescaled from one "
                      "solve (rescaled_from, rescale_factor; checked: verify_residual)" if spec.use_symmetry
                      else "off: every point solved directly"),

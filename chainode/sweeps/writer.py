@@ -54,13 +54,19 @@ PARALLEL_MIN_BYTES = 8 * 2**20
 WRITES_IN_FLIGHT_PER_WORKER = 2
 
 
+_LOADED: list[bool] = []
+
+
 def load_write_modules() -> None:
     """Load here what a block write needs, by writing a tiny file once (in a temporary folder).
 
     Called before the pool's workers are forked, so that they inherit it: a freshly started
     process spends more on its first write (xarray imports ``dask.distributed`` to learn the
     scheduler, netCDF4 and HDF5 start) than on the write itself, a few tenths of a second.
+    Once per process: a later call does nothing.
     """
+    if _LOADED:
+        return
     import tempfile
 
     import xarray as xr
@@ -74,7 +80,8 @@ def load_write_modules() -> None:
         with tempfile.TemporaryDirectory(prefix="chainode-") as folder:
             write_netcdf(xr.Dataset({"x": (("point", "time"), np.zeros((1, 2)))}), Path(folder) / "x.nc")
     except OSError:       # no temporary folder to write in: the workers load it on their first write
-        pass
+        return
+    _LOADED.append(True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +99,8 @@ class BlockContent:
         The records of the block's points already made, by point index.
     parts : tuple of GroupPart
         The block's other points: members of groups of images, rescaled when the block is written.
+    sweep_json : str, optional
+        The configuration's text as the block files hold it (made once for the whole sweep).
     """
 
     spec: SweepSpec
@@ -100,6 +109,7 @@ class BlockContent:
     swept: dict[str, np.ndarray]
     ready: dict[int, dict]
     parts: tuple[GroupPart, ...] = ()
+    sweep_json: str | None = None
 
     def dataset(self):
         """The block's dataset (:func:`~chainode.sweeps.store.block_dataset`), its rescaled points made now."""
@@ -107,7 +117,8 @@ class BlockContent:
         for part in self.parts:
             records.update(part.records())
         points = self.spec.block_points(self.block)
-        return block_dataset(self.spec, self.block, self.layout, [records[i] for i in points], self.swept)
+        return block_dataset(self.spec, self.block, self.layout, [records[i] for i in points], self.swept,
+                             self.sweep_json)
 
 
 def write_content(content: BlockContent | object, path: Path) -> None:
