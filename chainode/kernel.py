@@ -528,6 +528,19 @@ def wall_overlap(P, s, x):
     return P.wall_delta0[1] + x
 
 
+@_jit
+def wall_forces(x, v, P, s):
+    """Compressive force (N) of the wall ``s`` (0 left, 1 right) on its end bead, displaced by ``x`` (m)
+    and moving at ``v`` (m s-1) (arrays of one value per state; zeros without that wall): the wall's term of
+    :func:`rhs`, its overlap rate ``−v`` on the left and ``v`` on the right."""
+    out = np.zeros(x.shape[0])
+    if P.wall[s] != 0:
+        sign = -1.0 if s == 0 else 1.0
+        for r in range(x.shape[0]):
+            out[r] = contact_force(P, wall_row(P, s), wall_overlap(P, s, x[r]), sign * v[r])
+    return out
+
+
 @_jit_inline
 def kinetic_energy(P, i, v):
     """Kinetic energy (J) of bead ``i`` at velocity ``v`` (m s-1)."""

@@ -10,7 +10,9 @@ equation of motion so that walls, external forces and any contact law enter thro
     left face of bead 1  = m_1 a_1 + f_1
     right face of bead M = f_{M-1} − m_M a_M
 
-(zero on a free face). Every quantity here is computed from full states
+(zero on a free face). A chain of one bead has both ends on that bead: its right face carries
+the right wall's contact force less the external force on that end, and its left face follows from
+its equation of motion, ``m a + f_right``. Every quantity here is computed from full states
 ``y = [x_1, v_1, ...]`` through :func:`chainode.kernel.rhs` and
 :func:`chainode.kernel.forces`: there is no second copy of the force law.
 """
@@ -64,16 +66,30 @@ def face_forces(Y: np.ndarray, P: kernel.KernelParams) -> tuple[np.ndarray, np.n
     right = np.zeros_like(X)
     left[:, 1:] = f
     right[:, :-1] = f
-    left[:, 0] = _first_face(m[0], a[:, 0], f[:, 0] if M > 1 else None)
     if M > 1:
+        left[:, 0] = _first_face(m[0], a[:, 0], f[:, 0])
         right[:, -1] = _last_face(f[:, -1], m[-1], a[:, -1])
-    _zero_roundoff((left, right), np.abs(f).max(initial=0.0))
+    else:
+        right[:, 0] = _single_right_face(Y2[:, 0], Y2[:, 1], P)
+        left[:, 0] = _first_face(m[0], a[:, 0], right[:, 0])
+    _zero_roundoff((left, right), np.abs(f).max(initial=0.0) if M > 1 else np.abs(right).max(initial=0.0))
     return (left[0], right[0]) if one else (left, right)
 
 
-def _first_face(m: float, a: np.ndarray, f: np.ndarray | None) -> np.ndarray:
-    """Force (N) on the left face of bead 1: ``m a + f_1`` (``m a`` for a single bead, ``f`` None)."""
-    return m * a if f is None else m * a + f
+def _first_face(m: float, a: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Force (N) on the left face of bead 1: ``m a + f``, ``f`` the force on its right face (``f_1``; on a
+    single bead, :func:`_single_right_face`)."""
+    return m * a + f
+
+
+def _single_right_face(x: np.ndarray, v: np.ndarray, P: kernel.KernelParams) -> np.ndarray:
+    """Force (N) on the right face of the only bead of a chain, displaced by ``x`` (m) and moving at ``v``
+    (m s-1): what pushes on it there, the right wall's contact force less the external force on that end
+    (:func:`chainode.kernel.rhs` adds ``external[1]`` to the last bead's force). Its left face then follows
+    from the equation of motion, as bead 1's of a longer chain does."""
+    x = np.ascontiguousarray(x, dtype=float)
+    v = np.ascontiguousarray(v, dtype=float)
+    return kernel.wall_forces(x, v, P, 1) - P.external[1]
 
 
 def _last_face(f: np.ndarray, m: float, a: np.ndarray) -> np.ndarray:
@@ -90,7 +106,7 @@ def _zero_roundoff(faces: tuple, f_max: float) -> None:
 
 def recorded_sensor_force(beads: np.ndarray, n_beads: int, f_before: np.ndarray, f_after: np.ndarray,
                           a_first: np.ndarray | None, a_last: np.ndarray | None, f_max: float,
-                          P: kernel.KernelParams) -> np.ndarray:
+                          P: kernel.KernelParams, single: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """:func:`sensor_force` of some beads only, from the forces of their own contacts.
 
     Parameters
@@ -104,6 +120,9 @@ def recorded_sensor_force(beads: np.ndarray, n_beads: int, f_before: np.ndarray,
     f_max : float
         The largest contact force of the chain over these states (N), the scale of the roundoff.
     P : KernelParams
+    single : (ndarray, ndarray), optional
+        For a chain of one bead: its displacements (m) and velocities (m s-1) in these states, from
+        which the force on its right face is found (:func:`_single_right_face`).
 
     Returns
     -------
@@ -114,11 +133,17 @@ def recorded_sensor_force(beads: np.ndarray, n_beads: int, f_before: np.ndarray,
     left = np.where(beads >= 1, f_before, 0.0)
     right = np.where(beads <= M - 2, f_after, 0.0)
     m = 1.0 / P.inv_mass
-    for q in np.flatnonzero(beads == 0):
-        left[:, q] = _first_face(m[0], a_first, f_after[:, q] if M > 1 else None)
     if M > 1:
+        for q in np.flatnonzero(beads == 0):
+            left[:, q] = _first_face(m[0], a_first, f_after[:, q])
         for q in np.flatnonzero(beads == M - 1):
             right[:, q] = _last_face(f_before[:, q], m[-1], a_last)
+    elif beads.size:
+        if single is None:
+            raise ValueError("recorded_sensor_force: a chain of one bead needs single=(x, v), its states")
+        right[:, 0] = _single_right_face(single[0], single[1], P)
+        left[:, 0] = _first_face(m[0], a_first, right[:, 0])
+        f_max = float(np.abs(right).max(initial=0.0))     # a single bead: the force on its right face
     _zero_roundoff((left, right), f_max)
     return 0.5 * (left + right)
 

@@ -281,7 +281,9 @@ class Recorder:
                     _rows.end_accelerations(Yb, P, b, off, a)
                 ends.append(a)
             f_max = float(np.max(R[:, col + 1 + (self.dissipated is not None)], initial=0.0))
-            self.sensor[rows] = recorded_sensor_force(i, M, f[0], f[1], ends[0], ends[1], f_max, P)
+            single = (self._xs(R, np.zeros(1, dtype=np.int64))[:, 0],
+                      self._xs(R, np.zeros(1, dtype=np.int64), 1)[:, 0]) if M == 1 else None
+            self.sensor[rows] = recorded_sensor_force(i, M, f[0], f[1], ends[0], ends[1], f_max, P, single)
         self.energy[rows] = R[:, col]
         if self.dissipated is not None:
             self.dissipated[rows] = R[:, col + 1]

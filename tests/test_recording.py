@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import chainode as cn
-from chainode import _rows
+from chainode import _rows, kernel
 from chainode._jit import subnormals_flushed
 from chainode.solvers import compiled
 from chainode.trajectory import Recorder
@@ -157,3 +157,18 @@ def test_a_chain_of_one_bead_records_no_contact_forces(method):
     tr = cn.solve(scene, method, rtol=1e-9)
     assert tr.force.shape == (5, 0) and tr.overlap.shape == (5, 0)
     assert np.all(np.isfinite(tr.displacement)) and np.nanmax(tr.displacement) > 0.0
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet", "DOP853"])
+def test_one_bead_against_a_wall_senses_half_the_wall_force(method):
+    """A single bead struck into a right wall: its left face is free, its right face carries the wall's
+    force, so the sensor reads half of it, never a negative (pulling) force, on every recording path."""
+    scene = cn.Scene(cn.Chain.uniform(1, radius=4e-3, right_wall="rigid"), impact_velocity=0.1, t_end=1e-4,
+                     n_out=41, quantities=("displacement", "velocity", "sensor"))
+    traj = cn.solve(scene, method, rtol=1e-10)
+    P = scene.kernel_params()
+    f_wall = kernel.wall_forces(np.ascontiguousarray(traj.displacement[:, 0]),
+                                np.ascontiguousarray(traj.velocity[:, 0]), P, 1)
+    assert f_wall.max() > 1.0                                  # the bead does hit the wall
+    assert np.all(traj.sensor[:, 0] >= 0.0)
+    np.testing.assert_allclose(traj.sensor[:, 0], 0.5 * f_wall, rtol=1e-12, atol=1e-12 * f_wall.max())
