@@ -26,7 +26,7 @@ from . import writer as writer_module
 from .executors import _InlineExecutor, cpu_count, executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
-from .store import BLOCK_PATTERN, SWEEP_FORMAT, block_dataset, prepare_dir, read_block, sweep_coordinates
+from .store import BLOCK_PATTERN, SWEEP_FORMAT, prepare_dir, read_block, sweep_coordinates
 from .symmetry import (
     Group,
     bytes_per_time,
@@ -305,11 +305,10 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         def finish_block(b: int, parallel: bool = False) -> None:
             points = list(spec.block_points(b))
             t_build = time.perf_counter()
-            if parallel and writer.pool is not None:     # the worker builds the dataset (and rescales)
-                ds = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
-                                  tuple(group_part(*entry) for entry in later.pop(b, ())), spec_json)
-            else:
-                ds = block_dataset(spec, b, layout, [have[i] for i in points], swept, spec_json)
+            content = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
+                                   tuple(group_part(*entry) for entry in later.pop(b, ())), spec_json)
+            # on the pool the worker builds the dataset (and rescales the points left to it)
+            ds = content if parallel and writer.pool is not None else content.dataset()
             for i in points:
                 del have[i]
             timings["writing"] += time.perf_counter() - t_build
