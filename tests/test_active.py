@@ -465,3 +465,33 @@ def test_a_moving_buffer_refills_its_tolerances_from_the_compact_form(method, mo
         whole = _solve(scene, method=method, active=True, atol=a, **kw)
         np.testing.assert_array_equal(uneven.displacement, whole.displacement)
         assert uneven.stats.nsteps == whole.stats.nsteps
+
+
+def test_an_enlarged_dp5_buffer_keeps_the_loop_vectors_aligned(monkeypatch):
+    """The vectors of a DP5 work enlarged mid-run start on ALIGN-byte boundaries, as a new work's do (the
+    stage and norm passes then split no vector load across two cache lines); the run's numbers are those
+    of a run that never enlarges its buffer."""
+    from chainode.solvers import _dopri
+
+    scene = cn.Scene(cn.Chain.uniform(400, right_wall="rigid"), impact_velocity=0.2, t_end=_solitary_time(560),
+                     n_out=21)
+    made = []
+    enlarge = _active.enlarge_dp5
+
+    def keep(*args):
+        out = enlarge(*args)
+        made.append(out[0])
+        return out
+
+    monkeypatch.setattr(_active, "BUFFER_MIN", 400)
+    whole = _solve(scene, method="dp5", active=True, rtol=1e-8)
+    assert not made
+    monkeypatch.setattr(_active, "BUFFER_MIN", 1)
+    monkeypatch.setattr(_active, "enlarge_dp5", keep)
+    tr = _solve(scene, method="dp5", active=True, rtol=1e-8)
+    assert tr.stats.success and len(made) > 1
+    for w in made:
+        for name in ("y", "k1", "k", "y_stage", "y_new", "rcont"):
+            assert getattr(w, name).ctypes.data % _dopri.ALIGN == 0, name
+    np.testing.assert_array_equal(tr.displacement, whole.displacement)
+    assert tr.stats.nsteps == whole.stats.nsteps

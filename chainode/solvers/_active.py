@@ -223,9 +223,10 @@ def enlarge_dp5(w: _dopri.DP5Work, aw: ActiveWork, P: kernel.KernelParams,
     the same states (the stage and dense-output vectors are rewritten before they are read)."""
     aw2, moved = _enlarged(aw, P, atol)
     y = moved(w.y)
-    n = y.shape[0]
-    return w._replace(y=y, k1=moved(w.k1), y_stage=moved(w.y_stage), y_new=moved(w.y_new), k=np.zeros((6, n)),
-                      rcont=np.zeros((5, n))), aw2
+    vec = _dopri.work_vectors(y.shape[0])         # aligned, as a new work's (the loop's vector passes)
+    for dst, src in zip(vec[:4], (y, moved(w.k1), moved(w.y_stage), moved(w.y_new))):
+        dst[:] = src
+    return w._replace(y=vec[0], k1=vec[1], y_stage=vec[2], y_new=vec[3], k=vec[4], rcont=vec[5]), aw2
 
 
 def enlarge_verlet(w: _verlet.VerletWork, aw: ActiveWork, P: kernel.KernelParams,

@@ -45,7 +45,7 @@ import numpy as np
 from .. import _rows, kernel
 from .._jit import borrowed, njit, njit_inline, njit_numpy_errors
 
-__all__ = ["DP5Work", "new_work", "aligned_zeros", "ALIGN", "initial_step", "advance",
+__all__ = ["DP5Work", "new_work", "work_vectors", "aligned_zeros", "ALIGN", "initial_step", "advance",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
@@ -158,6 +158,16 @@ def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -
     n = y0.shape[0]
     s = np.zeros(7)
     s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
+    y, k1, y_stage, y_new, k, rcont = work_vectors(n)
+    y[:] = y0
+    return DP5Work(y=y, k1=k1, k=k, y_stage=y_stage, y_new=y_new, rcont=rcont, s=s,
+                   n=np.zeros(5, dtype=np.int64), edge=np.zeros((7, 2)))
+
+
+def work_vectors(n: int) -> tuple[np.ndarray, ...]:
+    """Zeroed ``y, k1, y_stage, y_new`` (``n`` floats each), ``k`` (6, n) and ``rcont`` (5, n) for a
+    :class:`DP5Work` of states of length ``n``: views of one :func:`aligned_zeros` block, each vector
+    starting on an :data:`ALIGN`-byte boundary (one allocation instead of six)."""
     per = ALIGN // 8
     pad = -(-n // per) * per                      # a vector's length rounded up to whole boundaries
     k_len = -(-6 * n // per) * per
@@ -165,9 +175,7 @@ def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -
     y, k1, y_stage, y_new = (block[q * pad:q * pad + n] for q in range(4))
     k = block[4 * pad:4 * pad + 6 * n].reshape(6, n)
     rcont = block[4 * pad + k_len:4 * pad + k_len + 5 * n].reshape(5, n)
-    y[:] = y0
-    return DP5Work(y=y, k1=k1, k=k, y_stage=y_stage, y_new=y_new, rcont=rcont, s=s,
-                   n=np.zeros(5, dtype=np.int64), edge=np.zeros((7, 2)))
+    return y, k1, y_stage, y_new, k, rcont
 
 
 @_jit
