@@ -181,11 +181,12 @@ def test_repeated_error_test_failures_are_reported(short_chain_scene, path):
 
 
 @pytest.mark.parametrize("path", PATHS)
-def test_a_nan_from_the_rhs_stops_the_solve_with_a_clear_message(short_chain_scene, path):
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_nan_from_the_rhs_stops_the_solve_with_a_clear_message(short_chain_scene, path, bad):
     scene = short_chain_scene
     P = scene.kernel_params()
     par = P.par.copy()
-    par[12, 0] = np.nan            # contact 13 (its k) gives NaN once the wave compresses it
+    par[12, 0] = bad               # contact 13 (its k) gives NaN (inf) once the wave compresses it
     opts = cvode.parse_options("cvode-adams", {"implementation": path})
     recorded = []
     out = cvode.integrate(P._replace(par=par), scene.initial_state(), scene.t_start, scene.times, scene.t_end,

@@ -35,7 +35,6 @@ import ctypes
 import functools
 import glob
 import importlib.util
-import math
 import os
 import sys
 from pathlib import Path
@@ -182,6 +181,7 @@ _NV_DATA = 8          # N_VectorContent_Serial: {int32 length; sunbooleantype ow
 _BAND_LDIM = 8        # SUNMatrixContent_Band: {int32 M, N, ldim, mu, ml, s_mu; double* data; ...}
 _BAND_SMU = 20
 _BAND_DATA = 24
+_EXPONENT = 0x7FF0000000000000   # the exponent bits of a float64: all set in inf and NaN only
 
 
 class Library:
@@ -410,18 +410,14 @@ def _callbacks(kind_classes: tuple, spec_class: type):
 
     @numba.njit(cache=True)
     def _finite(a, n):
-        """Whether ``a[:n]`` is finite: four independent sums (a single running sum is one serial
-        chain of additions, which cost more than the right-hand side itself)."""
-        s0 = s1 = s2 = s3 = 0.0
-        m = n - n % 4
-        for i in range(0, m, 4):
-            s0 += a[i]
-            s1 += a[i + 1]
-            s2 += a[i + 2]
-            s3 += a[i + 3]
-        for i in range(m, n):
-            s0 += a[i]
-        return math.isfinite(s0 + s1 + s2 + s3)
+        """Whether ``a[:n]`` is finite (no inf, no NaN): whether any value has its exponent bits all set,
+        an integer OR over the bits, which the compiler vectorises (a float sum is a serial chain of
+        additions, or a few: they cost about half as much as the right-hand side itself)."""
+        bits = a[:n].view(i8)
+        bad = 0
+        for i in range(n):
+            bad |= (bits[i] & _EXPONENT) == _EXPONENT
+        return bad == 0
 
     @numba.cfunc(types.int32(types.float64, types.voidptr, types.voidptr, types.voidptr), cache=True)
     def rhs_cb(t, y, ydot, ud):
