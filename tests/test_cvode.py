@@ -182,6 +182,7 @@ def test_repeated_error_test_failures_are_reported(short_chain_scene, path):
 
 @pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
+@pytest.mark.filterwarnings("ignore:invalid value encountered in reduce:RuntimeWarning")   # scikit-sundae's own, on inf
 def test_a_nan_from_the_rhs_stops_the_solve_with_a_clear_message(short_chain_scene, path, bad):
     scene = short_chain_scene
     P = scene.kernel_params()
