@@ -61,6 +61,17 @@ def finite_array(name: str, value: Any, *, ndim: int = 1, positive: bool = False
     return a
 
 
+def index_range(start: Any, stop: Any, n: int, what: str) -> tuple[int, int]:
+    """``start, stop`` checked as a range of 0-based indices ``start .. stop − 1`` of ``n`` ``what``
+    (``stop`` None: up to ``n``); an :class:`InputError` naming both otherwise."""
+    stop = n if stop is None else stop
+    if not (isinstance(start, (int, np.integer)) and not isinstance(start, bool)
+            and isinstance(stop, (int, np.integer)) and not isinstance(stop, bool) and 0 <= start <= stop <= n):
+        raise InputError(f"start, stop: expected whole numbers with 0 <= start <= stop <= {n} ({what}), "
+                         f"got {start!r}, {stop!r}")
+    return int(start), int(stop)
+
+
 def positive_count(name: str, value: Any) -> int:
     """Check a whole number >= 1 (a step or iteration limit)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._validate import exponent, finite_array, finite_scalar
+from ._validate import exponent, finite_array, finite_scalar, index_range
 from .contacts import NPAR, ContactLaw, PowerLaw, law_from_spec
 from .errors import ChainodeError, InputError
 from .materials import STEEL, Material
@@ -44,6 +44,13 @@ STATIC_RESIDUAL_BOUND = 1e-12
 #: Contacts computed at a time where a value is computed per contact (static overlaps, kernel tables,
 #: overlap bounds): the temporaries stay this size, whatever the chain's length.
 CONTACT_BLOCK = 1 << 12
+
+
+def blocks(start: int, stop: int) -> list[tuple[int, int]]:
+    """``(a, b)`` covering ``start .. stop − 1`` in order, :data:`CONTACT_BLOCK` at a time: what is computed
+    per contact (or per bead) is computed a block at a time, its temporaries bounded whatever the chain's
+    length."""
+    return [(a, min(stop, a + CONTACT_BLOCK)) for a in range(start, stop, CONTACT_BLOCK)]
 
 
 def hertz_constant(radius_1: float, radius_2: float | None, material_1: Material,
@@ -466,12 +473,8 @@ class Chain:
 
     def law_groups(self) -> list[tuple[ContactLaw, np.ndarray]]:
         """The contact laws of the bead–bead contacts and the 0-based contacts of each."""
-        if isinstance(self.law, ContactLaw):
-            return [(self.law, np.arange(self.n_contacts))]
-        out: dict[ContactLaw, list[int]] = {}
-        for c, law in enumerate(self.law):
-            out.setdefault(law, []).append(c)
-        return [(law, np.array(idx)) for law, idx in out.items()]
+        every = np.arange(self.n_contacts)
+        return [(law, every[idx]) for law, idx in self._laws_of(0, self.n_contacts)]
 
     def _laws_of(self, start: int, stop: int) -> list[tuple[ContactLaw, Any]]:
         """The laws of the contacts ``start .. stop − 1`` and their indices among them (a slice when one
@@ -483,11 +486,9 @@ class Chain:
             out.setdefault(self.law[c], []).append(c - start)
         return [(law, np.array(idx)) for law, idx in out.items()]
 
-    def _blocks(self):
-        """``(start, stop)`` over the contacts, :data:`CONTACT_BLOCK` at a time: what is computed per
-        contact is computed a block at a time, its temporaries bounded whatever the chain's length."""
-        n = self.n_contacts
-        return [(a, min(n, a + CONTACT_BLOCK)) for a in range(0, n, CONTACT_BLOCK)]
+    def _blocks(self, start: int = 0, stop: int | None = None):
+        """``(a, b)`` over the contacts ``start .. stop − 1`` (default all), :data:`CONTACT_BLOCK` at a time."""
+        return blocks(start, self.n_contacts if stop is None else stop)
 
     def _delta0_of(self, start: int, stop: int) -> np.ndarray:
         """:attr:`delta0` of the contacts ``start .. stop − 1``."""
@@ -563,15 +564,9 @@ class Chain:
         d_left, d_right : float
             Bounds for the wall contacts, in m (0 where there is no wall).
         """
-        n = self.n_contacts
-        stop = n if stop is None else stop
-        if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
-                and 0 <= start <= stop <= n):
-            raise InputError(f"start, stop: expected whole numbers with 0 <= start <= stop <= {n} (0-based "
-                             f"contacts), got {start!r}, {stop!r}")
+        start, stop = index_range(start, stop, self.n_contacts, "0-based contacts")
         d = np.zeros(stop - start)
-        for a in range(start, stop, CONTACT_BLOCK):
-            b = min(stop, a + CONTACT_BLOCK)
+        for a, b in self._blocks(start, stop):
             part, k, p, d0 = d[a - start:b - start], self.k[a:b], self.p[a:b], self._delta0_of(a, b)
             for law, idx in self._laws_of(a, b):
                 part[idx] = law.overlap_bound(k[idx], p[idx], d0[idx], energy)

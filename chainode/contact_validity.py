@@ -185,13 +185,11 @@ def _energy(scene, params) -> float:
 def _blocks(scene, params=None):
     """``(start, strain bounds)`` of the contacts of ``scene``, a block at a time (:func:`energy_strain_bound`'s
     values; the blocks of :data:`chainode.chain.CONTACT_BLOCK` contacts)."""
-    from .chain import CONTACT_BLOCK
+    from .chain import blocks
 
     chain = scene.model_chain
     e = _energy(scene, params)
-    n = chain.n_contacts
-    for a in range(0, n, CONTACT_BLOCK):
-        b = min(n, a + CONTACT_BLOCK)
+    for a, b in blocks(0, chain.n_contacts):
         yield a, chain.overlap_bounds(e, a, b)[0] / contact_radii(chain, a, b)[0]
 
 
@@ -300,13 +298,11 @@ def overlap_validity(traj: Trajectory, strain_bound: Any = "law") -> OverlapVali
         return OverlapValidity(float("nan"), float("nan"), "no contact", "not checked", False)
     d, dl, dr = seen
     chain = scene.model_chain
-    from .chain import CONTACT_BLOCK
+    from .chain import blocks
 
-    n = chain.n_contacts
     _, rl, rr = contact_radii(chain, 0, 0)
-    blocks = ((a, d[a:min(n, a + CONTACT_BLOCK)] / contact_radii(chain, a, min(n, a + CONTACT_BLOCK))[0])
-              for a in range(0, n, CONTACT_BLOCK))
-    s, lm, where = _worst(blocks, dl / rl, dr / rr, chain, bound)
+    strains = ((a, d[a:b] / contact_radii(chain, a, b)[0]) for a, b in blocks(0, chain.n_contacts))
+    s, lm, where = _worst(strains, dl / rl, dr / rr, chain, bound)
     name = where if isinstance(where, str) else f"contact {where + offset}"
     return OverlapValidity(s, lm, name, "output samples", bool(s > lm))
 

@@ -273,9 +273,9 @@ def _rhs_window(y, dydt, P, lo, hi, c_lo, c_hi, off):
         acc = f_left - f_right
         if _general(P.spec):
             if i == 0 and P.wall[0] != 0:
-                acc += contact_force(P, M - 1, P.wall_delta0[0] - y[j], -y[j + 1])
+                acc += wall_force(P, 0, y[j], y[j + 1])
             if i == M - 1 and P.wall[1] != 0:
-                acc -= contact_force(P, M, P.wall_delta0[1] + y[j], y[j + 1])
+                acc -= wall_force(P, 1, y[j], y[j + 1])
             if i == 0:
                 acc += P.external[0]
             if i == M - 1:
@@ -528,16 +528,22 @@ def wall_overlap(P, s, x):
     return P.wall_delta0[1] + x
 
 
+@_jit_inline
+def wall_force(P, s, x, v):
+    """Compressive force (N) of the wall ``s`` (0 left, 1 right; it must exist) on its end bead, displaced by
+    ``x`` (m) and moving at ``v`` (m s-1): its overlap :func:`wall_overlap`, its overlap rate ``−v`` on the
+    left and ``v`` on the right. The wall's term of :func:`rhs`."""
+    return contact_force(P, wall_row(P, s), wall_overlap(P, s, x), -v if s == 0 else v)
+
+
 @_jit
 def wall_forces(x, v, P, s):
-    """Compressive force (N) of the wall ``s`` (0 left, 1 right) on its end bead, displaced by ``x`` (m)
-    and moving at ``v`` (m s-1) (arrays of one value per state; zeros without that wall): the wall's term of
-    :func:`rhs`, its overlap rate ``−v`` on the left and ``v`` on the right."""
+    """:func:`wall_force` of the wall ``s`` over states: ``x`` (m) and ``v`` (m s-1) one value per state
+    (zeros without that wall)."""
     out = np.zeros(x.shape[0])
     if P.wall[s] != 0:
-        sign = -1.0 if s == 0 else 1.0
         for r in range(x.shape[0]):
-            out[r] = contact_force(P, wall_row(P, s), wall_overlap(P, s, x[r]), sign * v[r])
+            out[r] = wall_force(P, s, x[r], v[r])
     return out
 
 

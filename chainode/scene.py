@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ._validate import finite_array, finite_scalar
+from ._validate import finite_array, finite_scalar, index_range
 from .chain import HERTZ_EXPONENT, Chain, hertz_constant, two_body_collision
 from .errors import InputError
 from .materials import STEEL, Material
@@ -312,12 +312,7 @@ class Scene:
         Every bead starts at rest in its static state except the struck one(s)
         (:attr:`initial_extent`): a part of the chain is built without the whole state.
         """
-        n = self.model_chain.n_beads
-        stop = n if stop is None else stop
-        if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
-                and 0 <= start <= stop <= n):
-            raise InputError(f"start, stop: expected whole numbers with 0 <= start <= stop <= {n} (beads of the "
-                             f"integrated chain), got {start!r}, {stop!r}")
+        start, stop = index_range(start, stop, self.model_chain.n_beads, "beads of the integrated chain")
         y = np.zeros(2 * (stop - start))
         for i, v in self._initial_velocities():
             if start <= i < stop:

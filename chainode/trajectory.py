@@ -233,7 +233,7 @@ class Recorder:
         A run of consecutive beads (every bead of the chain, by default) is a strided view of ``R``, not a
         gathered copy."""
         cols = 2 * np.searchsorted(self._beads, beads) + slot
-        if cols.size > 1 and cols[-1] - cols[0] == 2 * (cols.size - 1) and np.all(np.diff(cols) == 2):
+        if cols.size > 1 and np.all(np.diff(cols) == 2):
             return R[:, cols[0]:cols[-1] + 1:2]
         return R[:, cols]
 
@@ -281,8 +281,7 @@ class Recorder:
                     _rows.end_accelerations(Yb, P, b, off, a)
                 ends.append(a)
             f_max = float(np.max(R[:, col + 1 + (self.dissipated is not None)], initial=0.0))
-            single = (self._xs(R, np.zeros(1, dtype=np.int64))[:, 0],
-                      self._xs(R, np.zeros(1, dtype=np.int64), 1)[:, 0]) if M == 1 else None
+            single = (R[:, 0], R[:, 1]) if M == 1 else None     # (a row then holds the one bead's x, v first)
             self.sensor[rows] = recorded_sensor_force(i, M, f[0], f[1], ends[0], ends[1], f_max, P, single)
         self.energy[rows] = R[:, col]
         if self.dissipated is not None:

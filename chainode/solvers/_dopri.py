@@ -309,10 +309,10 @@ def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, h
     Inlined into :func:`_stages`, and into :func:`advance` with the whole chain's bounds
     ``0, M, 0, M − 1`` and offset 0, constants there that let the compiler drop every index
     wrap-around and bound test from the stage updates and from the inlined RHS. :func:`advance`
-    takes the vectors out of its :class:`DP5Work` once, before its loop: reading a member of the
-    tuple, or a row of ``k``, makes a new reference to the array, and each reference costs an atomic
-    increment and decrement of its count (about 20 of them an attempt, 7 % of the loop's time on the
-    container).
+    takes the vectors out of its :class:`DP5Work` once, before its loop, borrowed
+    (:func:`chainode._jit.borrowed`): a new reference to an array (an inlined function's argument,
+    the swap of the state buffers) otherwise costs an atomic increment and decrement of its count,
+    about 18 of them an attempt on the container.
 
     The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
     needs no negative-index wrap-around and the loops vectorise, over a window starting past
@@ -456,7 +456,7 @@ def _dense_coefficients(y, k1, yn, k7, w, h, s0, s1):
         r[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
 
 
-@_jit
+@_jit_inline
 def _holds_output(t_out, j, t_new):
     """Whether the next output ``t_out[j]`` lies before the end ``t_new`` of the step just accepted
     (then the step needs its dense output)."""
@@ -560,9 +560,9 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     t_out, Yout, atol = borrowed(t_out), borrowed(Yout), borrowed(atol)
     # the state and its derivative, and where the next step writes them: swapped after each
     # accepted step (FSAL by swap) and put back into w.y, w.k1 on return
-    y, k1, yn, k7 = w.y, w.k1, w.y_new, borrowed(w.k[5])
+    y, k1, yn, k7 = w.y, w.k1, w.y_new, w.k[5]         # (a view of a borrowed array is borrowed too)
     ys, edge, kk = w.y_stage, w.edge, w.k
-    f2, f3, f4, f5, f6 = borrowed(kk[0]), borrowed(kk[1]), borrowed(kk[2]), borrowed(kk[3]), borrowed(kk[4])
+    f2, f3, f4, f5, f6 = kk[0], kk[1], kk[2], kk[3], kk[4]
     s, cnt = w.s, w.n
     swapped = False
     n_filled = 0
@@ -588,7 +588,7 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
         err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
         if _control_inline(s, cnt, h, err):
             t_new = t_end if last else s[T] + h
-            if j < t_out.shape[0] and t_out[j] < t_new:   # dense output only for steps holding an output time
+            if _holds_output(t_out, j, t_new):       # dense output only for steps holding an output time
                 _dense_coefficients(y, k1, yn, k7, w, h, 0, n)
             _accepted_at(s, h, t_new)
             y, yn = yn, y

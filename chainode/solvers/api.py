@@ -60,10 +60,8 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
         return atol
     if atol is None:
         xs, vs = scene.characteristic_scales()
-        a = [rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)]
-        if work:
-            a.append(rtol * _energy_scale(scene) / np.sqrt(n))
-        return StateTolerance(a, M, work)
+        return StateTolerance([rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)] + _work_atol(scene, rtol, work), M,
+                              work)
     if isinstance(atol, StateTolerance):
         if atol.n_beads != M:
             raise InputError(f"atol: a StateTolerance of a chain of {atol.n_beads} beads, for a scene of {M}; "
@@ -71,15 +69,21 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
         atol = atol.expand()
     if np.ndim(atol) == 0:
         a = finite_scalar("atol", atol, positive=True)
-        if not work:
-            return StateTolerance([a, a], M, 0)
-        return StateTolerance([a, a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene) / np.sqrt(n)], M, 1)
+        return StateTolerance([a, a] + _work_atol(scene, rtol, work), M, work)
     if work and np.size(atol) == n + 1:         # already with the dissipated work's tolerance
         return StateTolerance(finite_array("atol", atol, positive=True, size=n + 1), M, 1)
-    a = np.array(finite_array("atol", atol, positive=True, size=n))
-    if work:
-        a = np.append(a, (rtol if rtol == rtol else 1e-8) * _energy_scale(scene) / np.sqrt(n))
-    return StateTolerance(a, M, work)
+    a = finite_array("atol", atol, positive=True, size=n)
+    return StateTolerance(np.concatenate([a, _work_atol(scene, rtol, work)]), M, work)
+
+
+def _work_atol(scene: Scene, rtol: float, work: int) -> list[float]:
+    """The dissipated work's absolute tolerance (J), as a list of one (``[]`` when the work is no state):
+    ``rtol`` (1e-8 for a fixed-step method, whose rtol is NaN) times the scene's energy scale, over
+    ``sqrt(2M)`` as the states' defaults are."""
+    if not work:
+        return []
+    r = rtol if rtol == rtol else 1e-8
+    return [r * _energy_scale(scene) / np.sqrt(2 * scene.model_chain.n_beads)]
 
 
 def _energy_scale(scene: Scene) -> float:

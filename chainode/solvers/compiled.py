@@ -209,14 +209,13 @@ def default_verlet_step(scene: Scene) -> float:
     A chain with no stiffness at all (at rest, no precompression) gets one step per
     output interval.
     """
-    from ..chain import CONTACT_BLOCK
+    from ..chain import blocks
 
     P = scene.kernel_params()
     chain, e = scene.model_chain, scene.initial_energy()
     M = chain.n_beads
     omega2 = 0.0
-    for i0 in range(0, M, CONTACT_BLOCK):    # the rows a block at a time (the bounds of their contacts only)
-        i1 = min(M, i0 + CONTACT_BLOCK)
+    for i0, i1 in blocks(0, M):             # the rows a block at a time (the bounds of their contacts only)
         c0 = max(i0 - 1, 0)
         d, d_left, d_right = chain.overlap_bounds(e, c0, min(i1, M - 1))
         omega2 = max(omega2, kernel.frequency_bound_sq_rows(d, d_left, d_right, P, i0, i1, c0))
