@@ -350,12 +350,13 @@ def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
         that say the same thing (``r_small`` and ``radius_ratio``; ``static_force``
         and ``l0``).
     """
-    return complete_params(check_params(params, name=name), name=name)
+    return _complete_params(check_params(params, name=name), name=name)
 
 
-def complete_params(given: Mapping, *, name: Namer = _same) -> dict:
-    """Parameters already checked one by one (:func:`check_params`) checked together and completed with
-    the defaults: ``resolve_params(params)`` is ``complete_params(check_params(params))``."""
+def _complete_params(given: Mapping, *, name: Namer = _same) -> dict:
+    """Parameters already checked one by one (:func:`check_params`; internal: unchecked input is not
+    refused here) checked together and completed with the defaults: ``resolve_params(params)`` is
+    ``_complete_params(check_params(params))``."""
     chain = given.get("chain", PARAMETERS["chain"].default)
     if chain not in CHAINS:
         raise InputError(f"{name('chain')}: expected one of {list(CHAINS)}, got {chain!r}")

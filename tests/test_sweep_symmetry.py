@@ -650,7 +650,6 @@ def test_planning_makes_each_points_output_times_as_its_scene_does():
     assert times[-1] is None and times[-2] is None and times[-3] is None   # other windows: no image of the first
     assert times[-4] is not None                     # one window for all: its times are the first point's
     for i, t in enumerate(times[:-3]):
-        assert t.tobytes() == sym._member_times(qs[i], layout, {}).tobytes()
         assert t.tobytes() == np.asarray(scene_from_params(spec.point_params(i)).times, dtype=float).tobytes()
 
 

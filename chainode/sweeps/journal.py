@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import DataError, InputError
 from ..files import atomic_path
+from .worker import TIME_ARRAYS
 
 __all__ = ["LOCK_FILE", "POINTS_DIR", "FolderLock", "spec_digest", "PointJournal", "block_problem",
            "set_aside"]
@@ -47,7 +48,7 @@ LOCK_FILE = ".lock"
 #: The folder of per-point results not yet gathered into a block file.
 POINTS_DIR = ".points"
 
-_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys", "radius", "mass")
+_ARRAYS = (*TIME_ARRAYS, "radius", "mass")
 
 
 def spec_digest(spec_dict: dict) -> str:

@@ -49,6 +49,7 @@ import numpy as np
 from ..encoding import json_text
 from ..errors import ChainodeError
 from ..params import BUILDER_PARAMETERS
+from .worker import TIME_ARRAYS
 
 __all__ = [
     "ScaledParameter",
@@ -376,35 +377,11 @@ class Group:
         return self.members[0]
 
 
-def _member_times(q: Mapping, layout, memo: dict) -> np.ndarray | None:
-    """A point's physical output times as its scene would have them (``q``: its resolved parameters), or None
-    if they miss the layout."""
-    from ..params import time_scale
-
-    t0 = float(q["t_start"])
-    try:
-        s = time_scale(q)
-    except ChainodeError:
-        return None
-    key = (t0, float(q["t_end"]), s, int(q["n_out"]))
-    if key in memo:
-        return memo[key]
-    t1 = t0 + (q["t_end"] - t0) * s
-    t = None
-    if t1 > t0 and q["n_out"] == layout.times.size and t0 == layout.t_start:
-        t = np.linspace(t0, t1, int(q["n_out"]))
-        ref = t0 + (t - t0) / s
-        span = memo.setdefault("span", float(np.max(np.abs(layout.times))) or 1.0)
-        # np.allclose(ref, layout.times, rtol=1e-12, atol=1e-12 * span), without its per-call overhead
-        if not np.all(np.abs(ref - layout.times) <= 1e-12 * span + 1e-12 * np.abs(layout.times)):
-            t = None
-    memo[key] = t
-    return t
-
-
 def _points_times(qs: Sequence[Mapping | None], layout) -> list[np.ndarray | None]:
-    """:func:`_member_times` of every point at once (None for a point whose ``q`` is None): the same arrays,
-    those of one window and number of times made by one ``np.linspace`` (the same numbers, row by row)."""
+    """Each point's physical output times as its scene would have them (``qs``: the points' resolved
+    parameters), or None for a point whose ``q`` is None or whose times miss the layout (another start,
+    number of times, or times that do not map onto the layout's within 1e-12). The points of one window
+    and number of times are made by one ``np.linspace`` (the same numbers, row by row, as each scene's)."""
     from ..params import time_scale
 
     keys: list[tuple | None] = []
@@ -436,10 +413,10 @@ def _resolved(spec) -> list[dict | str]:
     """Every point's resolved parameters (:func:`chainode.params.resolve_params`), or why they do not resolve.
 
     The base is checked once and each point's overrides on their own (parameters are checked one by one,
-    :func:`chainode.params.check_params`), then checked together (:func:`chainode.params.complete_params`):
+    :func:`chainode.params.check_params`), then checked together (:func:`chainode.params._complete_params`):
     the same values, and a point that fails is resolved again in full for the message of its own error.
     """
-    from ..params import check_params, complete_params, resolve_params
+    from ..params import _complete_params, check_params, resolve_params
 
     def alone(i: int) -> dict | str:
         try:
@@ -454,7 +431,7 @@ def _resolved(spec) -> list[dict | str]:
     out: list[dict | str] = []
     for i in range(spec.n_points):
         try:
-            out.append(complete_params({**base, **check_params(spec.overrides(i))}))
+            out.append(_complete_params({**base, **check_params(spec.overrides(i))}))
         except ChainodeError:
             out.append(alone(i))
     return out
@@ -674,7 +651,6 @@ class GroupPart:
 
 
 #: The arrays of a record along the output times.
-_TIME_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys")
 
 
 def group_part(group: Group, solution: Mapping, ks: Sequence[int]) -> GroupPart:
@@ -693,7 +669,7 @@ def group_part(group: Group, solution: Mapping, ks: Sequence[int]) -> GroupPart:
     kept = np.flatnonzero(sampled)
     sol = dict(solution)
     if kept.size < group.union.size:
-        for name in _TIME_ARRAYS:
+        for name in TIME_ARRAYS:
             if sol.get(name) is not None:
                 sol[name] = np.asarray(sol[name])[kept]
         position = (np.cumsum(sampled) - 1)[flat].astype(np.int64)    # each sample's index among the kept

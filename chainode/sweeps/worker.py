@@ -23,6 +23,9 @@ from ..errors import ChainodeError, InputError
 from ..params import BUILDER_PARAMETERS, resolve_params, scene_from_params, solver_settings, time_scale
 from ..solvers.base import Result
 
+#: The arrays of a point's record with one row per output time (the rest are per point or per bead).
+TIME_ARRAYS = ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys")
+
 __all__ = ["STATUS_EXCEPTION", "SOLVED", "Layout", "BEAD_KEYS", "warm_up", "warm_up_all", "load_builder", "scale_of",
            "reference_times", "run_block", "run_group", "SPLIT_METHODS", "SPLIT_MIN_TIMES", "record_parts",
            "join_parts"]
@@ -255,7 +258,7 @@ def join_parts(parts: Sequence[dict]) -> dict | None:
             e != plain[0] for e in plain[1:]):
         return None
     out: dict = {}
-    for name in ("displacement", "velocity", "force", "overlap", "energy", "dissipated", "time_phys"):
+    for name in TIME_ARRAYS:
         arrays = [p[name] for p in parts]
         out[name] = None if arrays[0] is None else np.concatenate(
             [np.asarray(arrays[0])] + [np.asarray(a)[1:] for a in arrays[1:]])

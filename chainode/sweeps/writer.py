@@ -210,6 +210,7 @@ class BlockWriter:
         self.abandon()                           # the other writes end first: no file half written
         if isinstance(error, WriteError):
             raise error
-        raise WriteError(f"path: writing block {block} ({str(path)!r}) on a worker of the sweep's pool failed "
+        raise WriteError(f"path: block {block} ({str(path)!r}) failed on a worker of the sweep's pool, which "
+                         "rescales the block's points, builds its dataset and writes it "
                          f"({type(error).__name__}: {error}); no file was left in its place; the blocks already "
                          "written are kept, run the sweep again to compute the rest") from error
