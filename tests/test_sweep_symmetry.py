@@ -573,6 +573,7 @@ def test_the_pool_is_handed_the_representative_not_the_blocks_arrays(tmp_path, m
     import pickle
 
     from chainode.sweeps import writer
+    from chainode.sweeps.run import _template_layout
 
     handed = []
     original = writer.BlockWriter.write
@@ -589,13 +590,17 @@ def test_the_pool_is_handed_the_representative_not_the_blocks_arrays(tmp_path, m
     r = sweep(spec, tmp_path / "pool", workers=2, progress=False)
     assert r.complete and (r.solved, r.rescaled, r.failed) == (1, 39, 0)
     assert sorted(b for b, _, _ in handed) == [0, 1, 2, 3]
-    block_bytes = 10 * 401 * 6 * 8 * 2            # one block's displacements and velocities alone
+    (group,), _ = sym.plan_groups(spec, _template_layout(spec), fraction=0.0)
+    shape = (spec.base["n_out"], spec.base["n_beads"])          # every bead recorded, at every output time
     for b, content, size in handed:
+        points = list(spec.block_points(b))
+        block_bytes = 2 * len(points) * shape[0] * shape[1] * 8     # the block's displacements and velocities
         assert isinstance(content, writer.BlockContent) and size < block_bytes / 2
         rescaled = [m for part in content.parts for m in part.members]
-        assert sorted(rescaled + list(content.ready)) == list(spec.block_points(b))
-        assert all(part.solution["displacement"].shape == (401, 6) for part in content.parts)
-        assert set(content.ready) <= {39}           # only the representative's own record is made in the parent
+        assert sorted(rescaled + list(content.ready)) == points
+        assert all(part.solution["displacement"].shape == shape for part in content.parts)
+        # only the representative's own record is made in the parent
+        assert set(content.ready) == ({group.rep} if group.rep in points else set())
     sweep(spec, tmp_path / "here", workers=1, progress=False)
     a, b = open_sweep(tmp_path / "pool"), open_sweep(tmp_path / "here")
     xr.testing.assert_identical(a.drop_vars("wall_time"), b.drop_vars("wall_time"))

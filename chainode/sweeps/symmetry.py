@@ -661,11 +661,12 @@ def group_part(group: Group, solution: Mapping, ks: Sequence[int]) -> GroupPart:
     itself (a few kB) when the members sample the same times.
     """
     ks = list(ks)
+    if not ks:
+        raise ValueError("group_part: ks names no member of the group")
     samples = [np.asarray(group.samples[k]) for k in ks]
     sampled = np.zeros(group.union.size, dtype=bool)
-    if samples:
-        flat = np.concatenate(samples)
-        sampled[flat] = True
+    flat = np.concatenate(samples)
+    sampled[flat] = True
     kept = np.flatnonzero(sampled)
     sol = dict(solution)
     if kept.size < group.union.size:
