@@ -305,7 +305,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         def finish_block(b: int, parallel: bool = False) -> None:
             points = list(spec.block_points(b))
             t_build = time.perf_counter()
-            content = BlockContent(spec, b, layout, swept, {i: have[i] for i in points if have[i] is not None},
+            mine = {k: v[points[0]:points[-1] + 1] for k, v in swept.items()}   # (this block's values only)
+            content = BlockContent(spec, b, layout, mine, {i: have[i] for i in points if have[i] is not None},
                                    tuple(group_part(*entry) for entry in later.pop(b, ())), spec_json)
             # on the pool the worker builds the dataset (and rescales the points left to it)
             ds = content if parallel and writer.pool is not None else content.dataset()

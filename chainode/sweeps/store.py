@@ -121,6 +121,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
                    swept: dict[str, np.ndarray], sweep_json: str | None = None):
     """One block of points as a Dataset with dims (point, time, bead[, contact]).
 
+    ``swept``: every swept parameter's values at every point of the sweep, or at this block's points only.
     ``sweep_json``: ``json.dumps(spec.to_dict(), sort_keys=True)`` if already made (the same text)."""
     import xarray as xr
 
@@ -140,7 +141,9 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     for key in keys:
         par = PARAMETERS.get(key) if spec.builder is None or key in SOLVER_KEYS else None
         attrs = {"long_name": f"swept parameter {key}" + (f": {par.description}" if par else "")}
-        values = swept[key][idx[0]:idx[-1] + 1]
+        values = swept[key]
+        if values.shape[0] != len(idx):                 # the whole sweep's values: this block's
+            values = values[idx[0]:idx[-1] + 1]
         if values.dtype.kind in "iuf":
             attrs["units"] = (par.unit if par is not None and par.unit else "1")
         coords[key] = ("point", values, attrs)

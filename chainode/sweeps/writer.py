@@ -94,7 +94,8 @@ class BlockContent:
     block : int
     layout : Layout
     swept : dict of ndarray
-        Every swept parameter's values at every point (:func:`~chainode.sweeps.store.sweep_coordinates`).
+        Every swept parameter's values at the block's points (or at every point;
+        :func:`~chainode.sweeps.store.sweep_coordinates`).
     ready : dict
         The records of the block's points already made, by point index.
     parts : tuple of GroupPart
