@@ -7,7 +7,6 @@ which is how an interrupted sweep resumes.
 from __future__ import annotations
 
 import gc
-import json
 import os
 import sys
 import time
@@ -26,7 +25,7 @@ from . import writer as writer_module
 from .executors import _InlineExecutor, cpu_count, executor_for
 from .journal import FolderLock, PointJournal, block_problem, set_aside, spec_digest
 from .spec import SweepSpec, load_sweep_config
-from .store import BLOCK_PATTERN, SWEEP_FORMAT, prepare_dir, read_block, sweep_coordinates
+from .store import BLOCK_PATTERN, SWEEP_FORMAT, prepare_dir, read_block, sweep_coordinates, sweep_text
 from .symmetry import (
     Group,
     bytes_per_time,
@@ -267,7 +266,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                 max_blocks, on_block) -> SweepResult:
     prepare_dir(spec, out)
     swept = sweep_coordinates(spec)
-    spec_json = json.dumps(spec.to_dict(), sort_keys=True)     # as every block file holds it
+    spec_json = sweep_text(spec)                               # as every block file holds it
     done, rejected = _verified_blocks(spec, out, swept, spec_json)
     todo = [b for b in range(spec.n_blocks) if b not in done]
     if max_blocks is not None:
@@ -308,12 +307,11 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             mine = {k: v[points[0]:points[-1] + 1] for k, v in swept.items()}   # (this block's values only)
             content = BlockContent(spec, b, layout, mine, {i: have[i] for i in points if have[i] is not None},
                                    tuple(group_part(*entry) for entry in later.pop(b, ())), spec_json)
-            # on the pool the worker builds the dataset (and rescales the points left to it)
-            ds = content if parallel and writer.pool is not None else content.dataset()
             for i in points:
                 del have[i]
             timings["writing"] += time.perf_counter() - t_build
-            writer.write(b, ds, out / BLOCK_PATTERN.format(b), parallel=parallel)
+            # here or on the pool, whoever writes the block builds its dataset (and rescales the points left to it)
+            writer.write(b, content, out / BLOCK_PATTERN.format(b), parallel=parallel)
 
         for b in todo:                             # blocks whose every point was already on disk
             if all(i in have for i in spec.block_points(b)):

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     import xarray as xr
 
 __all__ = ["SWEEP_FORMAT", "CONFIG_FILE", "BLOCK_PATTERN", "PER_BEAD", "bead_variable", "reserved_names",
-           "sweep_coordinates", "block_dataset", "write_block",
+           "sweep_coordinates", "sweep_text", "block_dataset", "write_block",
            "read_block", "read_config", "prepare_dir", "open_sweep", "unstack_grid", "lam_dataset"]
 
 #: Version of the on-disk layout of a sweep directory.
@@ -117,12 +117,17 @@ def sweep_coordinates(spec: SweepSpec) -> dict[str, np.ndarray]:
     return {key: _coord_array(key, spec.coordinate_values(key, range(spec.n_points))) for key in spec.swept}
 
 
+def sweep_text(spec: SweepSpec) -> str:
+    """The configuration's text as every block file holds it (its ``sweep_json`` attribute)."""
+    return json.dumps(spec.to_dict(), sort_keys=True)
+
+
 def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dict],
                    swept: dict[str, np.ndarray], sweep_json: str | None = None):
     """One block of points as a Dataset with dims (point, time, bead[, contact]).
 
     ``swept``: every swept parameter's values at every point of the sweep, or at this block's points only.
-    ``sweep_json``: ``json.dumps(spec.to_dict(), sort_keys=True)`` if already made (the same text)."""
+    ``sweep_json``: :func:`sweep_text` of ``spec`` if already made (the same text)."""
     import xarray as xr
 
     idx = list(spec.block_points(block))
@@ -184,7 +189,7 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
         "n_blocks": spec.n_blocks,
         "n_points": spec.n_points,
         "swept": " ".join(keys),
-        "sweep_json": json.dumps(spec.to_dict(), sort_keys=True) if sweep_json is None else sweep_json,
+        "sweep_json": sweep_text(spec) if sweep_json is None else sweep_json,
         "symmetry": ("on: points that are images of one another under the scaling group are rescaled from one "
                      "solve (rescaled_from, rescale_factor; checked: verify_residual)" if spec.use_symmetry
                      else "off: every point solved directly"),

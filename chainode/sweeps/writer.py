@@ -122,9 +122,9 @@ class BlockContent:
                              self.sweep_json)
 
 
-def write_content(content: BlockContent | object, path: Path) -> None:
-    """Write a block file: ``content`` a :class:`BlockContent` or the block's dataset."""
-    write_block(content.dataset() if isinstance(content, BlockContent) else content, path)
+def write_content(content: BlockContent, path: Path) -> None:
+    """Write the block file of ``content`` (its dataset built, its rescaled points made, here)."""
+    write_block(content.dataset(), path)
 
 
 class BlockWriter:
@@ -152,18 +152,18 @@ class BlockWriter:
         self.timings = timings
         self.pending: dict[Future, tuple[int, Path]] = {}
 
-    def write(self, block: int, ds, path: Path, *, parallel: bool) -> None:
-        """Write ``ds`` (a dataset or a :class:`BlockContent`) as block ``block`` at ``path``: here, or on the
-        pool when ``parallel`` and there is one."""
+    def write(self, block: int, content: BlockContent, path: Path, *, parallel: bool) -> None:
+        """Write ``content`` as block ``block`` at ``path``: here, or on the pool when ``parallel`` and there
+        is one (the worker then builds the dataset)."""
         t = time.perf_counter()
         if self.pool is None or not parallel:
-            write_content(ds, path)
+            write_content(content, path)
             self.timings["writing"] += time.perf_counter() - t
             self.on_written(block)
             return
         while len(self.pending) >= self.limit:
             self._collect(wait(list(self.pending), return_when=FIRST_COMPLETED)[0])
-        self.pending[self.pool.submit(write_content, ds, path)] = (block, path)
+        self.pending[self.pool.submit(write_content, content, path)] = (block, path)
         self.timings["writing"] += time.perf_counter() - t
 
     def futures(self) -> list[Future]:
