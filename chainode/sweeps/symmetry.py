@@ -254,11 +254,13 @@ def _key_of(q: Mapping, laws_seen: dict, texts: dict | None = None) -> _Key | st
     (and each scaled parameter's exponent); ``texts``, if given, caches the text of the neutral values by
     their identities (the points of a sweep share the objects of its base: :func:`_resolved`)."""
     known, neutral_order, scaled_order = _orders()
-    names = None if texts is None else texts.get(tuple(q))
+    by_names = None if texts is None else texts.setdefault("names", {})
+    by_values = None if texts is None else texts.setdefault("values", {})
+    names = None if by_names is None else by_names.get(tuple(q))
     if names is None:           # the parameters not classed, and the neutral ones in the order of a key
         names = (sorted(k for k in q if k not in known), tuple(k for k in neutral_order if k in q))
-        if texts is not None:
-            texts[tuple(q)] = names
+        if by_names is not None:
+            by_names[tuple(q)] = names
     unclassed, neutral = names
     if unclassed:
         return f"parameter(s) {unclassed} are not classed for the scaling group"
@@ -286,10 +288,10 @@ def _key_of(q: Mapping, laws_seen: dict, texts: dict | None = None) -> _Key | st
         values = tuple(q[k] for k in neutral)
         # a list or a table by its text (the defaults are copied for each point), any other value by its identity
         # (kept alive with the texts: an id is not reused meanwhile)
-        ids = tuple(repr(v) if isinstance(v, (list, dict)) else id(v) for v in values)
-        seen = texts.get(ids)
+        ids = (neutral, *(repr(v) if isinstance(v, (list, dict)) else id(v) for v in values))   # (names too:
+        seen = by_values.get(ids)                                                  # small ints share an id)
         if seen is None:
-            seen = texts[ids] = (values, tuple(zip(neutral, map(repr, values))))
+            seen = by_values[ids] = (values, tuple(zip(neutral, map(repr, values))))
         exact = seen[1]
     exact += (("law", law_part),)
     for name in scaled_order:
