@@ -9,9 +9,10 @@ P1 (reference container, M = 140, T = 2 program time units, 201 outputs, error 1
     *best* grid tolerance (the cheapest run meeting the error) and at the *safe* one (the
     loosest tolerance at which that run and every tighter one meet it); target >= 40x.
     And ``dp5`` against its own RHS-only limit: its RHS calls times the cost of one
-    ``kernel.rhs`` call in a compiled loop (median over states of the run); target <= 1.5x. The
-    target counts the round-robin time (each call after the other contenders' work); the same
-    call timed back to back, warm as the RHS cost is, is printed beside it.
+    ``kernel.rhs`` call in a compiled loop (over the run's output states); target <= 1.5x. The
+    whole ``solve`` call and as many RHS calls as it made are timed in pairs, next to each other
+    (the host's speed drifts by tens of percent within a minute: a limit timed apart from the call
+    would carry that drift into the ratio); the median of the pairs' ratios and its quartiles.
 P3 (traverse of a uniform steel chain, beads 1, M/2, M recorded, dp5 rtol 1e-8, active window)
     M = 1e4, 1e5, 1e6, each in its own process: wall time (target <= 1.5 s at 1e5, <= 20 s
     at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS; and the
@@ -148,21 +149,87 @@ def best_and_safe(points) -> tuple[int | None, int | None]:
     return best, safe_index(errs, TARGET)
 
 
-def rhs_cost(P, states, repeats: int) -> float:
-    """Median cost (s) of one ``kernel.rhs`` call in a compiled loop, averaged over ``states``."""
+def rhs_loop(P, states):
+    """A callable ``run(n)`` that makes ``n`` ``kernel.rhs`` calls in a compiled loop, cycling over ``states``."""
     import numba
 
     @numba.njit
     def loop(Y, out, P, n):
+        j = 0
         for _ in range(n):
-            for j in range(Y.shape[0]):
-                kernel.rhs(Y[j], out, P)
+            kernel.rhs(Y[j], out, P)
+            j += 1
+            if j == Y.shape[0]:
+                j = 0
 
     Y = np.ascontiguousarray(states)
     out = np.empty(Y.shape[1])
     loop(Y, out, P, 1)
-    n = max(1, 20000 // Y.shape[0])
-    return median_time(lambda: loop(Y, out, P, n), repeats) / (n * Y.shape[0])
+    return lambda n: loop(Y, out, P, n)
+
+
+def rhs_cost(P, states, repeats: int) -> float:
+    """Median cost (s) of one ``kernel.rhs`` call in a compiled loop, averaged over ``states``."""
+    run = rhs_loop(P, states)
+    n = max(1, 20000 // len(states)) * len(states)
+    return median_time(lambda: run(n), repeats) / n
+
+
+def arithmetic_run(scene, P, state, rtol, h):
+    """A callable ``run(n)``: ``n`` attempts' vector arithmetic of the dp5 loop without RHS calls
+    (:func:`chainode.solvers._dopri.attempt_arithmetic`), at ``state`` with its real stages for a step
+    ``h`` (s)."""
+    from chainode.solvers import _dopri
+
+    atol = resolve_atol(scene, rtol, None)
+    w = _dopri.new_work(np.ascontiguousarray(state), scene.t_start, scene.t_end, 0.0, scene.t_end)
+    _dopri.initial_step(w, rtol, atol, P)
+    M = P.inv_mass.shape[0]
+    _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
+    _dopri.attempt_arithmetic(w, h, rtol, atol, 1)
+    return lambda n: _dopri.attempt_arithmetic(w, h, rtol, atol, n)
+
+
+def paired_limit(fn, P, states, repeats: int, arithmetic=None) -> dict:
+    """``fn()`` (a dp5 solve) and its RHS-only limit timed in pairs, next to each other.
+
+    Each pair times one call of ``fn`` and, right before or after it (the order alternates), as many
+    ``kernel.rhs`` calls in a compiled loop as that solve made (over ``states``); with ``arithmetic``
+    (:func:`arithmetic_run`), its attempts' arithmetic without RHS calls as well. The ratio of a pair
+    shares the machine's state; the host's speed can drift by tens of percent within a minute, so
+    a limit timed at another moment than the call would not. Returns the medians over the pairs of
+    the call's time, its integration's own time (``stats.wall_time``), the limit's time, the two
+    ratios, the quartiles of the whole call's ratio, and the arithmetic's time and ratio to the limit.
+    """
+    st = fn().stats
+    nrhs, attempts = st.nrhs, st.nsteps + st.nreject
+    run = rhs_loop(P, states)
+    run(nrhs)
+    call, own, lim, ari = [], [], [], []
+    parts = ["call", "limit"] + (["arithmetic"] if arithmetic is not None else [])
+    for r in range(repeats):
+        for part in (parts if r % 2 == 0 else parts[::-1]):
+            t0 = time.perf_counter()
+            if part == "call":
+                res = fn()
+                call.append(time.perf_counter() - t0)
+                own.append(res.stats.wall_time)
+            elif part == "limit":
+                run(nrhs)
+                lim.append(time.perf_counter() - t0)
+            else:
+                arithmetic(attempts)
+                ari.append(time.perf_counter() - t0)
+    ratio = [c / q for c, q in zip(call, lim)]
+    ratio_own = [o / q for o, q in zip(own, lim)]
+    q1, _, q3 = statistics.quantiles(ratio, n=4) if len(ratio) > 1 else (ratio[0],) * 3
+    out = {"nrhs": nrhs, "attempts": attempts, "call": statistics.median(call), "own": statistics.median(own),
+           "limit": statistics.median(lim), "ratio": statistics.median(ratio),
+           "ratio_own": statistics.median(ratio_own), "q1": q1, "q3": q3}
+    if ari:
+        out["arithmetic"] = statistics.median(ari)
+        out["ratio_arithmetic"] = statistics.median([a / q for a, q in zip(ari, lim)])
+    return out
 
 
 def callback_cost(P, states, repeats: int) -> float:
@@ -249,15 +316,9 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
             else:
                 fns[key] = (lambda r=r, m=name: solve_quiet(scene, m, r))
     inner = {}
-    warm = {}
     with subnormals_flushed():                      # as inside the compiled loops (numpy unaffected)
         med = round_robin(fns, repeats, inner)
-        for key in ("dp5 best", "dp5 safe"):        # back to back, after a warm-up: caches and branch
-            if key in fns:                          # predictors warm, as the RHS cost is timed below
-                fns[key]()
-                warm[key] = median_time(fns[key], repeats)
     med.update({k: med[v] for k, v in same.items()})
-    warm.update({k: warm[v] for k, v in same.items() if v in warm})
     inner.update({k: inner[v] for k, v in same.items() if v in inner})
     say(f"\n  {'run':20s} {'rtol':>9s} {'error':>9s} {'RHS calls':>10s} {'median s':>9s}")
     for key, t in med.items():
@@ -269,33 +330,45 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
     dp = chosen["dp5"][0][chosen["dp5"][2] if chosen["dp5"][2] is not None else 0][2]
     states = np.empty((dp.time.size, 2 * scene.chain.n_beads))
     states[:, 0::2], states[:, 1::2] = dp.displacement, dp.velocity
+    n_pairs = 8 * repeats + 1
+    pairs = {}
     with subnormals_flushed():                      # the compiled loops run so
         c_rhs = rhs_cost(P, states, repeats)
-    say(f"\n  one kernel.rhs call in a compiled loop: {1e9 * c_rhs:.0f} ns (median over the run's output states)")
+        for key in ("dp5 best", "dp5 safe"):
+            if key in fns:
+                st = labels[key][2][2].stats
+                h = (scene.t_end - scene.t_start) / st.nsteps          # the run's mean step
+                arith = arithmetic_run(scene, P, states[states.shape[0] // 2], labels[key][1], h)
+                pairs[key] = paired_limit(fns[key], P, states, n_pairs, arith)
+    pairs.update({k: pairs[v] for k, v in same.items() if v in pairs})
+    say(f"\n  one kernel.rhs call in a compiled loop: {1e9 * c_rhs:.0f} ns (median over the run's output states, "
+        "timed alone)")
     for tag in ("best", "safe"):
         k_dp, k_sc = f"dp5 {tag}", f"DOP853 script {tag}"
         if k_dp in med and k_sc in med:
             ratio = med[k_sc] / med[k_dp]
             verdict = "met" if ratio >= 40 else "NOT met"
             say(f"  P1 {tag}: DOP853 script / dp5 = {ratio:.1f}x (target >= 40x: {verdict})")
-        if k_dp in med:
-            nrhs = labels[k_dp][2][2].stats.nrhs
-            lim = nrhs * c_rhs
-            ratio = med[k_dp] / lim
-            say(f"  P1 {tag}: dp5 / RHS-only limit ({nrhs} calls x {1e9 * c_rhs:.0f} ns = {lim:.4f} s) = {ratio:.2f}x "
-                f"(target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
-            if k_dp in inner:                       # the same runs, without solve()'s set-up and result building
-                own = inner[k_dp]
-                say(f"       (its integration alone, stats.wall_time {own:.4f} s: {own / lim:.2f}x the limit; "
-                    "the whole call is what the target counts)")
-                st = labels[k_dp][2][2].stats
-                attempts = st.nsteps + st.nreject
-                say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
-                    f"of the loop {1e6 * (own - lim) / attempts:.2f} us; outside the loop (Python set-up and "
-                    f"results) {1e3 * (med[k_dp] - own):.2f} ms a call")
-            if k_dp in warm:                        # the round robin runs each call after the others' work
-                say(f"       (the same call timed back to back, warm as the RHS cost is: {warm[k_dp]:.4f} s, "
-                    f"{warm[k_dp] / lim:.2f}x the limit)")
+        if k_dp in pairs:
+            pr = pairs[k_dp]
+            nrhs, lim, ratio = pr["nrhs"], pr["limit"], pr["ratio"]
+            say(f"  P1 {tag}: dp5 / RHS-only limit = {ratio:.2f}x, quartiles {pr['q1']:.2f}-{pr['q3']:.2f} over "
+                f"{n_pairs} pairs (target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
+            say(f"       (a pair: one whole dp5 call, {pr['call']:.4f} s median, and its {nrhs} RHS calls "
+                f"in a compiled loop, {lim:.4f} s median ({1e9 * lim / nrhs:.0f} ns a call), timed next to each other)")
+            say(f"       (its integration alone, stats.wall_time {pr['own']:.4f} s: {pr['ratio_own']:.2f}x the limit; "
+                "the whole call is what the target counts)")
+            attempts = pr["attempts"]
+            say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
+                f"of the loop {1e6 * (pr['own'] - lim) / attempts:.2f} us; outside the loop (Python set-up and "
+                f"results) {1e3 * (pr['call'] - pr['own']):.2f} ms a call")
+            if "arithmetic" in pr:
+                ra = pr["ratio_arithmetic"]
+                per = 1e6 * pr["arithmetic"] / attempts
+                say(f"       of the rest, the attempts' own arithmetic (stage states, solution, error norm, "
+                    f"controller; _dopri.attempt_arithmetic, the loop's source, in the same pairs): {per:.2f} us an "
+                    f"attempt, {ra:.2f}x the limit: no loop that takes these steps with these numbers is below "
+                    f"{1 + ra:.2f}x")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)

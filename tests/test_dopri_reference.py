@@ -225,3 +225,34 @@ def test_the_work_vectors_are_aligned_copies():
         for q, name in enumerate(names):
             assert np.all(getattr(w, name) == q), name
     assert _dopri.aligned_zeros((3, 8))[1].ctypes.data % _dopri.ALIGN == 0   # rows of 64 bytes: aligned too
+
+
+def test_the_benchmarks_attempt_arithmetic_is_the_loops(container_scene):
+    """``attempt_arithmetic`` (the benchmarks' floor: an attempt's vector passes, norm and controller
+    without RHS calls) computes what an attempt of the loop computes, to the bit: the same 5th-order
+    solution and error terms from the same stages, the same stage states (read at the chain's ends, as
+    the loop records them), the same error norm, and leaves the work's step state alone."""
+    from chainode.solvers import _dopri
+
+    rtol = 1e-7
+    P = container_scene.kernel_params()
+    y0 = container_scene.initial_state()
+    atol = resolve_atol(container_scene, rtol, None)
+    w = _dopri.new_work(y0, container_scene.t_start, container_scene.t_end, 0.0, container_scene.t_end)
+    with subnormals_flushed():
+        h = _dopri.initial_step(w, rtol, atol, P)
+        M = P.inv_mass.shape[0]
+        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
+        err = _dopri._error_norm(w.y, w.k1, w.y_new, w.k[5], w, h, rtol, atol, 0, y0.size, 1.0, y0.size)
+        yn, terms = w.y_new.copy(), w.y_stage.copy()
+        s, n, edge = w.s.copy(), w.n.copy(), w.edge.copy()
+        w.y_new[:] = np.nan
+        w.y_stage[:] = np.nan
+        w.edge[:] = np.nan
+        got = _dopri.attempt_arithmetic(w, h, rtol, atol, 3)
+    assert got == err and 0.0 < err
+    np.testing.assert_array_equal(w.y_new, yn)
+    np.testing.assert_array_equal(w.y_stage, terms)
+    np.testing.assert_array_equal(w.edge, edge)      # every stage state, at the chain's two ends
+    np.testing.assert_array_equal(w.s, s)
+    np.testing.assert_array_equal(w.n, n)

@@ -46,6 +46,7 @@ from .. import _rows, kernel
 from .._jit import borrowed, njit, njit_inline, njit_numpy_errors
 
 __all__ = ["DP5Work", "new_work", "work_vectors", "aligned_zeros", "ALIGN", "initial_step", "advance",
+           "attempt_arithmetic",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
@@ -325,32 +326,64 @@ def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, h
         s1 = y.shape[0]                     # the whole chain: the dissipated work too, if it is a state
     r0, r1 = _unsigned_range(s0, s1)
     edge[0, 0], edge[0, 1] = y[a], y[b]
-    for i in range(r0, r1):
-        ys[i] = y[i] + h * A21 * k1[i]
+    _stage_state_2(ys, y, k1, h, r0, r1)
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
     kernel._rhs_window(ys, f2, P, lo, hi, c_lo, c_hi, off)
-    for i in range(r0, r1):
-        ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
+    _stage_state_3(ys, y, k1, f2, h, r0, r1)
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
     kernel._rhs_window(ys, f3, P, lo, hi, c_lo, c_hi, off)
-    for i in range(r0, r1):
-        ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
+    _stage_state_4(ys, y, k1, f2, f3, h, r0, r1)
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
     kernel._rhs_window(ys, f4, P, lo, hi, c_lo, c_hi, off)
-    for i in range(r0, r1):
-        ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
+    _stage_state_5(ys, y, k1, f2, f3, f4, h, r0, r1)
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
     kernel._rhs_window(ys, f5, P, lo, hi, c_lo, c_hi, off)
-    for i in range(r0, r1):
-        ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
+    _stage_state_6(ys, y, k1, f2, f3, f4, f5, h, r0, r1)
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
     kernel._rhs_window(ys, f6, P, lo, hi, c_lo, c_hi, off)
-    for i in range(r0, r1):
-        yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
-        ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
+    _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
     kernel._rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
     cnt[NRHS] += 6
+
+
+# The states at which the stages are evaluated (Butcher rows 2..6), and the 5th-order solution with the
+# error vector's first part: the vector passes of an attempt, apart from its RHS calls and the norm.
+@_jit_inline
+def _stage_state_2(ys, y, k1, h, r0, r1):
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * A21 * k1[i]
+
+
+@_jit_inline
+def _stage_state_3(ys, y, k1, f2, h, r0, r1):
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A31 * k1[i] + A32 * f2[i])
+
+
+@_jit_inline
+def _stage_state_4(ys, y, k1, f2, f3, h, r0, r1):
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A41 * k1[i] + A42 * f2[i] + A43 * f3[i])
+
+
+@_jit_inline
+def _stage_state_5(ys, y, k1, f2, f3, f4, h, r0, r1):
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A51 * k1[i] + A52 * f2[i] + A53 * f3[i] + A54 * f4[i])
+
+
+@_jit_inline
+def _stage_state_6(ys, y, k1, f2, f3, f4, f5, h, r0, r1):
+    for i in range(r0, r1):
+        ys[i] = y[i] + h * (A61 * k1[i] + A62 * f2[i] + A63 * f3[i] + A64 * f4[i] + A65 * f5[i])
+
+
+@_jit_inline
+def _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1):
+    for i in range(r0, r1):
+        yn[i] = y[i] + h * (B1 * k1[i] + B3 * f3[i] + B4 * f4[i] + B5 * f5[i] + B6 * f6[i])
+        ys[i] = _error_partial(k1, f3, f4, f5, f6, i)
 
 
 @_jit_inline
@@ -518,6 +551,48 @@ _control_inline = _jit_inline(_control_impl)
 def _control(w, h, err):
     """:func:`_control_impl` on the :class:`DP5Work` ``w``."""
     return _control_inline(w.s, w.n, h, err)
+
+
+@_jit
+def attempt_arithmetic(w, h, rtol, atol, n_attempts):
+    """The vector arithmetic of ``n_attempts`` step attempts of size ``h`` (s) without their RHS calls.
+
+    Each attempt makes the passes of :func:`advance`'s attempt over the whole state, from the same
+    inlined source: the five stage states, the 5th-order solution with the error vector's first
+    part, the end beads' displacements at each stage (``w.edge``), the error norm
+    (:func:`_error_norm_of`) and the controller (:func:`_control_impl`, on a copy of ``w.s`` and
+    ``w.n``), reading the stages ``w.k1``, ``w.k`` as they are. It is what an
+    attempt costs beyond its 6 RHS calls and the loop's bookkeeping: the benchmarks time it against
+    the RHS calls, as the floor of any loop that takes these steps. ``w.y_new``, ``w.y_stage`` and
+    ``w.edge`` are overwritten; returns the last error norm.
+    """
+    w = borrowed(w)
+    atol = borrowed(atol)
+    y, k1, yn, k7, ys, kk = w.y, w.k1, w.y_new, w.k[5], w.y_stage, w.k
+    f2, f3, f4, f5, f6 = kk[0], kk[1], kk[2], kk[3], kk[4]
+    s, cnt = w.s.copy(), w.n.copy()
+    n = y.shape[0]
+    P_beads = n // 2
+    r0, r1 = _unsigned_range(0, n)
+    err = 0.0
+    edge, a, b = w.edge, 0, 2 * P_beads - 2
+    for _ in range(n_attempts):
+        edge[0, 0], edge[0, 1] = y[a], y[b]
+        _stage_state_2(ys, y, k1, h, r0, r1)
+        edge[1, 0], edge[1, 1] = ys[a], ys[b]
+        _stage_state_3(ys, y, k1, f2, h, r0, r1)
+        edge[2, 0], edge[2, 1] = ys[a], ys[b]
+        _stage_state_4(ys, y, k1, f2, f3, h, r0, r1)
+        edge[3, 0], edge[3, 1] = ys[a], ys[b]
+        _stage_state_5(ys, y, k1, f2, f3, f4, h, r0, r1)
+        edge[4, 0], edge[4, 1] = ys[a], ys[b]
+        _stage_state_6(ys, y, k1, f2, f3, f4, f5, h, r0, r1)
+        edge[5, 0], edge[5, 1] = ys[a], ys[b]
+        _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1)
+        edge[6, 0], edge[6, 1] = yn[a], yn[b]
+        err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
+        _control_inline(s, cnt, h, err)
+    return err
 
 
 @_jit
