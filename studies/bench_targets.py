@@ -175,60 +175,57 @@ def rhs_cost(P, states, repeats: int) -> float:
     return median_time(lambda: run(n), repeats) / n
 
 
-def arithmetic_run(scene, P, state, rtol, h):
-    """A callable ``run(n)``: ``n`` attempts' vector arithmetic of the dp5 loop without RHS calls
-    (:func:`chainode.solvers._dopri.attempt_arithmetic`), at ``state`` with its real stages for a step
-    ``h`` (s)."""
+def attempt_runs(scene, P, state, rtol, h) -> dict:
+    """Callables ``run(n)`` of ``n`` attempts of the dp5 loop at ``state`` with a step ``h`` (s), none taken:
+    ``"in_place"`` whole attempts without the loop's bookkeeping
+    (:func:`chainode.solvers._dopri.attempts_in_place`), ``"arithmetic"`` their vector arithmetic without the
+    RHS calls (:func:`chainode.solvers._dopri.attempt_arithmetic`)."""
     from chainode.solvers import _dopri
 
     atol = resolve_atol(scene, rtol, None)
     w = _dopri.new_work(np.ascontiguousarray(state), scene.t_start, scene.t_end, 0.0, scene.t_end)
     _dopri.initial_step(w, rtol, atol, P)
-    M = P.inv_mass.shape[0]
-    _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
+    _dopri.attempts_in_place(w, h, rtol, atol, P, 1)
     _dopri.attempt_arithmetic(w, h, rtol, atol, 1)
-    return lambda n: _dopri.attempt_arithmetic(w, h, rtol, atol, n)
+    return {"in_place": lambda n: _dopri.attempts_in_place(w, h, rtol, atol, P, n),
+            "arithmetic": lambda n: _dopri.attempt_arithmetic(w, h, rtol, atol, n)}
 
 
-def paired_limit(fn, P, states, repeats: int, arithmetic=None) -> dict:
+def paired_limit(fn, P, states, repeats: int, attempts_of=None) -> dict:
     """``fn()`` (a dp5 solve) and its RHS-only limit timed in pairs, next to each other.
 
     Each pair times one call of ``fn`` and, right before or after it (the order alternates), as many
-    ``kernel.rhs`` calls in a compiled loop as that solve made (over ``states``); with ``arithmetic``
-    (:func:`arithmetic_run`), its attempts' arithmetic without RHS calls as well. The ratio of a pair
-    shares the machine's state; the host's speed can drift by tens of percent within a minute, so
-    a limit timed at another moment than the call would not. Returns the medians over the pairs of
-    the call's time, its integration's own time (``stats.wall_time``), the limit's time, the two
-    ratios, the quartiles of the whole call's ratio, and the arithmetic's time and ratio to the limit.
+    ``kernel.rhs`` calls in a compiled loop as that solve made (over ``states``); with ``attempts_of``
+    (:func:`attempt_runs`), as many attempts without bookkeeping and their arithmetic alone as well. The
+    ratio of a pair shares the machine's state; the host's speed can drift by tens of percent within a
+    minute, so a limit timed at another moment than the call would not. Returns the medians over the
+    pairs of the call's time, its integration's own time (``stats.wall_time``), the limit's time, the
+    ratios to the limit, and the quartiles of the whole call's ratio.
     """
     st = fn().stats
     nrhs, attempts = st.nrhs, st.nsteps + st.nreject
     run = rhs_loop(P, states)
     run(nrhs)
-    call, own, lim, ari = [], [], [], []
-    parts = ["call", "limit"] + (["arithmetic"] if arithmetic is not None else [])
+    parts = {"limit": lambda: run(nrhs)}
+    for name, f in (attempts_of or {}).items():
+        parts[name] = (lambda f=f: f(attempts))
+    times = {k: [] for k in ("call", "own", *parts)}
+    order = ["call", *parts]
     for r in range(repeats):
-        for part in (parts if r % 2 == 0 else parts[::-1]):
+        for part in (order if r % 2 == 0 else order[::-1]):
             t0 = time.perf_counter()
             if part == "call":
                 res = fn()
-                call.append(time.perf_counter() - t0)
-                own.append(res.stats.wall_time)
-            elif part == "limit":
-                run(nrhs)
-                lim.append(time.perf_counter() - t0)
+                times["call"].append(time.perf_counter() - t0)
+                times["own"].append(res.stats.wall_time)
             else:
-                arithmetic(attempts)
-                ari.append(time.perf_counter() - t0)
-    ratio = [c / q for c, q in zip(call, lim)]
-    ratio_own = [o / q for o, q in zip(own, lim)]
-    q1, _, q3 = statistics.quantiles(ratio, n=4) if len(ratio) > 1 else (ratio[0],) * 3
-    out = {"nrhs": nrhs, "attempts": attempts, "call": statistics.median(call), "own": statistics.median(own),
-           "limit": statistics.median(lim), "ratio": statistics.median(ratio),
-           "ratio_own": statistics.median(ratio_own), "q1": q1, "q3": q3}
-    if ari:
-        out["arithmetic"] = statistics.median(ari)
-        out["ratio_arithmetic"] = statistics.median([a / q for a, q in zip(ari, lim)])
+                parts[part]()
+                times[part].append(time.perf_counter() - t0)
+    ratios = {k: [a / q for a, q in zip(v, times["limit"])] for k, v in times.items() if k != "limit"}
+    q1, _, q3 = statistics.quantiles(ratios["call"], n=4) if repeats > 1 else (ratios["call"][0],) * 3
+    out = {"nrhs": nrhs, "attempts": attempts, "q1": q1, "q3": q3}
+    out.update({k: statistics.median(v) for k, v in times.items()})
+    out.update({f"ratio_{k}": statistics.median(v) for k, v in ratios.items()})
     return out
 
 
@@ -338,8 +335,8 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
             if key in fns:
                 st = labels[key][2][2].stats
                 h = (scene.t_end - scene.t_start) / st.nsteps          # the run's mean step
-                arith = arithmetic_run(scene, P, states[states.shape[0] // 2], labels[key][1], h)
-                pairs[key] = paired_limit(fns[key], P, states, n_pairs, arith)
+                runs = attempt_runs(scene, P, states[states.shape[0] // 2], labels[key][1], h)
+                pairs[key] = paired_limit(fns[key], P, states, n_pairs, runs)
     pairs.update({k: pairs[v] for k, v in same.items() if v in pairs})
     say(f"\n  one kernel.rhs call in a compiled loop: {1e9 * c_rhs:.0f} ns (median over the run's output states, "
         "timed alone)")
@@ -351,7 +348,7 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
             say(f"  P1 {tag}: DOP853 script / dp5 = {ratio:.1f}x (target >= 40x: {verdict})")
         if k_dp in pairs:
             pr = pairs[k_dp]
-            nrhs, lim, ratio = pr["nrhs"], pr["limit"], pr["ratio"]
+            nrhs, lim, ratio = pr["nrhs"], pr["limit"], pr["ratio_call"]
             say(f"  P1 {tag}: dp5 / RHS-only limit = {ratio:.2f}x, quartiles {pr['q1']:.2f}-{pr['q3']:.2f} over "
                 f"{n_pairs} pairs (target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
             say(f"       (a pair: one whole dp5 call, {pr['call']:.4f} s median, and its {nrhs} RHS calls "
@@ -363,12 +360,15 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 f"of the loop {1e6 * (pr['own'] - lim) / attempts:.2f} us; outside the loop (Python set-up and "
                 f"results) {1e3 * (pr['call'] - pr['own']):.2f} ms a call")
             if "arithmetic" in pr:
-                ra = pr["ratio_arithmetic"]
+                ra, ri = pr["ratio_arithmetic"], pr["ratio_in_place"]
                 per = 1e6 * pr["arithmetic"] / attempts
                 say(f"       of the rest, the attempts' own arithmetic (stage states, solution, error norm, "
                     f"controller; _dopri.attempt_arithmetic, the loop's source, in the same pairs): {per:.2f} us an "
-                    f"attempt, {ra:.2f}x the limit: no loop that takes these steps with these numbers is below "
-                    f"{1 + ra:.2f}x")
+                    f"attempt, {ra:.2f}x the limit: the RHS calls and it, timed apart, sum to {1 + ra:.2f}x")
+                say(f"       the same attempts whole, without the loop's bookkeeping (_dopri.attempts_in_place, in "
+                    f"the same pairs): {1e6 * pr['in_place'] / attempts:.2f} us an attempt, {ri:.2f}x the limit: "
+                    f"{ri - 1 - ra:+.2f}x is what chaining them costs (each RHS call waits for the stage state "
+                    f"before it, each stage state for the call before it; calls timed back to back overlap)")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)

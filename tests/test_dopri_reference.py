@@ -256,3 +256,31 @@ def test_the_benchmarks_attempt_arithmetic_is_the_loops(container_scene):
     np.testing.assert_array_equal(w.edge, edge)      # every stage state, at the chain's two ends
     np.testing.assert_array_equal(w.s, s)
     np.testing.assert_array_equal(w.n, n)
+
+
+def test_attempts_in_place_are_the_loops_attempts(container_scene):
+    """``attempts_in_place`` (the benchmarks' loop without its bookkeeping) makes the loop's attempt: the same
+    stages, 5th-order solution and error norm as the stage sequence and the norm, to the bit, whatever the
+    number of attempts (the state does not move), and leaves the work's step state alone."""
+    from chainode.solvers import _dopri
+
+    rtol = 1e-7
+    P = container_scene.kernel_params()
+    y0 = container_scene.initial_state()
+    atol = resolve_atol(container_scene, rtol, None)
+    w = _dopri.new_work(y0, container_scene.t_start, container_scene.t_end, 0.0, container_scene.t_end)
+    with subnormals_flushed():
+        h = _dopri.initial_step(w, rtol, atol, P)
+        M = P.inv_mass.shape[0]
+        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
+        err = _dopri._error_norm(w.y, w.k1, w.y_new, w.k[5], w, h, rtol, atol, 0, y0.size, 1.0, y0.size)
+        k, yn, s, n = w.k.copy(), w.y_new.copy(), w.s.copy(), w.n.copy()
+        w.k[:] = np.nan
+        w.y_new[:] = np.nan
+        got = _dopri.attempts_in_place(w, h, rtol, atol, P, 3)
+    assert got == err and 0.0 < err
+    np.testing.assert_array_equal(w.k, k)
+    np.testing.assert_array_equal(w.y_new, yn)
+    np.testing.assert_array_equal(w.y, y0)
+    np.testing.assert_array_equal(w.s, s)
+    np.testing.assert_array_equal(w.n, n)

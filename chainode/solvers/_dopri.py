@@ -46,7 +46,7 @@ from .. import _rows, kernel
 from .._jit import borrowed, njit, njit_inline, njit_numpy_errors
 
 __all__ = ["DP5Work", "new_work", "work_vectors", "aligned_zeros", "ALIGN", "initial_step", "advance",
-           "attempt_arithmetic",
+           "attempt_arithmetic", "attempts_in_place",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
 
@@ -590,6 +590,33 @@ def attempt_arithmetic(w, h, rtol, atol, n_attempts):
         edge[5, 0], edge[5, 1] = ys[a], ys[b]
         _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1)
         edge[6, 0], edge[6, 1] = yn[a], yn[b]
+        err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
+        _control_inline(s, cnt, h, err)
+    return err
+
+
+@_jit
+def attempts_in_place(w, h, rtol, atol, P, n_attempts):
+    """``n_attempts`` whole step attempts of size ``h`` (s) from the work's state, none of them taken.
+
+    Each is an attempt of :func:`advance` over the whole chain, from the same inlined source (the stage
+    sequence with its 6 RHS calls, the error norm, the controller on a copy of ``w.s`` and ``w.n``),
+    without the loop's bookkeeping: no step is taken, no output written, the state does not move. The
+    benchmarks time it beside :func:`attempt_arithmetic` and the RHS calls alone: each RHS call here
+    waits for the stage state before it, and each stage state for the RHS call before it, which RHS
+    calls timed back to back do not. ``w.k``, ``w.y_new``, ``w.y_stage`` and ``w.edge`` are overwritten;
+    returns the last error norm.
+    """
+    w, P = borrowed(w), borrowed(P)
+    atol = borrowed(atol)
+    y, k1, yn, ys, kk = w.y, w.k1, w.y_new, w.y_stage, w.k
+    f2, f3, f4, f5, f6, k7 = kk[0], kk[1], kk[2], kk[3], kk[4], kk[5]
+    s, cnt = w.s.copy(), w.n.copy()
+    M = P.inv_mass.shape[0]
+    n = y.shape[0]
+    err = 0.0
+    for _ in range(n_attempts):
+        _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, w.edge, cnt, h, P, 0, M, 0, M - 1, 0)
         err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
         _control_inline(s, cnt, h, err)
     return err
