@@ -688,3 +688,42 @@ def test_what_a_block_write_needs_is_loaded_once_per_process(monkeypatch):
     writer.load_write_modules()
     writer.load_write_modules()
     assert len(calls) == 1 and writer._LOADED == [True]
+
+
+def test_the_pools_block_tasks_do_not_carry_the_sweeps_spec(tmp_path, monkeypatch):
+    # the spec and its configuration text reach each worker once, when it starts: a block's task names them,
+    # so it does not grow with the sweep's points (an explicit list of points here: the spec grows with it)
+    import pickle
+    from concurrent.futures import ProcessPoolExecutor
+
+    from chainode.encoding import read_netcdf
+    from chainode.sweeps import writer
+    from chainode.sweeps.store import sweep_text
+
+    handed = []
+    original = ProcessPoolExecutor.submit
+
+    def spy(self, fn, /, *args, **kwargs):
+        if fn is writer.write_content:
+            handed.append((args[0], len(pickle.dumps(args[0]))))
+        return original(self, fn, *args, **kwargs)
+
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 0)
+    monkeypatch.setattr(ProcessPoolExecutor, "submit", spy)
+    sizes = {}
+    for n in (300, 1200):
+        handed.clear()
+        lams = np.geomspace(1, 8, n)
+        spec = SweepSpec(base=BASE, points=[{"lam": float(v)} for v in lams], block_size=100, verify=0.0)
+        r = sweep(spec, tmp_path / f"pool{n}", workers=2, progress=False)
+        assert r.complete and (r.solved, r.rescaled) == (1, n - 1)
+        assert len(handed) >= 2
+        for content, _ in handed:
+            assert content.spec is None and content.sweep_json is None and content.shared
+            block = read_netcdf(tmp_path / f"pool{n}" / f"block_{content.block:06d}.nc")
+            assert block.attrs["sweep_json"] == sweep_text(spec)     # the workers wrote the sweep's own text
+        np.testing.assert_array_equal(open_sweep(tmp_path / f"pool{n}")["lam"].values, lams)
+        sizes[n] = (max(size for _, size in handed), len(pickle.dumps(spec)) + len(sweep_text(spec)))
+    (task_small, spec_small), (task_big, spec_big) = sizes[300], sizes[1200]
+    assert spec_big - spec_small > 900 * 20              # the spec grows by tens of bytes a point ...
+    assert task_big - task_small < (spec_big - spec_small) / 10    # ... a block's task does not

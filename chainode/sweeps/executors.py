@@ -163,9 +163,22 @@ def _dask_threads(client: Any) -> int:
     return max(1, sum(w.get("nthreads", 1) for w in workers))
 
 
+def _start_worker(parent: int, setup=None, setup_args: tuple = ()) -> None:
+    """Pool worker initializer: :func:`_die_with_parent`, then ``setup(*setup_args)`` if given."""
+    _die_with_parent(parent)
+    if setup is not None:
+        setup(*setup_args)
+
+
 @contextmanager
-def executor_for(executor: Executor | None, workers: int | None, scheduler: str | None, local_dask: bool):
-    """Yield ``(executor, n_workers)``; shut down what this function started."""
+def executor_for(executor: Executor | None, workers: int | None, scheduler: str | None, local_dask: bool,
+                 worker_setup: tuple | None = None):
+    """Yield ``(executor, n_workers)``; shut down what this function started.
+
+    ``worker_setup``: ``(function, args)`` that each worker of a local process pool started here calls
+    once, when it starts (with the fork start method its arguments are inherited, not pickled): what
+    every task of a sweep would otherwise carry.
+    """
     given = sum([executor is not None, scheduler is not None, bool(local_dask)])
     if given > 1:
         raise InputError("executor: give at most one of executor, scheduler and local_dask")
@@ -191,7 +204,7 @@ def executor_for(executor: Executor | None, workers: int | None, scheduler: str 
     if n == 1:
         yield _InlineExecutor(), 1
         return
-    pool = ProcessPoolExecutor(max_workers=n, initializer=_die_with_parent, initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(max_workers=n, initializer=_start_worker, initargs=(os.getpid(), *(worker_setup or ())))
     try:
         yield pool, n
     except BaseException:                    # Ctrl-C or an error: do not wait for the points in flight

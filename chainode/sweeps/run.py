@@ -10,6 +10,7 @@ import gc
 import os
 import sys
 import time
+import uuid
 from collections.abc import Callable, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import ExitStack, contextmanager
@@ -402,14 +403,17 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         if jobs and local and workers != 1 and len(todo) > 1:
             load_write_modules()              # before the pool's workers are forked: they inherit it
         if jobs:
-            with executor_for(executor, workers, scheduler, local_dask) as (ex, n_workers), ExitStack() as stack:
+            token = f"sweep-{os.getpid()}-{uuid.uuid4().hex}"     # the spec, handed once to each worker
+            setup = (writer_module.share, (token, spec, spec_json)) if local else None
+            with executor_for(executor, workers, scheduler, local_dask, setup) as (ex, n_workers), \
+                    ExitStack() as stack:
                 # Start the workers and load the compiled code in them before anything else runs here
                 # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
                 with _frozen_heap(local):
                     warm = [ex.submit(warm_up_all, methods) for _ in range(n_workers)]
                 # a pool this sweep started writes the blocks that are complete together (see .writer)
                 pool = ex if local and isinstance(ex, ProcessPoolExecutor) else None
-                writer = BlockWriter(pool, n_workers, block_written, timings)
+                writer = BlockWriter(pool, n_workers, block_written, timings, shared=token if pool else None)
                 if single and pool is not None and not split_single:
                     ex = _InlineExecutor()    # the one task here, while the workers start; they write its blocks
                 else:

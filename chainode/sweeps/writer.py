@@ -13,8 +13,11 @@ file system), :class:`BlockWriter` hands the writes to the pool's workers, at mo
 rescaled points, the representative's solution at the times they sample
 (:class:`~chainode.sweeps.symmetry.GroupPart`); the worker rescales them and builds the
 block's dataset itself, so the parent hands over a few kB instead of the block's arrays and
-the rescaling is shared by the workers too. On an executor given by the caller or a Dask
-cluster, whose workers may not see the output folder, the parent writes every block.
+the rescaling is shared by the workers too. The sweep's specification and its configuration text,
+which every block's dataset reads, are handed to each worker once, when the pool starts it
+(:func:`share`): a block's task does not carry them, so it stays small however many points the
+sweep has. On an executor given by the caller or a Dask cluster, whose workers may not see the
+output folder, the parent writes every block.
 
 A write that fails in a worker leaves no file (the writer is atomic: the temporary file is
 removed, the target left as it was); the writer then waits for the other writes in flight
@@ -27,6 +30,7 @@ cancels the others.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
@@ -42,7 +46,7 @@ from .symmetry import GroupPart
 from .worker import Layout
 
 __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", "BlockWriter", "load_write_modules",
-           "write_content"]
+           "share", "write_content"]
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
 #: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
@@ -55,6 +59,18 @@ WRITES_IN_FLIGHT_PER_WORKER = 2
 
 
 _LOADED: list[bool] = []
+
+#: What the sweeps running here handed to this process once (:func:`share`): ``token -> (spec, sweep_json)``.
+_SHARED: dict[str, tuple[SweepSpec, str | None]] = {}
+
+
+def share(token: str, spec: SweepSpec, sweep_json: str | None) -> None:
+    """Keep a sweep's ``spec`` and configuration text in this process under ``token``.
+
+    A pool worker's initializer calls it (:func:`chainode.sweeps.executors.executor_for`); the block contents
+    handed to that pool then name the token instead of carrying both (:class:`BlockWriter`).
+    """
+    _SHARED[token] = (spec, sweep_json)
 
 
 def load_write_modules() -> None:
@@ -102,24 +118,37 @@ class BlockContent:
         The block's other points: members of groups of images, rescaled when the block is written.
     sweep_json : str, optional
         The configuration's text as the block files hold it (made once for the whole sweep).
+    shared : str, optional
+        The token under which the process that builds the dataset keeps ``spec`` and ``sweep_json``
+        (:func:`share`); both are then None here.
     """
 
-    spec: SweepSpec
+    spec: SweepSpec | None
     block: int
     layout: Layout
     swept: dict[str, np.ndarray]
     ready: dict[int, dict]
     parts: tuple[GroupPart, ...] = ()
     sweep_json: str | None = None
+    shared: str | None = None
 
     def dataset(self):
         """The block's dataset (:func:`~chainode.sweeps.store.block_dataset`), its rescaled points made now."""
+        spec, sweep_json = self.spec, self.sweep_json
+        if self.shared is not None:
+            if self.shared not in _SHARED:
+                raise RuntimeError(f"sweeps: block {self.block} names the sweep {self.shared!r}, which was not "
+                                   "handed to this process (chainode.sweeps.writer.share)")
+            spec, sweep_json = _SHARED[self.shared]
         records = dict(self.ready)
         for part in self.parts:
             records.update(part.records())
-        points = self.spec.block_points(self.block)
-        return block_dataset(self.spec, self.block, self.layout, [records[i] for i in points], self.swept,
-                             self.sweep_json)
+        points = spec.block_points(self.block)
+        return block_dataset(spec, self.block, self.layout, [records[i] for i in points], self.swept, sweep_json)
+
+    def without_spec(self, token: str) -> "BlockContent":
+        """This content for a process that keeps its spec and configuration text under ``token`` (:func:`share`)."""
+        return dataclasses.replace(self, spec=None, sweep_json=None, shared=token)
 
 
 def write_content(content: BlockContent, path: Path) -> None:
@@ -142,11 +171,15 @@ class BlockWriter:
     timings : dict
         Its ``'writing'`` entry is increased by the parent's wall time spent writing or
         waiting for the pool's writes to finish (s).
+    shared : str, optional
+        The token under which the pool's workers keep the sweep's spec and configuration text
+        (:func:`share`, called as they start): the contents handed to them then leave both out.
     """
 
     def __init__(self, pool: Executor | None, n_workers: int, on_written: Callable[[int], None],
-                 timings: dict) -> None:
+                 timings: dict, shared: str | None = None) -> None:
         self.pool = pool
+        self.shared = shared
         self.limit = max(1, WRITES_IN_FLIGHT_PER_WORKER * max(1, int(n_workers)))
         self.on_written = on_written
         self.timings = timings
@@ -163,6 +196,8 @@ class BlockWriter:
             return
         while len(self.pending) >= self.limit:
             self._collect(wait(list(self.pending), return_when=FIRST_COMPLETED)[0])
+        if self.shared is not None:
+            content = content.without_spec(self.shared)
         self.pending[self.pool.submit(write_content, content, path)] = (block, path)
         self.timings["writing"] += time.perf_counter() - t
 
