@@ -218,8 +218,13 @@ class Recorder:
             parts += [self.cidx, self.cidx + 1]
         if "sensor" in q:
             parts += [np.maximum(self.idx - 1, 0), np.minimum(self.idx + 1, M - 1)]
-        beads = np.unique(np.concatenate(parts).astype(np.int64))
+        idx = self.idx
+        if len(parts) == 2 and (idx.size < 2 or bool(np.all(idx[1:] > idx[:-1]))):     # parts: (none, idx)
+            beads = idx.astype(np.int64)           # the recorded beads alone, in order: their own unique sort
+        else:
+            beads = np.unique(np.concatenate(parts).astype(np.int64))
         self._beads = beads
+        self._idx_cols = (self._columns(self.idx, 0), self._columns(self.idx, 1))   # read by every record_rows
         t = self.max_overlap
         plan = _rows.new_plan(beads, None if t is None else t[0], (np.nan, np.nan) if t is None else (t[1], t[2]),
                               sensor="sensor" in q, work=self.dissipated is not None, scratch=scratch)
@@ -232,10 +237,14 @@ class Recorder:
 
         A run of consecutive beads (every bead of the chain, by default) is a strided view of ``R``, not a
         gathered copy."""
+        return R[:, self._columns(beads, slot)]
+
+    def _columns(self, beads: np.ndarray, slot: int):
+        """The row columns of :meth:`_xs`: a slice for a run of consecutive beads, else their indices."""
         cols = 2 * np.searchsorted(self._beads, beads) + slot
         if cols.size > 1 and np.all(np.diff(cols) == 2):
-            return R[:, cols[0]:cols[-1] + 1:2]
-        return R[:, cols]
+            return slice(int(cols[0]), int(cols[-1]) + 1, 2)
+        return cols
 
     def _overlaps(self, R: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Overlaps (m) of the bead–bead contacts ``c`` (0-based) in rows ``R``: the arithmetic of
@@ -256,9 +265,9 @@ class Recorder:
         M = P.inv_mass.shape[0]
         col = 2 * self._beads.size
         if self.displacement is not None:
-            self.displacement[rows] = self._xs(R, self.idx)
+            self.displacement[rows] = R[:, self._idx_cols[0]]
         if self.velocity is not None:
-            self.velocity[rows] = self._xs(R, self.idx, 1)
+            self.velocity[rows] = R[:, self._idx_cols[1]]
         c = self.cidx
         d = self._overlaps(R, c) if self.overlap is not None or self.force is not None else None
         if self.overlap is not None:

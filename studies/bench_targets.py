@@ -71,26 +71,16 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def round_robin(fns: dict, repeats: int, inner: dict | None = None) -> dict:
-    """Median wall time of each callable, timed in turns (one warm-up each).
-
-    With ``inner``, also the median of ``stats.wall_time`` of the results that have one
-    (a chainode solve's own time, without the call's set-up and result building) goes to
-    ``inner[key]``.
-    """
+def round_robin(fns: dict, repeats: int) -> dict:
+    """Median wall time of each callable, timed in turns (one warm-up each)."""
     for fn in fns.values():
         fn()
     times = {k: [] for k in fns}
-    walls = {k: [] for k in fns}
     for _ in range(repeats):
         for k, fn in fns.items():
             t0 = time.perf_counter()
-            res = fn()
+            fn()
             times[k].append(time.perf_counter() - t0)
-            if hasattr(res, "stats"):
-                walls[k].append(res.stats.wall_time)
-    if inner is not None:
-        inner.update({k: statistics.median(v) for k, v in walls.items() if v})
     return {k: statistics.median(v) for k, v in times.items()}
 
 
@@ -168,6 +158,43 @@ def rhs_loop(P, states):
     return lambda n: loop(Y, out, P, n)
 
 
+def step_states(scene: cn.Scene, rtol: float, nsteps: int) -> np.ndarray:
+    """The state at the start of every accepted step of the dp5 run at ``rtol`` (``nsteps`` steps), shape
+    ``(nsteps, 2M)``.
+
+    The compiled loop (:func:`chainode.solvers._dopri.advance`, set up as ``dp5`` sets it up) is
+    resumed one accepted step at a time (``max_num_steps`` raised by one each call), which takes the
+    run's own steps: the step sizes do not depend on the output times. These are the states the run's
+    RHS calls are made near (its stage states lie within one step of them), weighted as its steps are;
+    the output states sample the run uniformly in time instead.
+    """
+    from chainode.solvers import _dopri, compiled
+    from chainode.solvers.api import resolve_tolerance
+    from chainode.trajectory import Recorder
+
+    P = scene.kernel_params()
+    atol = compiled._tolerance(resolve_tolerance(scene, rtol, None), P).expand()
+    rec = Recorder(scene, P)
+    plan = rec.row_plan(kernel.state_size(P))
+    t_end = np.array([scene.t_end])
+    y0 = compiled._initial(scene, P, False)
+    w = _dopri.new_work(y0, scene.t_start, scene.t_end, 0.0, scene.t_end - scene.t_start)
+    out = np.empty((nsteps, y0.size))
+    with subnormals_flushed():
+        w.s[_dopri.H] = _dopri.initial_step(w, rtol, atol, P)
+        Yout = compiled._buffer(1, kernel.state_size(P), rec)
+        for k in range(nsteps):
+            out[k] = w.y
+            status, _ = _dopri.advance(w, t_end, 0, Yout, rtol, atol, k + 1, P, plan)
+            if status == _dopri.SUCCESS and k + 1 < nsteps:
+                raise RuntimeError(f"bench_targets: the run resumed step by step ended after {k + 1} steps, "
+                                   f"not {nsteps}")
+    if int(w.n[_dopri.NSTEPS]) != nsteps:
+        raise RuntimeError(f"bench_targets: the run resumed step by step took {int(w.n[_dopri.NSTEPS])} steps, "
+                           f"not the run's {nsteps}")
+    return out
+
+
 def rhs_cost(P, states, repeats: int) -> float:
     """Median cost (s) of one ``kernel.rhs`` call in a compiled loop, averaged over ``states``."""
     run = rhs_loop(P, states)
@@ -179,19 +206,22 @@ def attempt_runs(scene, P, state, rtol, h) -> dict:
     """Callables ``run(n)`` of ``n`` attempts of the dp5 loop at ``state`` with a step ``h`` (s), none taken:
     ``"in_place"`` whole attempts without the loop's bookkeeping
     (:func:`chainode.solvers._dopri.attempts_in_place`), ``"arithmetic"`` their vector arithmetic without the
-    RHS calls (:func:`chainode.solvers._dopri.attempt_arithmetic`)."""
+    RHS calls (:func:`chainode.solvers._dopri.attempt_arithmetic`), ``"limit_here"`` their 6 RHS calls each
+    at that state, back to back (the RHS-only limit of those attempts)."""
     from chainode.solvers import _dopri
 
     atol = resolve_atol(scene, rtol, None)
     w = _dopri.new_work(np.ascontiguousarray(state), scene.t_start, scene.t_end, 0.0, scene.t_end)
     _dopri.initial_step(w, rtol, atol, P)
     _dopri.attempts_in_place(w, h, rtol, atol, P, 1)
-    _dopri.attempt_arithmetic(w, h, rtol, atol, 1)
+    _dopri.attempt_arithmetic(w, h, rtol, atol, P, 1)
+    here = rhs_loop(P, np.ascontiguousarray(state)[None, :])
     return {"in_place": lambda n: _dopri.attempts_in_place(w, h, rtol, atol, P, n),
-            "arithmetic": lambda n: _dopri.attempt_arithmetic(w, h, rtol, atol, n)}
+            "arithmetic": lambda n: _dopri.attempt_arithmetic(w, h, rtol, atol, P, n),
+            "limit_here": lambda n: here(6 * n)}
 
 
-def paired_limit(fn, P, states, repeats: int, attempts_of=None) -> dict:
+def paired_limit(fn, P, states, repeats: int, attempts_of=None, steps=None) -> dict:
     """``fn()`` (a dp5 solve) and its RHS-only limit timed in pairs, next to each other.
 
     Each pair times one call of ``fn`` and, right before or after it (the order alternates), as many
@@ -200,13 +230,22 @@ def paired_limit(fn, P, states, repeats: int, attempts_of=None) -> dict:
     ratio of a pair shares the machine's state; the host's speed can drift by tens of percent within a
     minute, so a limit timed at another moment than the call would not. Returns the medians over the
     pairs of the call's time, its integration's own time (``stats.wall_time``), the limit's time, the
-    ratios to the limit, and the quartiles of the whole call's ratio.
+    ratios to the limit, the quartiles of the whole call's ratio, the rest of the loop (integration
+    less limit) and the Python around it (call less integration), each the median of the pairs'
+    differences, and what chaining an attempt's parts costs (whole attempts less their RHS calls at
+    the same state and their arithmetic, also as a ratio to those RHS calls).
     """
     st = fn().stats
     nrhs, attempts = st.nrhs, st.nsteps + st.nreject
+    if nrhs == 0 or attempts == 0:
+        raise RuntimeError(f"bench_targets: the dp5 run took no step ({st.nsteps} steps, {nrhs} RHS calls): there "
+                           "is no RHS-only limit to time")
     run = rhs_loop(P, states)
     run(nrhs)
     parts = {"limit": lambda: run(nrhs)}
+    if steps is not None:                       # the same calls at the states the run steps through
+        run_steps = rhs_loop(P, steps)
+        parts["limit_steps"] = lambda: run_steps(nrhs)
     for name, f in (attempts_of or {}).items():
         parts[name] = (lambda f=f: f(attempts))
     times = {k: [] for k in ("call", "own", *parts)}
@@ -222,10 +261,26 @@ def paired_limit(fn, P, states, repeats: int, attempts_of=None) -> dict:
                 parts[part]()
                 times[part].append(time.perf_counter() - t0)
     ratios = {k: [a / q for a, q in zip(v, times["limit"])] for k, v in times.items() if k != "limit"}
-    q1, _, q3 = statistics.quantiles(ratios["call"], n=4) if repeats > 1 else (ratios["call"][0],) * 3
+    if steps is not None:
+        ratios["steps_call"] = [c / q for c, q in zip(times["call"], times["limit_steps"])]
+        ratios["steps_own"] = [o / q for o, q in zip(times["own"], times["limit_steps"])]
+    def quartiles(v):
+        return statistics.quantiles(v, n=4)[::2] if len(v) > 1 else [v[0]] * 2
+
+    q1, q3 = quartiles(ratios["call"])
     out = {"nrhs": nrhs, "attempts": attempts, "q1": q1, "q3": q3}
+    if steps is not None:
+        out["steps_q1"], out["steps_q3"] = quartiles(ratios["steps_call"])
     out.update({k: statistics.median(v) for k, v in times.items()})
     out.update({f"ratio_{k}": statistics.median(v) for k, v in ratios.items()})
+    out["rest"] = statistics.median(o - q for o, q in zip(times["own"], times["limit"]))    # within each pair
+    out["python"] = statistics.median(c - o for c, o in zip(times["call"], times["own"]))
+    if "in_place" in times:          # what chaining costs: the attempts whole less their parts, at one state
+        out["chaining"] = statistics.median(a - q - b for a, q, b in zip(times["in_place"], times["limit_here"],
+                                                                          times["arithmetic"]))
+        out["ratio_chaining"] = statistics.median(c / q for c, q in zip(
+            (a - q - b for a, q, b in zip(times["in_place"], times["limit_here"], times["arithmetic"])),
+            times["limit_here"]))
     return out
 
 
@@ -312,11 +367,9 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 fns[key] = (lambda r=r: script(r))
             else:
                 fns[key] = (lambda r=r, m=name: solve_quiet(scene, m, r))
-    inner = {}
     with subnormals_flushed():                      # as inside the compiled loops (numpy unaffected)
-        med = round_robin(fns, repeats, inner)
+        med = round_robin(fns, repeats)
     med.update({k: med[v] for k, v in same.items()})
-    inner.update({k: inner[v] for k, v in same.items() if v in inner})
     say(f"\n  {'run':20s} {'rtol':>9s} {'error':>9s} {'RHS calls':>10s} {'median s':>9s}")
     for key, t in med.items():
         name, r, (_, e, res) = labels[key]
@@ -334,9 +387,10 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
         for key in ("dp5 best", "dp5 safe"):
             if key in fns:
                 st = labels[key][2][2].stats
-                h = (scene.t_end - scene.t_start) / st.nsteps          # the run's mean step
+                h = (scene.t_end - scene.t_start) / max(st.nsteps, 1)  # the run's mean step
                 runs = attempt_runs(scene, P, states[states.shape[0] // 2], labels[key][1], h)
-                pairs[key] = paired_limit(fns[key], P, states, n_pairs, runs)
+                steps = step_states(scene, labels[key][1], st.nsteps)
+                pairs[key] = paired_limit(fns[key], P, states, n_pairs, runs, steps)
     pairs.update({k: pairs[v] for k, v in same.items() if v in pairs})
     say(f"\n  one kernel.rhs call in a compiled loop: {1e9 * c_rhs:.0f} ns (median over the run's output states, "
         "timed alone)")
@@ -355,20 +409,30 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
                 f"in a compiled loop, {lim:.4f} s median ({1e9 * lim / nrhs:.0f} ns a call), timed next to each other)")
             say(f"       (its integration alone, stats.wall_time {pr['own']:.4f} s: {pr['ratio_own']:.2f}x the limit; "
                 "the whole call is what the target counts)")
+            if "limit_steps" in pr:
+                ls = pr["limit_steps"]
+                say(f"  P1 {tag}: the same RHS calls at the states the run steps through (the start of each of its "
+                    f"{len(pr.get('steps', ())) or labels[k_dp][2][2].stats.nsteps} accepted steps, weighted as its "
+                    f"steps are; the output states sample it uniformly in time): {ls:.4f} s median "
+                    f"({1e9 * ls / nrhs:.0f} ns a call); dp5 / that limit = {pr['ratio_steps_call']:.2f}x, quartiles "
+                    f"{pr['steps_q1']:.2f}-{pr['steps_q3']:.2f} (integration alone {pr['ratio_steps_own']:.2f}x)")
             attempts = pr["attempts"]
             say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
-                f"of the loop {1e6 * (pr['own'] - lim) / attempts:.2f} us; outside the loop (Python set-up and "
-                f"results) {1e3 * (pr['call'] - pr['own']):.2f} ms a call")
+                f"of the loop {1e6 * pr['rest'] / attempts:.2f} us; outside the loop (Python set-up and results) "
+                f"{1e3 * pr['python']:.2f} ms a call")
             if "arithmetic" in pr:
-                ra, ri = pr["ratio_arithmetic"], pr["ratio_in_place"]
+                ra = pr["ratio_arithmetic"]
                 per = 1e6 * pr["arithmetic"] / attempts
                 say(f"       of the rest, the attempts' own arithmetic (stage states, solution, error norm, "
                     f"controller; _dopri.attempt_arithmetic, the loop's source, in the same pairs): {per:.2f} us an "
                     f"attempt, {ra:.2f}x the limit: the RHS calls and it, timed apart, sum to {1 + ra:.2f}x")
-                say(f"       the same attempts whole, without the loop's bookkeeping (_dopri.attempts_in_place, in "
-                    f"the same pairs): {1e6 * pr['in_place'] / attempts:.2f} us an attempt, {ri:.2f}x the limit: "
-                    f"{ri - 1 - ra:+.2f}x is what chaining them costs (each RHS call waits for the stage state "
-                    f"before it, each stage state for the call before it; calls timed back to back overlap)")
+                say(f"       the same attempts whole, at the run's middle output state with its mean step, without the "
+                    f"loop's bookkeeping (_dopri.attempts_in_place, same pairs): "
+                    f"{1e6 * pr['in_place'] / attempts:.2f} us an attempt; less their RHS calls at that state "
+                    f"({1e6 * pr['limit_here'] / attempts:.2f} us) and their arithmetic: "
+                    f"{1e6 * pr['chaining'] / attempts:+.2f} us, {pr['ratio_chaining']:+.2f}x of those RHS calls, "
+                    "is what chaining them costs (each RHS call waits for the stage state before it, each stage "
+                    "state for the call before it; calls timed back to back overlap)")
     if "cvode-adams safe" in med or "cvode-adams best" in med:
         with subnormals_flushed():
             c_cb = callback_cost(P, states, repeats)

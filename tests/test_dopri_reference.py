@@ -227,11 +227,10 @@ def test_the_work_vectors_are_aligned_copies():
     assert _dopri.aligned_zeros((3, 8))[1].ctypes.data % _dopri.ALIGN == 0   # rows of 64 bytes: aligned too
 
 
-def test_the_benchmarks_attempt_arithmetic_is_the_loops(container_scene):
-    """``attempt_arithmetic`` (the benchmarks' floor: an attempt's vector passes, norm and controller
-    without RHS calls) computes what an attempt of the loop computes, to the bit: the same 5th-order
-    solution and error terms from the same stages, the same stage states (read at the chain's ends, as
-    the loop records them), the same error norm, and leaves the work's step state alone."""
+@pytest.fixture
+def one_attempt(container_scene):
+    """A work at the container's initial state after one attempt of the loop (stage sequence and norm), with
+    what that attempt left: ``(w, h, rtol, atol, P, err, k, y_new, y_stage, edge, s, n)`` (copies)."""
     from chainode.solvers import _dopri
 
     rtol = 1e-7
@@ -244,43 +243,50 @@ def test_the_benchmarks_attempt_arithmetic_is_the_loops(container_scene):
         M = P.inv_mass.shape[0]
         _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
         err = _dopri._error_norm(w.y, w.k1, w.y_new, w.k[5], w, h, rtol, atol, 0, y0.size, 1.0, y0.size)
-        yn, terms = w.y_new.copy(), w.y_stage.copy()
-        s, n, edge = w.s.copy(), w.n.copy(), w.edge.copy()
-        w.y_new[:] = np.nan
-        w.y_stage[:] = np.nan
-        w.edge[:] = np.nan
-        got = _dopri.attempt_arithmetic(w, h, rtol, atol, 3)
-    assert got == err and 0.0 < err
+    assert 0.0 < err
+    return (w, h, rtol, atol, P, err, w.k.copy(), w.y_new.copy(), w.y_stage.copy(), w.edge.copy(), w.s.copy(),
+            w.n.copy())
+
+
+def test_the_benchmarks_attempt_arithmetic_is_the_loops(one_attempt):
+    """``attempt_arithmetic`` (the benchmarks' floor: an attempt's vector passes, norm and controller
+    without RHS calls) computes what an attempt of the loop computes, to the bit: the same 5th-order
+    solution and error terms from the same stages, which it leaves as they are, the same stage states
+    (read at the chain's ends, as the loop records them), the same error norm, and leaves the work's step
+    state alone."""
+    from chainode.solvers import _dopri
+
+    w, h, rtol, atol, P, err, k, yn, terms, edge, s, n = one_attempt
+    w.y_new[:] = np.nan
+    w.y_stage[:] = np.nan
+    w.edge[:] = np.nan
+    with subnormals_flushed():
+        got = _dopri.attempt_arithmetic(w, h, rtol, atol, P, 3)
+    assert got == err
+    np.testing.assert_array_equal(w.k, k)               # the stages read, not written
     np.testing.assert_array_equal(w.y_new, yn)
     np.testing.assert_array_equal(w.y_stage, terms)
-    np.testing.assert_array_equal(w.edge, edge)      # every stage state, at the chain's two ends
+    np.testing.assert_array_equal(w.edge, edge)         # every stage state, at the chain's two ends
     np.testing.assert_array_equal(w.s, s)
     np.testing.assert_array_equal(w.n, n)
 
 
-def test_attempts_in_place_are_the_loops_attempts(container_scene):
+def test_attempts_in_place_are_the_loops_attempts(one_attempt, container_scene):
     """``attempts_in_place`` (the benchmarks' loop without its bookkeeping) makes the loop's attempt: the same
     stages, 5th-order solution and error norm as the stage sequence and the norm, to the bit, whatever the
     number of attempts (the state does not move), and leaves the work's step state alone."""
     from chainode.solvers import _dopri
 
-    rtol = 1e-7
-    P = container_scene.kernel_params()
-    y0 = container_scene.initial_state()
-    atol = resolve_atol(container_scene, rtol, None)
-    w = _dopri.new_work(y0, container_scene.t_start, container_scene.t_end, 0.0, container_scene.t_end)
+    w, h, rtol, atol, P, err, k, yn, _, edge, s, n = one_attempt
+    w.k[:] = np.nan
+    w.y_new[:] = np.nan
+    w.edge[:] = np.nan
     with subnormals_flushed():
-        h = _dopri.initial_step(w, rtol, atol, P)
-        M = P.inv_mass.shape[0]
-        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
-        err = _dopri._error_norm(w.y, w.k1, w.y_new, w.k[5], w, h, rtol, atol, 0, y0.size, 1.0, y0.size)
-        k, yn, s, n = w.k.copy(), w.y_new.copy(), w.s.copy(), w.n.copy()
-        w.k[:] = np.nan
-        w.y_new[:] = np.nan
         got = _dopri.attempts_in_place(w, h, rtol, atol, P, 3)
-    assert got == err and 0.0 < err
+    assert got == err
     np.testing.assert_array_equal(w.k, k)
     np.testing.assert_array_equal(w.y_new, yn)
-    np.testing.assert_array_equal(w.y, y0)
+    np.testing.assert_array_equal(w.edge, edge)
+    np.testing.assert_array_equal(w.y, container_scene.initial_state())
     np.testing.assert_array_equal(w.s, s)
     np.testing.assert_array_equal(w.n, n)

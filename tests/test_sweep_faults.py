@@ -281,3 +281,20 @@ def test_a_stray_file_in_the_points_folder_is_not_taken_for_a_point(tmp_path):
     (folder / POINTS_DIR / "point_12.npz").write_bytes(b"")
     journal = PointJournal(folder, "digest")
     assert journal._files == {12}
+
+
+def test_a_sweep_runs_on_a_pool_of_another_start_method(tmp_path):
+    # a fork server's workers are its children, not the sweep's (the default start method on Linux from
+    # Python 3.14): they must still see the sweep alive, and get its spec handed to them at start
+    code = textwrap.dedent(f"""
+        import multiprocessing, sys
+        multiprocessing.set_start_method("forkserver")
+        from chainode.sweeps import SweepSpec, sweep
+        spec = SweepSpec(base={{"chain": "uniform", "n_beads": 4, "t_end": 2e-5, "n_out": 5, "method": "dp5"}},
+                         grid={{"v0": [0.1, 0.2, 0.3, 0.4]}}, block_size=1)
+        r = sweep(spec, {str(tmp_path / "out")!r}, workers=2, progress=False, use_symmetry=False)
+        print(r.complete, r.computed, r.failed)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["True", "4", "0"]

@@ -303,7 +303,7 @@ def _stage_sequence(y, k1, yn, k7, w, h, P, lo, hi, c_lo, c_hi, off):
 
 
 @_jit_inline
-def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, hi, c_lo, c_hi, off):
+def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, hi, c_lo, c_hi, off, rhs=True):
     """The stage sequence on the work vectors themselves: ``ys`` (``DP5Work.y_stage``), the stages
     ``f2 .. f6`` (rows 0..4 of ``DP5Work.k``), ``edge`` and the counts ``cnt`` (``DP5Work.n``).
 
@@ -314,6 +314,9 @@ def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, h
     (:func:`chainode._jit.borrowed`): a new reference to an array (an inlined function's argument,
     the swap of the state buffers) otherwise costs an atomic increment and decrement of its count,
     about 18 of them an attempt on the container.
+
+    ``rhs`` False (a constant where it is given: the compiler drops the branches) leaves the RHS calls
+    out, the stages read as they are: the attempt's arithmetic alone (:func:`attempt_arithmetic`).
 
     The stage updates index with unsigned integers (:func:`_unsigned_range`): numba then
     needs no negative-index wrap-around and the loops vectorise, over a window starting past
@@ -328,23 +331,29 @@ def _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, edge, cnt, h, P, lo, h
     edge[0, 0], edge[0, 1] = y[a], y[b]
     _stage_state_2(ys, y, k1, h, r0, r1)
     edge[1, 0], edge[1, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, f2, P, lo, hi, c_lo, c_hi, off)
+    if rhs:
+        kernel._rhs_window(ys, f2, P, lo, hi, c_lo, c_hi, off)
     _stage_state_3(ys, y, k1, f2, h, r0, r1)
     edge[2, 0], edge[2, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, f3, P, lo, hi, c_lo, c_hi, off)
+    if rhs:
+        kernel._rhs_window(ys, f3, P, lo, hi, c_lo, c_hi, off)
     _stage_state_4(ys, y, k1, f2, f3, h, r0, r1)
     edge[3, 0], edge[3, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, f4, P, lo, hi, c_lo, c_hi, off)
+    if rhs:
+        kernel._rhs_window(ys, f4, P, lo, hi, c_lo, c_hi, off)
     _stage_state_5(ys, y, k1, f2, f3, f4, h, r0, r1)
     edge[4, 0], edge[4, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, f5, P, lo, hi, c_lo, c_hi, off)
+    if rhs:
+        kernel._rhs_window(ys, f5, P, lo, hi, c_lo, c_hi, off)
     _stage_state_6(ys, y, k1, f2, f3, f4, f5, h, r0, r1)
     edge[5, 0], edge[5, 1] = ys[a], ys[b]
-    kernel._rhs_window(ys, f6, P, lo, hi, c_lo, c_hi, off)
+    if rhs:
+        kernel._rhs_window(ys, f6, P, lo, hi, c_lo, c_hi, off)
     _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1)
     edge[6, 0], edge[6, 1] = yn[a], yn[b]
-    kernel._rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
-    cnt[NRHS] += 6
+    if rhs:
+        kernel._rhs_window(yn, k7, P, lo, hi, c_lo, c_hi, off)
+        cnt[NRHS] += 6
 
 
 # The states at which the stages are evaluated (Butcher rows 2..6), and the 5th-order solution with the
@@ -554,45 +563,19 @@ def _control(w, h, err):
 
 
 @_jit
-def attempt_arithmetic(w, h, rtol, atol, n_attempts):
+def attempt_arithmetic(w, h, rtol, atol, P, n_attempts):
     """The vector arithmetic of ``n_attempts`` step attempts of size ``h`` (s) without their RHS calls.
 
-    Each attempt makes the passes of :func:`advance`'s attempt over the whole state, from the same
-    inlined source: the five stage states, the 5th-order solution with the error vector's first
-    part, the end beads' displacements at each stage (``w.edge``), the error norm
-    (:func:`_error_norm_of`) and the controller (:func:`_control_impl`, on a copy of ``w.s`` and
-    ``w.n``), reading the stages ``w.k1``, ``w.k`` as they are. It is what an
-    attempt costs beyond its 6 RHS calls and the loop's bookkeeping: the benchmarks time it against
-    the RHS calls, as the floor of any loop that takes these steps. ``w.y_new``, ``w.y_stage`` and
-    ``w.edge`` are overwritten; returns the last error norm.
+    Each attempt is :func:`advance`'s attempt over the whole chain without its 6 RHS calls, from the same
+    inlined source (:func:`_stage_updates` with ``rhs=False``): the five stage states, the 5th-order
+    solution with the error vector's first part, the end beads' displacements at each stage
+    (``w.edge``), the error norm (:func:`_error_norm_of`) and the controller (:func:`_control_impl`,
+    on a copy of ``w.s`` and ``w.n``), reading the stages ``w.k1``, ``w.k`` as they are. It is what
+    an attempt costs beyond its RHS calls and the loop's bookkeeping: the benchmarks time it against
+    the RHS calls. ``w.y_new``, ``w.y_stage`` and ``w.edge`` are overwritten; returns the last error
+    norm.
     """
-    w = borrowed(w)
-    atol = borrowed(atol)
-    y, k1, yn, k7, ys, kk = w.y, w.k1, w.y_new, w.k[5], w.y_stage, w.k
-    f2, f3, f4, f5, f6 = kk[0], kk[1], kk[2], kk[3], kk[4]
-    s, cnt = w.s.copy(), w.n.copy()
-    n = y.shape[0]
-    P_beads = n // 2
-    r0, r1 = _unsigned_range(0, n)
-    err = 0.0
-    edge, a, b = w.edge, 0, 2 * P_beads - 2
-    for _ in range(n_attempts):
-        edge[0, 0], edge[0, 1] = y[a], y[b]
-        _stage_state_2(ys, y, k1, h, r0, r1)
-        edge[1, 0], edge[1, 1] = ys[a], ys[b]
-        _stage_state_3(ys, y, k1, f2, h, r0, r1)
-        edge[2, 0], edge[2, 1] = ys[a], ys[b]
-        _stage_state_4(ys, y, k1, f2, f3, h, r0, r1)
-        edge[3, 0], edge[3, 1] = ys[a], ys[b]
-        _stage_state_5(ys, y, k1, f2, f3, f4, h, r0, r1)
-        edge[4, 0], edge[4, 1] = ys[a], ys[b]
-        _stage_state_6(ys, y, k1, f2, f3, f4, f5, h, r0, r1)
-        edge[5, 0], edge[5, 1] = ys[a], ys[b]
-        _solution_and_error_partial(yn, ys, y, k1, f3, f4, f5, f6, h, r0, r1)
-        edge[6, 0], edge[6, 1] = yn[a], yn[b]
-        err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
-        _control_inline(s, cnt, h, err)
-    return err
+    return _attempts(w, h, rtol, atol, P, n_attempts, False)
 
 
 @_jit
@@ -607,6 +590,12 @@ def attempts_in_place(w, h, rtol, atol, P, n_attempts):
     calls timed back to back do not. ``w.k``, ``w.y_new``, ``w.y_stage`` and ``w.edge`` are overwritten;
     returns the last error norm.
     """
+    return _attempts(w, h, rtol, atol, P, n_attempts, True)
+
+
+@_jit_inline
+def _attempts(w, h, rtol, atol, P, n_attempts, rhs):
+    """The body of :func:`attempts_in_place` (``rhs`` True) and :func:`attempt_arithmetic` (False)."""
     w, P = borrowed(w), borrowed(P)
     atol = borrowed(atol)
     y, k1, yn, ys, kk = w.y, w.k1, w.y_new, w.y_stage, w.k
@@ -616,7 +605,7 @@ def attempts_in_place(w, h, rtol, atol, P, n_attempts):
     n = y.shape[0]
     err = 0.0
     for _ in range(n_attempts):
-        _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, w.edge, cnt, h, P, 0, M, 0, M - 1, 0)
+        _stage_updates(y, k1, yn, k7, ys, f2, f3, f4, f5, f6, w.edge, cnt, h, P, 0, M, 0, M - 1, 0, rhs)
         err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
         _control_inline(s, cnt, h, err)
     return err

@@ -96,14 +96,32 @@ def _die_with_parent(parent: int) -> None:
     except (OSError, AttributeError):  # pragma: no cover - not Linux
         pass
 
+    # A forked or spawned worker is the sweep's child: reparented when the sweep dies. One started by a fork
+    # server (the default start method from Python 3.14 on Linux) is the server's: the sweep is watched by its id.
+    child = os.getppid() == parent
+
+    def alive() -> bool:
+        return os.getppid() == parent if child else _process_exists(parent)
+
     def watch() -> None:                                # elsewhere (and in case): look twice a second
-        while os.getppid() == parent:
+        while alive():
             time.sleep(0.5)
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True, name="chainode-parent-watch").start()
-    if os.getppid() != parent:                          # the parent died before the prctl
+    if not _process_exists(parent):                     # the parent died before the prctl
         os._exit(1)
+
+
+def _process_exists(pid: int) -> bool:
+    """Whether a process of id ``pid`` exists (signal 0: nothing is sent)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:                             # it exists, under another user
+        return True
+    return True
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:

@@ -132,6 +132,11 @@ class BlockContent:
     sweep_json: str | None = None
     shared: str | None = None
 
+    def __post_init__(self) -> None:
+        if (self.spec is None) == (self.shared is None):
+            raise ValueError(f"sweeps: block {self.block}: give exactly one of spec (the sweep's SweepSpec) and "
+                             f"shared (the token a worker keeps it under), not {'both' if self.spec else 'neither'}")
+
     def dataset(self):
         """The block's dataset (:func:`~chainode.sweeps.store.block_dataset`), its rescaled points made now."""
         spec, sweep_json = self.spec, self.sweep_json
