@@ -8,11 +8,15 @@ P1 (reference container, M = 140, T = 2 program time units, 201 outputs, error 1
     ``dp5`` against a user's scipy ``DOP853`` script on a vectorised numpy RHS, at the
     *best* grid tolerance (the cheapest run meeting the error) and at the *safe* one (the
     loosest tolerance at which that run and every tighter one meet it); target >= 40x.
-    And ``dp5`` against its own RHS-only limit: its RHS calls times the cost of one
-    ``kernel.rhs`` call in a compiled loop (over the run's output states); target <= 1.5x. The
-    whole ``solve`` call and as many RHS calls as it made are timed in pairs, next to each other
-    (the host's speed drifts by tens of percent within a minute: a limit timed apart from the call
-    would carry that drift into the ratio); the median of the pairs' ratios and its quartiles.
+    And ``dp5`` against its own RHS-only limit: its RHS calls, made as ``kernel.rhs`` calls in a
+    compiled loop at the states the run steps through (the start of each accepted step: the run
+    resumed one step at a time); target <= 1.5x. An RHS call costs more where more contacts are
+    closed, and the steps crowd into the busy part of the run, so the output states (uniform in time)
+    would underestimate it: the ratio to that cheaper limit is printed beside. The whole ``solve``
+    call and its limit are timed in pairs, next to each other (the host's speed drifts by tens of
+    percent within a minute: a limit timed apart from the call would carry that drift into the
+    ratio); the median of the pairs' ratios and its quartiles. The rest of the loop is split into
+    the attempts' own arithmetic (``_dopri.attempt_arithmetic``) and the rest, from the loop's source.
 P3 (traverse of a uniform steel chain, beads 1, M/2, M recorded, dp5 rtol 1e-8, active window)
     M = 1e4, 1e5, 1e6, each in its own process: wall time (target <= 1.5 s at 1e5, <= 20 s
     at 1e6), cost per bead (linear in M: constant), steps, mean window, peak RSS; and the
@@ -274,6 +278,8 @@ def paired_limit(fn, P, states, repeats: int, attempts_of=None, steps=None) -> d
     out.update({k: statistics.median(v) for k, v in times.items()})
     out.update({f"ratio_{k}": statistics.median(v) for k, v in ratios.items()})
     out["rest"] = statistics.median(o - q for o, q in zip(times["own"], times["limit"]))    # within each pair
+    if steps is not None:
+        out["rest_steps"] = statistics.median(o - q for o, q in zip(times["own"], times["limit_steps"]))
     out["python"] = statistics.median(c - o for c, o in zip(times["call"], times["own"]))
     if "in_place" in times:          # what chaining costs: the attempts whole less their parts, at one state
         out["chaining"] = statistics.median(a - q - b for a, q, b in zip(times["in_place"], times["limit_here"],
@@ -403,25 +409,25 @@ def p1_and_cvode(quick: bool, repeats: int) -> None:
         if k_dp in pairs:
             pr = pairs[k_dp]
             nrhs, lim, ratio = pr["nrhs"], pr["limit"], pr["ratio_call"]
-            say(f"  P1 {tag}: dp5 / RHS-only limit = {ratio:.2f}x, quartiles {pr['q1']:.2f}-{pr['q3']:.2f} over "
-                f"{n_pairs} pairs (target <= 1.5x: {'met' if ratio <= 1.5 else 'NOT met'})")
-            say(f"       (a pair: one whole dp5 call, {pr['call']:.4f} s median, and its {nrhs} RHS calls "
-                f"in a compiled loop, {lim:.4f} s median ({1e9 * lim / nrhs:.0f} ns a call), timed next to each other)")
-            say(f"       (its integration alone, stats.wall_time {pr['own']:.4f} s: {pr['ratio_own']:.2f}x the limit; "
-                "the whole call is what the target counts)")
-            if "limit_steps" in pr:
-                ls = pr["limit_steps"]
-                say(f"  P1 {tag}: the same RHS calls at the states the run steps through (the start of each of its "
-                    f"{len(pr.get('steps', ())) or labels[k_dp][2][2].stats.nsteps} accepted steps, weighted as its "
-                    f"steps are; the output states sample it uniformly in time): {ls:.4f} s median "
-                    f"({1e9 * ls / nrhs:.0f} ns a call); dp5 / that limit = {pr['ratio_steps_call']:.2f}x, quartiles "
-                    f"{pr['steps_q1']:.2f}-{pr['steps_q3']:.2f} (integration alone {pr['ratio_steps_own']:.2f}x)")
+            ls, r_steps = pr["limit_steps"], pr["ratio_steps_call"]
+            nsteps = labels[k_dp][2][2].stats.nsteps
+            say(f"  P1 {tag}: dp5 / RHS-only limit = {r_steps:.2f}x, quartiles {pr['steps_q1']:.2f}-"
+                f"{pr['steps_q3']:.2f} over {n_pairs} pairs (target <= 1.5x: {'met' if r_steps <= 1.5 else 'NOT met'})")
+            say(f"       (a pair: one whole dp5 call, {pr['call']:.4f} s median, and its {nrhs} RHS calls in a "
+                f"compiled loop at the states the run steps through, the start of each of its {nsteps} accepted "
+                f"steps: {ls:.4f} s median, {1e9 * ls / nrhs:.0f} ns a call; timed next to each other; its "
+                f"integration alone, stats.wall_time {pr['own']:.4f} s, {pr['ratio_steps_own']:.2f}x; the whole "
+                "call is what the target counts)")
+            say(f"       (the same calls at the run's {states.shape[0]} output states instead, which sample it "
+                f"uniformly in time where its steps crowd into the busy part: {lim:.4f} s, {1e9 * lim / nrhs:.0f} ns "
+                f"a call; dp5 / that = {ratio:.2f}x, quartiles {pr['q1']:.2f}-{pr['q3']:.2f}; integration alone "
+                f"{pr['ratio_own']:.2f}x)")
             attempts = pr["attempts"]
-            say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * lim / attempts:.2f} us, the rest "
-                f"of the loop {1e6 * pr['rest'] / attempts:.2f} us; outside the loop (Python set-up and results) "
+            say(f"       per step attempt ({attempts} attempts): RHS calls {1e6 * ls / attempts:.2f} us, the rest "
+                f"of the loop {1e6 * pr['rest_steps'] / attempts:.2f} us; outside the loop (Python set-up and results) "
                 f"{1e3 * pr['python']:.2f} ms a call")
             if "arithmetic" in pr:
-                ra = pr["ratio_arithmetic"]
+                ra = pr["arithmetic"] / ls
                 per = 1e6 * pr["arithmetic"] / attempts
                 say(f"       of the rest, the attempts' own arithmetic (stage states, solution, error norm, "
                     f"controller; _dopri.attempt_arithmetic, the loop's source, in the same pairs): {per:.2f} us an "
