@@ -248,45 +248,31 @@ def one_attempt(container_scene):
             w.n.copy())
 
 
-def test_the_benchmarks_attempt_arithmetic_is_the_loops(one_attempt):
-    """``attempt_arithmetic`` (the benchmarks' floor: an attempt's vector passes, norm and controller
-    without RHS calls) computes what an attempt of the loop computes, to the bit: the same 5th-order
-    solution and error terms from the same stages, which it leaves as they are, the same stage states
-    (read at the chain's ends, as the loop records them), the same error norm, and leaves the work's step
-    state alone."""
+@pytest.mark.parametrize("name", ["attempt_arithmetic", "attempts_in_place"])
+def test_the_benchmarks_attempts_are_the_loops(one_attempt, container_scene, name):
+    """The benchmarks' pieces of an attempt compute what an attempt of the loop computes, to the bit, whatever the
+    number of attempts (the state does not move): ``attempt_arithmetic`` (the vector passes, norm and controller
+    without RHS calls, reading the stages as they are) and ``attempts_in_place`` (whole attempts without the
+    loop's bookkeeping, its stages made again). The same 5th-order solution, error terms, stage states (read at
+    the chain's ends, as the loop records them) and error norm, and the work's step state left alone."""
     from chainode.solvers import _dopri
 
     w, h, rtol, atol, P, err, k, yn, terms, edge, s, n = one_attempt
-    w.y_new[:] = np.nan
-    w.y_stage[:] = np.nan
-    w.edge[:] = np.nan
+    wiped = ("y_new", "y_stage", "edge") + (("k",) if name == "attempts_in_place" else ())
+    for field in wiped:
+        getattr(w, field)[...] = np.nan
     with subnormals_flushed():
-        got = _dopri.attempt_arithmetic(w, h, rtol, atol, P, 3)
+        got = getattr(_dopri, name)(w, h, rtol, atol, P, 3)
     assert got == err
-    np.testing.assert_array_equal(w.k, k)               # the stages read, not written
+    np.testing.assert_array_equal(w.k, k)               # read as they are, or made again
     np.testing.assert_array_equal(w.y_new, yn)
     np.testing.assert_array_equal(w.y_stage, terms)
     np.testing.assert_array_equal(w.edge, edge)         # every stage state, at the chain's two ends
-    np.testing.assert_array_equal(w.s, s)
-    np.testing.assert_array_equal(w.n, n)
-
-
-def test_attempts_in_place_are_the_loops_attempts(one_attempt, container_scene):
-    """``attempts_in_place`` (the benchmarks' loop without its bookkeeping) makes the loop's attempt: the same
-    stages, 5th-order solution and error norm as the stage sequence and the norm, to the bit, whatever the
-    number of attempts (the state does not move), and leaves the work's step state alone."""
-    from chainode.solvers import _dopri
-
-    w, h, rtol, atol, P, err, k, yn, _, edge, s, n = one_attempt
-    w.k[:] = np.nan
-    w.y_new[:] = np.nan
-    w.edge[:] = np.nan
-    with subnormals_flushed():
-        got = _dopri.attempts_in_place(w, h, rtol, atol, P, 3)
-    assert got == err
-    np.testing.assert_array_equal(w.k, k)
-    np.testing.assert_array_equal(w.y_new, yn)
-    np.testing.assert_array_equal(w.edge, edge)
     np.testing.assert_array_equal(w.y, container_scene.initial_state())
     np.testing.assert_array_equal(w.s, s)
     np.testing.assert_array_equal(w.n, n)
+    if name == "attempt_arithmetic":                    # no RHS call: the stages are not made again
+        w.k[...] = np.nan
+        with subnormals_flushed():
+            _dopri.attempt_arithmetic(w, h, rtol, atol, P, 1)
+        assert np.isnan(w.y_new).all()
