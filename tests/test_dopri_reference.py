@@ -81,12 +81,26 @@ def test_the_loops_lane_sum_is_the_references(s0, s1):
     assert _dopri._lane_sum(q, s0, s1) == _lane_sum(q[s0:s1])
 
 
+def numpy_attempt(y, k1, h, f, atol, rtol):
+    """One DOPRI5 attempt of size ``h`` from ``y`` (derivative ``k1``; ``f`` the RHS): ``(stages k1 .. k7, stage
+    states 2 .. 6, 5th-order solution, error terms (e_i / sk_i)², error norm)``."""
+    ks, states = [k1], []
+    for row in A[1:]:
+        states.append(y + (h * row[0] * k1 if len(row) == 1 else h * _combination(row, ks)))
+        ks.append(f(states[-1]))
+    yn = y + h * _combination(B, ks)
+    ks.append(f(yn))
+    e = h * _combination(E, ks)
+    sk = atol * 1.0 + rtol * np.maximum(np.abs(y), np.abs(yn))
+    terms = (e / sk) ** 2
+    return ks, states, yn, terms, math.sqrt(_lane_sum(terms) / y.size)
+
+
 def numpy_dopri5(scene, rtol):
     """``(times, states, nsteps, nreject, nrhs)`` of DOPRI5 on ``scene`` at ``rtol`` (default atol)."""
     P = scene.kernel_params()
     atol = resolve_atol(scene, rtol, None)
     y = kernel.work_state(scene.initial_state(), P)
-    n = y.size
     nrhs = 0
 
     def f(state):
@@ -124,15 +138,8 @@ def numpy_dopri5(scene, rtol):
         last = t + 1.01 * h >= t_end
         if last:
             h = t_end - t
-        ks = [k1]
-        for row in A[1:]:
-            ks.append(f(y + (h * row[0] * k1 if len(row) == 1 else h * _combination(row, ks))))
-        yn = y + h * _combination(B, ks)
-        k7 = f(yn)
-        ks.append(k7)
-        e = h * _combination(E, ks)
-        sk = atol * 1.0 + rtol * np.maximum(np.abs(y), np.abs(yn))
-        err = math.sqrt(_lane_sum((e / sk) ** 2) / n)
+        ks, _, yn, _, err = numpy_attempt(y, k1, h, f, atol, rtol)
+        k7 = ks[-1]
         assert math.isfinite(err)
         fac_err = err ** ALPHA
         if err > 1.0:
@@ -229,8 +236,9 @@ def test_the_work_vectors_are_aligned_copies():
 
 @pytest.fixture
 def one_attempt(container_scene):
-    """A work at the container's initial state after one attempt of the loop (stage sequence and norm), with
-    what that attempt left: ``(w, h, rtol, atol, P, err, k, y_new, y_stage, edge, s, n)`` (copies)."""
+    """A work at the container's initial state and what one attempt of DOPRI5 from it makes (the numpy
+    reference above, whose attempts the loop's match bit for bit): ``(w, h, rtol, atol, P, err, k, y_new,
+    y_stage, edge, s, n)``, the work's stages ``k`` and ``w.k1`` filled with the attempt's."""
     from chainode.solvers import _dopri
 
     rtol = 1e-7
@@ -238,14 +246,20 @@ def one_attempt(container_scene):
     y0 = container_scene.initial_state()
     atol = resolve_atol(container_scene, rtol, None)
     w = _dopri.new_work(y0, container_scene.t_start, container_scene.t_end, 0.0, container_scene.t_end)
+
+    def f(state):
+        out = np.empty_like(state)
+        kernel.rhs(state, out, P)
+        return out
+
     with subnormals_flushed():
         h = _dopri.initial_step(w, rtol, atol, P)
-        M = P.inv_mass.shape[0]
-        _dopri._stages(w.y, w.k1, w.y_new, w.k[5], w, h, P, 0, M, 0, M - 1)
-        err = _dopri._error_norm(w.y, w.k1, w.y_new, w.k[5], w, h, rtol, atol, 0, y0.size, 1.0, y0.size)
+        ks, states, yn, terms, err = numpy_attempt(w.y.copy(), w.k1.copy(), h, f, atol, rtol)
     assert 0.0 < err
-    return (w, h, rtol, atol, P, err, w.k.copy(), w.y_new.copy(), w.y_stage.copy(), w.edge.copy(), w.s.copy(),
-            w.n.copy())
+    w.k[:] = ks[1:]
+    b = 2 * P.inv_mass.shape[0] - 2                       # the last bead's displacement
+    edge = np.array([[v[0], v[b]] for v in (w.y, *states, yn)])
+    return w, h, rtol, atol, P, err, w.k.copy(), yn, terms, edge, w.s.copy(), w.n.copy()
 
 
 @pytest.mark.parametrize("name", ["attempt_arithmetic", "attempts_in_place"])
