@@ -277,16 +277,13 @@ def paired_limit(fn, P, states, repeats: int, attempts_of=None, steps=None) -> d
         out["steps_q1"], out["steps_q3"] = quartiles(ratios["steps_call"])
     out.update({k: statistics.median(v) for k, v in times.items()})
     out.update({f"ratio_{k}": statistics.median(v) for k, v in ratios.items()})
-    out["rest"] = statistics.median(o - q for o, q in zip(times["own"], times["limit"]))    # within each pair
-    if steps is not None:
+    if steps is not None:                       # the rest of the loop, within each pair
         out["rest_steps"] = statistics.median(o - q for o, q in zip(times["own"], times["limit_steps"]))
     out["python"] = statistics.median(c - o for c, o in zip(times["call"], times["own"]))
     if "in_place" in times:          # what chaining costs: the attempts whole less their parts, at one state
-        out["chaining"] = statistics.median(a - q - b for a, q, b in zip(times["in_place"], times["limit_here"],
-                                                                          times["arithmetic"]))
-        out["ratio_chaining"] = statistics.median(c / q for c, q in zip(
-            (a - q - b for a, q, b in zip(times["in_place"], times["limit_here"], times["arithmetic"])),
-            times["limit_here"]))
+        extra = [a - q - b for a, q, b in zip(times["in_place"], times["limit_here"], times["arithmetic"])]
+        out["chaining"] = statistics.median(extra)
+        out["ratio_chaining"] = statistics.median(c / q for c, q in zip(extra, times["limit_here"]))
     return out
 
 

@@ -334,17 +334,20 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"block files, {w['t_solving']:.2f} s solved the representative, {w['t_planning']:.2f} s planned "
                      f"the groups, {w['t_rescaling']:.2f} s rescaled)")
         # what this machine allows: the representative is solved (in parts, on the workers, for a long union)
-        # after the planning, and the block files are written after it, at best spread evenly over the workers
-        # (a bound for a sweep of one task, one group: with several, "solving" holds waits the writes overlap)
-        n_blocks = -(-w["n_points"] // block_size)
-        before = w["t_planning"] + w["t_solving"]
-        bound = {k: w["t_direct"] / (before + n_blocks * w[k] / workers) for k in ("write_package", "write_netcdf4")}
+        # after the planning, and the block files are written after it, whole blocks shared out as evenly as the
+        # workers allow (a bound for a sweep of one task, one group: with several, "solving" holds waits the
+        # writes overlap)
         if w["solved"] == 1:
-            lines.append(f"  {name}: what bounds it here: planning and solving {before:.2f} s, then {n_blocks} block "
-                         f"files at {1e3 * w['write_package']:.0f} ms each over {workers} workers: t_sym >= "
-                         f"{before + n_blocks * w['write_package'] / workers:.2f} s, a speed-up <= "
-                         f"{bound['write_package']:.0f}x; with the codec's own time for a block (netCDF4 directly, "
-                         f"the same filters, {1e3 * w['write_netcdf4']:.0f} ms) <= {bound['write_netcdf4']:.0f}x")
+            n_blocks = -(-w["n_points"] // block_size)
+            rounds = -(-n_blocks // workers)             # blocks one worker writes after one another, at least
+            before = w["t_planning"] + w["t_solving"]
+            least = {k: before + rounds * w[k] for k in ("write_package", "write_netcdf4")}
+            lines.append(f"  {name}: what bounds it here: planning and solving {before:.2f} s, then {n_blocks} "
+                         f"block file(s) at {1e3 * w['write_package']:.0f} ms each on {workers} workers ({rounds} "
+                         f"after one another on one of them): t_sym >= {least['write_package']:.2f} s, a speed-up <= "
+                         f"{w['t_direct'] / least['write_package']:.0f}x; with the codec's own time for a block "
+                         f"(netCDF4 directly, the same filters, {1e3 * w['write_netcdf4']:.0f} ms) <= "
+                         f"{w['t_direct'] / least['write_netcdf4']:.0f}x")
         # the rule of the sweep's own check (the largest gap within FLOOR_FACTOR times the direct solve's rounding
         # floor), with the solver's measured truncation error in place of the check's 1e-6 bar
         within = w["gap_max"] <= max(FLOOR_FACTOR * w["floor"], w["solver_error"])

@@ -403,8 +403,8 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
         if jobs and local and workers != 1 and len(todo) > 1:
             load_write_modules()              # before the pool's workers are forked: they inherit it
         if jobs:
-            token = f"sweep-{os.getpid()}-{uuid.uuid4().hex}"     # the spec, handed once to each worker
-            setup = (writer_module.share, (token, spec, spec_json)) if local else None
+            token = f"sweep-{os.getpid()}-{uuid.uuid4().hex}" if local else None   # the spec, handed once to each
+            setup = (writer_module.share, (token, spec, spec_json)) if local else None     # worker of a local pool
             with executor_for(executor, workers, scheduler, local_dask, setup) as (ex, n_workers), \
                     ExitStack() as stack:
                 # Start the workers and load the compiled code in them before anything else runs here
