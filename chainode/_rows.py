@@ -134,9 +134,12 @@ def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, who
     beads = plan.beads
     nr = beads.shape[0]
     if whole:
-        for q in range(nr):
-            row[2 * q] = y[2 * beads[q]]
-            row[2 * q + 1] = y[2 * beads[q] + 1]
+        if nr > 0 and beads[nr - 1] - beads[0] == nr - 1:     # a run of beads (every bead, by default): one block
+            _copy_block(row, y, 2 * beads[0], 2 * nr)
+        else:
+            for q in range(nr):
+                row[2 * q] = y[2 * beads[q]]
+                row[2 * q + 1] = y[2 * beads[q] + 1]
         row[2 * nr] = kernel.energy(y, P)
     else:
         for q in range(nr):
@@ -152,6 +155,14 @@ def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, who
         f_max = _fold_contacts(plan, P, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf)
         if plan.flags[SENSOR] != 0:
             row[col] = f_max
+
+
+@_jit_inline
+def _copy_block(row, y, a, n):
+    """``row[0 : n] = y[a : a + n]`` (``a >= 0``), in a loop that vectorises (unsigned indices)."""
+    ua, un = np.uint64(a), np.uint64(n)
+    for q in range(un):
+        row[q] = y[ua + q]
 
 
 @_jit

@@ -128,7 +128,10 @@ class KernelParams(NamedTuple):
     @property
     def dissipative(self) -> bool:
         """Whether the chain loses energy: a rate-dependent contact law or background damping."""
-        return self.rate_dependent or bool(self.drag.size and self.drag.max() > 0.0)   # (no temporary per bead)
+        if self.rate_dependent:
+            return True
+        # a PlainLayout has no background damping (layout); else the largest drag, without a temporary per bead
+        return bool(self.spec.general and self.drag.size and self.drag.max() > 0.0)
 
 
 def bands(P: KernelParams) -> tuple[int, int]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -11,7 +11,7 @@ from . import _rows, kernel
 from .scene import Scene
 from .sensor import recorded_sensor_force, sensor_force
 
-__all__ = ["SolverStats", "Trajectory", "Recorder", "record_block"]
+__all__ = ["SolverStats", "Trajectory", "Recorder", "RecordLayout", "record_layout", "record_block"]
 
 
 @dataclass(frozen=True)
@@ -89,24 +89,23 @@ class Recorder:
         self.params = scene.kernel_params() if params is None else params
         self.times = scene.times
         n = self.times.size
-        self.idx = scene.bead_index
-        # the recorded beads as a slice when they are consecutive (every bead, by default): the same
-        # values as indexing with idx, copied without a gather
-        run = self.idx.size > 0 and np.array_equal(self.idx, np.arange(self.idx[0], self.idx[0] + self.idx.size))
-        self._sel = slice(int(self.idx[0]), int(self.idx[0]) + self.idx.size) if run else self.idx
+        lay = record_layout(scene)
+        self._layout = lay
+        self.idx, self._sel, self.cidx = lay.idx, lay.sel, lay.cidx
         q = set(scene.quantities)
         nb = self.idx.size
-        self.cidx = self._contact_index(scene)
-        nan = np.nan
-        self.displacement = np.full((n, nb), nan) if "displacement" in q else None
-        self.velocity = np.full((n, nb), nan) if "velocity" in q else None
-        self.force = np.full((n, self.cidx.size), nan) if "force" in q else None
-        self.overlap = np.full((n, self.cidx.size), nan) if "overlap" in q else None
-        self.sensor = np.full((n, nb), nan) if "sensor" in q else None
+        # not filled: each solver writes the outputs in order, and trajectory() sets those past the
+        # last one recorded to NaN (a failed run's unreached times)
+        empty = np.empty
+        self.displacement = empty((n, nb)) if "displacement" in q else None
+        self.velocity = empty((n, nb)) if "velocity" in q else None
+        self.force = empty((n, self.cidx.size)) if "force" in q else None
+        self.overlap = empty((n, self.cidx.size)) if "overlap" in q else None
+        self.sensor = empty((n, nb)) if "sensor" in q else None
         # energy is always kept: it is one number per time and it checks every solve
-        self.energy = np.full(n, nan)
+        self.energy = empty(n)
         # the work dissipated since t_start (J), integrated with the solution; zero for elastic chains
-        self.dissipated = np.full(n, nan) if self.params.dissipative else None
+        self.dissipated = empty(n) if self.params.dissipative else None
         self.n_recorded = 0
         self.max_overlap = self._overlap_tracker(scene, self.params)
 
@@ -138,13 +137,6 @@ class Recorder:
             t[1] = float(np.fmax(t[1], np.max(ch.wall_delta0("left") - X[:, 0])))
         if t[2] == t[2]:
             t[2] = float(np.fmax(t[2], np.max(ch.wall_delta0("right") + X[:, -1])))
-
-    @staticmethod
-    def _contact_index(scene: Scene) -> np.ndarray:
-        """0-based indices of recorded contacts: those whose left bead is recorded."""
-        nc = scene.model_chain.n_contacts
-        idx = scene.bead_index
-        return np.asarray(idx[idx < nc], dtype=int)
 
     def record(self, j: int, y: np.ndarray) -> None:
         """Store the state ``y`` (interleaved, SI; an entry past ``2M`` is the dissipated work) as output ``j``."""
@@ -209,22 +201,9 @@ class Recorder:
         loop that integrates the whole chain with dense output (else 0). :meth:`record_rows` stores
         the rows.
         """
-        M = self.params.inv_mass.shape[0]
         q = set(self.scene.quantities)
-        parts = [np.zeros(0, dtype=np.int64)]
-        if q & {"displacement", "velocity", "sensor"}:
-            parts.append(self.idx)
-        if q & {"force", "overlap"}:
-            parts += [self.cidx, self.cidx + 1]
-        if "sensor" in q:
-            parts += [np.maximum(self.idx - 1, 0), np.minimum(self.idx + 1, M - 1)]
-        idx = self.idx
-        if len(parts) == 2 and (idx.size < 2 or bool(np.all(idx[1:] > idx[:-1]))):     # parts: (none, idx)
-            beads = idx.astype(np.int64)           # the recorded beads alone, in order: their own unique sort
-        else:
-            beads = np.unique(np.concatenate(parts).astype(np.int64))
-        self._beads = beads
-        self._idx_cols = (self._columns(self.idx, 0), self._columns(self.idx, 1))   # read by every record_rows
+        beads = self._beads = self._layout.row_beads
+        self._idx_cols = self._layout.idx_cols                  # read by every record_rows
         t = self.max_overlap
         plan = _rows.new_plan(beads, None if t is None else t[0], (np.nan, np.nan) if t is None else (t[1], t[2]),
                               sensor="sensor" in q, work=self.dissipated is not None, scratch=scratch)
@@ -240,11 +219,8 @@ class Recorder:
         return R[:, self._columns(beads, slot)]
 
     def _columns(self, beads: np.ndarray, slot: int):
-        """The row columns of :meth:`_xs`: a slice for a run of consecutive beads, else their indices."""
-        cols = 2 * np.searchsorted(self._beads, beads) + slot
-        if cols.size > 1 and np.all(np.diff(cols) == 2):
-            return slice(int(cols[0]), int(cols[-1]) + 1, 2)
-        return cols
+        """The row columns of :meth:`_xs` (:func:`_row_columns` of this recorder's rows)."""
+        return _row_columns(self._beads, beads, slot)
 
     def _overlaps(self, R: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Overlaps (m) of the bead–bead contacts ``c`` (0-based) in rows ``R``: the arithmetic of
@@ -256,6 +232,10 @@ class Recorder:
 
         The same numbers as :meth:`record_many` of the whole states. The sensor force's roundoff
         threshold is relative to the largest contact force over the rows of one call, as there.
+
+        Rows of every output at once, holding the recorded beads only (every bead, by default), are
+        kept as they are: the displacements, velocities, energies and dissipated work are then
+        views of ``R``, not copies, and the caller must not write into ``R`` again.
         """
         k = R.shape[0]
         if k == 0:
@@ -264,10 +244,16 @@ class Recorder:
         P = self.params
         M = P.inv_mass.shape[0]
         col = 2 * self._beads.size
-        if self.displacement is not None:
-            self.displacement[rows] = R[:, self._idx_cols[0]]
-        if self.velocity is not None:
-            self.velocity[rows] = R[:, self._idx_cols[1]]
+        if j0 == 0 and k == self.times.size and self._layout.rows_are_recorded:
+            self._keep_rows(R, col)
+        else:
+            if self.displacement is not None:
+                self.displacement[rows] = R[:, self._idx_cols[0]]
+            if self.velocity is not None:
+                self.velocity[rows] = R[:, self._idx_cols[1]]
+            self.energy[rows] = R[:, col]
+            if self.dissipated is not None:
+                self.dissipated[rows] = R[:, col + 1]
         c = self.cidx
         d = self._overlaps(R, c) if self.overlap is not None or self.force is not None else None
         if self.overlap is not None:
@@ -292,16 +278,30 @@ class Recorder:
             f_max = float(np.max(R[:, col + 1 + (self.dissipated is not None)], initial=0.0))
             single = (R[:, 0], R[:, 1]) if M == 1 else None     # (a row then holds the one bead's x, v first)
             self.sensor[rows] = recorded_sensor_force(i, M, f[0], f[1], ends[0], ends[1], f_max, P, single)
-        self.energy[rows] = R[:, col]
-        if self.dissipated is not None:
-            self.dissipated[rows] = R[:, col + 1]
         t = self.max_overlap
         if t is not None:
             t[1], t[2] = float(self._plan.track_wall[0]), float(self._plan.track_wall[1])
         self.n_recorded = max(self.n_recorded, j0 + k)
 
+    def _keep_rows(self, R: np.ndarray, col: int) -> None:
+        """The recorded beads' displacements and velocities, the energy and the dissipated work as views of
+        the rows ``R`` of every output (:meth:`record_rows`): the rows are the trajectory's own memory."""
+        if self.displacement is not None:
+            self.displacement = R[:, self._idx_cols[0]]
+        if self.velocity is not None:
+            self.velocity = R[:, self._idx_cols[1]]
+        self.energy = R[:, col]
+        if self.dissipated is not None:
+            self.dissipated = R[:, col + 1]
+
     def trajectory(self, stats: SolverStats) -> "Trajectory":
+        """The :class:`Trajectory` of what was recorded, NaN at the output times past the last one recorded."""
         scene = self.scene
+        j = self.n_recorded
+        for a in (self.displacement, self.velocity, self.force, self.overlap, self.sensor, self.energy,
+                  self.dissipated):
+            if a is not None and j < a.shape[0]:
+                a[j:] = np.nan
         return Trajectory(
             scene=scene, time=np.asarray(self.times), bead=scene.bead_labels,
             contact=self.cidx + scene.label_offset, displacement=self.displacement,
@@ -309,6 +309,67 @@ class Recorder:
             energy=self.energy, stats=stats, sensor=self.sensor, dissipated=self.dissipated,
             max_overlap=None if self.max_overlap is None else tuple(self.max_overlap),
         )
+
+
+class RecordLayout(NamedTuple):
+    """Which beads and contacts a scene records, and where they sit in the compiled loops' rows.
+
+    A function of the scene alone, computed once per scene (:func:`record_layout`) and shared by its
+    solves: do not write into its arrays (they go into compiled code as they are). ``idx`` the
+    recorded beads (0-based, in the scene's order); ``sel`` the same as a slice when they are
+    consecutive (every bead, by default: copied without a gather), else ``idx``;
+    ``cidx`` the recorded contacts (those whose left bead is recorded); ``row_beads`` the beads a
+    compact row holds (:mod:`chainode._rows`: the recorded ones and the neighbours their recorded
+    contacts and sensor forces read; sorted); ``idx_cols`` the row columns of the recorded beads'
+    displacements and velocities (:func:`_row_columns`); ``rows_are_recorded`` whether a row holds the
+    recorded beads alone, in their order, so that its columns are the recorded arrays themselves.
+    """
+
+    idx: np.ndarray
+    sel: slice | np.ndarray
+    cidx: np.ndarray
+    row_beads: np.ndarray
+    idx_cols: tuple
+    rows_are_recorded: bool
+
+
+def record_layout(scene: Scene) -> RecordLayout:
+    """The :class:`RecordLayout` of ``scene``, computed once per scene."""
+    return scene._cached("record_layout", lambda: _record_layout(scene))
+
+
+def _record_layout(scene: Scene) -> RecordLayout:
+    M = scene.model_chain.n_beads
+    idx = np.array(scene.bead_index, dtype=int)
+    n = idx.size
+    run = n > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
+    sel = slice(int(idx[0]), int(idx[0]) + n) if run else idx
+    cidx = idx[idx < scene.model_chain.n_contacts]
+    q = set(scene.quantities)
+    parts = [np.zeros(0, dtype=np.int64)]
+    if q & {"displacement", "velocity", "sensor"}:
+        parts.append(idx)
+    if q & {"force", "overlap"}:
+        parts += [cidx, cidx + 1]
+    if "sensor" in q:
+        parts += [np.maximum(idx - 1, 0), np.minimum(idx + 1, M - 1)]
+    if len(parts) == 2 and (n < 2 or bool(np.all(idx[1:] > idx[:-1]))):     # parts: (none, idx)
+        row_beads = idx.astype(np.int64)           # the recorded beads alone, in order: their own unique sort
+    else:
+        row_beads = np.unique(np.concatenate(parts).astype(np.int64))
+    cols = tuple(_row_columns(row_beads, idx, slot) for slot in (0, 1))
+    alone = row_beads.size == n and all(isinstance(c, slice) for c in cols)
+    return RecordLayout(idx=idx, sel=sel, cidx=cidx, row_beads=row_beads, idx_cols=cols, rows_are_recorded=alone)
+
+
+def _row_columns(row_beads: np.ndarray, beads: np.ndarray, slot: int):
+    """The columns of a compact row holding ``row_beads`` (sorted) at which ``beads`` (0-based, all among
+    them) have their displacements (``slot`` 0) or velocities (1): a slice for a run of consecutive
+    beads, else their indices."""
+    cols = 2 * np.searchsorted(row_beads, beads) + slot
+    if cols.size == 1 or (cols.size > 1 and np.all(np.diff(cols) == 2)):
+        return slice(int(cols[0]), int(cols[-1]) + 1, 2)
+    return cols
 
 
 def record_block(rec: Recorder, rows: np.ndarray, X: np.ndarray, V: np.ndarray) -> None:

@@ -172,3 +172,39 @@ def test_one_bead_against_a_wall_senses_half_the_wall_force(method):
     assert f_wall.max() > 1.0                                  # the bead does hit the wall
     assert np.all(traj.sensor[:, 0] >= 0.0)
     np.testing.assert_allclose(traj.sensor[:, 0], 0.5 * f_wall, rtol=1e-12, atol=1e-12 * f_wall.max())
+
+
+@pytest.mark.parametrize("method", ["dp5", "verlet", "DOP853", "cvode-adams"])
+def test_every_recorded_array_is_nan_past_a_failed_run_and_finite_before(method):
+    """The recorder does not fill its arrays in advance: a run stopped early gives NaN in every recorded
+    array past its last output, and numbers before it, for every backend's way of recording."""
+    if method.startswith("cvode") and method not in cn.available_methods():
+        pytest.skip("no CVODE on this machine")
+    scene = cn.Scene(quantities=ALL, **SCENES["viscoelastic, damped"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cn.SuspectResultWarning)
+        full = cn.solve(scene, method=method)
+        assert full.stats.success and full.dissipated is not None
+        part = cn.solve(scene, method=method, raise_on_failure=False, max_num_steps=full.stats.nsteps // 2)
+    assert not part.stats.success
+    reached = part.time <= part.stats.t_reached
+    assert 1 < reached.sum() < reached.size
+    for name in (*ALL, "dissipated"):
+        a = getattr(part, name)
+        assert a is not None, name
+        assert np.isfinite(a[reached]).all(), name
+        assert np.isnan(a[~reached]).all(), name
+
+
+def test_the_record_layout_is_computed_once_per_scene_and_names_the_rows_columns():
+    from chainode.trajectory import record_layout
+
+    chain = cn.Chain.uniform(10)
+    scene = cn.Scene(chain, impact_velocity=0.1, t_end=1e-5, beads=[2, 5, 10], quantities=("displacement", "force"))
+    lay = record_layout(scene)
+    assert record_layout(scene) is lay and record_layout(scene.with_(n_out=3)) is not lay
+    assert lay.idx.tolist() == [1, 4, 9] and lay.cidx.tolist() == [1, 4]       # contact c joins beads c, c + 1
+    assert lay.row_beads.tolist() == [1, 2, 4, 5, 9]                            # the contacts' right beads too
+    assert np.array_equal(lay.idx_cols[0], [0, 4, 8]) and np.array_equal(lay.idx_cols[1], [1, 5, 9])
+    every = record_layout(cn.Scene(chain, impact_velocity=0.1, t_end=1e-5))
+    assert every.sel == slice(0, 10) and every.idx_cols == (slice(0, 19, 2), slice(1, 20, 2))
