@@ -6,8 +6,9 @@ One encoder, so that every netCDF file of the package has the same properties:
   :func:`chainode.files.atomic_path` (group-readable where the umask says so);
 - array variables compressed with zlib (level 1–4) and the shuffle filter, with
   Fletcher-32 checksums, so that a corrupted chunk is an error on reading, not
-  silently wrong numbers; arrays of two or more dims chunked one run (their first dim,
-  ``lam``, ``point`` or ``method``) per chunk, at most :data:`CHUNK_BYTES` a chunk;
+  silently wrong numbers; arrays of two or more dims chunked in whole runs (their first dim,
+  ``lam``, ``point`` or ``method``), as many as :data:`RUN_CHUNK_BYTES` holds, and a run above
+  :data:`CHUNK_BYTES` split along time;
 - coordinates never carry a ``_FillValue`` (CF forbids missing coordinate values and
   xarray would otherwise add NaN), nor do integers (they would come back as floats);
   float data variables keep the NaN fill value that marks a failed run's padding;
@@ -39,16 +40,20 @@ from .files import atomic_path
 from .interrupts import deferred_interrupt, to_netcdf
 
 __all__ = [
-    "CONVENTIONS", "CHUNK_BYTES", "COMPLEVEL", "REFERENCES", "provenance", "timestamp", "global_attrs",
-    "jsonable", "json_text", "netcdf_encoding", "write_netcdf", "read_netcdf", "scene_record",
+    "CONVENTIONS", "CHUNK_BYTES", "RUN_CHUNK_BYTES", "COMPLEVEL", "REFERENCES", "provenance", "timestamp",
+    "global_attrs", "jsonable", "json_text", "netcdf_encoding", "write_netcdf", "read_netcdf", "scene_record",
     "read_scene_record", "check_attribute_value",
 ]
 
 #: The CF version every file declares.
 CONVENTIONS = "CF-1.11"
 
-#: Upper bound on the size of one chunk, in bytes (a chunk never spans two runs).
+#: Upper bound on the size of one run's chunk, in bytes: a longer run is split along time.
 CHUNK_BYTES = 4 * 2**20
+
+#: What a chunk of whole runs holds at most, in bytes (at least one run): HDF5's default chunk cache
+#: per variable, so that reading one run decompresses its chunk once.
+RUN_CHUNK_BYTES = 2**20
 
 #: Default zlib compression level.
 COMPLEVEL = 2
@@ -57,7 +62,7 @@ COMPLEVEL = 2
 REFERENCES = ("Nesterenko, Dynamics of Heterogeneous Materials (Springer, 2001); "
               "Coste, Falcon & Fauve, Phys. Rev. E 56, 6104 (1997)")
 
-#: Leading dims along which one chunk holds one run.
+#: Leading dims whose entries are runs (a chunk holds whole runs).
 _RUN_DIMS = ("lam", "point", "method")
 
 
@@ -144,13 +149,28 @@ def netcdf_encoding(ds, complevel: int = COMPLEVEL) -> dict[str, dict[str, Any]]
         if var.ndim >= 1 and var.size > 0:  # compressed and checksummed (HDF5 filters need chunks)
             e.update(zlib=True, complevel=int(complevel), shuffle=True, fletcher32=True)
             shape = list(var.shape)
-            if var.ndim >= 2 and var.dims[0] in _RUN_DIMS:  # one run per chunk
-                shape[0] = 1
-                row_bytes = int(np.prod(shape[2:], dtype=np.int64)) * var.dtype.itemsize
-                shape[1] = max(1, min(shape[1], CHUNK_BYTES // max(row_bytes, 1)))
-            e["chunksizes"] = tuple(shape)
+            if var.ndim >= 2 and var.dims[0] in _RUN_DIMS:
+                e["chunksizes"] = _run_chunks(var.shape, var.dtype.itemsize)
+            else:
+                e["chunksizes"] = tuple(shape)
         enc[name] = e
     return enc
+
+
+def _run_chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    """Chunk shape of an array of runs (first dim ``lam``, ``point`` or ``method``, then ``time``, ...):
+    whole runs, as many as :data:`RUN_CHUNK_BYTES` holds (at least one); a run above :data:`CHUNK_BYTES`
+    alone, split along its second dim.
+
+    Each chunk passes through the filters on its own (zlib resets its tables for every chunk): a
+    chunk of one short run, a few kilobytes, costs about as much to write as its compression.
+    """
+    row_bytes = max(int(np.prod(shape[2:], dtype=np.int64)) * itemsize, 1)
+    along = max(1, min(shape[1], CHUNK_BYTES // row_bytes))
+    if along < shape[1]:                        # a long run: split along time, one run per chunk
+        return (1, along, *shape[2:])
+    runs = max(1, min(shape[0], RUN_CHUNK_BYTES // max(along * row_bytes, 1)))
+    return (runs, along, *shape[2:])
 
 
 def write_netcdf(ds, path: str | os.PathLike, *, overwrite: bool = True, complevel: int = COMPLEVEL,

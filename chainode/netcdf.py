@@ -3,8 +3,8 @@
 Files are written by the package's one netCDF encoder (:mod:`chainode.encoding`):
 netCDF-4 (HDF5) through the ``netcdf4`` engine, compressed with zlib (level 1–4) and
 the shuffle filter, with Fletcher-32 checksums (so a corrupted chunk is an error, not
-silently wrong numbers), the ``(lam, time, ...)`` arrays chunked so that no chunk
-spans two runs (one ``lam`` per chunk). Writes are atomic (:mod:`chainode.files`): the
+silently wrong numbers), the ``(lam, time, ...)`` arrays chunked in whole runs (as many
+``lam`` as :data:`chainode.encoding.RUN_CHUNK_BYTES` holds). Writes are atomic (:mod:`chainode.files`): the
 file is written to a temporary file in the target folder and then renamed into place,
 so a failed write leaves the old file (or none) untouched; the file is group-readable
 where the umask says so. Encoding rules (see ``docs/data.rst``):

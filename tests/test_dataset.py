@@ -119,7 +119,7 @@ def test_round_trip_is_identical_and_encoded_as_planned(sweep_ds, tmp_path):
         assert back[name].dtype == sweep_ds[name].dtype and "_FillValue" not in back[name].encoding
     enc = back["displacement"].encoding
     assert enc["zlib"] and enc["shuffle"] and enc["fletcher32"] and enc["complevel"] == 2
-    assert enc["chunksizes"][0] == 1  # one lam per chunk
+    assert tuple(enc["chunksizes"][1:]) == back["displacement"].shape[1:]  # whole runs in a chunk
     assert cn.validate_dataset(path).sizes == sweep_ds.sizes
     assert cn.validate_dataset(sweep_ds) is sweep_ds
 

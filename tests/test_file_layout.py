@@ -213,7 +213,8 @@ def test_lazy_open_sweep_and_grid_unstack(grid_dir):
     eager = cn.open_sweep(grid_dir)
     lazy = cn.open_sweep(grid_dir, chunks={})
     assert lazy["displacement"].chunks is not None                   # dask-backed, nothing read yet
-    assert lazy["displacement"].data.numblocks[0] == 6                # the files' chunks: one point each
+    # the files' chunks: each block file's two points in one chunk (whole runs, far below 1 MiB)
+    assert lazy["displacement"].data.chunks[0] == (2, 2, 2)
     xr.testing.assert_allclose(lazy.load(), eager)
     grid = cn.unstack_grid(lazy)
     assert grid["displacement"].dims == ("lam", "rtol", "time", "bead")

@@ -92,7 +92,7 @@ def test_the_encoder_compresses_checksums_and_keeps_types(tmp_path):
          "message": (("point",), np.array(["a", "b", "c"], dtype=object), {"long_name": "m"})},
         coords={"point": ("point", np.arange(3)), "time": ("time", np.linspace(0, 1, 4))})
     enc = netcdf_encoding(ds)
-    assert enc["energy"]["zlib"] and enc["energy"]["fletcher32"] and enc["energy"]["chunksizes"] == (1, 4)
+    assert enc["energy"]["zlib"] and enc["energy"]["fletcher32"] and enc["energy"]["chunksizes"] == (3, 4)
     assert enc["time"]["_FillValue"] is None and enc["nrhs"]["_FillValue"] is None
     assert "_FillValue" not in enc["energy"]  # float data keeps the NaN fill value of failed runs
     path = write_netcdf(ds, tmp_path / "b.nc")
@@ -145,3 +145,23 @@ def test_a_write_is_flushed_to_disk_before_and_after_the_rename(tmp_path, monkey
     monkeypatch.setenv(files.DURABLE_ENV, "0")
     files.write_text(target, "again\n")
     assert calls == [] and target.read_text() == "again\n"
+
+
+@pytest.mark.parametrize("shape, chunks", [
+    ((250, 201, 5), (130, 201, 5)),           # short runs: as many whole runs as 1 MiB holds
+    ((250, 201), (250, 201)),                  # every run of a small array in one chunk
+    ((8, 201, 140), (4, 201, 140)),            # whole-chain runs (220 kB each): four to a chunk
+    ((3, 201, 2000), (1, 201, 2000)),          # a run above 1 MiB: alone, not split
+    ((2, 4000, 1000), (1, 524, 1000)),         # a run above CHUNK_BYTES: alone, split along time
+])
+def test_a_chunk_holds_whole_runs_up_to_a_mebibyte(shape, chunks):
+    from chainode.encoding import CHUNK_BYTES, RUN_CHUNK_BYTES
+
+    ds = xr.Dataset({"x": (("point", "time", "bead")[:len(shape)], np.zeros(shape))})
+    got = netcdf_encoding(ds)["x"]["chunksizes"]
+    assert got == chunks
+    n_bytes = 8 * int(np.prod(got))
+    whole_runs = got[1:] == shape[1:]
+    assert n_bytes <= (RUN_CHUNK_BYTES if whole_runs and got[0] > 1 else CHUNK_BYTES)
+    if got[0] < shape[0] and whole_runs:         # one more run would pass the bound
+        assert n_bytes + n_bytes // got[0] > RUN_CHUNK_BYTES
