@@ -18,7 +18,7 @@ import pytest
 import chainode as cn
 from chainode import kernel
 from chainode._jit import subnormals_flushed
-from chainode.solvers import resolve_atol
+from chainode.solvers import compiled, resolve_atol
 
 T2 = cn.PROGRAM_UNITS.to_si(2.0, "time")
 
@@ -178,13 +178,23 @@ def _damped_walled_scene():
     return cn.Scene(chain, impact_velocity=0.1, t_end=0.5 * T2, n_out=41)
 
 
-@pytest.mark.parametrize("case", ["container", "damped walled chain"])
-def test_dp5_takes_the_steps_of_a_plain_numpy_dopri5(container_scene, case):
-    scene, rtol = (container_scene, 1e-7) if case == "container" else (_damped_walled_scene(), 1e-8)
+@pytest.mark.parametrize("case", ["container", "damped walled chain", "many outputs a step", "small buffer"])
+def test_dp5_takes_the_steps_of_a_plain_numpy_dopri5(container_scene, case, monkeypatch):
+    """Every step and every output of the compiled loop, to the bit: an output inside a step from its stages, several
+    inside one step from its dense-output coefficients, and those of a step whose outputs did not all fit in
+    the output buffer from the coefficients kept for the next call."""
+    scene, rtol = (container_scene, 1e-7) if case != "damped walled chain" else (_damped_walled_scene(), 1e-8)
+    if case == "many outputs a step":
+        scene = scene.with_(n_out=3001)
+    if case == "small buffer":
+        scene = scene.with_(n_out=3001)
+        monkeypatch.setattr(compiled, "_BUFFER_FLOATS", 7 * 2 * scene.chain.n_beads)   # rows of 6 outputs
     with subnormals_flushed():            # as the compiled loop runs (numpy in this thread too)
         ref, nsteps, nreject, nrhs = numpy_dopri5(scene, rtol)
     traj = cn.solve(scene, "dp5", rtol=rtol, active=False)
     s = traj.stats
+    if case != "damped walled chain":     # outputs per step: mostly one; several; several, across buffer fills
+        assert (scene.times.size < s.nsteps) == (case == "container")
     assert (s.nsteps, s.nreject, s.nrhs) == (nsteps, nreject, nrhs)
     assert nreject > 0                    # the rejection branch of the controller is exercised
     M = scene.chain.n_beads

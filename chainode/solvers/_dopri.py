@@ -273,6 +273,17 @@ def _emit_state(w, y, t_out, j, Yout, n_filled, P, plan):
     return j, n_filled
 
 
+@_jit
+def _emit_step_output(w, y_old, k1, y, f3, f4, f5, f6, k7, t_out, j, row, P, plan):
+    """Write the row of the one output ``t_out[j]`` inside the step ``y_old → y`` just taken (stages ``k1``,
+    ``f3 .. f6``, ``k7``; the step recorded in ``w.s``) into ``row``: its dense output (:func:`_dense_at`,
+    through ``plan.scratch``), without the step's coefficient vectors."""
+    t = t_out[j]
+    theta = (t - w.s[T_OLD]) / w.s[H_OLD]
+    _dense_at(plan.scratch, y_old, k1, y, f3, f4, f5, f6, k7, w.s[H_OLD], theta, 0, y.shape[0])
+    _rows.full_row(row, plan, P, t, plan.scratch)
+
+
 @_jit_inline
 def _unsigned_range(s0, s1):
     """``s0, s1`` (``0 <= s0 <= s1``) as unsigned integers: array indices from ``range`` of these need no
@@ -489,13 +500,35 @@ def _dense_coefficients(y, k1, yn, k7, w, h, s0, s1):
     k3, k4, k5, k6 = w.k[1], w.k[2], w.k[3], w.k[4]
     i0, i1 = _unsigned_range(s0, s1)
     for i in range(i0, i1):
-        dy = yn[i] - y[i]
-        bspl = h * k1[i] - dy
+        dy, bspl, c3, c4 = _dense_terms(y, k1, yn, k3, k4, k5, k6, k7, h, i)
         r[0, i] = y[i]
         r[1, i] = dy
         r[2, i] = bspl
-        r[3, i] = dy - h * k7[i] - bspl
-        r[4, i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i])
+        r[3, i] = c3
+        r[4, i] = c4
+
+
+@_jit_inline
+def _dense_terms(y, k1, yn, k3, k4, k5, k6, k7, h, i):
+    """Hairer's coefficients 2..5 of the continuous extension of the step ``y → yn`` at state ``i`` (the first
+    is ``y[i]``): what :func:`_dense_coefficients` stores in ``rcont`` and :func:`_dense_at` evaluates at once."""
+    dy = yn[i] - y[i]
+    bspl = h * k1[i] - dy
+    return (dy, bspl, dy - h * k7[i] - bspl,
+            h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]))
+
+
+@_jit_inline
+def _dense_at(out, y, k1, yn, k3, k4, k5, k6, k7, h, theta, s0, s1):
+    """The continuous extension of the step ``y → yn`` of size ``h`` at ``θ = theta`` into ``out`` (states
+    ``s0 .. s1−1``), straight from the stages: the numbers :func:`_dense_coefficients` then :func:`_dense`
+    give, bit for bit, without writing the five coefficient vectors (which, at every output, would push
+    the loop's own vectors out of the first-level cache)."""
+    theta1 = 1.0 - theta
+    i0, i1 = _unsigned_range(s0, s1)
+    for i in range(i0, i1):
+        dy, bspl, c3, c4 = _dense_terms(y, k1, yn, k3, k4, k5, k6, k7, h, i)
+        out[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (c3 + theta1 * c4)))
 
 
 @_jit_inline
@@ -679,12 +712,20 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
         err = _error_norm_of(y, yn, k7, ys, h, rtol, atol, 0, n, 1.0, n)
         if _control_inline(s, cnt, h, err):
             t_new = t_end if last else s[T] + h
-            if _holds_output(t_out, j, t_new):       # dense output only for steps holding an output time
+            inside = _holds_output(t_out, j, t_new)  # dense output only for steps holding an output time
+            # one output inside the step (the usual case), and room for its row: written from the stages;
+            # several: the step's coefficients once, for all of them (and for the next call, if Yout fills)
+            one = inside and n_filled < Yout.shape[0] and not _holds_output(t_out, j + 1, t_new)
+            if inside and not one:
                 _dense_coefficients(y, k1, yn, k7, w, h, 0, n)
             _accepted_at(s, h, t_new)
             y, yn = yn, y
             k1, k7 = k7, k1
             swapped = not swapped
+            if one:                                  # (after the swap: yn, k7 hold the step's start)
+                _emit_step_output(w, yn, k7, y, f3, f4, f5, f6, k1, t_out, j, Yout[n_filled], P, plan)
+                j += 1
+                n_filled += 1
             if j < t_out.shape[0] and t_out[j] <= t_new:   # a call (and its reference counts) only when due
                 j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)
     if swapped:                                      # the caller finds the state in w.y, w.k1
