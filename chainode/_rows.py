@@ -30,7 +30,8 @@ import numpy as np
 from . import kernel
 from ._jit import njit, njit_inline
 
-__all__ = ["RowPlan", "new_plan", "row_width", "write_row", "full_row", "end_accelerations", "TRACK", "SENSOR",
+__all__ = ["RowPlan", "new_plan", "row_width", "write_row", "full_row", "placed_row", "end_accelerations", "TRACK",
+           "SENSOR",
            "WORK"]
 
 _jit = njit
@@ -121,11 +122,12 @@ def _bead(i, slot, t, y, ys, s0, s1, off, nb, lo, xf, vf, tf, P):
 
 
 @_jit_inline
-def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, whole=False):
+def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, whole=False, placed=False):
     """The compact row of the chain at time ``t`` (s) into ``row`` (module docstring); ``work`` the
     dissipated work (J; unused when it is not a state). The beads are read by :func:`_bead`; an
     integration of the whole chain passes ``off = 0``, ``nb = M``, ``lo = 0`` and ``whole``: ``y`` is
-    then the chain's state, whose energy is :func:`chainode.kernel.energy` itself.
+    then the chain's state, whose energy is :func:`chainode.kernel.energy` itself. ``placed`` (with ``whole``):
+    the row already holds the state of every bead (``y`` is the row itself; :func:`placed_row`).
 
     The sums over the chain are compiled calls (:func:`_chain_energy`, :func:`_fold_contacts`), not
     inlined: in a function of their own the calls of the contact laws pay no reference counting of
@@ -133,7 +135,9 @@ def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, who
     """
     beads = plan.beads
     nr = beads.shape[0]
-    if whole:
+    if whole and placed:
+        row[2 * nr] = kernel.energy(y, P)
+    elif whole:
         if nr > 0 and beads[nr - 1] - beads[0] == nr - 1:     # a run of beads (every bead, by default): one block
             _copy_block(row, y, 2 * beads[0], 2 * nr)
         else:
@@ -229,6 +233,15 @@ def full_row(row, plan, P, t, y):
     M = P.inv_mass.shape[0]
     work = y[2 * M] if y.shape[0] > 2 * M else 0.0
     write_row(row, plan, P, t, work, y, y, 0, 0, 0, M, 0, y, y, y, True)
+
+
+@_jit_inline
+def placed_row(row, plan, P, t, work):
+    """:func:`full_row` of a row whose first ``2M`` floats already hold the chain's state (interleaved, every
+    bead, in order: a plan of every bead, ``plan.beads`` all of them) at time ``t`` (s), the dissipated work
+    ``work`` (J; unused when it is no state) apart: the loop wrote its dense output there itself."""
+    M = P.inv_mass.shape[0]
+    write_row(row, plan, P, t, work, row, row, 0, 0, 0, M, 0, row, row, row, True, True)
 
 
 @_jit

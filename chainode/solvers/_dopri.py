@@ -276,12 +276,23 @@ def _emit_state(w, y, t_out, j, Yout, n_filled, P, plan):
 @_jit
 def _emit_step_output(w, y_old, k1, y, f3, f4, f5, f6, k7, t_out, j, row, P, plan):
     """Write the row of the one output ``t_out[j]`` inside the step ``y_old → y`` just taken (stages ``k1``,
-    ``f3 .. f6``, ``k7``; the step recorded in ``w.s``) into ``row``: its dense output (:func:`_dense_at`,
-    through ``plan.scratch``), without the step's coefficient vectors."""
+    ``f3 .. f6``, ``k7``; the step recorded in ``w.s``) into ``row``: its dense output (:func:`_dense_at`),
+    without the step's coefficient vectors, straight into the row when it holds every bead (else through
+    ``plan.scratch``)."""
     t = t_out[j]
-    theta = (t - w.s[T_OLD]) / w.s[H_OLD]
-    _dense_at(plan.scratch, y_old, k1, y, f3, f4, f5, f6, k7, w.s[H_OLD], theta, 0, y.shape[0])
-    _rows.full_row(row, plan, P, t, plan.scratch)
+    h = w.s[H_OLD]
+    theta = (t - w.s[T_OLD]) / h
+    M, n = P.inv_mass.shape[0], y.shape[0]
+    if plan.beads.shape[0] == M:            # a row of every bead (sorted, so in order): the state goes straight in
+        _dense_at(row, y_old, k1, y, f3, f4, f5, f6, k7, h, theta, 0, 2 * M)
+        work = 0.0
+        if n > 2 * M:                       # the dissipated work, a state after the beads'
+            _dense_at(plan.scratch, y_old, k1, y, f3, f4, f5, f6, k7, h, theta, 2 * M, n)
+            work = plan.scratch[2 * M]
+        _rows.placed_row(row, plan, P, t, work)
+    else:
+        _dense_at(plan.scratch, y_old, k1, y, f3, f4, f5, f6, k7, h, theta, 0, n)
+        _rows.full_row(row, plan, P, t, plan.scratch)
 
 
 @_jit_inline
