@@ -31,8 +31,7 @@ from . import kernel
 from ._jit import njit, njit_inline
 
 __all__ = ["RowPlan", "new_plan", "row_width", "write_row", "full_row", "placed_row", "end_accelerations", "TRACK",
-           "SENSOR",
-           "WORK"]
+           "SENSOR", "WORK"]
 
 _jit = njit
 _jit_inline = njit_inline
