@@ -430,6 +430,13 @@ class Trajectory:
         The run's largest strain against its contact laws' validity
         (:func:`chainode.overlap_validity`), set by :func:`chainode.solve`.
 
+    Notes
+    -----
+    The compiled solvers write one row per output time with what the scene records; when
+    the rows hold the recorded beads alone (every bead, by default) the displacements,
+    velocities, energy and dissipated work are views of those rows (strided, one buffer),
+    not copies. ``np.ascontiguousarray`` gives a contiguous copy where one is needed.
+
     Examples
     --------
     >>> import chainode as cn
