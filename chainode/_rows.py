@@ -134,15 +134,14 @@ def write_row(row, plan, P, t, work, y, ys, s0, s1, off, nb, lo, xf, vf, tf, who
     """
     beads = plan.beads
     nr = beads.shape[0]
-    if whole and placed:
-        row[2 * nr] = kernel.energy(y, P)
-    elif whole:
-        if nr > 0 and beads[nr - 1] - beads[0] == nr - 1:     # a run of beads (every bead, by default): one block
-            _copy_block(row, y, 2 * beads[0], 2 * nr)
-        else:
-            for q in range(nr):
-                row[2 * q] = y[2 * beads[q]]
-                row[2 * q + 1] = y[2 * beads[q] + 1]
+    if whole:
+        if not placed:                                         # (placed: the beads are in the row already)
+            if nr > 0 and beads[nr - 1] - beads[0] == nr - 1:   # a run of beads (every bead, by default): one block
+                _copy_block(row, y, 2 * beads[0], 2 * nr)
+            else:
+                for q in range(nr):
+                    row[2 * q] = y[2 * beads[q]]
+                    row[2 * q + 1] = y[2 * beads[q] + 1]
         row[2 * nr] = kernel.energy(y, P)
     else:
         for q in range(nr):

@@ -202,8 +202,7 @@ class Recorder:
         the rows.
         """
         q = set(self.scene.quantities)
-        beads = self._beads = self._layout.row_beads
-        self._idx_cols = self._layout.idx_cols                  # read by every record_rows
+        beads = self._layout.row_beads
         t = self.max_overlap
         plan = _rows.new_plan(beads, None if t is None else t[0], (np.nan, np.nan) if t is None else (t[1], t[2]),
                               sensor="sensor" in q, work=self.dissipated is not None, scratch=scratch)
@@ -220,7 +219,7 @@ class Recorder:
 
     def _columns(self, beads: np.ndarray, slot: int):
         """The row columns of :meth:`_xs` (:func:`_row_columns` of this recorder's rows)."""
-        return _row_columns(self._beads, beads, slot)
+        return _row_columns(self._layout.row_beads, beads, slot)
 
     def _overlaps(self, R: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Overlaps (m) of the bead–bead contacts ``c`` (0-based) in rows ``R``: the arithmetic of
@@ -243,14 +242,14 @@ class Recorder:
         rows = slice(j0, j0 + k)
         P = self.params
         M = P.inv_mass.shape[0]
-        col = 2 * self._beads.size
+        col = 2 * self._layout.row_beads.size
         if j0 == 0 and k == self.times.size and self._layout.rows_are_recorded:
             self._keep_rows(R, col)
         else:
             if self.displacement is not None:
-                self.displacement[rows] = R[:, self._idx_cols[0]]
+                self.displacement[rows] = R[:, self._layout.idx_cols[0]]
             if self.velocity is not None:
-                self.velocity[rows] = R[:, self._idx_cols[1]]
+                self.velocity[rows] = R[:, self._layout.idx_cols[1]]
             self.energy[rows] = R[:, col]
             if self.dissipated is not None:
                 self.dissipated[rows] = R[:, col + 1]
@@ -287,9 +286,9 @@ class Recorder:
         """The recorded beads' displacements and velocities, the energy and the dissipated work as views of
         the rows ``R`` of every output (:meth:`record_rows`): the rows are the trajectory's own memory."""
         if self.displacement is not None:
-            self.displacement = R[:, self._idx_cols[0]]
+            self.displacement = R[:, self._layout.idx_cols[0]]
         if self.velocity is not None:
-            self.velocity = R[:, self._idx_cols[1]]
+            self.velocity = R[:, self._layout.idx_cols[1]]
         self.energy = R[:, col]
         if self.dissipated is not None:
             self.dissipated = R[:, col + 1]

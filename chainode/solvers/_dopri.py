@@ -243,7 +243,14 @@ def _dense_range(w, t, out, s0, s1):
     theta1 = 1.0 - theta
     r = w.rcont
     for i in range(s0, s1):
-        out[i] = r[0, i] + theta * (r[1, i] + theta1 * (r[2, i] + theta * (r[3, i] + theta1 * r[4, i])))
+        out[i] = _dense_value(r[0, i], r[1, i], r[2, i], r[3, i], r[4, i], theta, theta1)
+
+
+@_jit_inline
+def _dense_value(y, dy, bspl, c3, c4, theta, theta1):
+    """Hairer's continuous extension at ``θ = theta`` (``theta1 = 1 − θ``) from its five coefficients at one
+    state, evaluated in his order: the one formula of :func:`_dense_range` and :func:`_dense_at`."""
+    return y + theta * (dy + theta1 * (bspl + theta * (c3 + theta1 * c4)))
 
 
 @_jit
@@ -539,7 +546,7 @@ def _dense_at(out, y, k1, yn, k3, k4, k5, k6, k7, h, theta, s0, s1):
     i0, i1 = _unsigned_range(s0, s1)
     for i in range(i0, i1):
         dy, bspl, c3, c4 = _dense_terms(y, k1, yn, k3, k4, k5, k6, k7, h, i)
-        out[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (c3 + theta1 * c4)))
+        out[i] = _dense_value(y[i], dy, bspl, c3, c4, theta, theta1)
 
 
 @_jit_inline
