@@ -204,7 +204,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     return run_sweep_command(args.config, args.out, scheduler=args.scheduler, local_dask=args.local_dask,
                              workers=args.workers, progress=args.progress, use_symmetry=args.symmetry,
-                             verify=args.verify)
+                             verify=args.verify, complevel=args.complevel)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -408,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--verify", type=float, default=None, metavar="FRACTION",
                    help="fraction of the rescaled points also solved directly as a check (default: the "
                         "configuration's verify, 0.001; at least one per group)")
+    w.add_argument("--complevel", default=None, metavar="LEVEL",
+                   help="zlib level of the block files written, 0 (not compressed) to 4 (default: the "
+                        "configuration's complevel, 0; a folder resumes at any level)")
     w.set_defaults(func=_sweep)
     r = sub.add_parser("run", help="solve one scene described by a TOML file and write a netCDF file",
                        description="Build the chain and scene of CONFIG, solve it, write the result with "

@@ -4,9 +4,12 @@ One encoder, so that every netCDF file of the package has the same properties:
 
 - netCDF-4 (HDF5) through the ``netcdf4`` engine, written atomically by
   :func:`chainode.files.atomic_path` (group-readable where the umask says so);
-- array variables compressed with zlib (level 1–4) and the shuffle filter, with
-  Fletcher-32 checksums, so that a corrupted chunk is an error on reading, not
-  silently wrong numbers; arrays of two or more dims chunked in whole runs (their first dim,
+- array variables with Fletcher-32 checksums, so that a corrupted chunk is an error on
+  reading, not silently wrong numbers, and compressed with zlib and the shuffle filter at
+  the level the writer asks for (``complevel`` 1–4; 0: not compressed, checksums and chunks
+  kept; :func:`check_complevel`): :data:`COMPLEVEL` for datasets and benchmark results,
+  :data:`SWEEP_COMPLEVEL` (none) for a sweep's block files;
+- arrays of two or more dims chunked in whole runs (their first dim,
   ``lam``, ``point`` or ``method``), as many as :data:`RUN_CHUNK_BYTES` holds, and a run above
   :data:`CHUNK_BYTES` split along time;
 - coordinates never carry a ``_FillValue`` (CF forbids missing coordinate values and
@@ -40,9 +43,9 @@ from .files import atomic_path
 from .interrupts import deferred_interrupt, to_netcdf
 
 __all__ = [
-    "CONVENTIONS", "CHUNK_BYTES", "RUN_CHUNK_BYTES", "COMPLEVEL", "REFERENCES", "provenance", "timestamp",
-    "global_attrs", "jsonable", "json_text", "netcdf_encoding", "write_netcdf", "read_netcdf", "scene_record",
-    "read_scene_record", "check_attribute_value",
+    "CONVENTIONS", "CHUNK_BYTES", "RUN_CHUNK_BYTES", "COMPLEVEL", "SWEEP_COMPLEVEL", "REFERENCES", "provenance",
+    "timestamp", "global_attrs", "jsonable", "json_text", "netcdf_encoding", "write_netcdf", "read_netcdf",
+    "scene_record", "read_scene_record", "check_attribute_value", "check_complevel",
 ]
 
 #: The CF version every file declares.
@@ -55,8 +58,11 @@ CHUNK_BYTES = 4 * 2**20
 #: per variable, so that reading one run decompresses its chunk once.
 RUN_CHUNK_BYTES = 2**20
 
-#: Default zlib compression level.
+#: Default zlib compression level of single datasets and benchmark results (0: none, 1 fast ... 4).
 COMPLEVEL = 2
+
+#: Default level of a sweep's block files, none: a 250-point block writes in 28 ms (5.45 MiB), 117 ms at 2 (3.16 MiB).
+SWEEP_COMPLEVEL = 0
 
 #: The papers every file cites.
 REFERENCES = ("Nesterenko, Dynamics of Heterogeneous Materials (Springer, 2001); "
@@ -136,8 +142,24 @@ def json_text(obj: Any) -> str:
     return json.dumps(jsonable(obj), sort_keys=True, allow_nan=False)
 
 
+def check_complevel(complevel: Any, name: str = "complevel") -> int:
+    """``complevel`` as an int, or an :class:`InputError` naming ``name`` unless it is a whole number 0 to 4.
+
+    0 writes no zlib and no shuffle filter (Fletcher-32 checksums and the chunks stay); 1 (fast) to 4
+    compress with zlib at that level after the shuffle filter.
+    """
+    if isinstance(complevel, (bool, np.bool_)) or not isinstance(complevel, (int, np.integer)) \
+            or not 0 <= complevel <= 4:
+        raise InputError(f"{name}: expected a whole number from 0 (no compression) to 4, got {complevel!r}")
+    return int(complevel)
+
+
 def netcdf_encoding(ds, complevel: int = COMPLEVEL) -> dict[str, dict[str, Any]]:
-    """The per-variable encoding of ``ds`` (fill values, compression, checksums, chunks)."""
+    """The per-variable encoding of ``ds`` (fill values, compression, checksums, chunks).
+
+    ``complevel`` 0 leaves out zlib and shuffle; every array keeps its Fletcher-32 checksum and chunks.
+    """
+    level = check_complevel(complevel)
     enc: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
         e: dict[str, Any] = {}
@@ -146,8 +168,11 @@ def netcdf_encoding(ds, complevel: int = COMPLEVEL) -> dict[str, dict[str, Any]]
         if var.dtype.kind in "OUS":
             enc[name] = e
             continue
-        if var.ndim >= 1 and var.size > 0:  # compressed and checksummed (HDF5 filters need chunks)
-            e.update(zlib=True, complevel=int(complevel), shuffle=True, fletcher32=True)
+        if var.ndim >= 1 and var.size > 0:  # checksummed and compressed (HDF5 filters need chunks)
+            if level:
+                e.update(zlib=True, complevel=level, shuffle=True, fletcher32=True)
+            else:
+                e.update(zlib=False, shuffle=False, fletcher32=True)
             shape = list(var.shape)
             if var.ndim >= 2 and var.dims[0] in _RUN_DIMS:
                 e["chunksizes"] = _run_chunks(var.shape, var.dtype.itemsize)
@@ -177,11 +202,10 @@ def write_netcdf(ds, path: str | os.PathLike, *, overwrite: bool = True, complev
                  make_folder: bool = False) -> Path:
     """Write ``ds`` to a netCDF-4 file atomically with the package's encoding; return the path.
 
-    ``overwrite=False`` refuses an existing file (an InputError naming ``overwrite``).
+    ``overwrite=False`` refuses an existing file (an InputError naming ``overwrite``); ``complevel``
+    is the zlib level, 0 (no compression) to 4 (:func:`check_complevel`).
     """
-    if isinstance(complevel, bool) or not isinstance(complevel, (int, np.integer)) or not 1 <= complevel <= 4:
-        raise InputError(f"complevel: expected a whole number from 1 to 4, got {complevel!r}")
-    encoding = netcdf_encoding(ds, int(complevel))
+    encoding = netcdf_encoding(ds, check_complevel(complevel))
     # Ctrl-C inside the HDF5 library could deadlock xarray's clean-up: it is held back and acted on
     # between two chunks (the write abandoned, the target left as it was), see chainode.interrupts
     with deferred_interrupt(repr(os.fspath(path))) as held, \

@@ -1,9 +1,9 @@
 """netCDF files of chainode datasets: save, load and validate.
 
 Files are written by the package's one netCDF encoder (:mod:`chainode.encoding`):
-netCDF-4 (HDF5) through the ``netcdf4`` engine, compressed with zlib (level 1–4) and
-the shuffle filter, with Fletcher-32 checksums (so a corrupted chunk is an error, not
-silently wrong numbers), the ``(lam, time, ...)`` arrays chunked in whole runs (as many
+netCDF-4 (HDF5) through the ``netcdf4`` engine, compressed with zlib (level 1–4, default 2;
+0: not compressed) and the shuffle filter, with Fletcher-32 checksums at every level (so a
+corrupted chunk is an error, not silently wrong numbers), the ``(lam, time, ...)`` arrays chunked in whole runs (as many
 ``lam`` as :data:`chainode.encoding.RUN_CHUNK_BYTES` holds). Writes are atomic (:mod:`chainode.files`): the
 file is written to a temporary file in the target folder and then renamed into place,
 so a failed write leaves the old file (or none) untouched; the file is group-readable
@@ -26,7 +26,15 @@ import numpy as np
 import xarray as xr
 
 from .dataset import BEAD_QUANTITIES, CONTACT_QUANTITIES, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, TIME_MAPPINGS
-from .encoding import LEGACY_SCENE_RECORD_ATTR, SCENE_RECORD_ATTR, read_netcdf, read_scene_record, write_netcdf
+from .encoding import (
+    COMPLEVEL,
+    LEGACY_SCENE_RECORD_ATTR,
+    SCENE_RECORD_ATTR,
+    check_complevel,
+    read_netcdf,
+    read_scene_record,
+    write_netcdf,
+)
 from .errors import DataError, InputError
 from .files import file_path
 
@@ -62,7 +70,7 @@ _DTYPES = {"float64": np.float64, "float32": np.float32}
 
 
 def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = False,
-                 dtype: str = "float64", complevel: int = 2) -> Path:
+                 dtype: str = "float64", complevel: int = COMPLEVEL) -> Path:
     """Write a chainode dataset to a netCDF-4 file, atomically.
 
     Parameters
@@ -78,7 +86,9 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
         energy); coordinates and statistics stay float64. float32 halves the file
         and keeps about 7 significant digits.
     complevel : int
-        zlib compression level, 1 (fast) to 4. Default 2.
+        zlib compression level, 1 (fast) to 4, or 0: not compressed (about 4 times faster to
+        write, 1.7 times larger for a sweep's displacements and velocities; the Fletcher-32
+        checksums stay). Default 2 (:data:`chainode.encoding.COMPLEVEL`).
 
     Returns
     -------
@@ -114,8 +124,7 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
         raise InputError(f"overwrite: expected True or False, got {overwrite!r}")
     if not isinstance(dtype, str) or dtype not in _DTYPES:
         raise InputError(f"dtype: expected 'float64' or 'float32', got {dtype!r}")
-    if isinstance(complevel, bool) or not isinstance(complevel, (int, np.integer)) or not 1 <= complevel <= 4:
-        raise InputError(f"complevel: expected a whole number from 1 to 4, got {complevel!r}")
+    complevel = check_complevel(complevel)
     path = file_path(path)
     if path.exists() and not overwrite:
         raise InputError(f"overwrite: {str(path)!r} already exists; pass overwrite=True to replace it")
@@ -127,7 +136,7 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
     for name in BULK_VARIABLES:
         if name in out.data_vars and out[name].dtype != _DTYPES[dtype]:
             out[name] = out[name].astype(_DTYPES[dtype])
-    return write_netcdf(out, path, overwrite=overwrite, complevel=int(complevel))
+    return write_netcdf(out, path, overwrite=overwrite, complevel=complevel)
 
 
 def load_dataset(path: str | os.PathLike) -> xr.Dataset:

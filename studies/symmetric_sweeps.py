@@ -19,7 +19,11 @@ Each sweep runs with symmetry (one representative solved, the other points resca
 ``verify = 0``, and once more with the default ``verify`` fraction) a few times, median wall
 time, with where it went (planning, solving, rescaling, writing the block files), and as many
 times in one process (``workers = 1``: the parent solves and writes everything, what the pool's
-workers share otherwise); and without
+workers share otherwise). Every sweep writes its block files at the package's default level
+(:data:`chainode.encoding.SWEEP_COMPLEVEL`, 0: not compressed, Fletcher-32 checksums); the
+symmetric sweep runs as many times more with ``complevel = 2`` (zlib and shuffle, the blocks of
+earlier versions), alternating with the default's repeats, its speed-up reported against the same
+direct time; one block file's write is timed at both levels. And without
 symmetry on every point (``--direct N``: on N evenly spread points only, the direct sweep's
 time then *extrapolated* from their time per point, which overstates it: the pool's start is
 spread over fewer points). Both runs use the same executor (a pool of ``--workers``
@@ -167,15 +171,23 @@ def phase_times(results) -> dict:
     return {k: statistics.median(r.timings[k] for r in results) for k in results[0].timings}
 
 
+#: The compression level of the sweep run beside the default's (zlib and shuffle, the earlier default of blocks).
+COMPRESSED = 2
+
+
 def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, block_size: int, tmp: Path) -> dict:
     values = lams(n)
     spec = make(values, block_size, verify=0.0)
-    sym_times, sym_cpu, sym_results = [], [], []
+    packed = make(values, block_size, verify=0.0, complevel=COMPRESSED)
+    sym_times, sym_cpu, sym_results, packed_times, packed_results = [], [], [], [], []
     for k in range(repeats):
         t, c, r = timed(spec, tmp / f"{name}_sym{k}", workers)
         sym_times.append(t), sym_cpu.append(c), sym_results.append(r)
         if k:
             shutil.rmtree(tmp / f"{name}_sym{k}")
+        t, _, r = timed(packed, tmp / f"{name}_packed", workers)      # the same sweep, its blocks compressed
+        packed_times.append(t), packed_results.append(r)
+        shutil.rmtree(tmp / f"{name}_packed")
     one = [timed(spec, tmp / f"{name}_one", 1)[0] for _ in range(repeats)]   # in this process: the parent writes
     t_verify, _, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n_direct, n))).astype(int))
@@ -195,8 +207,10 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     scale = n / len(pick)
     t_sym, c_sym = statistics.median(sym_times), statistics.median(sym_cpu)
     phases = phase_times(sym_results)
+    t_packed = statistics.median(packed_times)
     paths = write_paths(tmp / f"{name}_sym0" / "block_000000.nc", tmp)
-    return {"sweep": name, "n_points": n, "n_direct": len(pick), "t_sym": t_sym, "t_sym_min": min(sym_times),
+    return {"sweep": name, "n_points": n, "n_direct": len(pick), "complevel": spec.complevel,
+            "t_sym": t_sym, "t_sym_min": min(sym_times),
             "t_sym_one": statistics.median(one),
             "cpu_sym": c_sym, "t_writing": phases["writing"], "t_planning": phases["planning"],
             "t_solving": phases["solving"], "t_rescaling": phases["rescaling"],
@@ -205,6 +219,8 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
             "cpu_direct": c_direct * scale, "extrapolated": len(pick) < n,
             "speedup": t_direct * scale / t_sym, "speedup_cpu": c_direct * scale / c_sym,
             "speedup_verify": t_direct * scale / t_verify,
+            "t_sym_complevel2": t_packed, "t_writing_complevel2": phase_times(packed_results)["writing"],
+            "speedup_complevel2": t_direct * scale / t_packed,
             "solved": sym_results[0].solved, "rescaled": sym_results[0].rescaled, "gap_max": float(np.max(gap)),
             "gap_median": float(np.median(gap)), "solver_error": err, "gap_velocity": float(np.max(gap_v)),
             "solver_error_velocity": err_v, "flagged": rv.flagged, "gap_early": float(np.max(gap_early)),
@@ -233,12 +249,13 @@ def tighter(make, values) -> float:
 
 
 def _bare_write(ds: xr.Dataset, path: Path, filters: bool) -> None:
-    """``ds`` written with netCDF4 directly: the package's chunks, dtypes and attributes, its filters or none."""
+    """``ds`` written with netCDF4 directly: the package's chunks, dtypes and attributes, the filters of a sweep's
+    blocks at the default level (:data:`~chainode.encoding.SWEEP_COMPLEVEL`) or none."""
     import netCDF4
 
-    from chainode.encoding import netcdf_encoding
+    from chainode.encoding import SWEEP_COMPLEVEL, netcdf_encoding
 
-    enc = netcdf_encoding(ds)
+    enc = netcdf_encoding(ds, SWEEP_COMPLEVEL)
     with netCDF4.Dataset(path, "w", format="NETCDF4") as d:
         for dim, size in ds.sizes.items():
             d.createDimension(dim, size)
@@ -251,7 +268,7 @@ def _bare_write(ds: xr.Dataset, path: Path, filters: bool) -> None:
                 continue
             e = enc[name]
             fill = False if "_FillValue" in e and e["_FillValue"] is None else None
-            v = d.createVariable(name, var.dtype, var.dims, zlib=filters and "zlib" in e,
+            v = d.createVariable(name, var.dtype, var.dims, zlib=filters and e.get("zlib", False),
                                  complevel=e.get("complevel", 4), shuffle=filters and e.get("shuffle", False),
                                  fletcher32=filters and e.get("fletcher32", False), chunksizes=e.get("chunksizes"),
                                  fill_value=fill)
@@ -261,9 +278,10 @@ def _bare_write(ds: xr.Dataset, path: Path, filters: bool) -> None:
 
 
 def write_paths(block: Path, tmp: Path, repeats: int = 5) -> dict:
-    """Median wall times (s) of writing one block file's content: through the package (atomic, flushed), through
-    xarray with the package's encoding, with netCDF4 directly (the same filters and chunks), and without filters."""
-    from chainode.encoding import netcdf_encoding
+    """Median wall times (s) of writing one block file's content: through the package (atomic, flushed) at the
+    default level of a sweep's blocks and at :data:`COMPRESSED`, through xarray with the package's encoding at the
+    default level, with netCDF4 directly (the same filters and chunks), and without filters."""
+    from chainode.encoding import SWEEP_COMPLEVEL, netcdf_encoding
     from chainode.sweeps.store import read_block, write_block
 
     ds = read_block(block)
@@ -271,7 +289,8 @@ def write_paths(block: Path, tmp: Path, repeats: int = 5) -> dict:
         var.encoding = {}
     ways = {
         "package": lambda p: write_block(ds, p),
-        "xarray": lambda p: ds.to_netcdf(p, engine="netcdf4", encoding=netcdf_encoding(ds)),
+        "package_complevel2": lambda p: write_block(ds, p, complevel=COMPRESSED),
+        "xarray": lambda p: ds.to_netcdf(p, engine="netcdf4", encoding=netcdf_encoding(ds, SWEEP_COMPLEVEL)),
         "netcdf4": lambda p: _bare_write(ds, p, filters=True),
         "unfiltered": lambda p: _bare_write(ds, p, filters=False),
     }
@@ -293,8 +312,10 @@ def verdict(ok: bool) -> str:
 
 
 def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, str]) -> str:
+    level = rows[0]["complevel"]
     lines = [f"symmetric sweeps: container, dp5 rtol {RTOL:g}, 201 output times of beads {BEADS}; {workers} workers, "
-             f"block_size {block_size}; wall times of whole sweeps (block files written), medians of the repeats",
+             f"block_size {block_size}; wall times of whole sweeps (block files written at the default complevel "
+             f"{level}{', not compressed' if level == 0 else ''}), medians of the repeats",
              f"{loads[0]} at the start, {loads[1]} at the end",
              "sweep     points solved rescaled t_sym (s) [writing planning solving rescaling]  t_direct (s)"
              "                   speed-up  CPU speed-up  with verify (checks, residual, floor, flagged)"]
@@ -309,11 +330,19 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                  "beside the pool's (its workers write the blocks complete together, and record a long union in "
                  "parts): " + ", ".join(f"{w['sweep']} {w['t_sym_one']:.2f} s against {w['t_sym']:.2f} s"
                                         for w in rows))
-    lines.append("one block file written (median of 5, ms): through the package (xarray, the package's encoding, "
-                 "atomic and flushed to disk) / xarray with the same encoding / netCDF4 directly, the same filters "
-                 "(zlib, shuffle, Fletcher-32) and chunks / netCDF4 without filters")
+    lines.append(f"the symmetric sweep with its block files compressed (complevel {COMPRESSED}: zlib and shuffle; the "
+                 "same repeats, median), its speed-up against the same t_direct beside the default's (complevel "
+                 f"{level}): " + ", ".join(
+                     f"{w['sweep']} {w['t_sym_complevel2']:.2f} s ({w['t_writing_complevel2']:.2f} s writing), "
+                     f"{w['speedup_complevel2']:.0f}x, against {w['t_sym']:.2f} s ({w['t_writing']:.2f} s), "
+                     f"{w['speedup']:.0f}x" for w in rows))
+    lines.append(f"one block file written (median of 5, ms): through the package (xarray, the package's encoding, "
+                 f"atomic and flushed to disk) at the default complevel {level} / the same at complevel {COMPRESSED} "
+                 f"/ xarray with the default's encoding / netCDF4 directly, the same filters (Fletcher-32"
+                 f"{', zlib, shuffle' if level else ''}) and chunks / netCDF4 without filters")
     for w in rows:
         lines.append(f"{w['sweep']:<9} {w['block_mb']:.1f} MiB of arrays: {1e3 * w['write_package']:6.1f} / "
+                     f"{1e3 * w['write_package_complevel2']:6.1f} / "
                      f"{1e3 * w['write_xarray']:6.1f} / {1e3 * w['write_netcdf4']:6.1f} / "
                      f"{1e3 * w['write_unfiltered']:6.1f}")
     lines.append("agreement of the rescaled points with direct solves (max over the direct points), beside what the "
@@ -329,8 +358,10 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
     lines.append("targets:")
     for w in rows:
         name = w["sweep"]
-        lines.append(f"  {name}: speed-up >= 100x: {verdict(w['speedup'] >= 100)} ({w['speedup']:.0f}x wall, "
-                     f"{w['speedup_cpu']:.0f}x CPU; of t_sym = {w['t_sym']:.2f} s, {w['t_writing']:.2f} s wrote the "
+        lines.append(f"  {name}: speed-up >= 100x (block files at the default complevel {w['complevel']}): "
+                     f"{verdict(w['speedup'] >= 100)} ({w['speedup']:.0f}x wall, "
+                     f"{w['speedup_cpu']:.0f}x CPU; at complevel {COMPRESSED} {w['speedup_complevel2']:.0f}x wall; "
+                     f"of t_sym = {w['t_sym']:.2f} s, {w['t_writing']:.2f} s wrote the "
                      f"block files, {w['t_solving']:.2f} s solved the representative, {w['t_planning']:.2f} s planned "
                      f"the groups, {w['t_rescaling']:.2f} s rescaled)")
         # what this machine allows: the representative is solved (in parts, on the workers, for a long union)
@@ -343,9 +374,10 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
             before = w["t_planning"] + w["t_solving"]
             least = {k: before + rounds * w[k] for k in ("write_package", "write_netcdf4")}
             lines.append(f"  {name}: what bounds it here: planning and solving {before:.2f} s, then {n_blocks} "
-                         f"block file(s) at {1e3 * w['write_package']:.0f} ms each on {workers} workers ({rounds} "
+                         f"block file(s) at {1e3 * w['write_package']:.0f} ms each (complevel {w['complevel']}) on "
+                         f"{workers} workers ({rounds} "
                          f"after one another on one of them): t_sym >= {least['write_package']:.2f} s, a speed-up <= "
-                         f"{w['t_direct'] / least['write_package']:.0f}x; with the codec's own time for a block "
+                         f"{w['t_direct'] / least['write_package']:.0f}x; with netCDF4's own time for a block "
                          f"(netCDF4 directly, the same filters, {1e3 * w['write_netcdf4']:.0f} ms) <= "
                          f"{w['t_direct'] / least['write_netcdf4']:.0f}x")
         # the rule of the sweep's own check (the largest gap within FLOOR_FACTOR times the direct solve's rounding
@@ -421,7 +453,10 @@ def main(argv=None) -> int:
                     comment="t_direct (and cpu_direct) measured over all points when extrapolated = 0, else "
                     "extrapolated from n_direct points; speedup = t_direct / t_sym (verify = 0); speedup_cpu the "
                     "same of CPU times (the process and its workers); speedup_verify with the default verify "
-                    "fraction; floor: the direct solve's own rounding floor (v0 moved by one ulp up and down)")
+                    "fraction; complevel: the block files' compression level of those sweeps (the package's default); "
+                    "t_sym_complevel2 and speedup_complevel2: the same symmetric sweep with its blocks at complevel 2; "
+                    "write_package_complevel2: one block file written at complevel 2; floor: the direct solve's own "
+                    "rounding floor (v0 moved by one ulp up and down)")
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
     write_summary(ds, out / "symmetric_sweeps.nc")
     (out / "symmetric_sweeps.txt").write_text(text + "\n", encoding="utf-8")

@@ -141,8 +141,18 @@ def test_float32_option_halves_the_bulk_and_keeps_seven_digits(sweep_ds, tmp_pat
     xr.testing.assert_identical(back, cast)
     with pytest.raises(cn.InputError, match="^dtype"):
         cn.save_dataset(sweep_ds, tmp_path / "bad.nc", dtype="float16")
-    with pytest.raises(cn.InputError, match="^complevel"):
-        cn.save_dataset(sweep_ds, tmp_path / "bad.nc", complevel=9)
+    for bad in (9, -1, 1.5, True, "2"):
+        with pytest.raises(cn.InputError, match=r"^complevel: .* 0 \(no compression\) to 4"):
+            cn.save_dataset(sweep_ds, tmp_path / "bad.nc", complevel=bad)
+
+
+def test_save_dataset_at_complevel_zero_is_uncompressed_checksummed_and_identical(sweep_ds, tmp_path):
+    path = cn.save_dataset(sweep_ds, tmp_path / "plain.nc", complevel=0)
+    back = cn.load_dataset(path)
+    xr.testing.assert_identical(back, sweep_ds)
+    enc = back["displacement"].encoding
+    assert not enc.get("zlib") and not enc.get("shuffle") and enc["fletcher32"]
+    assert tuple(enc["chunksizes"][1:]) == back["displacement"].shape[1:]
 
 
 def test_refuses_to_overwrite_unless_asked(sweep, sweep_ds, tmp_path):

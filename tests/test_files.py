@@ -165,3 +165,42 @@ def test_a_chunk_holds_whole_runs_up_to_a_mebibyte(shape, chunks):
     assert n_bytes <= (RUN_CHUNK_BYTES if whole_runs and got[0] > 1 else CHUNK_BYTES)
     if got[0] < shape[0] and whole_runs:         # one more run would pass the bound
         assert n_bytes + n_bytes // got[0] > RUN_CHUNK_BYTES
+
+
+def _filters(path, name):
+    import netCDF4
+
+    with netCDF4.Dataset(path) as d:
+        return d[name].filters(), d[name].chunking()
+
+
+def test_complevel_zero_writes_no_compression_but_keeps_checksums_and_chunks(tmp_path):
+    from chainode.encoding import COMPLEVEL, SWEEP_COMPLEVEL
+
+    assert (COMPLEVEL, SWEEP_COMPLEVEL) == (2, 0)
+    ds = xr.Dataset({"energy": (("point", "time"), np.repeat(np.arange(4.0), 4000).reshape(4, 4000))},
+                    coords={"point": ("point", np.arange(4)), "time": ("time", np.linspace(0, 1, 4000))})
+    enc = netcdf_encoding(ds, 0)["energy"]
+    assert not enc["zlib"] and not enc["shuffle"] and enc["fletcher32"] and "complevel" not in enc
+    assert enc["chunksizes"] == netcdf_encoding(ds, 2)["energy"]["chunksizes"]
+    plain, packed = write_netcdf(ds, tmp_path / "0.nc", complevel=0), write_netcdf(ds, tmp_path / "2.nc")
+    (f0, c0), (f2, c2) = _filters(plain, "energy"), _filters(packed, "energy")
+    assert (f0["zlib"], f0["shuffle"], f0["fletcher32"]) == (False, False, True)
+    assert (f2["zlib"], f2["shuffle"], f2["fletcher32"], f2["complevel"]) == (True, True, True, 2)
+    assert c0 == c2 == [4, 4000]
+    xr.testing.assert_identical(read_netcdf(plain), read_netcdf(packed))
+    assert plain.stat().st_size > 4 * 4000 * 8 > 4 * packed.stat().st_size    # the repeated values compress
+
+
+@pytest.mark.parametrize("bad", [-1, 5, 1.5, True, "2", None])
+def test_a_bad_complevel_is_named_by_every_writer(tmp_path, bad):
+    from chainode.encoding import check_complevel
+
+    ds = xr.Dataset({"x": (("point", "time"), np.zeros((2, 3)))})
+    message = r"^complevel: expected a whole number from 0 \(no compression\) to 4, got "
+    for write in (lambda: check_complevel(bad), lambda: netcdf_encoding(ds, bad),
+                  lambda: write_netcdf(ds, tmp_path / "x.nc", complevel=bad)):
+        with pytest.raises(cn.InputError, match=message):
+            write()
+    assert not (tmp_path / "x.nc").exists()
+    assert check_complevel(np.int64(3)) == 3 and type(check_complevel(np.int64(3))) is int

@@ -192,6 +192,7 @@ def write(path, text):
     ("[base]\nrtol = \"tight\"\n", "base.rtol"),
     ("[grid]\nlam = [1.0]\n[[points]]\nlam = 2.0\n", "points[0].lam"),
     ("[sweep]\nblock_size = 0\n", "block_size"),
+    *[(f"[sweep]\ncomplevel = {v}\n", "complevel") for v in ("-1", "5", "1.5", "true", '"2"')],
 ])
 def test_config_errors_name_the_key(tmp_path, toml, name):
     path = write(tmp_path / "c.toml", toml)

@@ -25,9 +25,17 @@ def spec(lams=(1.0, 2.0, 3.0, 4.0), block_size=2, **base):
 
 @pytest.fixture(scope="module")
 def done(tmp_path_factory):
-    """A finished sweep of 4 points in 2 blocks, and its data."""
+    """A finished sweep of 4 points in 2 blocks (uncompressed, the default), and its data."""
     out = tmp_path_factory.mktemp("sweeps") / "done"
     cn.sweep(spec(), out, workers=1, progress=False)
+    return out, cn.open_sweep(out)
+
+
+@pytest.fixture(scope="module")
+def done_compressed(tmp_path_factory):
+    """The same sweep with its blocks compressed at zlib level 2, and its data."""
+    out = tmp_path_factory.mktemp("sweeps") / "done2"
+    cn.sweep(spec(), out, workers=1, progress=False, complevel=2)
     return out, cn.open_sweep(out)
 
 
@@ -43,10 +51,13 @@ def _same(out, ref):
         assert np.array_equal(ds[q].values, ref[q].values)
 
 
+@pytest.mark.parametrize("complevel", [0, 2])
 @pytest.mark.parametrize("damage", ["corrupt", "truncated", "misplaced", "foreign"])
-def test_resume_verifies_each_block(done, tmp_path, damage):
+def test_resume_verifies_each_block(done, done_compressed, tmp_path, damage, complevel):
     # a corrupt block counted as done ("resumed 16, computed 0"); a block symlinked in from another
-    # sweep was resumed too (lam 8, 16, 4 read where 1, 2, 4 were asked)
+    # sweep was resumed too (lam 8, 16, 4 read where 1, 2, 4 were asked); at either compression level
+    if complevel:
+        done = done_compressed
     out = _copy(done, tmp_path)
     block = out / "block_000001.nc"
     data = bytearray(block.read_bytes())
@@ -63,13 +74,34 @@ def test_resume_verifies_each_block(done, tmp_path, damage):
         cn.sweep(spec(lams=(8.0, 16.0, 4.0, 5.0)), other, workers=1, progress=False)
         block.unlink()
         block.symlink_to(other / "block_000001.nc")
-    r = cn.sweep(spec(), out, workers=1, progress=False)
+    r = cn.sweep(spec(), out, workers=1, progress=False, complevel=complevel)
     assert (r.resumed, r.computed) == (2, 2)
     assert r.rejected == ("block_000001.nc",)
     assert (out / "block_000001.nc.rejected").exists() or (out / "block_000001.nc.rejected").is_symlink()
     _same(out, done[1])
     if damage == "foreign":
         assert (tmp_path / "other" / "block_000001.nc").is_file()      # the other sweep's file is untouched
+
+
+def test_one_flipped_bit_of_an_uncompressed_block_is_caught_by_its_checksum(done, tmp_path, capsys):
+    # uncompressed, a block's numbers lie in the file as they are in memory: only the Fletcher-32 checksum
+    # tells one changed bit of them (the file's structure and metadata are intact)
+    out = _copy(done, tmp_path)
+    block = out / "block_000001.nc"
+    data = bytearray(block.read_bytes())
+    values = done[1]["velocity"].isel(point=slice(2, 4)).values.tobytes()
+    at = data.find(values)
+    assert at > 0 and data.find(values, at + 1) == -1          # the velocities of block 1, stored as they are
+    data[at + len(values) // 2] ^= 0x01
+    block.write_bytes(bytes(data))
+    r = cn.sweep(spec(), out, workers=1, progress=False)
+    assert (r.resumed, r.computed, r.rejected) == (2, 2, ("block_000001.nc",))
+    assert "block_000001.nc is not block 1 of this sweep: it cannot be read" in capsys.readouterr().err
+    _same(out, done[1])
+    import netCDF4
+
+    with netCDF4.Dataset(out / "block_000001.nc") as d:
+        assert d["velocity"].filters()["fletcher32"] and not d["velocity"].filters()["zlib"]   # recomputed as it was
 
 
 @pytest.mark.parametrize("content", ["[]", "{", '{"format": "chainode-sweep/1"}',

@@ -100,3 +100,99 @@ def test_lam_dataset_and_describe_sweep_need_a_sweep(bad):
     if not isinstance(bad, str):
         with pytest.raises(ValueError, match="^ds"):
             describe_sweep(bad)
+
+
+# --------------------------------------------------------------------------- compression of the block files
+def _block_filters(folder):
+    import netCDF4
+
+    out = {}
+    for path in sorted(folder.glob("block_*.nc")):
+        with netCDF4.Dataset(path) as d:
+            out[path.name] = {name: d[name].filters() for name in ("displacement", "velocity", "energy")}
+    return out
+
+
+def _levels(folder):
+    """Each block file's zlib level (0: no zlib), checking that every array of a file has the same filters."""
+    levels = {}
+    for name, filters in _block_filters(folder).items():
+        assert all(f["fletcher32"] for f in filters.values()), name          # checksums at every level
+        kinds = {(f["zlib"], f["shuffle"], f["complevel"] if f["zlib"] else 0) for f in filters.values()}
+        assert len(kinds) == 1, (name, kinds)
+        zlib, shuffle, level = kinds.pop()
+        assert zlib == shuffle == (level > 0)
+        levels[name] = level
+    return levels
+
+
+def test_sweep_blocks_are_uncompressed_by_default_and_read_back_as_a_level_2_sweep(sweep_dir, tmp_path):
+    import json
+
+    import xarray as xr
+    from test_sweep import drop_timing
+
+    from chainode.encoding import SWEEP_COMPLEVEL
+
+    assert tiny_spec().complevel == SWEEP_COMPLEVEL == 0
+    assert set(_levels(sweep_dir).values()) == {0}
+    assert json.loads((sweep_dir / "sweep.json").read_text())["complevel"] == 0
+    packed = tmp_path / "packed"
+    sweep(tiny_spec(complevel=2), packed, workers=1, progress=False)
+    assert set(_levels(packed).values()) == {2}
+    assert json.loads((packed / "sweep.json").read_text())["complevel"] == 2
+    xr.testing.assert_identical(drop_timing(open_sweep(sweep_dir)), drop_timing(open_sweep(packed)))
+    # the level is no part of what the sweep computes: the files' record of the sweep is the same
+    a, b = (xr.open_dataset(f / "block_000000.nc", engine="netcdf4") for f in (sweep_dir, packed))
+    with a, b:
+        assert a.attrs["sweep_json"] == b.attrs["sweep_json"] and "complevel" not in a.attrs["sweep_json"]
+
+
+def test_a_sweep_resumes_at_another_complevel_and_reads_its_mixed_blocks(sweep_dir, tmp_path):
+    import json
+
+    import xarray as xr
+    from test_sweep import drop_timing
+
+    out = tmp_path / "mixed"
+    first = sweep(tiny_spec(complevel=2), out, workers=1, progress=False, max_blocks=1)
+    assert not first.complete and _levels(out) == {"block_000000.nc": 2}
+    rest = sweep(tiny_spec(), out, workers=1, progress=False)           # the default level, 0
+    assert rest.complete and rest.resumed == 3 and rest.computed == 5 and not rest.rejected
+    assert _levels(out) == {"block_000000.nc": 2, "block_000001.nc": 0, "block_000002.nc": 0}
+    cfg = json.loads((out / "sweep.json").read_text())
+    assert cfg["complevel"] == 0 and "complevel" not in cfg["spec"]      # the level of the last run
+    xr.testing.assert_identical(drop_timing(open_sweep(out)), drop_timing(open_sweep(sweep_dir)))
+    xr.testing.assert_identical(drop_timing(open_sweep(out, chunks={}).load()),
+                                drop_timing(open_sweep(sweep_dir)))
+    again = sweep(tiny_spec(), out, workers=1, progress=False, complevel=4)   # nothing left: every block kept
+    assert again.resumed == 8 and again.computed == 0 and not again.rejected
+    assert json.loads((out / "sweep.json").read_text())["complevel"] == 4
+    assert main(["validate", str(out)]) == 0
+
+
+@pytest.mark.parametrize("bad", [-1, 5, 1.5, True, "2", None])
+def test_a_bad_sweep_complevel_is_named(tmp_path, bad):
+    with pytest.raises(cn.InputError, match=r"^complevel: expected a whole number from 0 \(no compression\) to 4"):
+        tiny_spec(complevel=bad)
+    with pytest.raises(cn.InputError, match=r"^complevel: "):
+        sweep(tiny_spec(), tmp_path / "s", workers=1, progress=False, complevel=-1 if bad is None else bad)
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("text", ["-1", "5", "1.5", "true", "two"])
+def test_the_cli_names_a_bad_complevel(tmp_path, capsys, text):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[sweep]\nblock_size = 2\n[base]\nchain = "uniform"\nn_beads = 3\nt_end = 2e-5\nn_out = 3\n'
+                   'method = "RK45"\n[grid]\nlam = [1.0, 2.0]\n')
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet",
+                 "--complevel", text]) == 1
+    assert "chainode: error: complevel: expected a whole number from 0 (no compression) to 4" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet",
+                 "--complevel", "3"]) == 0
+    assert "block files, zlib level 3" in capsys.readouterr().out
+    assert set(_levels(tmp_path / "o").values()) == {3}
+    cfg.write_text(cfg.read_text().replace("block_size = 2", "block_size = 2\ncomplevel = 1"))
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "p"), "--workers", "1", "--quiet"]) == 0
+    assert set(_levels(tmp_path / "p").values()) == {1}

@@ -307,7 +307,7 @@ def test_a_group_whose_blocks_wait_for_other_points_reaches_the_journal(tmp_path
     xr.testing.assert_identical(open_sweep(out).drop_vars("wall_time"), open_sweep(whole).drop_vars("wall_time"))
 
 
-def _logging_write(ds, path):
+def _logging_write(ds, path, **kw):
     """A block write that first appends its process id to the file named by CHAINODE_TEST_WRITE_LOG
     (every attempt, a failing one too)."""
     import os
@@ -316,7 +316,7 @@ def _logging_write(ds, path):
 
     with open(os.environ["CHAINODE_TEST_WRITE_LOG"], "a") as f:
         f.write(f"{os.getpid()}\n")
-    write_block(ds, path)
+    write_block(ds, path, **kw)
 
 
 def _logged_writes(monkeypatch, log):
@@ -337,11 +337,12 @@ def _encodings(path):
                        {a: str(v.getncattr(a)) for a in v.ncattrs()}) for name, v in d.variables.items()}
 
 
-@pytest.mark.parametrize("verify", [0.0, 1.0])
-def test_blocks_complete_together_are_written_by_the_pool_and_are_the_same_files(tmp_path, monkeypatch, verify):
+@pytest.mark.parametrize("verify, complevel", [(0.0, 0), (1.0, 2)])
+def test_blocks_complete_together_are_written_by_the_pool_and_are_the_same_files(tmp_path, monkeypatch, verify,
+                                                                                   complevel):
     import os
 
-    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=verify)
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=verify, complevel=complevel)
     log = tmp_path / "writers.log"
     _logged_writes(monkeypatch, log)
     pooled = sweep(spec, tmp_path / "pool", workers=2, progress=False)
@@ -356,6 +357,9 @@ def test_blocks_complete_together_are_written_by_the_pool_and_are_the_same_files
     for k in range(4):
         name = f"block_{k:06d}.nc"
         assert _encodings(tmp_path / "pool" / name) == _encodings(tmp_path / "here" / name)
+        filters = _encodings(tmp_path / "pool" / name)["displacement"][3]       # at the sweep's level
+        assert (filters["zlib"], filters["fletcher32"]) == (complevel > 0, True)
+        assert filters["complevel"] == complevel
     assert not list((tmp_path / "pool").glob(".*.tmp")) and not (tmp_path / "pool" / ".points").exists()
 
 

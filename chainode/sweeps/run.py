@@ -160,7 +160,7 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
           workers: int | None = None, executor: Executor | None = None, scheduler: str | None = None,
           local_dask: bool = False, progress: bool | None = None, max_blocks: int | None = None,
           on_block: Callable[[int], None] | None = None, use_symmetry: bool | None = None,
-          verify: float | None = None) -> SweepResult:
+          verify: float | None = None, complevel: int | None = None) -> SweepResult:
     """Run (or resume) a parameter sweep into the directory ``out``.
 
     Parameters
@@ -199,6 +199,10 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
         with the setting it was started with.
     verify : float, optional
         Override the configuration's ``verify`` fraction.
+    complevel : int, optional
+        Override the configuration's ``complevel``: the zlib level of the block files written
+        now, 0 (not compressed, the default of a sweep) to 4. Not part of the sweep: a folder
+        resumes at any level, and :func:`~chainode.open_sweep` reads blocks of different levels together.
 
     Returns
     -------
@@ -224,9 +228,10 @@ def sweep(config: SweepSpec | Mapping | str | os.PathLike, out: str | os.PathLik
     """
     t0 = time.perf_counter()
     spec = _coerce_spec(config)
-    if use_symmetry is not None or verify is not None:
-        spec = replace(spec, **({} if use_symmetry is None else {"use_symmetry": use_symmetry}),
-                       **({} if verify is None else {"verify": verify}))
+    overrides = {k: v for k, v in (("use_symmetry", use_symmetry), ("verify", verify), ("complevel", complevel))
+                 if v is not None}
+    if overrides:
+        spec = replace(spec, **overrides)
     if max_blocks is not None and (isinstance(max_blocks, bool) or not isinstance(max_blocks, int)
                                    or max_blocks < 0):
         raise InputError(f"max_blocks: expected a whole number >= 0 or None, got {max_blocks!r}")
@@ -272,7 +277,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     todo = [b for b in range(spec.n_blocks) if b not in done]
     if max_blocks is not None:
         todo = todo[:max_blocks]
-    journal = PointJournal(out, spec_digest(spec.to_dict()))
+    journal = PointJournal(out, spec_digest(spec.identity()))
     have: dict[int, dict] = {}                     # finished points of unfinished blocks (on disk)
     bundled = journal.read_bundles()
     for b in todo:

@@ -31,14 +31,19 @@ from typing import Any
 import numpy as np
 
 from .._validate import finite_scalar
+from ..encoding import SWEEP_COMPLEVEL, check_complevel
 from ..errors import InputError
 from ..params import PARAMETERS, SOLVER_KEYS, Parameter, check_params, check_value, prefixed, resolve_params
 from .symmetry import DEFAULT_VERIFY
 
-__all__ = ["DEFAULT_BLOCK_SIZE", "SweepSpec", "load_sweep_config"]
+__all__ = ["DEFAULT_BLOCK_SIZE", "ENCODING_SETTINGS", "SweepSpec", "load_sweep_config"]
 
 #: Points per block when the configuration does not say.
 DEFAULT_BLOCK_SIZE = 16
+
+#: Settings that choose how the block files are encoded, not what the sweep computes: a folder
+#: resumes with any value of them (:meth:`SweepSpec.identity` leaves them out).
+ENCODING_SETTINGS = ("complevel",)
 
 
 def _axis(name: str, spec: Any) -> tuple:
@@ -110,6 +115,13 @@ class SweepSpec:
         Disagreement (relative to the largest displacement or velocity) beyond which a
         verified point flags its group; default the solver's own error bar
         (:func:`~chainode.sweeps.symmetry.verify_bound`).
+    complevel : int
+        zlib level of the block files, 0 (not compressed) to 4; default
+        :data:`~chainode.encoding.SWEEP_COMPLEVEL`, 0: a 250-point block of the container
+        writes in 28 ms instead of 117 ms at level 2, for 5.45 instead of 3.16 MiB. Every
+        level keeps the Fletcher-32 checksums that let a resumed sweep recognise a corrupt
+        block. Not part of what the sweep computes: a folder resumes at another level,
+        and its blocks may differ in level.
     """
 
     base: Mapping = field(default_factory=dict)
@@ -121,6 +133,7 @@ class SweepSpec:
     use_symmetry: bool = True
     verify: float = DEFAULT_VERIFY
     verify_bound: float | None = None
+    complevel: int = SWEEP_COMPLEVEL
 
     def __post_init__(self) -> None:
         if self.builder is not None:
@@ -186,6 +199,7 @@ class SweepSpec:
         object.__setattr__(self, "grid", grid)
         object.__setattr__(self, "points", tuple(points))
         object.__setattr__(self, "block_size", int(bs))
+        object.__setattr__(self, "complevel", check_complevel(self.complevel))
         if known:  # the merged parameters of the first point must make sense together
             for i in range(min(self.n_points, 1)):
                 resolve_params(self.point_params(i))
@@ -242,20 +256,29 @@ class SweepSpec:
         return {"base": dict(self.base), "grid": {k: list(v) for k, v in self.grid.items()},
                 "points": [dict(p) for p in self.points], "block_size": self.block_size,
                 "builder": self.builder, "title": self.title, "use_symmetry": self.use_symmetry,
-                "verify": self.verify, "verify_bound": self.verify_bound}
+                "verify": self.verify, "verify_bound": self.verify_bound, "complevel": self.complevel}
+
+    def identity(self) -> dict:
+        """What the sweep computes: :meth:`to_dict` without the encoding settings
+        (:data:`~chainode.sweeps.spec.ENCODING_SETTINGS`).
+
+        The block files' ``sweep_json``, the folder's ``sweep.json`` and the journal of finished
+        points hold this, so that a folder resumes whatever level its blocks are compressed at.
+        """
+        return {k: v for k, v in self.to_dict().items() if k not in ENCODING_SETTINGS}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "SweepSpec":
         """Inverse of :meth:`to_dict`; also reads a parsed TOML configuration.
 
         Top-level keys: ``sweep`` (a table with ``block_size``, ``builder``, ``title``,
-        ``use_symmetry``, ``verify``, ``verify_bound``),
+        ``use_symmetry``, ``verify``, ``verify_bound``, ``complevel``),
         ``base``, ``grid``, ``points``; or those of :meth:`to_dict`. Unknown keys are
         an :class:`InputError` naming them.
         """
         if not isinstance(d, Mapping):
             raise InputError(f"config: expected a table, got {d!r}")
-        settings_keys = ("block_size", "builder", "title", "use_symmetry", "verify", "verify_bound")
+        settings_keys = ("block_size", "builder", "title", "use_symmetry", "verify", "verify_bound", "complevel")
         top = ("sweep", "base", "grid", "points", *settings_keys)
         for key in d:
             if key not in top:

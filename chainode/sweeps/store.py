@@ -20,7 +20,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..encoding import global_attrs, json_text, provenance, read_netcdf, scene_record, timestamp, write_netcdf
+from ..encoding import (
+    SWEEP_COMPLEVEL,
+    global_attrs,
+    json_text,
+    provenance,
+    read_netcdf,
+    scene_record,
+    timestamp,
+    write_netcdf,
+)
 from ..errors import DataError, InputError
 from ..files import write_json
 from ..params import PARAMETERS, SOLVER_KEYS, scene_from_params, solver_settings
@@ -118,8 +127,9 @@ def sweep_coordinates(spec: SweepSpec) -> dict[str, np.ndarray]:
 
 
 def sweep_text(spec: SweepSpec) -> str:
-    """The configuration's text as every block file holds it (its ``sweep_json`` attribute)."""
-    return json.dumps(spec.to_dict(), sort_keys=True)
+    """The configuration's text as every block file holds it (its ``sweep_json`` attribute): what the sweep
+    computes (:meth:`~chainode.SweepSpec.identity`, without the block files' compression level)."""
+    return json.dumps(spec.identity(), sort_keys=True)
 
 
 def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dict],
@@ -197,9 +207,10 @@ def block_dataset(spec: SweepSpec, block: int, layout: Layout, results: list[dic
     return ds
 
 
-def write_block(ds, path: Path) -> None:
-    """Write ``ds`` to ``path`` atomically with the package's netCDF encoding."""
-    write_netcdf(ds, path)
+def write_block(ds, path: Path, complevel: int = SWEEP_COMPLEVEL) -> None:
+    """Write ``ds`` to ``path`` atomically with the package's netCDF encoding, compressed at ``complevel``
+    (0: not compressed; the Fletcher-32 checksums and chunks at every level)."""
+    write_netcdf(ds, path, complevel=complevel)
 
 
 def read_block(path: Path):
@@ -228,11 +239,16 @@ def read_config(folder: Path, name: str) -> dict:
 
 
 def prepare_dir(spec: SweepSpec, out: Path) -> None:
-    """Create ``out`` and write the resolved configuration, or check it is the same sweep."""
+    """Create ``out`` and write the resolved configuration, or check it is the same sweep.
+
+    ``sweep.json`` holds what the sweep computes (``spec``: :meth:`~chainode.SweepSpec.identity`)
+    and, apart, ``complevel``: the compression level of the last run into the folder (rewritten when a
+    run resumes it at another level; each block file's filters say its own level).
+    """
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / CONFIG_FILE
     resolved = {"format": SWEEP_FORMAT, "n_points": spec.n_points, "n_blocks": spec.n_blocks,
-                "swept": list(spec.swept), "spec": spec.to_dict()}
+                "swept": list(spec.swept), "spec": spec.identity()}
     if spec.builder is None:
         resolved["defaults"] = {k: p.default for k, p in PARAMETERS.items()}
     if cfg_path.exists():
@@ -242,10 +258,14 @@ def prepare_dir(spec: SweepSpec, out: Path) -> None:
             raise InputError(f"out: {str(out)!r} was started by chainode {version}; this is chainode {this}. A sweep "
                              "does not resume across versions (the points already written could differ from the "
                              f"ones computed now): finish it with chainode {version}, or use a new folder")
+        level = old.pop("complevel", None)
         if old != json.loads(json.dumps(resolved)):
             raise InputError(f"out: {out} holds a different sweep (its {CONFIG_FILE} differs from this "
                              "configuration); use a new directory to run this one")
+        if level != spec.complevel:      # the same sweep, its blocks now written at another level
+            write_json(cfg_path, {**resolved, "complevel": spec.complevel, "chainode_version": version})
         return
+    resolved["complevel"] = spec.complevel
     resolved["chainode_version"] = provenance()["chainode_version"]
     write_json(cfg_path, resolved)
 

@@ -5,7 +5,8 @@ encoder and atomic writer) wherever it is written, so the file is the same. Most
 written by the parent as their last point comes back, while the workers go on solving. When
 several blocks are complete at once (the members of a group of images, rescaled from one
 solve, :mod:`chainode.sweeps.symmetry`), the parent would write them one after the other
-with the workers idle: compressing the arrays (zlib) is most of a block's write. Then, if the
+with the workers idle (a block of 250 container points takes ~30 ms to write uncompressed, the
+default, ~120 ms at ``complevel = 2``, of which zlib is most). Then, if the
 sweep runs on a local process pool that it started itself (its workers share this machine's
 file system), :class:`BlockWriter` hands the writes to the pool's workers, at most
 :data:`WRITES_IN_FLIGHT_PER_WORKER` per worker at a time. What a worker is handed is a
@@ -50,7 +51,7 @@ __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", 
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
 #: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
-#: writes saves (compressing ~60 MB/s per core).
+#: writes saves (a block writes at ~50 MB/s per core at complevel 2, a few times faster uncompressed).
 PARALLEL_MIN_BYTES = 8 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
@@ -137,14 +138,18 @@ class BlockContent:
             raise ValueError(f"sweeps: block {self.block}: give exactly one of spec (the sweep's SweepSpec) and "
                              f"shared (the token a worker keeps it under), not {'both' if self.spec else 'neither'}")
 
+    def sweep(self) -> tuple[SweepSpec, str | None]:
+        """The sweep's spec and configuration text: this content's own, or those kept under its token."""
+        if self.shared is None:
+            return self.spec, self.sweep_json
+        if self.shared not in _SHARED:
+            raise RuntimeError(f"sweeps: block {self.block} names the sweep {self.shared!r}, which was not "
+                               "handed to this process (chainode.sweeps.writer.share)")
+        return _SHARED[self.shared]
+
     def dataset(self):
         """The block's dataset (:func:`~chainode.sweeps.store.block_dataset`), its rescaled points made now."""
-        spec, sweep_json = self.spec, self.sweep_json
-        if self.shared is not None:
-            if self.shared not in _SHARED:
-                raise RuntimeError(f"sweeps: block {self.block} names the sweep {self.shared!r}, which was not "
-                                   "handed to this process (chainode.sweeps.writer.share)")
-            spec, sweep_json = _SHARED[self.shared]
+        spec, sweep_json = self.sweep()
         records = dict(self.ready)
         for part in self.parts:
             records.update(part.records())
@@ -157,8 +162,9 @@ class BlockContent:
 
 
 def write_content(content: BlockContent, path: Path) -> None:
-    """Write the block file of ``content`` (its dataset built, its rescaled points made, here)."""
-    write_block(content.dataset(), path)
+    """Write the block file of ``content`` (its dataset built, its rescaled points made, here), compressed at
+    the sweep's ``complevel``."""
+    write_block(content.dataset(), path, complevel=content.sweep()[0].complevel)
 
 
 class BlockWriter:
