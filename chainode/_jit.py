@@ -180,7 +180,7 @@ def _mxcsr_functions():
 
     @numba.njit(nogil=True)
     def put(value):
-        _ldmxcsr(value)
+        _ldmxcsr(numba.uint32(value))       # (a Python int in: no conversion in the caller)
 
     return get, put
 
@@ -188,7 +188,21 @@ def _mxcsr_functions():
 _MXCSR = None
 
 
-@contextlib.contextmanager
+class _Flushed:
+    """The context manager of :func:`subnormals_flushed` (a class, not a generator: it is entered twice per
+    solve, right after a compiled loop has pushed Python's own data out of the caches)."""
+
+    __slots__ = ("_old",)
+
+    def __enter__(self) -> None:
+        get, put = _MXCSR
+        self._old = get()
+        put(self._old | _FTZ_DAZ)
+
+    def __exit__(self, *exc) -> None:
+        _MXCSR[1](self._old)
+
+
 def subnormals_flushed(enabled: bool = True):
     """Run the block with subnormal floats flushed to zero in this thread (x86; elsewhere a no-op).
 
@@ -198,17 +212,7 @@ def subnormals_flushed(enabled: bool = True):
     """
     global _MXCSR
     if not enabled:
-        yield
-        return
+        return contextlib.nullcontext()
     if _MXCSR is None:
         _MXCSR = _mxcsr_functions() or ()
-    if not _MXCSR:
-        yield
-        return
-    get, put = _MXCSR
-    old = get()
-    put(numba.uint32(old | _FTZ_DAZ))
-    try:
-        yield
-    finally:
-        put(old)
+    return _Flushed() if _MXCSR else contextlib.nullcontext()

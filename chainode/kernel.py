@@ -57,7 +57,8 @@ __all__ = [
     "frequency_bound_sq", "frequency_bound_sq_at", "frequency_bound_sq_rows", "frequency_bound_sq_window",
     "contact_force", "contact_stiffness", "contact_potential", "wall_row", "layout", "PlainLayout", "GeneralLayout",
     "generalise", "overlaps", "forces", "forces_at", "net_forces",
-    "energy", "energy_series", "contact_overlap", "wall_overlap", "kinetic_energy", "contact_energy", "end_energy",
+    "energy", "energy_series", "energy_change", "contact_overlap", "wall_overlap", "kinetic_energy", "contact_energy",
+    "end_energy",
     "dissipated_power", "window_power", "state_size", "work_state", "Counter",
     "scipy_functions",
 ]
@@ -636,6 +637,30 @@ def energy_series(Y, P):
     for j in range(Y.shape[0]):
         out[j] = energy(Y[j], P)
     return out
+
+
+@_jit
+def energy_change(e):
+    """Largest relative change ``max |e_i − e_0| / |e_0|`` of the energy series ``e`` (J), over its finite
+    entries (``e_0`` the first of them; relative to 1 J when it is zero); nan when none is finite.
+
+    :attr:`chainode.Trajectory.energy_error` (every solve checks it), in one compiled pass: the same
+    number as the numpy expression, without its temporary arrays.
+    """
+    n = e.shape[0]
+    i = 0
+    while i < n and not math.isfinite(e[i]):
+        i += 1
+    if i == n:
+        return math.nan
+    e0 = e[i]
+    largest = 0.0
+    for j in range(i, n):
+        if math.isfinite(e[j]):
+            d = abs(e[j] - e0)
+            if d > largest:
+                largest = d
+    return largest / (abs(e0) if e0 != 0 else 1.0)
 
 
 def state_size(P: KernelParams) -> int:

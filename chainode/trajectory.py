@@ -512,11 +512,7 @@ class Trajectory:
         energy the error is relative to 1 J.
         """
         e = self.energy if self.dissipated is None else self.energy + self.dissipated
-        e = e[np.isfinite(e)]
-        if e.size == 0:
-            return float("nan")
-        e0 = abs(e[0]) if e[0] != 0 else 1.0
-        return float(np.max(np.abs(e - e[0])) / e0)
+        return float(kernel.energy_change(np.asarray(e, dtype=float)))
 
     def bead_series(self, label: int, quantity: str = "displacement") -> np.ndarray:
         """The time series of ``quantity`` for bead ``label`` (1-based)."""

@@ -126,6 +126,25 @@ def test_dp5_options_are_checked(container_scene):
         cn.solve(container_scene, method="dp5", dt=1e-7)
 
 
+def test_dp5_first_step_is_hairers_guess_or_the_option():
+    """The loop starts itself: its first step is initial_step's guess on the fresh work (the same number a
+    separate call gives), or first_step as given (at most max_step); a subnormal first_step stays a step."""
+    scene = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.2, t_end=4e-5, n_out=5)
+    P = scene.kernel_params()
+    atol = cn.solvers.resolve_atol(scene, 1e-8, None)
+    w = _dopri.new_work(scene.initial_state(), scene.t_start, scene.t_end, 0.0, scene.t_end - scene.t_start)
+    from chainode._jit import subnormals_flushed
+
+    with subnormals_flushed():
+        guess = _dopri.initial_step(w, 1e-8, atol, P)
+    tr = cn.solve(scene, "dp5", rtol=1e-8)
+    assert tr.stats.extra["first_step"] == guess and tr.stats.nrhs == 6 * (tr.stats.nsteps + tr.stats.nreject) + 2
+    assert cn.solve(scene, "dp5", rtol=1e-8, first_step=1e-9).stats.extra["first_step"] == 1e-9
+    assert cn.solve(scene, "dp5", rtol=1e-8, first_step=1e-6, max_step=1e-7).stats.extra["first_step"] == 1e-7
+    tiny = cn.solve(scene, "dp5", rtol=1e-8, first_step=5e-324, raise_on_failure=False)
+    assert tiny.stats.extra["first_step"] == 5e-324 and tiny.stats.status == _dopri.STEP_UNDERFLOW
+
+
 def test_max_step_is_honoured(container_scene):
     h = container_scene.t_end / 3000
     traj = cn.solve(container_scene, method="dp5", rtol=1e-6, max_step=h)

@@ -133,6 +133,55 @@ def test_the_compact_tolerance_is_the_per_state_one():
         cn.solve(sc, "dp5", atol=StateTolerance([1e-9, 1e-9], n_beads=5))
 
 
+def test_the_default_tolerance_is_made_once_per_scene_and_rtol():
+    """Every solve of a scene at one rtol shares its default tolerance (and the whole array the full-chain
+    loop reads); another rtol or another scene gets its own, with the values of resolve_atol."""
+    from chainode.solvers.api import resolve_tolerance
+    from chainode.solvers.base import StateTolerance, scalar_atol
+
+    sc = cn.Scene(cn.Chain.uniform(5), impact_velocity=0.2, t_end=4e-5, n_out=5)
+    a, b = resolve_tolerance(sc, 1e-8, None), resolve_tolerance(sc, 1e-8, None)
+    c = resolve_tolerance(sc, 1e-9, None)
+    assert a is b and c is not a and resolve_tolerance(sc.with_(n_out=6), 1e-8, None) is not a
+    np.testing.assert_array_equal(c.expand(), cn.solvers.resolve_atol(sc, 1e-9, None))
+    assert a.whole() is a.whole() and np.array_equal(a.whole(), a.expand()) and a.expand() is not a.expand()
+    # rtol NaN (no number to key a memo by) is computed each time, and stays NaN
+    assert np.all(np.isnan(resolve_tolerance(sc, float("nan"), None).values))
+    # the shared scalar: the value every state shares, else None, the same as from the whole array
+    for values, n, work in (([1e-9, 1e-9], 3, 0), ([1e-9, 2e-9], 3, 0), ([1e-9, 1e-9, 1e-9], 3, 1),
+                            ([1e-9, 1e-9, 3e-9], 3, 1), (np.full(6, 4e-9), 3, 0), (np.arange(1.0, 7.0), 3, 0)):
+        tol = StateTolerance(values, n, work)
+        assert tol.scalar == scalar_atol(tol) == scalar_atol(tol.expand())
+        assert tol.scalar == (float(np.asarray(values)[0]) if np.ptp(values) == 0 else None)
+
+
+def test_the_energy_change_is_the_numpy_expression_to_the_bit():
+    """kernel.energy_change (Trajectory.energy_error's one pass) against max|e - e0|/|e0| over the finite
+    entries, on random series with NaN, inf and zero starts."""
+    from chainode import kernel
+
+    def numpy_change(e):
+        e = e[np.isfinite(e)]
+        if e.size == 0:
+            return np.nan
+        return float(np.max(np.abs(e - e[0])) / (abs(e[0]) if e[0] != 0 else 1.0))
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        n = int(rng.integers(0, 9))
+        e = rng.normal(size=n) * 10.0 ** rng.integers(-12, 6)
+        if n and rng.random() < 0.4:
+            e[rng.integers(0, n)] = np.nan
+        if n and rng.random() < 0.2:
+            e[0] = 0.0
+        if n and rng.random() < 0.1:
+            e[rng.integers(0, n)] = -np.inf
+        got, want = kernel.energy_change(e), numpy_change(e)
+        assert got == want or (np.isnan(got) and np.isnan(want)), (e, got, want)
+    assert kernel.energy_change(np.array([2.0, 1.0, 3.0])[::2]) == 0.5          # a strided view
+    assert np.isnan(kernel.energy_change(np.full(3, np.nan)))
+
+
 def test_the_initial_state_and_energy_of_a_part_of_the_chain():
     """A part of the initial state is that part of the whole one; the initial energy (not built from the
     whole state) is the kernel's energy of it, to the bit, on every kind of scene."""

@@ -45,7 +45,7 @@ import numpy as np
 from .. import _rows, kernel
 from .._jit import borrowed, njit, njit_inline, njit_numpy_errors
 
-__all__ = ["DP5Work", "new_work", "work_vectors", "aligned_zeros", "ALIGN", "initial_step", "advance",
+__all__ = ["DP5Work", "new_work", "work_vectors", "aligned_zeros", "ALIGN", "GUESS", "initial_step", "advance",
            "attempt_arithmetic", "attempts_in_place",
            "SUCCESS", "BUFFER_FULL", "STEP_UNDERFLOW", "TOO_MANY_STEPS",
            "SAFE", "BETA", "ALPHA", "FACMIN", "FACMAX"]
@@ -87,8 +87,12 @@ D1, D3, D4, D5, D6, D7 = (-12715105075.0 / 11282082432.0, 87487479700.0 / 327004
                           -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0)
 
 # ------------------------------------------- slots of DP5Work.s and DP5Work.n
-T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX = range(7)     # floats
+T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX, H_FIRST = range(8)     # floats
 NSTEPS, NREJECT, NRHS, REJECTED, STARTED = range(5)      # integers
+
+#: ``new_work``'s first step for "Hairer's guess" (:func:`initial_step`, taken by :func:`advance`): no step is
+#: negative (a test ``h > 0`` would miss a subnormal step, which reads as zero with subnormals flushed).
+GUESS = -1.0
 
 
 class DP5Work(NamedTuple):
@@ -101,7 +105,7 @@ class DP5Work(NamedTuple):
     stages write them again before any RHS reads them); ``rcont`` the 5 dense-output coefficient
     vectors of the last accepted step ``[s[T_OLD], s[T]]`` (computed only when an output
     time lies inside it); ``s`` floats (time, last
-    time, next step, last step, previous error, end time, largest step, all in s
+    time, next step, last step, previous error, end time, largest step, first step, all in s
     except the error); ``n`` integers (accepted steps, rejected attempts, RHS calls,
     whether the last attempt was rejected, whether a step was taken); ``edge`` the
     displacements (m) of the first and last integrated bead at the 7 stages of the last
@@ -142,27 +146,28 @@ def aligned_zeros(shape) -> np.ndarray:
     ndarray
         A view of a slightly longer allocation (its ``base``), zero-filled.
     """
-    dims = (int(shape),) if np.ndim(shape) == 0 else tuple(int(d) for d in shape)
+    dims = (int(shape),) if isinstance(shape, (int, np.integer)) else tuple(int(d) for d in shape)
     size = math.prod(dims)
     raw = np.zeros(size + ALIGN // 8)
-    start = (-raw.ctypes.data % ALIGN) // 8
-    return raw[start:start + size].reshape(dims)
+    start = (-raw.__array_interface__["data"][0] % ALIGN) // 8
+    flat = raw[start:start + size]
+    return flat if len(dims) == 1 else flat.reshape(dims)
 
 
 def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -> DP5Work:
-    """A fresh :class:`DP5Work` at ``(t0, y0)`` with first step ``h0`` (s).
+    """A fresh :class:`DP5Work` at ``(t0, y0)`` with first step ``h0`` (s; :data:`GUESS` for Hairer's guess).
 
-    ``k1`` must still be filled with ``rhs(y0)`` (see :func:`initial_step`). The state vectors are
+    ``k1`` must still be filled with ``rhs(y0)``: :func:`advance` does it on a work that has made
+    no RHS call yet (with the guess of :func:`initial_step` when ``h0`` is :data:`GUESS`), as does a call of
+    :func:`initial_step` before it (the caller then sets ``s[H]``: ``h0`` is not read). The state vectors are
     :data:`ALIGN`-byte aligned: views of one :func:`aligned_zeros` block, each starting on a boundary
     (one allocation instead of six).
     """
     n = y0.shape[0]
-    s = np.zeros(7)
-    s[T], s[T_OLD], s[H], s[H_OLD], s[ERR_OLD], s[T_END], s[H_MAX] = t0, t0, h0, 0.0, 1e-4, t_end, h_max
+    s = np.array([t0, t0, h0, 0.0, 1e-4, t_end, h_max, h0])   # T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX, H_FIRST
     y, k1, y_stage, y_new, k, rcont = work_vectors(n)
     y[:] = y0
-    return DP5Work(y=y, k1=k1, k=k, y_stage=y_stage, y_new=y_new, rcont=rcont, s=s,
-                   n=np.zeros(5, dtype=np.int64), edge=np.zeros((7, 2)))
+    return DP5Work(y, k1, k, y_stage, y_new, rcont, s, np.zeros(5, dtype=np.int64), np.zeros((7, 2)))
 
 
 def work_vectors(n: int) -> tuple[np.ndarray, ...]:
@@ -173,10 +178,9 @@ def work_vectors(n: int) -> tuple[np.ndarray, ...]:
     pad = -(-n // per) * per                      # a vector's length rounded up to whole boundaries
     k_len = -(-6 * n // per) * per
     block = aligned_zeros(4 * pad + k_len + 5 * n)
-    y, k1, y_stage, y_new = (block[q * pad:q * pad + n] for q in range(4))
     k = block[4 * pad:4 * pad + 6 * n].reshape(6, n)
     rcont = block[4 * pad + k_len:4 * pad + k_len + 5 * n].reshape(5, n)
-    return y, k1, y_stage, y_new, k, rcont
+    return block[:n], block[pad:pad + n], block[2 * pad:2 * pad + n], block[3 * pad:3 * pad + n], k, rcont
 
 
 @_jit
@@ -670,7 +674,10 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     Parameters
     ----------
     w : DP5Work
-        The loop's state, updated in place.
+        The loop's state, updated in place. A work that has made no RHS call yet (fresh from
+        :func:`new_work`) is started first: ``k1 = f(y0)`` and, if ``s[H]`` is :data:`GUESS`,
+        :func:`initial_step`'s guess; the step taken first is kept in ``s[H_FIRST]``. One compiled
+        call instead of two: each call from Python types the work and the chain's parameters anew.
     t_out : ndarray
         Increasing output times (s), within ``[t0, t_end]``.
     j : int
@@ -706,6 +713,11 @@ def advance(w, t_out, j, Yout, rtol, atol, max_num_steps, P, plan):
     ys, edge, kk = w.y_stage, w.edge, w.k
     f2, f3, f4, f5, f6 = kk[0], kk[1], kk[2], kk[3], kk[4]
     s, cnt = w.s, w.n
+    if cnt[NRHS] == 0:       # a fresh work (new_work): f(y0) into k1, and the first step unless one was given
+        h_guess = initial_step(w, rtol, atol, P)
+        if s[H] == GUESS:
+            s[H] = h_guess
+        s[H_FIRST] = s[H]
     swapped = False
     n_filled = 0
     j, n_filled = _emit_state(w, y, t_out, j, Yout, n_filled, P, plan)

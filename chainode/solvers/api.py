@@ -44,7 +44,9 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
 
     The default and a scalar ``atol`` give one tolerance per kind of state (displacement,
     velocity, the dissipated work): three numbers whatever the chain's length. An array
-    is kept whole. The values are those of :func:`resolve_atol`, entry for entry.
+    is kept whole. The values are those of :func:`resolve_atol`, entry for entry. The default
+    is computed once per scene and ``rtol`` and shared by their solves (read-only, as every
+    :class:`~chainode.solvers.base.StateTolerance`'s ``values``).
 
     Raises
     ------
@@ -58,10 +60,10 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
     if isinstance(atol, StateTolerance) and (atol.n_beads, atol.work) == (M, work):
         finite_array("atol", atol.values, positive=True)    # (resolved for this scene, e.g. by a check run)
         return atol
-    if atol is None:
-        xs, vs = scene.characteristic_scales()
-        return StateTolerance([rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)] + _work_atol(scene, rtol, work), M,
-                              work)
+    if atol is None:                           # a function of the scene and rtol alone: computed once per scene
+        if rtol != rtol:
+            return _default_tolerance(scene, rtol, work)
+        return scene._cached(("default_atol", float(rtol)), lambda: _default_tolerance(scene, rtol, work))
     if isinstance(atol, StateTolerance):
         if atol.n_beads != M:
             raise InputError(f"atol: a StateTolerance of a chain of {atol.n_beads} beads, for a scene of {M}; "
@@ -74,6 +76,14 @@ def resolve_tolerance(scene: Scene, rtol: float, atol) -> StateTolerance:
         return StateTolerance(finite_array("atol", atol, positive=True, size=n + 1), M, 1)
     a = finite_array("atol", atol, positive=True, size=n)
     return StateTolerance(np.concatenate([a, _work_atol(scene, rtol, work)]), M, work)
+
+
+def _default_tolerance(scene: Scene, rtol: float, work: int) -> StateTolerance:
+    """The default of :func:`resolve_tolerance` (``atol=None``): ``rtol`` times the scene's scales over ``sqrt(2M)``."""
+    n = 2 * scene.model_chain.n_beads
+    xs, vs = scene.characteristic_scales()
+    values = [rtol * xs / np.sqrt(n), rtol * vs / np.sqrt(n)] + _work_atol(scene, rtol, work)
+    return StateTolerance(values, n // 2, work)
 
 
 def _work_atol(scene: Scene, rtol: float, work: int) -> list[float]:

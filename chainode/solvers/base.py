@@ -175,6 +175,10 @@ def parse_options(options: Mapping[str, Any], span: float) -> StepOptions:
     return StepOptions(first_step=first, max_step=max_step, min_step=min_step, max_num_steps=max_num_steps)
 
 
+#: A :class:`StateTolerance` attribute not computed yet.
+_NOT_YET = object()
+
+
 class StateTolerance:
     """The absolute tolerance of every state of a chain of ``n_beads`` beads (interleaved ``[x1, v1, ...]``,
     SI, the dissipated work's last if it is a state), kept compact where it can be.
@@ -203,7 +207,7 @@ class StateTolerance:
     (True, [1e-12, 1e-09, 1e-12, 1e-09, 1e-12, 1e-09])
     """
 
-    __slots__ = ("values", "n_beads", "work")
+    __slots__ = ("values", "n_beads", "work", "_whole", "_scalar")
 
     def __init__(self, values, n_beads: int, work: int = 0) -> None:
         v = np.array(values, dtype=float)
@@ -211,6 +215,9 @@ class StateTolerance:
             raise InputError(f"atol: expected {2 * n_beads + work} values (one per state) or {2 + work} "
                              f"(one per kind of state), got shape {v.shape}")
         self.values, self.n_beads, self.work = v, int(n_beads), int(work)
+        self._whole = None
+        a = v.tolist() if v.shape[0] <= 3 else None        # (the compact form: three numbers at most)
+        self._scalar = _NOT_YET if a is None else (a[0] if all(x == a[0] for x in a) else None)   # (NaN: None)
 
     @property
     def compact(self) -> bool:
@@ -233,6 +240,20 @@ class StateTolerance:
         a[n:] = self.values[2:]
         return a
 
+    def whole(self) -> np.ndarray:
+        """The whole per-state array of :meth:`expand`, made once and shared by its callers (do not write
+        into it): what the compiled full-chain loop reads on every solve of a scene."""
+        if self._whole is None:
+            self._whole = self.expand()
+        return self._whole
+
+    @property
+    def scalar(self) -> float | None:
+        """The tolerance every state shares (``SolverStats.atol``), or None if they differ."""
+        if self._scalar is _NOT_YET:
+            self._scalar = float(self.values[0]) if self.values.min() == self.values.max() else None
+        return self._scalar
+
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         a = self.expand()
         return a if dtype is None else a.astype(dtype, copy=False)
@@ -249,8 +270,10 @@ class StateTolerance:
 
 def scalar_atol(atol: np.ndarray | StateTolerance) -> float | None:
     """The ``SolverStats.atol`` of a per-state tolerance: its value if all states share it, else None."""
-    a = atol.values if isinstance(atol, StateTolerance) else np.asarray(atol)   # (the compact form as it is)
-    return float(a[0]) if a.min() == a.max() else None      # (no temporary array of the chain's size)
+    if isinstance(atol, StateTolerance):
+        return atol.scalar                  # (from the compact form as it is: no array of the chain's size)
+    a = np.asarray(atol)
+    return float(a[0]) if a.min() == a.max() else None
 
 
 def make_stats(*, method: str, backend: str, result: Result, rtol: float, atol: np.ndarray | StateTolerance | None,

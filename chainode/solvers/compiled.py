@@ -148,17 +148,18 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray | StateTolerance, option
     plan = rec.row_plan(0 if active else kernel.state_size(P))
     times = np.ascontiguousarray(scene.times, dtype=float)
     tol = _tolerance(atol, P)
-    atol = tol.values if active or not tol.compact else tol.expand()   # the window reads the compact form
+    atol = tol.values if active or not tol.compact else tol.whole()   # the window reads the compact form
     Yout = _buffer(times.size, kernel.state_size(P), rec)
 
     t0 = time.perf_counter()
     y0 = _initial(scene, P, active)
     aw = _active.new_active_work(y0, P, atol, norm) if active else None
-    w = _dopri.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start, scene.t_end, 0.0, h_max)
+    h0 = _dopri.GUESS if first_step is None else min(first_step, h_max)
+    w = _dopri.new_work(y0 if aw is None else _active.window_state(y0, aw), scene.t_start, scene.t_end, h0, h_max)
     with subnormals_flushed():   # see chainode._jit: the precursor's subnormal tail
-        h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P) if active else _dopri.initial_step(w, rtol, atol, P)
-        h0 = h_guess if first_step is None else min(first_step, h_max)
-        w.s[_dopri.H] = h0
+        if active:                   # (the whole chain's loop starts itself: _dopri.advance)
+            h_guess = _active.dp5_initial_step(w, aw, rtol, atol, P)
+            w.s[_dopri.H] = w.s[_dopri.H_FIRST] = h_guess if first_step is None else h0
         j, status = 0, _dopri.BUFFER_FULL
         while status in (_dopri.BUFFER_FULL, _active.WORK_FULL):
             if status == _active.WORK_FULL:         # the window outgrew the work buffer
@@ -183,7 +184,7 @@ def run_dp5(scene: Scene, rtol: float, atol: np.ndarray | StateTolerance, option
         method="dp5", backend="compiled", result=result, rtol=rtol, atol=tol,
         nrhs=int(w.n[_dopri.NRHS]), njac=0, nsteps=int(w.n[_dopri.NSTEPS]),
         nreject=int(w.n[_dopri.NREJECT]), wall_time=wall, t_reached=t_reached, detail=message,
-        extra={"first_step": float(h0), "last_step": float(w.s[_dopri.H_OLD]),
+        extra={"first_step": float(w.s[_dopri.H_FIRST]), "last_step": float(w.s[_dopri.H_OLD]),
                **(_active.active_stats(aw) if active else {"active": False})},
     )
     return rec.trajectory(stats)
