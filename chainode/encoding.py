@@ -61,7 +61,8 @@ RUN_CHUNK_BYTES = 2**20
 #: Default zlib compression level of single datasets and benchmark results (0: none, 1 fast ... 4).
 COMPLEVEL = 2
 
-#: Default level of a sweep's block files, none: a 250-point block writes in 28 ms (5.45 MiB), 117 ms at 2 (3.16 MiB).
+#: Default level of a sweep's block files, none: zlib was most of a block's write, and the writes most of a
+#: symmetric sweep's time (docs/sweep.rst has the measurement).
 SWEEP_COMPLEVEL = 0
 
 #: The papers every file cites.

@@ -117,8 +117,8 @@ class SweepSpec:
         (:func:`~chainode.sweeps.symmetry.verify_bound`).
     complevel : int
         zlib level of the block files, 0 (not compressed) to 4; default
-        :data:`~chainode.encoding.SWEEP_COMPLEVEL`, 0: a 250-point block of the container
-        writes in 28 ms instead of 117 ms at level 2, for 5.45 instead of 3.16 MiB. Every
+        :data:`~chainode.encoding.SWEEP_COMPLEVEL`, 0: an uncompressed block writes about four
+        times faster than at level 2, for a file 1.7 times larger (docs/sweep.rst). Every
         level keeps the Fletcher-32 checksums that let a resumed sweep recognise a corrupt
         block. Not part of what the sweep computes: a folder resumes at another level,
         and its blocks may differ in level.
