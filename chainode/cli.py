@@ -408,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--verify", type=float, default=None, metavar="FRACTION",
                    help="fraction of the rescaled points also solved directly as a check (default: the "
                         "configuration's verify, 0.001; at least one per group)")
-    w.add_argument("--complevel", default=None, metavar="LEVEL",
+    w.add_argument("--complevel", type=int, default=None, metavar="LEVEL",
                    help="zlib level of the block files written, 0 (not compressed) to 4 (default: the "
                         "configuration's complevel, 0; a folder resumes at any level)")
     w.set_defaults(func=_sweep)

@@ -86,9 +86,9 @@ def save_dataset(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = F
         energy); coordinates and statistics stay float64. float32 halves the file
         and keeps about 7 significant digits.
     complevel : int
-        zlib compression level, 1 (fast) to 4, or 0: not compressed (about 4 times faster to
-        write, 1.7 times larger for a sweep's displacements and velocities; the Fletcher-32
-        checksums stay). Default 2 (:data:`chainode.encoding.COMPLEVEL`).
+        zlib compression level, 1 (fast) to 4, or 0: not compressed (faster to write, larger;
+        the Fletcher-32 checksums stay; the trade measured is in the sweep guide's "Compression
+        of the block files"). Default 2 (:data:`chainode.encoding.COMPLEVEL`).
 
     Returns
     -------

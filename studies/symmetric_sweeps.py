@@ -302,6 +302,8 @@ def write_paths(block: Path, tmp: Path, repeats: int = 5) -> dict:
             t = time.perf_counter()
             write(path)
             times.append(time.perf_counter() - t)
+            if name.startswith("package"):       # the file a sweep leaves, at each level
+                out[f"file_mb_{name}"] = path.stat().st_size / 2**20
             path.unlink()
         out[f"write_{name}"] = statistics.median(times[1:])
     return out
@@ -339,12 +341,14 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
     lines.append(f"one block file written (median of 5, ms): through the package (xarray, the package's encoding, "
                  f"atomic and flushed to disk) at the default complevel {level} / the same at complevel {COMPRESSED} "
                  f"/ xarray with the default's encoding / netCDF4 directly, the same filters (Fletcher-32"
-                 f"{', zlib, shuffle' if level else ''}) and chunks / netCDF4 without filters")
+                 f"{', zlib, shuffle' if level else ''}) and chunks / netCDF4 without filters; then the size of the "
+                 f"package's file at complevel {level} / at {COMPRESSED}")
     for w in rows:
         lines.append(f"{w['sweep']:<9} {w['block_mb']:.1f} MiB of arrays: {1e3 * w['write_package']:6.1f} / "
                      f"{1e3 * w['write_package_complevel2']:6.1f} / "
                      f"{1e3 * w['write_xarray']:6.1f} / {1e3 * w['write_netcdf4']:6.1f} / "
-                     f"{1e3 * w['write_unfiltered']:6.1f}")
+                     f"{1e3 * w['write_unfiltered']:6.1f}; files {w['file_mb_package']:.2f} / "
+                     f"{w['file_mb_package_complevel2']:.2f} MiB")
     lines.append("agreement of the rescaled points with direct solves (max over the direct points), beside what the "
                  f"direct solve itself resolves: its rounding floor (v0 moved one ulp up and down, at {FLOOR_POINTS} "
                  "points) and its truncation error (dp5 against DOP853, 3 points)")
@@ -445,7 +449,7 @@ def main(argv=None) -> int:
         ds[k].attrs["long_name"] = k.replace("_", " ")
         if k.startswith(("t_", "cpu_", "write_")):
             ds[k].attrs["units"] = "s"
-        elif k == "block_mb":
+        elif k == "block_mb" or k.startswith("file_mb_"):
             ds[k].attrs["units"] = "MiB"
     ds.attrs.update(title="chainode symmetric sweeps: with and without symmetry", rtol=RTOL, workers=args.workers,
                     block_size=args.block_size, load_average_start=load_start, load_average_end=load_average(),
@@ -455,7 +459,9 @@ def main(argv=None) -> int:
                     "same of CPU times (the process and its workers); speedup_verify with the default verify "
                     "fraction; complevel: the block files' compression level of those sweeps (the package's default); "
                     "t_sym_complevel2 and speedup_complevel2: the same symmetric sweep with its blocks at complevel 2; "
-                    "write_package_complevel2: one block file written at complevel 2; floor: the direct solve's own "
+                    "write_package_complevel2: one block file written at complevel 2; file_mb_package "
+                    "(file_mb_package_complevel2): the size of that file at the default level (at complevel 2); "
+                    "floor: the direct solve's own "
                     "rounding floor (v0 moved by one ulp up and down)")
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
     write_summary(ds, out / "symmetric_sweeps.nc")

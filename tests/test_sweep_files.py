@@ -185,9 +185,12 @@ def test_the_cli_names_a_bad_complevel(tmp_path, capsys, text):
     cfg = tmp_path / "c.toml"
     cfg.write_text('[sweep]\nblock_size = 2\n[base]\nchain = "uniform"\nn_beads = 3\nt_end = 2e-5\nn_out = 3\n'
                    'method = "RK45"\n[grid]\nlam = [1.0, 2.0]\n')
-    assert main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet",
-                 "--complevel", text]) == 1
-    assert "chainode: error: complevel: expected a whole number from 0 (no compression) to 4" in capsys.readouterr().err
+    rc = main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet", "--complevel", text])
+    err = capsys.readouterr().err
+    if text in ("-1", "5"):             # a whole number out of range: the setting's own check
+        assert rc == 1 and "chainode: error: complevel: expected a whole number from 0 (no compression) to 4" in err
+    else:                               # not a whole number: a usage error naming the flag, as for --workers
+        assert rc == 2 and "argument --complevel: invalid int value" in err
     assert not (tmp_path / "o").exists()
     assert main(["sweep", str(cfg), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet",
                  "--complevel", "3"]) == 0

@@ -164,7 +164,8 @@ def new_work(y0: np.ndarray, t0: float, t_end: float, h0: float, h_max: float) -
     (one allocation instead of six).
     """
     n = y0.shape[0]
-    s = np.array([t0, t0, h0, 0.0, 1e-4, t_end, h_max, h0])   # T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX, H_FIRST
+    s = np.empty(H_FIRST + 1)
+    s[[T, T_OLD, H, H_OLD, ERR_OLD, T_END, H_MAX, H_FIRST]] = (t0, t0, h0, 0.0, 1e-4, t_end, h_max, h0)
     y, k1, y_stage, y_new, k, rcont = work_vectors(n)
     y[:] = y0
     return DP5Work(y, k1, k, y_stage, y_new, rcont, s, np.zeros(5, dtype=np.int64), np.zeros((7, 2)))

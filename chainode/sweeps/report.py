@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import re
 from dataclasses import replace
 
 import numpy as np
@@ -78,16 +77,16 @@ def symmetry_line(r) -> str:
 def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, scheduler: str | None = None,
                       local_dask: bool = False, workers: int | None = None, progress: bool | None = None,
                       use_symmetry: bool | None = None, verify: float | None = None,
-                      complevel: int | str | None = None) -> int:
+                      complevel: int | None = None) -> int:
     """``chainode sweep CONFIG.toml --out DIR``: run or resume a sweep and print a summary.
 
     Returns the exit status: 0 when every block is written (failed points are
     recorded in the data, and counted in the summary). ``complevel`` overrides the configuration's
-    (``--complevel``; its text as given on the command line, checked as the setting is).
+    (``--complevel``, checked as the setting is).
     """
     spec = load_sweep_config(config)
     if complevel is not None:
-        spec = replace(spec, complevel=_whole_number(complevel))
+        spec = replace(spec, complevel=complevel)
     where = (f"the Dask scheduler at {scheduler}" if scheduler else "a local Dask cluster" if local_dask
              else "this process" if workers == 1 else f"{workers or cpu_count()} worker processes")
     print(f"chainode sweep: {spec.n_points} points in {spec.n_blocks} blocks of {spec.block_size}, "
@@ -102,9 +101,3 @@ def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, sche
           "open it with chainode.open_sweep")
     return 0 if r.complete else 1
 
-
-def _whole_number(text: int | str) -> int | str:
-    """A command-line value as an int if it is one (``'2'``), else unchanged (the setting's check names it)."""
-    if isinstance(text, str) and re.fullmatch(r"\s*[+-]?[0-9]+\s*", text):
-        return int(text)
-    return text

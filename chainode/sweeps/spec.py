@@ -117,8 +117,8 @@ class SweepSpec:
         (:func:`~chainode.sweeps.symmetry.verify_bound`).
     complevel : int
         zlib level of the block files, 0 (not compressed) to 4; default
-        :data:`~chainode.encoding.SWEEP_COMPLEVEL`, 0: an uncompressed block writes about four
-        times faster than at level 2, for a file 1.7 times larger (docs/sweep.rst). Every
+        :data:`~chainode.encoding.SWEEP_COMPLEVEL`, 0: an uncompressed block writes several
+        times faster than at level 2, for a larger file (measured in docs/sweep.rst). Every
         level keeps the Fletcher-32 checksums that let a resumed sweep recognise a corrupt
         block. Not part of what the sweep computes: a folder resumes at another level,
         and its blocks may differ in level.

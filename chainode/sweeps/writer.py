@@ -5,8 +5,8 @@ encoder and atomic writer) wherever it is written, so the file is the same. Most
 written by the parent as their last point comes back, while the workers go on solving. When
 several blocks are complete at once (the members of a group of images, rescaled from one
 solve, :mod:`chainode.sweeps.symmetry`), the parent would write them one after the other
-with the workers idle (a block of 250 container points takes ~30 ms to write uncompressed, the
-default, ~120 ms at ``complevel = 2``, of which zlib is most). Then, if the
+with the workers idle (a block's write is measured in docs/sweep.rst; at ``complevel = 2`` zlib
+is most of it). Then, if the
 sweep runs on a local process pool that it started itself (its workers share this machine's
 file system), :class:`BlockWriter` hands the writes to the pool's workers, at most
 :data:`WRITES_IN_FLIGHT_PER_WORKER` per worker at a time. What a worker is handed is a
@@ -51,7 +51,8 @@ __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", 
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
 #: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
-#: writes saves (a block writes at ~50 MB/s per core at complevel 2, a few times faster uncompressed).
+#: writes saves (set when blocks were compressed; uncompressed blocks write several times faster, so this
+#: may be worth measuring again).
 PARALLEL_MIN_BYTES = 8 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
