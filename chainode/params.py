@@ -353,10 +353,27 @@ def resolve_params(params: Mapping, *, name: Namer = _same) -> dict:
     return _complete_params(check_params(params, name=name), name=name)
 
 
-def _complete_params(given: Mapping, *, name: Namer = _same) -> dict:
+#: Per chain builder: the defaults of the parameters that apply to it (in the order of :data:`PARAMETERS`), and the
+#: names of those whose default is a list or a table (copied for each caller). Made on first use.
+_DEFAULTS: dict[str, tuple[dict, tuple[str, ...]]] = {}
+
+
+def _defaults_of(chain: str) -> tuple[dict, tuple[str, ...]]:
+    made = _DEFAULTS.get(chain)
+    if made is None:
+        table = {k: p.default for k, p in PARAMETERS.items() if not p.chains or chain in p.chains}
+        made = _DEFAULTS[chain] = (table, tuple(k for k, v in table.items() if isinstance(v, (list, dict))))
+    return made
+
+
+def _complete_params(given: Mapping, *, name: Namer = _same, copy_defaults: bool = True) -> dict:
     """Parameters already checked one by one (:func:`check_params`; internal: unchecked input is not
     refused here) checked together and completed with the defaults: ``resolve_params(params)`` is
-    ``_complete_params(check_params(params))``."""
+    ``_complete_params(check_params(params))``.
+
+    ``copy_defaults=False`` leaves the defaults that are lists or tables shared with every other such
+    call (for a caller that only reads them: a sweep's plan, whose points then share their objects).
+    """
     chain = given.get("chain", PARAMETERS["chain"].default)
     if chain not in CHAINS:
         raise InputError(f"{name('chain')}: expected one of {list(CHAINS)}, got {chain!r}")
@@ -378,8 +395,11 @@ def _complete_params(given: Mapping, *, name: Namer = _same) -> dict:
         if key not in CONTACT_TYPES[chain]:
             raise InputError(f"{name('contact_laws')}.{key}: not a contact type of chain = {chain!r}; its types: "
                              f"{', '.join(CONTACT_TYPES[chain])}")
-    out = {k: (p.default if not isinstance(p.default, (list, dict)) else type(p.default)(p.default))
-           for k, p in PARAMETERS.items() if not p.chains or chain in p.chains}
+    table, mutable = _defaults_of(chain)
+    out = table.copy()
+    if copy_defaults:
+        for k in mutable:          # (in place: the order of the keys stays that of PARAMETERS)
+            out[k] = type(out[k])(out[k])
     out.update(given)
     return out
 

@@ -16,8 +16,9 @@ steel beads), ``dp5`` at rtol 1e-12, 201 output times of beads 1, 20, 28, 120 an
   recorded (and its energy computed), which is what this row costs.
 
 Each sweep runs with symmetry (one representative solved, the other points rescaled;
-``verify = 0``, and once more with the default ``verify`` fraction) a few times, median wall
-time, with where it went (planning, solving, rescaling, writing the block files), and as many
+``verify = 0``, and once more with the default ``verify`` fraction) a few times, half of them
+before the direct sweep and half after it (the host's speed drifts over the direct sweep's half
+minute), median wall time, with where it went (planning, solving, rescaling, writing the block files), and as many
 times in one process (``workers = 1``: the parent solves and writes everything, what the pool's
 workers share otherwise). Every sweep writes its block files at the package's default level
 (:data:`chainode.encoding.SWEEP_COMPLEVEL`, 0: not compressed, Fletcher-32 checksums); the
@@ -180,7 +181,8 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     spec = make(values, block_size, verify=0.0)
     packed = make(values, block_size, verify=0.0, complevel=COMPRESSED)
     sym_times, sym_cpu, sym_results, packed_times, packed_results = [], [], [], [], []
-    for k in range(repeats):
+
+    def symmetric(k: int) -> None:
         t, c, r = timed(spec, tmp / f"{name}_sym{k}", workers)
         sym_times.append(t), sym_cpu.append(c), sym_results.append(r)
         if k:
@@ -188,11 +190,19 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
         t, _, r = timed(packed, tmp / f"{name}_packed", workers)      # the same sweep, its blocks compressed
         packed_times.append(t), packed_results.append(r)
         shutil.rmtree(tmp / f"{name}_packed")
+
+    # Half the repeats before the direct sweep and half after it: the host's speed drifts over the direct
+    # sweep's half minute, and the median of the symmetric sweep's repeats then samples both sides of it.
+    before = (repeats + 1) // 2
+    for k in range(before):
+        symmetric(k)
     one = [timed(spec, tmp / f"{name}_one", 1)[0] for _ in range(repeats)]   # in this process: the parent writes
     t_verify, _, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n_direct, n))).astype(int))
     direct_spec = make(values[pick], block_size, use_symmetry=False)
     t_direct, c_direct, rd = timed(direct_spec, tmp / f"{name}_direct", workers)
+    for k in range(before, repeats):
+        symmetric(k)
     sym = open_sweep(tmp / f"{name}_sym0").isel(point=pick)
     direct = open_sweep(tmp / f"{name}_direct")
     gap = disagreement(sym, direct, "displacement")
@@ -422,7 +432,8 @@ def main(argv=None) -> int:
                     help="points solved directly (default: all; fewer: the direct time extrapolated from them)")
     ap.add_argument("--sweeps", default=",".join(SWEEPS),
                     help=f"which sweeps, comma-separated (default: all of {', '.join(SWEEPS)})")
-    ap.add_argument("--repeats", type=int, default=None, help="repeats of the symmetric sweeps (default 3)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="repeats of the symmetric sweeps, half before the direct sweep, half after it (default 4)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of both runs (default 2)")
     ap.add_argument("--block-size", type=int, default=250, help="points per block file (default 250)")
     args = ap.parse_args(argv)
@@ -432,7 +443,7 @@ def main(argv=None) -> int:
         ap.error(f"--sweeps: expected some of {', '.join(SWEEPS)}, got {args.sweeps!r}")
     n = args.points or (60 if args.quick else 1000)
     n_direct = args.direct or n
-    repeats = args.repeats or (1 if args.quick else 3)
+    repeats = args.repeats or (1 if args.quick else 4)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load_start = load_average()

@@ -646,6 +646,26 @@ def test_planning_resolves_each_point_as_resolve_params_does():
     assert all(isinstance(q, str) and "n_beads" in q for q in sym._resolved(bad_base))
 
 
+def test_resolve_params_copies_its_list_and_table_defaults_and_the_plan_shares_them():
+    """Every caller of resolve_params gets lists and tables of its own (it may change them); the plan's
+    resolution, which only reads its points, shares one object per default between them."""
+    from chainode.params import PARAMETERS, resolve_params
+
+    mutable = [k for k, p in PARAMETERS.items() if isinstance(p.default, (list, dict)) and not p.chains]
+    assert {"quantities", "options"} <= set(mutable)
+    a, b = resolve_params({}), resolve_params({})
+    for k in mutable:
+        assert a[k] == PARAMETERS[k].default and a[k] is not b[k] and a[k] is not PARAMETERS[k].default
+    a["quantities"].append("force")
+    a["options"]["first_step"] = 1e-9
+    assert resolve_params({})["quantities"] == PARAMETERS["quantities"].default == b["quantities"]
+    assert "first_step" not in resolve_params({})["options"] and "first_step" not in PARAMETERS["options"].default
+    spec = SweepSpec(base=BASE, points=[{"lam": 1.0}, {"lam": 2.0}, {"lam": 4.0}], verify=0.0)
+    q = sym._resolved(spec)
+    assert all(q[i][k] is q[0][k] for i in (1, 2) for k in mutable)
+    assert [x == resolve_params(spec.point_params(i)) for i, x in enumerate(q)] == [True] * 3
+
+
 def test_planning_makes_each_points_output_times_as_its_scene_does():
     from chainode.params import resolve_params, scene_from_params
     from chainode.sweeps.run import _template_layout

@@ -286,10 +286,10 @@ def _key_of(q: Mapping, laws_seen: dict, texts: dict | None = None) -> _Key | st
         exact = tuple((k, repr(q[k])) for k in neutral)
     else:           # the points of a sweep share most values (those of its base): their texts are made once
         values = tuple(q[k] for k in neutral)
-        # a list or a table by its text (the defaults are copied for each point), any other value by its identity
-        # (kept alive with the texts: an id is not reused meanwhile)
-        ids = (neutral, *(repr(v) if isinstance(v, (list, dict)) else id(v) for v in values))   # (names too:
-        seen = by_values.get(ids)                                                  # small ints share an id)
+        # each value by its identity (kept alive with the texts: an id is not reused meanwhile; the plan's
+        # points share their lists and tables with the base and the defaults, _resolved), with the names
+        ids = (neutral, *map(id, values))                                      # (small ints share an id)
+        seen = by_values.get(ids)
         if seen is None:
             seen = by_values[ids] = (values, tuple(zip(neutral, map(repr, values))))
         exact = seen[1]
@@ -433,7 +433,7 @@ def _resolved(spec) -> list[dict | str]:
     out: list[dict | str] = []
     for i in range(spec.n_points):
         try:
-            out.append(_complete_params({**base, **check_params(spec.overrides(i))}))
+            out.append(_complete_params({**base, **check_params(spec.overrides(i))}, copy_defaults=False))
         except ChainodeError:
             out.append(alone(i))
     return out
