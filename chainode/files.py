@@ -252,8 +252,20 @@ def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = True, ma
 
 
 def write_json(path: str | os.PathLike, obj: Any, *, overwrite: bool = True, make_folder: bool = False,
-               name: str = "path", **dump_kw: Any) -> Path:
-    """Write ``obj`` as JSON (indented, sorted keys, a final newline) to ``path`` atomically."""
+               name: str = "path", flat: bool = False, **dump_kw: Any) -> Path:
+    """Write ``obj`` as JSON (indented, sorted keys, a final newline) to ``path`` atomically.
+
+    ``flat``: ``obj`` a mapping, one line per key, each value on its line without indentation (a
+    configuration of thousands of points stays a file of a few lines, made by json's compiled encoder,
+    which an indented dump does not use).
+    """
     dump_kw = {"indent": 2, "sort_keys": True, **dump_kw}
-    return write_text(path, json.dumps(obj, **dump_kw) + "\n", overwrite=overwrite, make_folder=make_folder,
-                      name=name)
+    if flat:
+        indent, inner = dump_kw.pop("indent"), {**dump_kw, "indent": None}
+        keys = sorted(obj) if dump_kw.get("sort_keys") else list(obj)
+        pad = " " * indent if isinstance(indent, int) else str(indent)
+        lines = [f"{pad}{json.dumps(str(k))}: {json.dumps(obj[k], **inner)}" for k in keys]
+        text = "{\n" + ",\n".join(lines) + "\n}" if lines else "{}"
+    else:
+        text = json.dumps(obj, **dump_kw)
+    return write_text(path, text + "\n", overwrite=overwrite, make_folder=make_folder, name=name)

@@ -85,6 +85,18 @@ def test_no_clobber_and_bad_paths_name_the_argument(tmp_path):
     assert write_text(tmp_path / "new" / "a.txt", "x", make_folder=True).read_text() == "x"
 
 
+def test_a_flat_json_file_has_one_line_per_key_and_the_same_content(tmp_path):
+    obj = {"spec": {"points": [{"lam": float(x)} for x in range(1, 400)], "base": {"beads": [1, 28]}},
+           "format": 3, "defaults": {"options": {}, "gap": 0.0, "law": None}, "swept": ["lam"]}
+    flat = write_json(tmp_path / "flat.json", obj, flat=True).read_text()
+    full = write_json(tmp_path / "full.json", obj).read_text()
+    assert json.loads(flat) == json.loads(full) == obj
+    assert flat.splitlines() == ["{", *[f'  "{k}": {json.dumps(obj[k], sort_keys=True)}' +
+                                        ("," if k != "swept" else "") for k in sorted(obj)], "}"]
+    assert len(full.splitlines()) > 800 and flat.endswith("}\n")
+    assert write_json(tmp_path / "empty.json", {}, flat=True).read_text() == "{}\n"
+
+
 def test_the_encoder_compresses_checksums_and_keeps_types(tmp_path):
     ds = xr.Dataset(
         {"energy": (("point", "time"), np.arange(12.0).reshape(3, 4), {"long_name": "e", "units": "J"}),

@@ -51,9 +51,10 @@ POINTS_DIR = ".points"
 _ARRAYS = (*TIME_ARRAYS, "radius", "mass")
 
 
-def spec_digest(spec_dict: dict) -> str:
-    """A short fingerprint of a sweep configuration (its resolved dictionary)."""
-    text = json.dumps(spec_dict, sort_keys=True, default=str)
+def spec_digest(spec_dict: dict | str) -> str:
+    """A short fingerprint of a sweep configuration (its resolved dictionary, or that dictionary's text as
+    ``json.dumps(spec_dict, sort_keys=True)`` writes it: the same fingerprint)."""
+    text = spec_dict if isinstance(spec_dict, str) else json.dumps(spec_dict, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

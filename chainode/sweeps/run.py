@@ -277,7 +277,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     todo = [b for b in range(spec.n_blocks) if b not in done]
     if max_blocks is not None:
         todo = todo[:max_blocks]
-    journal = PointJournal(out, spec_digest(spec.identity()))
+    journal = PointJournal(out, spec_digest(spec_json))        # (the text of spec.identity(): its fingerprint)
     have: dict[int, dict] = {}                     # finished points of unfinished blocks (on disk)
     bundled = journal.read_bundles()
     for b in todo:

@@ -20,6 +20,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tomllib
@@ -205,9 +206,9 @@ class SweepSpec:
                 resolve_params(self.point_params(i))
 
     # ------------------------------------------------------------ derived
-    @property
+    @functools.cached_property
     def swept(self) -> tuple[str, ...]:
-        """Names of the parameters that vary from point to point (explicit list first)."""
+        """Names of the parameters that vary from point to point (explicit list first; found once)."""
         keys: dict[str, None] = {}
         for pt in self.points:
             keys.update(dict.fromkeys(pt))
@@ -247,8 +248,8 @@ class SweepSpec:
 
     def coordinate_values(self, key: str, indices: Iterable[int]) -> list:
         """The values of parameter ``key`` at the given points (defaults filled in)."""
-        default = PARAMETERS[key].default if key in PARAMETERS else None
-        return [self.point_params(i).get(key, default) for i in indices]
+        default = self.base.get(key, PARAMETERS[key].default if key in PARAMETERS else None)
+        return [self.overrides(i).get(key, default) for i in indices]    # (point_params(i), without the base)
 
     # ------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict:

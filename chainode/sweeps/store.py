@@ -263,11 +263,11 @@ def prepare_dir(spec: SweepSpec, out: Path) -> None:
             raise InputError(f"out: {out} holds a different sweep (its {CONFIG_FILE} differs from this "
                              "configuration); use a new directory to run this one")
         if level != spec.complevel:      # the same sweep, its blocks now written at another level
-            write_json(cfg_path, {**resolved, "complevel": spec.complevel, "chainode_version": version})
+            write_json(cfg_path, {**resolved, "complevel": spec.complevel, "chainode_version": version}, flat=True)
         return
     resolved["complevel"] = spec.complevel
     resolved["chainode_version"] = provenance()["chainode_version"]
-    write_json(cfg_path, resolved)
+    write_json(cfg_path, resolved, flat=True)      # (a line per entry: the points on one)
 
 
 def open_sweep(path: str | os.PathLike, *, partial: bool = False,
