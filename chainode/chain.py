@@ -612,7 +612,7 @@ class Chain:
 
         n_c = self.n_contacts
         law = np.zeros(n_c + 2, dtype=np.int64)       # the bead–bead contacts, then the left and right walls
-        par = np.zeros((n_c + 2, NPAR))
+        par = np.zeros((n_c + 2, NPAR), order="F")    # (column by column, as the kernel keeps it)
         if isinstance(self.law, ContactLaw):          # one law: its compiled variant from every exponent at once
             groups = [(self.law, self.p, slice(0, n_c))] if n_c else []
         else:

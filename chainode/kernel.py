@@ -73,7 +73,9 @@ class KernelParams(NamedTuple):
     ``inv_mass`` (M,) in kg-1; ``delta0`` (M−1,) the static overlaps of the bead–bead
     contacts (m); one row per contact in ``law`` (M+1,) (int64, the index of its compiled
     law in ``kinds``) and ``par`` (M+1, :data:`chainode.contacts.NPAR`) (its law's
-    parameters: ``k`` in N m-p, ``p``, then the law's own): rows ``0 .. M−2`` the bead–bead
+    parameters: ``k`` in N m-p, ``p``, then the law's own; stored column by column, so that
+    a loop over the contacts reads each parameter from consecutive memory and vectorises,
+    as :func:`chainode.kernel.energy`'s terms do): rows ``0 .. M−2`` the bead–bead
     contacts, row ``M−1`` the left wall, row ``M`` the right wall (:func:`wall_row`);
     ``wall`` (2,) int64, 1 where the (left, right) wall exists; ``wall_delta0`` (2,) their
     static overlaps (m); ``external`` (2,) the constant forces on bead 1 and bead M, in N;
@@ -98,14 +100,14 @@ class KernelParams(NamedTuple):
     @classmethod
     def make(cls, *, kinds: tuple, spec: tuple | None = None, copy: bool = True,
              **arrays: npt.ArrayLike) -> "KernelParams":
-        """Contiguous copies of ``arrays`` (``copy=False``: the arrays themselves where they already are
-        contiguous and of the kernel's type, for a caller that hands over its own); ``spec`` defaults to
-        the :func:`layout` the arrays need."""
+        """Contiguous copies of ``arrays`` (``par`` in column order; ``copy=False``: the arrays themselves
+        where they already are so laid out and of the kernel's type, for a caller that hands over its own);
+        ``spec`` defaults to the :func:`layout` the arrays need."""
         out = {}
         for n, a in arrays.items():
             dtype = np.int64 if n in ("law", "wall") else np.float64
-            c = np.ascontiguousarray(a, dtype=dtype)
-            out[n] = c.copy() if copy else c
+            c = np.asfortranarray(a, dtype=dtype) if n == "par" else np.ascontiguousarray(a, dtype=dtype)
+            out[n] = c.copy(order="K") if copy else c
         if spec is None:
             loaded = np.any(out["delta0"] != 0.0) or np.any(out["external"] != 0.0) or np.any(out["drag"] != 0.0)
             spec = layout(bool(np.any(out["wall"] != 0)), bool(loaded))
@@ -587,11 +589,16 @@ def energy(y, P):
     over a window of the chain sums in the same order to get the same number.
     """
     M = P.inv_mass.shape[0]
-    e = 0.0
+    # the terms first, each on its own (a loop that vectorises: the divisions and square roots of the
+    # potentials several at a time), then their sum in this order, one after the other
+    terms = np.empty(max(2 * M - 1, 0))
     for i in range(M):
-        e += kinetic_energy(P, i, y[2 * i + 1])
+        terms[i] = kinetic_energy(P, i, y[2 * i + 1])
     for c in range(M - 1):
-        e += contact_energy(P, c, y[2 * c], y[2 * c + 2])
+        terms[M + c] = contact_energy(P, c, y[2 * c], y[2 * c + 2])
+    e = 0.0
+    for j in range(2 * M - 1):
+        e += terms[j]
     return end_energy(e, P, y[0], y[2 * M - 2])
 
 

@@ -85,6 +85,31 @@ def test_energy_is_zero_at_the_static_state_and_matches_its_definition():
     assert kernel.energy(y, P) == pytest.approx(e, rel=1e-12)
 
 
+def test_the_energy_is_its_terms_summed_in_order_to_the_bit():
+    """kernel.energy computes its terms apart (a loop that vectorises, over the law table stored column by
+    column) and sums them one after the other: the kinetic energies of the beads, then the contacts, then the
+    ends, exactly as a term-by-term sum in that order gives."""
+    rng = np.random.default_rng(3)
+    chains = [cn.Chain.container(), _loaded_chain(),
+              cn.Chain.from_beads([2e-3] * 5, cn.STEEL, p=[2.5, 2.0, 1.5, 3.0], k=[1e13, 3e11, 5e9, 1e16])]
+    for chain in chains:
+        P = chain.kernel_params()
+        assert P.par.flags.f_contiguous and chain.kernel_params().par.flags.f_contiguous
+        n = chain.n_beads
+        for _ in range(5):
+            y = np.zeros(kernel.state_size(P))
+            y[0:2 * n:2] = 1e-7 * rng.standard_normal(n)
+            y[1:2 * n:2] = 0.1 * rng.standard_normal(n)
+            e = 0.0
+            for i in range(n):
+                e += kernel.kinetic_energy(P, i, y[2 * i + 1])
+            for c in range(n - 1):
+                e += kernel.contact_energy(P, c, y[2 * c], y[2 * c + 2])
+            e = kernel.end_energy(e, P, y[0], y[2 * n - 2])
+            assert kernel.energy(y, P) == e
+            assert kernel.energy_series(np.stack([y, y]), P).tolist() == [e, e]
+
+
 def test_program_units():
     pu = cn.PROGRAM_UNITS
     assert pu.from_si(0.2, "velocity") == pytest.approx(20.204, rel=1e-4)

@@ -21,7 +21,7 @@ Parameter block ("user data") handed to the callbacks, float64::
     [6] time of the first non-finite RHS result   [7] total length of the block
     [8] upper bandwidth the Jacobian is written with (:func:`chainode.kernel.bands`)
     [9] states beyond 2M (1: the dissipated work of a dissipative chain, :func:`chainode.kernel.state_size`)
-    [HEADER:] inv_mass (M), delta0 (M-1), law (M+1, int64 bits), par ((M+1) x NPAR),
+    [HEADER:] inv_mass (M), delta0 (M-1), law (M+1, int64 bits), par ((M+1) x NPAR, column by column),
               wall (2, int64 bits), wall_delta0 (2), external (2), drag (M)
 
 The compiled code is chosen by the *types* of ``KernelParams.kinds`` (the contact laws) and
@@ -301,8 +301,8 @@ def pack_params(P: kernel.KernelParams) -> np.ndarray:
     def bits(a):
         return np.ascontiguousarray(a, dtype=np.int64).view(np.float64)
 
-    parts = [P.inv_mass, P.delta0, bits(P.law), P.par, bits(P.wall), P.wall_delta0, P.external, P.drag]
-    body = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])
+    parts = [P.inv_mass, P.delta0, bits(P.law), P.par.T, bits(P.wall), P.wall_delta0, P.external, P.drag]
+    body = np.concatenate([np.asarray(a, dtype=np.float64).ravel() for a in parts])   # (par column by column)
     pack = np.zeros(HEADER + body.size)
     pack[0] = M
     pack[7] = pack.size
@@ -392,7 +392,7 @@ def _callbacks(kind_classes: tuple, spec_class: type):
         o += c
         law = pack[o:o + M + 1].view(i8)
         o += M + 1
-        par = pack[o:o + (M + 1) * npar].reshape((M + 1, npar))
+        par = pack[o:o + (M + 1) * npar].reshape((npar, M + 1)).T     # column by column, as KernelParams.par
         o += (M + 1) * npar
         wall = pack[o:o + 2].view(i8)
         kinds, spec = make_tags()
