@@ -207,7 +207,7 @@ SPLIT_METHODS = frozenset({"dp5"})
 
 #: Output times of a representative's recording from which it is recorded in parts, one per worker
 #: (each part integrates the whole window again: worth it where evaluating and recording the outputs
-#: costs more than the integration, ~5 µs a time on the container against ~0.06 s a solve).
+#: costs more than the integration; docs/sweep.rst has the measurement).
 SPLIT_MIN_TIMES = 20_000
 
 #: What two parts of one recording must agree on: they are the same integration.
