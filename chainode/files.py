@@ -40,7 +40,7 @@ import os
 import re
 import socket
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -261,11 +261,12 @@ def write_json(path: str | os.PathLike, obj: Any, *, overwrite: bool = True, mak
     """
     dump_kw = {"indent": 2, "sort_keys": True, **dump_kw}
     if flat:
-        indent, inner = dump_kw.pop("indent"), {**dump_kw, "indent": None}
-        keys = sorted(obj) if dump_kw.get("sort_keys") else list(obj)
-        pad = " " * indent if isinstance(indent, int) else str(indent)
-        lines = [f"{pad}{json.dumps(str(k))}: {json.dumps(obj[k], **inner)}" for k in keys]
-        text = "{\n" + ",\n".join(lines) + "\n}" if lines else "{}"
+        if not (isinstance(obj, Mapping) and all(isinstance(k, str) for k in obj)):
+            raise ValueError(f"write_json: flat=True writes a mapping with string keys, got {type(obj).__name__}")
+        inner = {**dump_kw, "indent": None}
+        keys = sorted(obj) if dump_kw["sort_keys"] else list(obj)
+        text = "{\n" + ",\n".join(f"  {json.dumps(k)}: {json.dumps(obj[k], **inner)}" for k in keys) + "\n}" \
+            if obj else "{}"
     else:
         text = json.dumps(obj, **dump_kw)
     return write_text(path, text + "\n", overwrite=overwrite, make_folder=make_folder, name=name)

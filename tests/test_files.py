@@ -95,6 +95,10 @@ def test_a_flat_json_file_has_one_line_per_key_and_the_same_content(tmp_path):
                                         ("," if k != "swept" else "") for k in sorted(obj)], "}"]
     assert len(full.splitlines()) > 800 and flat.endswith("}\n")
     assert write_json(tmp_path / "empty.json", {}, flat=True).read_text() == "{}\n"
+    for bad in ([1, 2], {1: "a"}):
+        with pytest.raises(ValueError, match="^write_json: flat=True writes a mapping with string keys"):
+            write_json(tmp_path / "bad.json", bad, flat=True)
+    assert not (tmp_path / "bad.json").exists()
 
 
 def test_the_encoder_compresses_checksums_and_keeps_types(tmp_path):

@@ -216,8 +216,7 @@ class StateTolerance:
                              f"(one per kind of state), got shape {v.shape}")
         self.values, self.n_beads, self.work = v, int(n_beads), int(work)
         self._whole = None
-        a = v.tolist() if v.shape[0] <= 3 else None        # (the compact form: three numbers at most)
-        self._scalar = _NOT_YET if a is None else (a[0] if all(x == a[0] for x in a) else None)   # (NaN: None)
+        self._scalar = _NOT_YET
 
     @property
     def compact(self) -> bool:
@@ -250,7 +249,7 @@ class StateTolerance:
     @property
     def scalar(self) -> float | None:
         """The tolerance every state shares (``SolverStats.atol``), or None if they differ."""
-        if self._scalar is _NOT_YET:
+        if self._scalar is _NOT_YET:           # (NaN anywhere: None, as min == max is then False)
             self._scalar = float(self.values[0]) if self.values.min() == self.values.max() else None
         return self._scalar
 

@@ -100,4 +100,3 @@ def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, sche
     print(f"  output    {r.path}{os.sep} ({CONFIG_FILE} and {r.n_blocks} block files, {level}); "
           "open it with chainode.open_sweep")
     return 0 if r.complete else 1
-

@@ -50,9 +50,8 @@ __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", 
            "share", "write_content"]
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
-#: which a pool is started to write them: below it, starting the workers (~0.05 s) costs more than sharing the
-#: writes saves (set when blocks were compressed; uncompressed blocks write several times faster, so this
-#: may be worth measuring again).
+#: which a pool is started to write them: below it, starting the workers costs more than sharing the writes
+#: saves. docs/sweep.rst has the one-process and pool times of such sweeps side by side.
 PARALLEL_MIN_BYTES = 8 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
