@@ -18,9 +18,9 @@ steel beads), ``dp5`` at rtol 1e-12, 201 output times of beads 1, 20, 28, 120 an
 Each sweep runs with symmetry (one representative solved, the other points rescaled;
 ``verify = 0``, and once more with the default ``verify`` fraction) a few times, half of them
 before the direct sweep and half after it (the host's speed drifts over the direct sweep's half
-minute), median wall time, with where it went (planning, solving, rescaling, writing the block files), and as many
-times in one process (``workers = 1``: the parent solves and writes everything, what the pool's
-workers share otherwise). Every sweep writes its block files at the package's default level
+minute), median wall time, with where it went (planning, solving, rescaling, writing the block files), on
+the pool or in this process as the package's rule picks for a sweep of one task (the report says which).
+Every sweep writes its block files at the package's default level
 (:data:`chainode.encoding.SWEEP_COMPLEVEL`, 0: not compressed, Fletcher-32 checksums); the
 symmetric sweep runs as many times more with ``complevel = 2`` (zlib and shuffle, the blocks of
 earlier versions), alternating with the default's repeats, its speed-up reported against the same
@@ -30,6 +30,13 @@ time then *extrapolated* from their time per point, which overstates it: the poo
 spread over fewer points). Both runs use the same executor (a pool of ``--workers``
 processes), block size and output files; their CPU times (this process and its workers) are
 compared too, a ratio that depends less on the machine's load than the wall times.
+
+That rule's crossover is measured too (``--crossover``): the loaded sweep and the loaded_v0 sweep
+of 1000 to 8000 points (4 to 32 blocks), each in this process (``workers = 1``) and on the pool
+(its workers write the blocks; for loaded_v0 they also record the representative's union in
+parts), alternating, with the blocks' size and the union's length beside the package's
+thresholds (:data:`chainode.sweeps.writer.PARALLEL_MIN_BYTES`,
+:data:`chainode.sweeps.worker.SPLIT_MIN_TIMES`).
 
 The direct points are compared with their rescaled twins (``max |x_sym − x_direct| / max
 |x_direct|`` of the displacements), and that disagreement with what the direct solve itself
@@ -56,6 +63,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import resource
 import shutil
@@ -72,7 +80,10 @@ from _shared import T_END, V0, load_average, write_summary
 import chainode as cn
 from chainode.params import scene_from_params, solver_settings
 from chainode.sweeps import SweepSpec, open_sweep, sweep
-from chainode.sweeps.symmetry import DEFAULT_VERIFY, FLOOR_FACTOR, floor_params
+from chainode.sweeps import worker as sweep_worker
+from chainode.sweeps import writer as sweep_writer
+from chainode.sweeps.run import _template_layout
+from chainode.sweeps.symmetry import DEFAULT_VERIFY, FLOOR_FACTOR, bytes_per_time, floor_params, plan_groups
 
 P = 1.5
 RTOL = 1e-12
@@ -196,7 +207,6 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     before = (repeats + 1) // 2
     for k in range(before):
         symmetric(k)
-    one = [timed(spec, tmp / f"{name}_one", 1)[0] for _ in range(repeats)]   # in this process: the parent writes
     t_verify, _, rv = timed(make(values, block_size, verify=DEFAULT_VERIFY), tmp / f"{name}_verify", workers)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n_direct, n))).astype(int))
     direct_spec = make(values[pick], block_size, use_symmetry=False)
@@ -221,7 +231,7 @@ def measure(name: str, make, n: int, n_direct: int, repeats: int, workers: int, 
     paths = write_paths(tmp / f"{name}_sym0" / "block_000000.nc", tmp)
     return {"sweep": name, "n_points": n, "n_direct": len(pick), "complevel": spec.complevel,
             "t_sym": t_sym, "t_sym_min": min(sym_times),
-            "t_sym_one": statistics.median(one),
+            "ran_on": sym_results[0].workers,
             "cpu_sym": c_sym, "t_writing": phases["writing"], "t_planning": phases["planning"],
             "t_solving": phases["solving"], "t_rescaling": phases["rescaling"],
             "t_verify": t_verify, "n_verified": rv.verified, "verify_residual": rv.verify_residual,
@@ -323,7 +333,73 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
-def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, str]) -> str:
+@contextlib.contextmanager
+def pool_forced(split: bool):
+    """The package's rule for a sweep of one task set aside: its blocks written on the pool whatever their size,
+    and (``split``) a long union recorded in parts whatever its length."""
+    saved = sweep_writer.PARALLEL_MIN_BYTES, sweep_worker.SPLIT_MIN_TIMES
+    sweep_writer.PARALLEL_MIN_BYTES = 0
+    if split:
+        sweep_worker.SPLIT_MIN_TIMES = 0
+    try:
+        yield
+    finally:
+        sweep_writer.PARALLEL_MIN_BYTES, sweep_worker.SPLIT_MIN_TIMES = saved
+
+
+#: The sweeps whose crossover is measured, and whether their pool runs also record the union in parts.
+CROSSOVER = {"loaded": False, "loaded_v0": True}
+
+
+def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> list[dict]:
+    """Each sweep of :data:`CROSSOVER` at each size, in this process and on the pool, alternating: medians."""
+    rows = []
+    for name, split in CROSSOVER.items():
+        for n in sizes:
+            spec = SWEEPS[name](lams(n), block_size, verify=0.0)
+            layout = _template_layout(spec)
+            (group,), _ = plan_groups(spec, layout, fraction=0.0)
+            here, pooled = [], []
+            for _ in range(repeats):
+                here.append(timed(spec, tmp / f"x_{name}_here", 1)[0])
+                with pool_forced(split):
+                    t, _, r = timed(spec, tmp / f"x_{name}_pool", workers)
+                if r.workers != workers:
+                    raise RuntimeError(f"symmetric_sweeps: --crossover: the pool ran on {r.workers} worker(s), not "
+                                       f"{workers}: a sweep of {n} points has {spec.n_blocks} block(s) of "
+                                       f"{block_size}; give sizes of at least two blocks")
+                pooled.append(t)
+            shutil.rmtree(tmp / f"x_{name}_here"), shutil.rmtree(tmp / f"x_{name}_pool")
+            rows.append({"sweep": name, "n_points": n, "n_blocks": spec.n_blocks, "split": split,
+                         "mib": n * layout.times.size * bytes_per_time(layout) / 2**20, "union": int(group.union.size),
+                         "t_here": statistics.median(here), "t_pool": statistics.median(pooled)})
+    return rows
+
+
+def crossover_lines(rows: list[dict], workers: int, repeats: int) -> list[str]:
+    lines = [f"the rule for a sweep of one task, measured: each sweep in this process (workers = 1) and on a pool of "
+             f"{workers} workers (the rule set aside: its workers write the blocks, and for loaded_v0 record the "
+             f"representative's union in parts), alternating, median of {repeats} (wall s)",
+             "sweep      points blocks  MiB of blocks  union times  this process     pool  faster"]
+    for c in rows:
+        lines.append(f"{c['sweep']:<10} {c['n_points']:6d} {c['n_blocks']:6d} {c['mib']:14.1f} {c['union']:12d} "
+                     f"{c['t_here']:13.2f} {c['t_pool']:8.2f}  "
+                     f"{'pool' if c['t_pool'] < c['t_here'] else 'this process'}")
+    for name in CROSSOVER:
+        mine = [c for c in rows if c["sweep"] == name]
+        first = next((c for c in mine if c["t_pool"] < c["t_here"] and all(
+            d["t_pool"] < d["t_here"] for d in mine if d["n_points"] >= c["n_points"])), None)
+        what = (f"{first['n_points']} points on ({first['mib']:.0f} MiB of blocks, {first['union']} union times)"
+                if first else f"none of these sizes (up to {mine[-1]['n_points']} points)")
+        lines.append(f"  {name}: the pool is faster from {what}")
+    lines.append(f"  the package's rule: a pool for the writes from {sweep_writer.PARALLEL_MIN_BYTES / 2**20:.0f} MiB "
+                 f"of blocks (PARALLEL_MIN_BYTES), a union recorded in parts from {sweep_worker.SPLIT_MIN_TIMES} times "
+                 "(SPLIT_MIN_TIMES), else this process")
+    return lines
+
+
+def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, str], cross: list[dict] = (),
+           cross_repeats: int = 0) -> str:
     level = rows[0]["complevel"]
     lines = [f"symmetric sweeps: container, dp5 rtol {RTOL:g}, 201 output times of beads {BEADS}; {workers} workers, "
              f"block_size {block_size}; wall times of whole sweeps (block files written at the default complevel "
@@ -338,10 +414,13 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"[{w['t_writing']:5.2f} {w['t_planning']:5.2f} {w['t_solving']:5.2f} {w['t_rescaling']:5.2f}]"
                      f"        {how} {w['speedup']:7.0f}x {w['speedup_cpu']:9.0f}x   {w['speedup_verify']:6.0f}x "
                      f"({w['n_verified']}, {w['verify_residual']:.1e}, {w['verify_floor']:.1e}, {w['flagged']})")
-    lines.append("the symmetric sweep in one process (workers = 1: the parent solves and writes every block), "
-                 "beside the pool's (its workers write the blocks complete together, and record a long union in "
-                 "parts): " + ", ".join(f"{w['sweep']} {w['t_sym_one']:.2f} s against {w['t_sym']:.2f} s"
-                                        for w in rows))
+    def ran(w: dict) -> str:
+        return "in this process" if w["ran_on"] == 1 else f"on {w['ran_on']} workers"
+
+    lines.append("where the symmetric sweeps ran (the package's rule for a sweep of one task; the direct sweeps on the "
+                 f"pool of {workers}): " + ", ".join(f"{w['sweep']} {ran(w)}" for w in rows))
+    if cross:
+        lines.extend(crossover_lines(cross, workers, cross_repeats))
     lines.append(f"the symmetric sweep with its block files compressed (complevel {COMPRESSED}: zlib and shuffle; the "
                  "same repeats, median), its speed-up against the same t_direct beside the default's (complevel "
                  f"{level}): " + ", ".join(
@@ -384,13 +463,15 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
         # writes overlap)
         if w["solved"] == 1:
             n_blocks = -(-w["n_points"] // block_size)
-            rounds = -(-n_blocks // workers)             # blocks one worker writes after one another, at least
+            ran = max(int(w["ran_on"]), 1)
+            rounds = -(-n_blocks // ran)                 # blocks one process writes after one another, at least
             before = w["t_planning"] + w["t_solving"]
             least = {k: before + rounds * w[k] for k in ("write_package", "write_netcdf4")}
+            where = ("in this process, one after another" if ran == 1
+                     else f"on {ran} workers ({rounds} after one another on one of them)")
             lines.append(f"  {name}: what bounds it here: planning and solving {before:.2f} s, then {n_blocks} "
-                         f"block file(s) at {1e3 * w['write_package']:.0f} ms each (complevel {w['complevel']}) on "
-                         f"{workers} workers ({rounds} "
-                         f"after one another on one of them): t_sym >= {least['write_package']:.2f} s, a speed-up <= "
+                         f"block file(s) at {1e3 * w['write_package']:.0f} ms each (complevel {w['complevel']}) "
+                         f"{where}: t_sym >= {least['write_package']:.2f} s, a speed-up <= "
                          f"{w['t_direct'] / least['write_package']:.0f}x; with netCDF4's own time for a block "
                          f"(netCDF4 directly, the same filters, {1e3 * w['write_netcdf4']:.0f} ms) <= "
                          f"{w['t_direct'] / least['write_netcdf4']:.0f}x")
@@ -436,6 +517,9 @@ def main(argv=None) -> int:
                     help="repeats of the symmetric sweeps, half before the direct sweep, half after it (default 4)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of both runs (default 2)")
     ap.add_argument("--block-size", type=int, default=250, help="points per block file (default 250)")
+    ap.add_argument("--crossover", default=None,
+                    help="sweep sizes (points, comma-separated) at which the rule for a sweep of one task is measured "
+                    "(default 1000,2000,4000,8000; quick 300,600; 'none' to skip)")
     args = ap.parse_args(argv)
     names = [x.strip() for x in args.sweeps.split(",") if x.strip()]
     unknown = [x for x in names if x not in SWEEPS]
@@ -444,6 +528,15 @@ def main(argv=None) -> int:
     n = args.points or (60 if args.quick else 1000)
     n_direct = args.direct or n
     repeats = args.repeats or (1 if args.quick else 4)
+    text_sizes = args.crossover or ("300,600" if args.quick else "1000,2000,4000,8000")
+    try:
+        sizes = [] if text_sizes == "none" else [int(x) for x in text_sizes.split(",") if x.strip()]
+    except ValueError:
+        sizes = [0]
+    if any(x < 2 for x in sizes):
+        ap.error(f"--crossover: expected sweep sizes of at least 2 points, comma-separated, or 'none'; "
+                 f"got {text_sizes!r}")
+    cross_repeats = 1 if args.quick else 3
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load_start = load_average()
@@ -453,7 +546,8 @@ def main(argv=None) -> int:
             timed(make(lams(4), args.block_size, verify=0.0), tmp / "warm", args.workers)
         rows = [measure(name, SWEEPS[name], n, n_direct, repeats, args.workers, args.block_size, tmp)
                 for name in names]
-    text = report(rows, args.workers, args.block_size, (load_start, load_average()))
+        cross = crossover(sizes, cross_repeats, args.workers, args.block_size, tmp) if sizes else []
+    text = report(rows, args.workers, args.block_size, (load_start, load_average()), cross, cross_repeats)
     ds = xr.Dataset({k: ("sweep", np.array([w[k] for w in rows])) for k in rows[0] if k != "sweep"},
                     coords={"sweep": ("sweep", np.array([w["sweep"] for w in rows], dtype=object))})
     for k in ds.data_vars:
@@ -475,6 +569,15 @@ def main(argv=None) -> int:
                     "floor: the direct solve's own "
                     "rounding floor (v0 moved by one ulp up and down)")
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
+    if cross:
+        for k in ("n_points", "n_blocks", "mib", "union", "t_here", "t_pool"):
+            ds[f"crossover_{k}"] = ("crossover", np.array([c[k] for c in cross]),
+                                    {"long_name": f"rule crossover: {k.replace('_', ' ')}",
+                                     **({"units": "s"} if k.startswith("t_") else
+                                        {"units": "MiB"} if k == "mib" else {})})
+        ds["crossover_sweep"] = ("crossover", np.array([c["sweep"] for c in cross], dtype=object))
+        ds.attrs.update(parallel_min_bytes=sweep_writer.PARALLEL_MIN_BYTES,
+                        split_min_times=sweep_worker.SPLIT_MIN_TIMES)
     write_summary(ds, out / "symmetric_sweeps.nc")
     (out / "symmetric_sweeps.txt").write_text(text + "\n", encoding="utf-8")
     print(text)

@@ -470,8 +470,28 @@ def test_a_small_sweep_of_one_group_starts_no_pool_to_write(tmp_path, monkeypatc
 
     monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", 10**9)
     spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
-    assert sweep(spec, tmp_path / "s", workers=2, progress=False).complete
+    r = sweep(spec, tmp_path / "s", workers=2, progress=False)
+    assert r.complete and r.workers == 1                  # and it says so
     assert [int(x) for x in log.read_text().split()] == [os.getpid()] * 4
+
+
+def test_a_sweep_of_one_group_starts_a_pool_from_the_threshold_of_bytes_on(tmp_path, monkeypatch):
+    """The rule compares what the blocks hold with PARALLEL_MIN_BYTES: at it a pool writes them, one byte
+    short of it this process does (and the result says which)."""
+    from chainode.sweeps import writer
+    from chainode.sweeps.run import _template_layout
+    from chainode.sweeps.symmetry import bytes_per_time
+
+    spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
+    layout = _template_layout(spec)
+    held = spec.n_points * layout.times.size * bytes_per_time(layout)
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", held)
+    pooled = sweep(spec, tmp_path / "at", workers=2, progress=False)
+    monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", held + 1)
+    here = sweep(spec, tmp_path / "below", workers=2, progress=False)
+    assert (pooled.workers, here.workers) == (2, 1)
+    assert pooled.complete and here.complete and (here.solved, here.rescaled) == (1, 3)
+    assert sweep(spec, tmp_path / "below", workers=2, progress=False).workers == 0     # nothing left to do
 
 
 def test_a_callers_frozen_heap_stays_frozen(tmp_path, monkeypatch):
@@ -751,3 +771,15 @@ def test_the_pools_block_tasks_do_not_carry_the_sweeps_spec(tmp_path, monkeypatc
     (task_small, spec_small), (task_big, spec_big) = sizes[300], sizes[1200]
     assert spec_big - spec_small > 900 * 20              # the spec grows by tens of bytes a point ...
     assert task_big - task_small < (spec_big - spec_small) / 10    # ... a block's task does not
+
+
+def test_the_command_line_says_when_a_sweep_ran_in_this_process(tmp_path, capsys):
+    cfg = tmp_path / "lam.toml"
+    cfg.write_text('[sweep]\nblock_size = 2\nverify = 0.0\n[base]\nchain = "uniform"\nn_beads = 6\nradius = 2e-3\n'
+                   't_end = 5e-5\nn_out = 11\nmethod = "dp5"\nrtol = 1e-11\n[grid]\nlam = [1.0, 2.5, 4.0, 8.0]\n',
+                   encoding="utf-8")
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "a"), "--workers", "2"]) == 0
+    assert "computed 4 points (0 failed), 0 already done" in (out := capsys.readouterr().out)
+    assert "in this process (one task with little to write: no pool started)" in out
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "b"), "--workers", "1"]) == 0   # as asked: no note
+    assert "no pool started" not in capsys.readouterr().out

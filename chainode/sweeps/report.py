@@ -94,8 +94,11 @@ def run_sweep_command(config: str | os.PathLike, out: str | os.PathLike, *, sche
     r = sweep(spec, out, workers=workers, scheduler=scheduler, local_dask=local_dask, progress=progress,
               use_symmetry=use_symmetry, verify=verify)
     level = "not compressed" if spec.complevel == 0 else f"zlib level {spec.complevel}"
+    ran = ""
+    if r.workers == 1 and workers != 1 and not (scheduler or local_dask):
+        ran = " in this process (one task with little to write: no pool started)"
     print(f"  computed {r.computed} points ({r.failed} failed), {r.resumed} already done, "
-          f"in {r.elapsed:.2f} s")
+          f"in {r.elapsed:.2f} s{ran}")
     print(f"  symmetry  {symmetry_line(r)}")
     print(f"  output    {r.path}{os.sep} ({CONFIG_FILE} and {r.n_blocks} block files, {level}); "
           "open it with chainode.open_sweep")

@@ -95,6 +95,10 @@ class SweepResult:
         or below it is as good as any comparison with a direct solve can show.
     symmetry : bool
         Whether the sweep used symmetry.
+    workers : int
+        Worker processes this call ran its tasks on: 1 when it ran them in this process (asked
+        with ``workers = 1``, or chosen for a sweep of one task with little to write: see
+        docs/sweep.rst), 0 when it had nothing to compute.
     timings : dict
         Wall time (s) of this call spent ``'planning'`` the groups of images, ``'solving'``
         (waiting for the executor's tasks), ``'rescaling'`` (producing the rescaled points made
@@ -119,6 +123,7 @@ class SweepResult:
     verify_residual: float = float("nan")
     verify_floor: float = float("nan")
     symmetry: bool = True
+    workers: int = 0
     timings: dict = field(default_factory=dict, compare=False)
 
 
@@ -293,6 +298,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
     tally = {"solved": 0, "rescaled": 0, "verified": 0, "flagged": 0, "residual": float("nan"),
              "floor": float("nan")}
     timings = dict.fromkeys(("planning", "solving", "rescaling", "writing"), 0.0)
+    ran_on = 0
     if todo:
         layout = _template_layout(spec)
 
@@ -412,6 +418,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             setup = (writer_module.share, (token, spec, spec_json)) if local else None     # worker of a local pool
             with executor_for(executor, workers, scheduler, local_dask, setup) as (ex, n_workers), \
                     ExitStack() as stack:
+                ran_on = n_workers
                 # Start the workers and load the compiled code in them before anything else runs here
                 # (a fork-based pool forks every worker on its first task, before the progress bar's thread).
                 with _frozen_heap(local):
@@ -508,7 +515,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
                        elapsed=time.perf_counter() - t0, rejected=tuple(name for name, _ in rejected),
                        solved=tally["solved"], rescaled=tally["rescaled"], verified=tally["verified"],
                        flagged=tally["flagged"], verify_residual=tally["residual"], verify_floor=tally["floor"],
-                       symmetry=spec.use_symmetry,
+                       symmetry=spec.use_symmetry, workers=ran_on,
                        timings=timings)
 
 

@@ -206,9 +206,10 @@ def run_group(builder: str | None, params: dict, union: np.ndarray, layout: Layo
 SPLIT_METHODS = frozenset({"dp5"})
 
 #: Output times of a representative's recording from which it is recorded in parts, one per worker
-#: (each part integrates the whole window again: worth it where evaluating and recording the outputs
-#: costs more than the integration; docs/sweep.rst has the measurement).
-SPLIT_MIN_TIMES = 20_000
+#: (each part integrates the whole window again, and the parts travel through the parent to be joined:
+#: worth it where evaluating and recording the outputs costs more than both). Set from the crossover
+#: ``studies/symmetric_sweeps.py`` measures on 2 workers (docs/sweep.rst).
+SPLIT_MIN_TIMES = 1_000_000
 
 #: What two parts of one recording must agree on: they are the same integration.
 _SAME_RUN = ("method", "backend", "nrhs", "njac", "nsteps", "nreject", "status", "t_reached", "success")

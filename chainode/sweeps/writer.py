@@ -50,9 +50,12 @@ __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", 
            "share", "write_content"]
 
 #: Least size (bytes of recorded arrays) of the blocks of a sweep of one task (a single group of images) for
-#: which a pool is started to write them: below it, starting the workers costs more than sharing the writes
-#: saves. docs/sweep.rst has the one-process and pool times of such sweeps side by side.
-PARALLEL_MIN_BYTES = 8 * 2**20
+#: which a pool is started to write them: below it, starting the workers and handing them the blocks costs
+#: more than sharing the writes saves, and the parent, which already holds the solution, writes them itself.
+#: Set from the crossover ``studies/symmetric_sweeps.py`` measures on 2 workers (its one-process and pool
+#: times of such sweeps, from 4 to 32 blocks, are in docs/sweep.rst); with more workers the pool pays from
+#: fewer bytes, so there this errs towards one process.
+PARALLEL_MIN_BYTES = 64 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
 #: until its worker has it).
