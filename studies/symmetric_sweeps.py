@@ -83,7 +83,14 @@ from chainode.sweeps import SweepSpec, open_sweep, sweep
 from chainode.sweeps import worker as sweep_worker
 from chainode.sweeps import writer as sweep_writer
 from chainode.sweeps.run import _template_layout
-from chainode.sweeps.symmetry import DEFAULT_VERIFY, FLOOR_FACTOR, bytes_per_time, floor_params, plan_groups
+from chainode.sweeps.symmetry import (
+    DEFAULT_VERIFY,
+    FLOOR_FACTOR,
+    MAX_UNION_BYTES,
+    bytes_per_time,
+    floor_params,
+    plan_groups,
+)
 
 P = 1.5
 RTOL = 1e-12
@@ -358,7 +365,11 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
         for n in sizes:
             spec = SWEEPS[name](lams(n), block_size, verify=0.0)
             layout = _template_layout(spec)
-            (group,), _ = plan_groups(spec, layout, fraction=0.0)
+            groups, _ = plan_groups(spec, layout, fraction=0.0)
+            if len(groups) != 1:          # a union past MAX_UNION_BYTES is split: several tasks, outside the rule
+                rows.append({"sweep": name, "n_points": n, "n_groups": len(groups)})
+                continue
+            union = int(groups[0].union.size)
             here, pooled = [], []
             for _ in range(repeats):
                 here.append(timed(spec, tmp / f"x_{name}_here", 1)[0])
@@ -370,8 +381,8 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
                                        f"{block_size}; give sizes of at least two blocks")
                 pooled.append(t)
             shutil.rmtree(tmp / f"x_{name}_here"), shutil.rmtree(tmp / f"x_{name}_pool")
-            rows.append({"sweep": name, "n_points": n, "n_blocks": spec.n_blocks, "split": split,
-                         "mib": n * layout.times.size * bytes_per_time(layout) / 2**20, "union": int(group.union.size),
+            rows.append({"sweep": name, "n_points": n, "n_groups": 1, "n_blocks": spec.n_blocks, "split": split,
+                         "mib": n * layout.times.size * bytes_per_time(layout) / 2**20, "union": union,
                          "t_here": statistics.median(here), "t_pool": statistics.median(pooled)})
     return rows
 
@@ -381,6 +392,8 @@ def crossover_lines(rows: list[dict], workers: int, repeats: int) -> list[str]:
              f"{workers} workers (the rule set aside: its workers write the blocks, and for loaded_v0 record the "
              f"representative's union in parts), alternating, median of {repeats} (wall s)",
              "sweep      points blocks  MiB of blocks  union times  this process     pool  faster"]
+    several = [c for c in rows if c["n_groups"] != 1]
+    rows = [c for c in rows if c["n_groups"] == 1]
     for c in rows:
         lines.append(f"{c['sweep']:<10} {c['n_points']:6d} {c['n_blocks']:6d} {c['mib']:14.1f} {c['union']:12d} "
                      f"{c['t_here']:13.2f} {c['t_pool']:8.2f}  "
@@ -392,6 +405,10 @@ def crossover_lines(rows: list[dict], workers: int, repeats: int) -> list[str]:
         what = (f"{first['n_points']} points on ({first['mib']:.0f} MiB of blocks, {first['union']} union times)"
                 if first else f"none of these sizes (up to {mine[-1]['n_points']} points)")
         lines.append(f"  {name}: the pool is faster from {what}")
+    for c in several:
+        lines.append(f"  {c['sweep']} of {c['n_points']} points: {c['n_groups']} groups (a union is split past "
+                     f"MAX_UNION_BYTES = {MAX_UNION_BYTES / 2**20:.0f} MiB of recording), several tasks, which the "
+                     "pool solves side by side: outside this rule, not measured")
     lines.append(f"  the package's rule: a pool for the writes from {sweep_writer.PARALLEL_MIN_BYTES / 2**20:.0f} MiB "
                  f"of blocks (PARALLEL_MIN_BYTES), a union recorded in parts from {sweep_worker.SPLIT_MIN_TIMES} times "
                  "(SPLIT_MIN_TIMES), else this process")
@@ -569,6 +586,7 @@ def main(argv=None) -> int:
                     "floor: the direct solve's own "
                     "rounding floor (v0 moved by one ulp up and down)")
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
+    cross = [c for c in cross if c["n_groups"] == 1]
     if cross:
         for k in ("n_points", "n_blocks", "mib", "union", "t_here", "t_pool"):
             ds[f"crossover_{k}"] = ("crossover", np.array([c[k] for c in cross]),
