@@ -55,7 +55,7 @@ __all__ = ["PARALLEL_MIN_BYTES", "WRITES_IN_FLIGHT_PER_WORKER", "BlockContent", 
 #: Set from the crossover ``studies/symmetric_sweeps.py`` measures on 2 workers (its one-process and pool
 #: times of such sweeps, from 4 to 32 blocks, are in docs/sweep.rst); with more workers the pool pays from
 #: fewer bytes, so there this errs towards one process.
-PARALLEL_MIN_BYTES = 64 * 2**20
+PARALLEL_MIN_BYTES = 32 * 2**20
 
 #: Block writes handed to the pool at a time, per worker (each holds one block's dataset in memory
 #: until its worker has it).
