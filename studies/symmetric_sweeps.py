@@ -34,8 +34,8 @@ compared too, a ratio that depends less on the machine's load than the wall time
 That rule's crossover is measured too (``--crossover``): the loaded sweep and the loaded_v0 sweep
 of 1000 to 8000 points (4 to 32 blocks), each in this process (``workers = 1``) and on the pool
 (its workers write the blocks; for loaded_v0 they also record the representative's union in
-parts), alternating, with the blocks' size and the union's length beside the package's
-thresholds (:data:`chainode.sweeps.writer.PARALLEL_MIN_BYTES`,
+parts), alternating, wall and CPU time (a wall-time difference within 5 % is called a tie), with
+the blocks' size and the union's length beside the package's thresholds (:data:`chainode.sweeps.writer.PARALLEL_MIN_BYTES`,
 :data:`chainode.sweeps.worker.SPLIT_MIN_TIMES`).
 
 The direct points are compared with their rescaled twins (``max |x_sym − x_direct| / max
@@ -370,11 +370,13 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
                 rows.append({"sweep": name, "n_points": n, "n_groups": len(groups)})
                 continue
             union = int(groups[0].union.size)
-            here, pooled = [], []
+            here, pooled, cpu_here, cpu_pooled = [], [], [], []
             for _ in range(repeats):
-                here.append(timed(spec, tmp / f"x_{name}_here", 1)[0])
+                t, c, _ = timed(spec, tmp / f"x_{name}_here", 1)
+                here.append(t), cpu_here.append(c)
                 with pool_forced(split):
-                    t, _, r = timed(spec, tmp / f"x_{name}_pool", workers)
+                    t, c, r = timed(spec, tmp / f"x_{name}_pool", workers)
+                cpu_pooled.append(c)
                 if r.workers != workers:
                     raise RuntimeError(f"symmetric_sweeps: --crossover: the pool ran on {r.workers} worker(s), not "
                                        f"{workers}: a sweep of {n} points has {spec.n_blocks} block(s) of "
@@ -383,28 +385,43 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
             shutil.rmtree(tmp / f"x_{name}_here"), shutil.rmtree(tmp / f"x_{name}_pool")
             rows.append({"sweep": name, "n_points": n, "n_groups": 1, "n_blocks": spec.n_blocks, "split": split,
                          "mib": n * layout.times.size * bytes_per_time(layout) / 2**20, "union": union,
-                         "t_here": statistics.median(here), "t_pool": statistics.median(pooled)})
+                         "t_here": statistics.median(here), "t_pool": statistics.median(pooled),
+                         "cpu_here": statistics.median(cpu_here), "cpu_pool": statistics.median(cpu_pooled)})
     return rows
+
+
+#: A wall-time difference the crossover calls a tie: below what this kind of shared host resolves between
+#: alternating runs of the same sweep.
+TIE = 0.05
+
+
+def faster(c: dict) -> str:
+    """Which way a crossover row goes: ``'pool'``, ``'this process'`` or ``'tie'`` (within :data:`TIE`)."""
+    if abs(c["t_pool"] - c["t_here"]) <= TIE * min(c["t_pool"], c["t_here"]):
+        return "tie"
+    return "pool" if c["t_pool"] < c["t_here"] else "this process"
 
 
 def crossover_lines(rows: list[dict], workers: int, repeats: int) -> list[str]:
     lines = [f"the rule for a sweep of one task, measured: each sweep in this process (workers = 1) and on a pool of "
              f"{workers} workers (the rule set aside: its workers write the blocks, and for loaded_v0 record the "
-             f"representative's union in parts), alternating, median of {repeats} (wall s)",
-             "sweep      points blocks  MiB of blocks  union times  this process     pool  faster"]
+             f"representative's union in parts), alternating, median of {repeats} (wall s; a tie within "
+             f"{100 * TIE:.0f} %; CPU s of this process and its workers)",
+             "sweep      points blocks  MiB of blocks  union times  this process     pool  faster (wall)  "
+             "CPU s: this process   pool"]
     several = [c for c in rows if c["n_groups"] != 1]
     rows = [c for c in rows if c["n_groups"] == 1]
     for c in rows:
         lines.append(f"{c['sweep']:<10} {c['n_points']:6d} {c['n_blocks']:6d} {c['mib']:14.1f} {c['union']:12d} "
-                     f"{c['t_here']:13.2f} {c['t_pool']:8.2f}  "
-                     f"{'pool' if c['t_pool'] < c['t_here'] else 'this process'}")
+                     f"{c['t_here']:13.2f} {c['t_pool']:8.2f}  {faster(c):<13s}  {c['cpu_here']:19.2f} "
+                     f"{c['cpu_pool']:6.2f}")
     for name in CROSSOVER:
         mine = [c for c in rows if c["sweep"] == name]
-        first = next((c for c in mine if c["t_pool"] < c["t_here"] and all(
-            d["t_pool"] < d["t_here"] for d in mine if d["n_points"] >= c["n_points"])), None)
+        first = next((c for c in mine if all(faster(d) == "pool" for d in mine if d["n_points"] >= c["n_points"])),
+                     None)
         what = (f"{first['n_points']} points on ({first['mib']:.0f} MiB of blocks, {first['union']} union times)"
                 if first else f"none of these sizes (up to {mine[-1]['n_points']} points)")
-        lines.append(f"  {name}: the pool is faster from {what}")
+        lines.append(f"  {name}: the pool is faster by more than {100 * TIE:.0f} % from {what}")
     for c in several:
         lines.append(f"  {c['sweep']} of {c['n_points']} points: {c['n_groups']} groups (a union is split past "
                      f"MAX_UNION_BYTES = {MAX_UNION_BYTES / 2**20:.0f} MiB of recording), several tasks, which the "
@@ -588,10 +605,10 @@ def main(argv=None) -> int:
     ds["extrapolated"] = ds["extrapolated"].astype(np.int8)
     cross = [c for c in cross if c["n_groups"] == 1]
     if cross:
-        for k in ("n_points", "n_blocks", "mib", "union", "t_here", "t_pool"):
+        for k in ("n_points", "n_blocks", "mib", "union", "t_here", "t_pool", "cpu_here", "cpu_pool"):
             ds[f"crossover_{k}"] = ("crossover", np.array([c[k] for c in cross]),
                                     {"long_name": f"rule crossover: {k.replace('_', ' ')}",
-                                     **({"units": "s"} if k.startswith("t_") else
+                                     **({"units": "s"} if k.startswith(("t_", "cpu_")) else
                                         {"units": "MiB"} if k == "mib" else {})})
         ds["crossover_sweep"] = ("crossover", np.array([c["sweep"] for c in cross], dtype=object))
         ds.attrs.update(parallel_min_bytes=sweep_writer.PARALLEL_MIN_BYTES,
