@@ -34,9 +34,9 @@ compared too, a ratio that depends less on the machine's load than the wall time
 That rule's crossover is measured too (``--crossover``): the loaded sweep and the loaded_v0 sweep
 of 1000 to 8000 points (4 to 32 blocks), each in this process (``workers = 1``) and on the pool
 (its workers write the blocks; for loaded_v0 they also record the representative's union in
-parts), alternating, wall and CPU time (a wall-time difference within 5 % is called a tie), with
-the blocks' size and the union's length beside the package's thresholds (:data:`chainode.sweeps.writer.PARALLEL_MIN_BYTES`,
-:data:`chainode.sweeps.worker.SPLIT_MIN_TIMES`).
+parts), alternating, wall and CPU time (a wall-time difference within 5 % is called a tie),
+with the blocks' size and the union's length beside the package's thresholds
+(:data:`chainode.sweeps.writer.PARALLEL_MIN_BYTES`, :data:`chainode.sweeps.worker.SPLIT_MIN_TIMES`).
 
 The direct points are compared with their rescaled twins (``max |x_sym − x_direct| / max
 |x_direct|`` of the displacements), and that disagreement with what the direct solve itself
@@ -491,9 +491,9 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
                      f"of t_sym = {w['t_sym']:.2f} s, {w['t_writing']:.2f} s wrote the "
                      f"block files, {w['t_solving']:.2f} s solved the representative, {w['t_planning']:.2f} s planned "
                      f"the groups, {w['t_rescaling']:.2f} s rescaled)")
-        # what this machine allows: the representative is solved (in parts, on the workers, for a long union)
-        # after the planning, and the block files are written after it, whole blocks shared out as evenly as the
-        # workers allow (a bound for a sweep of one task, one group: with several, "solving" holds waits the
+        # what the pieces of a sweep of one task (one group) add up to: the representative is solved (in parts,
+        # on the workers, for a long union) after the planning, and the block files are written after it, whole
+        # blocks shared out as evenly as the workers allow (with several groups, "solving" holds waits the
         # writes overlap)
         if w["solved"] == 1:
             n_blocks = -(-w["n_points"] // block_size)
@@ -503,11 +503,12 @@ def report(rows: list[dict], workers: int, block_size: int, loads: tuple[str, st
             least = {k: before + rounds * w[k] for k in ("write_package", "write_netcdf4")}
             where = ("in this process, one after another" if ran == 1
                      else f"on {ran} workers ({rounds} after one another on one of them)")
-            lines.append(f"  {name}: what bounds it here: planning and solving {before:.2f} s, then {n_blocks} "
+            lines.append(f"  {name}: its pieces, timed apart (one block's write after the sweeps, the host's speed "
+                         f"moving in between): planning and solving {before:.2f} s, then {n_blocks} "
                          f"block file(s) at {1e3 * w['write_package']:.0f} ms each (complevel {w['complevel']}) "
-                         f"{where}: t_sym >= {least['write_package']:.2f} s, a speed-up <= "
+                         f"{where}: {least['write_package']:.2f} s together, a speed-up of "
                          f"{w['t_direct'] / least['write_package']:.0f}x; with netCDF4's own time for a block "
-                         f"(netCDF4 directly, the same filters, {1e3 * w['write_netcdf4']:.0f} ms) <= "
+                         f"(netCDF4 directly, the same filters, {1e3 * w['write_netcdf4']:.0f} ms) "
                          f"{w['t_direct'] / least['write_netcdf4']:.0f}x")
         # the rule of the sweep's own check (the largest gap within FLOOR_FACTOR times the direct solve's rounding
         # floor), with the solver's measured truncation error in place of the check's 1e-6 bar
