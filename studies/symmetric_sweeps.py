@@ -87,9 +87,9 @@ from chainode.sweeps.symmetry import (
     DEFAULT_VERIFY,
     FLOOR_FACTOR,
     MAX_UNION_BYTES,
-    bytes_per_time,
     floor_params,
     plan_groups,
+    recorded_bytes,
 )
 
 P = 1.5
@@ -384,7 +384,7 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
                 pooled.append(t)
             shutil.rmtree(tmp / f"x_{name}_here"), shutil.rmtree(tmp / f"x_{name}_pool")
             rows.append({"sweep": name, "n_points": n, "n_groups": 1, "n_blocks": spec.n_blocks, "split": split,
-                         "mib": n * layout.times.size * bytes_per_time(layout) / 2**20, "union": union,
+                         "mib": recorded_bytes(layout, n) / 2**20, "union": union,
                          "t_here": statistics.median(here), "t_pool": statistics.median(pooled),
                          "cpu_here": statistics.median(cpu_here), "cpu_pool": statistics.median(cpu_pooled)})
     return rows

@@ -315,6 +315,22 @@ def test_a_stray_file_in_the_points_folder_is_not_taken_for_a_point(tmp_path):
     assert journal._files == {12}
 
 
+def test_the_journals_fingerprint_is_that_of_the_configurations_text_as_earlier_releases_took_it():
+    """The journal is keyed by the digest of the text every block file holds (sweep_text): the same digest
+    earlier releases took of the resolved configuration, so a sweep they left half done still resumes from
+    its journal."""
+    import hashlib
+
+    from chainode.sweeps.journal import spec_digest
+    from chainode.sweeps.store import sweep_text
+
+    spec = cn.SweepSpec(base={"chain": "uniform", "n_beads": 3, "t_end": 2e-5, "n_out": 3, "beads": [1, 3]},
+                        grid={"lam": [1.0, 2.0], "static_force": [0.0, 0.5]}, block_size=2)
+    earlier = hashlib.sha256(json.dumps(spec.identity(), sort_keys=True, default=str).encode()).hexdigest()[:16]
+    assert spec_digest(sweep_text(spec)) == earlier
+    assert spec_digest(sweep_text(cn.SweepSpec.from_dict({**spec.to_dict(), "block_size": 1}))) != earlier
+
+
 def test_a_sweep_runs_on_a_pool_of_another_start_method(tmp_path):
     # a fork server's workers are its children, not the sweep's (the default start method on Linux from
     # Python 3.14): they must still see the sweep alive, and get its spec handed to them at start

@@ -480,11 +480,13 @@ def test_a_sweep_of_one_group_starts_a_pool_from_the_threshold_of_bytes_on(tmp_p
     short of it this process does (and the result says which)."""
     from chainode.sweeps import writer
     from chainode.sweeps.run import _template_layout
-    from chainode.sweeps.symmetry import bytes_per_time
+    from chainode.sweeps.symmetry import bytes_per_time, recorded_bytes
 
     spec = SweepSpec(base=BASE, grid={"lam": LAMS}, block_size=1, verify=0.0)
     layout = _template_layout(spec)
-    held = spec.n_points * layout.times.size * bytes_per_time(layout)
+    held = recorded_bytes(layout, spec.n_points)
+    # x and v of 6 beads, the time and the energy, at 11 output times of 4 points
+    assert bytes_per_time(layout) == 8 * (2 * 6 + 2) and held == 4 * 11 * 8 * 14
     monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", held)
     pooled = sweep(spec, tmp_path / "at", workers=2, progress=False)
     monkeypatch.setattr(writer, "PARALLEL_MIN_BYTES", held + 1)

@@ -51,11 +51,10 @@ POINTS_DIR = ".points"
 _ARRAYS = (*TIME_ARRAYS, "radius", "mass")
 
 
-def spec_digest(spec_dict: dict | str) -> str:
-    """A short fingerprint of a sweep configuration (its resolved dictionary, or that dictionary's text as
-    ``json.dumps(spec_dict, sort_keys=True)`` writes it: the same fingerprint)."""
-    text = spec_dict if isinstance(spec_dict, str) else json.dumps(spec_dict, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+def spec_digest(spec_text: str) -> str:
+    """A short fingerprint of a sweep configuration: of its text as every block file holds it
+    (:func:`chainode.sweeps.store.sweep_text`, ``json.dumps(spec.identity(), sort_keys=True)``)."""
+    return hashlib.sha256(spec_text.encode()).hexdigest()[:16]
 
 
 class FolderLock:

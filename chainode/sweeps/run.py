@@ -29,12 +29,12 @@ from .spec import SweepSpec, load_sweep_config
 from .store import BLOCK_PATTERN, SWEEP_FORMAT, prepare_dir, read_block, sweep_coordinates, sweep_text
 from .symmetry import (
     Group,
-    bytes_per_time,
     floor_params,
     group_part,
     member_records,
     merge_extra,
     plan_groups,
+    recorded_bytes,
     verification,
     verify_bound,
     verify_threshold,
@@ -408,7 +408,7 @@ def _run_locked(spec: SweepSpec, out: Path, t0: float, *, workers, executor, sch
             return record_parts(spec.point_params(g.rep), g.union, n)
 
         split_single = single and jobs[0][0] == "group" and parts_of(jobs[0][2], workers or cpu_count()) is not None
-        small = len(queue) * layout.times.size * bytes_per_time(layout) < writer_module.PARALLEL_MIN_BYTES
+        small = recorded_bytes(layout, len(queue)) < writer_module.PARALLEL_MIN_BYTES
         if single and (len({block_of[i] for i in queue}) < 2 or small) and not split_single:
             workers = 1                       # one task (a single group), little to write: no pool to start for it
         if jobs and local and workers != 1 and len(todo) > 1:

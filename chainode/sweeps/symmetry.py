@@ -63,6 +63,7 @@ __all__ = [
     "merge_extra",
     "MAX_UNION_BYTES",
     "bytes_per_time",
+    "recorded_bytes",
     "Group",
     "symmetry_key",
     "plan_groups",
@@ -500,6 +501,13 @@ def bytes_per_time(layout) -> int:
     per_bead = sum(name in q for name in ("displacement", "velocity"))
     per_contact = sum(name in q for name in ("force", "overlap"))
     return 8 * (per_bead * layout.bead.size + per_contact * layout.contact.size + 2)
+
+
+def recorded_bytes(layout, n_points: int) -> int:
+    """Bytes the recorded arrays of ``n_points`` points of ``layout`` hold (:func:`bytes_per_time` at each of
+    their output times): what a sweep of one task compares with
+    :data:`~chainode.sweeps.writer.PARALLEL_MIN_BYTES` to choose where its blocks are written."""
+    return int(n_points) * layout.times.size * bytes_per_time(layout)
 
 
 def _close(members: list[int], keys: list[_Key], times: list[np.ndarray], layout, fraction: float) -> list[Group]:
