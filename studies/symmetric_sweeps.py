@@ -377,10 +377,9 @@ def crossover(sizes, repeats: int, workers: int, block_size: int, tmp: Path) -> 
                 with pool_forced(split):
                     t, c, r = timed(spec, tmp / f"x_{name}_pool", workers)
                 cpu_pooled.append(c)
-                if r.workers != workers:
+                if r.workers != workers:      # (main refuses sizes of one block, which the pool never writes)
                     raise RuntimeError(f"symmetric_sweeps: --crossover: the pool ran on {r.workers} worker(s), not "
-                                       f"{workers}: a sweep of {n} points has {spec.n_blocks} block(s) of "
-                                       f"{block_size}; give sizes of at least two blocks")
+                                       f"{workers}, for {n} points in {spec.n_blocks} blocks")
                 pooled.append(t)
             shutil.rmtree(tmp / f"x_{name}_here"), shutil.rmtree(tmp / f"x_{name}_pool")
             rows.append({"sweep": name, "n_points": n, "n_groups": 1, "n_blocks": spec.n_blocks, "split": split,
@@ -419,6 +418,9 @@ def crossover_lines(rows: list[dict], workers: int, repeats: int) -> list[str]:
         mine = [c for c in rows if c["sweep"] == name]
         first = next((c for c in mine if all(faster(d) == "pool" for d in mine if d["n_points"] >= c["n_points"])),
                      None)
+        if not mine:
+            lines.append(f"  {name}: no size measured (each was several groups)")
+            continue
         what = (f"{first['n_points']} points on ({first['mib']:.0f} MiB of blocks, {first['union']} union times)"
                 if first else f"none of these sizes (up to {mine[-1]['n_points']} points)")
         lines.append(f"  {name}: the pool is faster by more than {100 * TIE:.0f} % from {what}")
@@ -568,9 +570,9 @@ def main(argv=None) -> int:
         sizes = [] if text_sizes == "none" else [int(x) for x in text_sizes.split(",") if x.strip()]
     except ValueError:
         sizes = [0]
-    if any(x < 2 for x in sizes):
-        ap.error(f"--crossover: expected sweep sizes of at least 2 points, comma-separated, or 'none'; "
-                 f"got {text_sizes!r}")
+    if any(x <= args.block_size for x in sizes):   # one block: the rule writes it here, there is no pool to time
+        ap.error(f"--crossover: expected sweep sizes of more than one block ({args.block_size} points, "
+                 f"--block-size), comma-separated, or 'none'; got {text_sizes!r}")
     cross_repeats = 1 if args.quick else 3
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
