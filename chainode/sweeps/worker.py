@@ -208,10 +208,10 @@ SPLIT_METHODS = frozenset({"dp5"})
 #: Output times of a representative's recording from which it is recorded in parts, one per worker
 #: (each part integrates the whole window again, and the parts travel through the parent to be joined:
 #: worth it where evaluating and recording the outputs costs more than both). Set from the crossover
-#: ``studies/symmetric_sweeps.py`` measures on 2 workers (docs/sweep.rst): there one process was as fast or
-#: faster at the unions :data:`~chainode.sweeps.symmetry.MAX_UNION_BYTES` lets a group of the container's
-#: sweeps hold, so with that cap and rows of that size no union is recorded in parts; a larger cap, or
-#: narrower rows, reach it.
+#: ``studies/symmetric_sweeps.py`` measures on 2 workers (docs/sweep.rst): there the parts saved little wall
+#: time, for much more CPU, at the unions :data:`~chainode.sweeps.symmetry.MAX_UNION_BYTES` lets a group of
+#: the container's sweeps hold, so with that cap and rows of that size no union is recorded in parts; a
+#: larger cap, or narrower rows, reach it.
 SPLIT_MIN_TIMES = 1_000_000
 
 #: What two parts of one recording must agree on: they are the same integration.
